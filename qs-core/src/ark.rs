@@ -32,6 +32,14 @@
 //! 32 mm grid keeps 20 mm; a 63 mm grid needs 32 mm), so every waypoint stays reachable.
 //! A fix whose cell lies outside the robot's arena is malformed (dropped and counted).
 //!
+//! # Individual fixes (message type 1): the authors' 2 cm
+//! The authors' ARK model sends each robot its own message (their `ARK_INDIVIDUAL_MSG`, type 1)
+//! with the position floored to 2 cm cells in every arena and the heading floored to 24 degree
+//! sectors; the robot takes the cell's lower corner and the sector's lower edge, as their
+//! controller reads `cell * 0.02` and `sector * 24`. [`IndividualFix`] is that message in this
+//! project's layout: data bytes 0-1 the robot id (little-endian, 0..=1022), 2 and 3 the x and y
+//! cells (20 mm each, so up to 5.1 m), 4 the sector (0..=14), 5-8 zero. One robot per frame.
+//!
 //! # Frame of reference
 //! x along the arena width, y along its height, heading counter-clockwise from +x (see
 //! [`crate::waypoint`]). ARK's camera frame has y downwards: the host flips y (and the sense
@@ -183,11 +191,81 @@ impl PositionFix {
     }
 }
 
+/// The message type of [`IndividualFix`].
+pub const INDIVIDUAL_FIX_TYPE: u8 = 0x01;
+/// Cell of an [`IndividualFix`], mm (the authors' 2 cm).
+pub const INDIVIDUAL_CELL_MM: u16 = 20;
+
+/// A position fix for one robot in a frame of its own (type 1): 2 cm cells, floored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct IndividualFix {
+    /// The robot addressed, 0..=1022.
+    pub id: u16,
+    /// x cell: x = 20 mm * cell.
+    pub x_cell: u8,
+    /// y cell.
+    pub y_cell: u8,
+    /// Heading sector, 0..=14 (floored: sector s covers [24 s, 24 s + 24) degrees).
+    pub sector: u8,
+}
+
+impl IndividualFix {
+    /// Host side: floors a tracked pose, positions in mm, heading as a binary angle (65536 =
+    /// one turn, counter-clockwise from +x). Cells saturate at 255.
+    pub fn quantise(id: u16, x_mm: u16, y_mm: u16, heading: u16) -> IndividualFix {
+        let cell = |v: u16| (v / INDIVIDUAL_CELL_MM).min(255) as u8;
+        // floor(heading * 15 / 65536) is 0..=14.
+        let sector = ((heading as u32 * SECTORS as u32) >> 16) as u8;
+        IndividualFix { id, x_cell: cell(x_mm), y_cell: cell(y_mm), sector }
+    }
+
+    /// The frame (type 1, CRC computed); `BadId` or `Malformed` for out-of-range fields.
+    pub const fn frame(&self) -> Result<Frame, ArkError> {
+        if self.id >= EMPTY_ID {
+            return Err(ArkError::BadId(self.id));
+        }
+        if self.sector >= SECTORS {
+            return Err(ArkError::Malformed);
+        }
+        let data = [self.id as u8, (self.id >> 8) as u8, self.x_cell, self.y_cell, self.sector, 0, 0, 0, 0];
+        Ok(Frame::new(data, INDIVIDUAL_FIX_TYPE))
+    }
+
+    /// Robot side: the fix if `frame` addresses `uid`, `Ok(None)` if it addresses another
+    /// robot. Reserved bytes must be zero.
+    pub const fn read_for(frame: &Frame, uid: u16) -> Result<Option<IndividualFix>, ArkError> {
+        if frame.msg_type() != INDIVIDUAL_FIX_TYPE {
+            return Err(ArkError::WrongType(frame.msg_type()));
+        }
+        let b = frame.bytes();
+        let id = b[0] as u16 | (b[1] as u16) << 8;
+        if id >= EMPTY_ID || b[4] >= SECTORS || b[5] | b[6] | b[7] | b[8] != 0 {
+            return Err(ArkError::Malformed);
+        }
+        if id != uid {
+            return Ok(None);
+        }
+        Ok(Some(IndividualFix { id, x_cell: b[2], y_cell: b[3], sector: b[4] }))
+    }
+
+    /// The pose the robot takes: the cell's lower corner, `None` outside `arena`.
+    pub const fn pose(&self, arena: Arena) -> Option<Pose> {
+        let x = self.x_cell as u16 * INDIVIDUAL_CELL_MM;
+        let y = self.y_cell as u16 * INDIVIDUAL_CELL_MM;
+        if x > arena.width_mm || y > arena.height_mm || self.sector >= SECTORS {
+            return None;
+        }
+        Some(Pose { x_mm: x, y_mm: y, sector: self.sector })
+    }
+}
+
 /// A command for one robot.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ArkCommand {
     /// Where the robot is.
     Position(PositionFix),
+    /// Where the robot is, from an [`IndividualFix`] frame (not a three-in-one slot).
+    Individual(IndividualFix),
     /// Set the robot's commitment b_c.
     SetCommitment(bool),
     /// Set the quorum threshold tau to this many percent (0..=100).
@@ -240,6 +318,8 @@ impl ArkCommand {
                     Ok((p.sector, ((p.x_cell as u16) << 5) | p.y_cell as u16))
                 }
             }
+            // Travels in a frame of its own (type 1), never in a slot.
+            ArkCommand::Individual(_) => Err(ArkError::Malformed),
             ArkCommand::SetCommitment(c) => Ok((KIND_CONTROL, (OP_SET_COMMITMENT << 8) | c as u16)),
             ArkCommand::SetThreshold(p) => {
                 if p > 100 {
@@ -452,6 +532,46 @@ mod tests {
             m.push(i, ArkCommand::SetCommitment(false)).unwrap();
         }
         assert_eq!(m.push(9, ArkCommand::SetCommitment(false)), Err(ArkError::Full));
+    }
+
+    proptest! {
+        #[test]
+        fn individual_fixes_floor_to_2cm_and_24_degrees(
+            x in 0u16..=1100, y in 0u16..=1100, heading: u16, id in 0u16..1023, other in 0u16..1023,
+        ) {
+            let fix = IndividualFix::quantise(id, x, y, heading);
+            let frame = Frame::parse(fix.frame().unwrap().bytes()).unwrap();
+            prop_assert_eq!(IndividualFix::read_for(&frame, id), Ok(Some(fix)));
+            if other != id {
+                prop_assert_eq!(IndividualFix::read_for(&frame, other), Ok(None));
+            }
+            let pose = fix.pose(Arena { width_mm: 1100, height_mm: 1100 }).unwrap();
+            prop_assert!(pose.x_mm <= x && x - pose.x_mm < 20);
+            prop_assert!(pose.y_mm <= y && y - pose.y_mm < 20);
+            // The sector's lower edge is at most 24 degrees (4369.07 binary units) below.
+            let edge = (pose.sector as u32 * 65536 / 15) as u16;
+            prop_assert!(heading.wrapping_sub(edge) < 4370);
+        }
+
+        #[test]
+        fn any_individual_frame_decodes_without_panic(data: [u8; 9], uid in 0u16..1023) {
+            let _ = IndividualFix::read_for(&Frame::new(data, INDIVIDUAL_FIX_TYPE), uid);
+        }
+    }
+
+    #[test]
+    fn individual_fix_refuses_bad_fields() {
+        let f = IndividualFix { id: 3, x_cell: 1, y_cell: 2, sector: 15 };
+        assert_eq!(f.frame(), Err(ArkError::Malformed));
+        assert_eq!(IndividualFix { id: 1023, ..f }.frame(), Err(ArkError::BadId(1023)));
+        let mut data = [3, 0, 1, 2, 4, 0, 0, 0, 0];
+        assert!(IndividualFix::read_for(&Frame::new(data, 1), 3).unwrap().is_some());
+        data[7] = 1;
+        assert_eq!(IndividualFix::read_for(&Frame::new(data, 1), 3), Err(ArkError::Malformed));
+        assert_eq!(IndividualFix::read_for(&Frame::new(data, 0), 3), Err(ArkError::WrongType(0)));
+        // 28 cells = 560 mm: outside a 550 mm arena.
+        let f = IndividualFix { id: 3, x_cell: 28, y_cell: 0, sector: 0 };
+        assert_eq!(f.pose(Arena { width_mm: 550, height_mm: 550 }), None);
     }
 
     #[test]

@@ -61,7 +61,7 @@ use core::marker::PhantomData;
 use crate::ark::{self, ArkCommand, ArkError, PositionGrid};
 use crate::buffer::TimeoutWord;
 use crate::frame::{message_type, Frame, QuorumMessage, FRAME_LEN};
-use crate::params::{ParamError, RobotParams};
+use crate::params::{ParamError, RobotParams, TxTiming};
 use crate::protocol::{ConfigError, ProtocolConfig, QuorumSensor};
 use crate::quorum::{QuorumEstimate, Threshold};
 use crate::transmit::TransmitSchedule;
@@ -306,13 +306,12 @@ impl<S, T> Behaviour<S, T> {
     const fn assemble(params: RobotParams, sink: S, seed: u64, now: u32) -> Self {
         let grid = PositionGrid::new(params.arena);
         let mut tx_rng = RobotRng::seed_from_u64(seed ^ TX_SEED_SALT);
-        let period = params.tx_period_ticks;
         Behaviour {
             walk: RandomWaypoint::new(&params, grid.min_arrival_mm()),
             grid,
             sink,
             rng: RobotRng::seed_from_u64(seed),
-            tx: TransmitSchedule::new(period, now.wrapping_sub(first_phase(&mut tx_rng, period))),
+            tx: schedule(&params, &mut tx_rng, now),
             tx_rng,
             committed: params.committed,
             motor: MotorOutput::stopped(now),
@@ -327,6 +326,18 @@ impl<S, T> Behaviour<S, T> {
 /// Ticks before the first attempt: 1..=period (0 for a zero period), from the channel stream.
 const fn first_phase(tx_rng: &mut RobotRng, period: u8) -> u32 {
     ((tx_rng.next_word() as u64 * period as u64) >> 32) as u32
+}
+
+/// The transmit schedule of `params` started at `now`. kilolib's: a random first phase (one
+/// channel draw). The authors': no phase (all robots start at their first fix), no draw.
+const fn schedule(params: &RobotParams, tx_rng: &mut RobotRng, now: u32) -> TransmitSchedule {
+    let period = params.tx_period_ticks;
+    match params.tx_timing {
+        TxTiming::Kilolib => {
+            TransmitSchedule::new(period, now.wrapping_sub(first_phase(tx_rng, period)))
+        }
+        TxTiming::Authors => TransmitSchedule::with_timing(TxTiming::Authors, period, now),
+    }
 }
 
 /// The firmware's robot: one [`SingleSensor`]. Buildable at compile time ([`Behaviour::new_single`])
@@ -351,8 +362,7 @@ impl<W: TimeoutWord, const CAP: usize> Behaviour<SingleSensor<W, CAP>, ()> {
         self.walk = RandomWaypoint::new(&params, self.grid.min_arrival_mm());
         self.rng = RobotRng::seed_from_u64(seed);
         self.tx_rng = RobotRng::seed_from_u64(seed ^ TX_SEED_SALT);
-        let period = params.tx_period_ticks;
-        self.tx = TransmitSchedule::new(period, now.wrapping_sub(first_phase(&mut self.tx_rng, period)));
+        self.tx = schedule(&params, &mut self.tx_rng, now);
         self.committed = params.committed;
         self.motor = MotorOutput::stopped(now);
         self.last_spin_up = None;
@@ -414,6 +424,14 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
                     FrameOutcome::Dropped(DropReason::MalformedQuorum)
                 }
             },
+            message_type::ARK_FIX => match ark::IndividualFix::read_for(&frame, self.params.uid) {
+                Ok(None) => {
+                    bump(&mut self.counters.ark_not_for_me);
+                    FrameOutcome::ArkNotForMe
+                }
+                Ok(Some(fix)) => self.apply_ark(ArkCommand::Individual(fix), now),
+                Err(e) => self.drop_ark(e),
+            },
             message_type::ARK => match ark::read_for(&frame, self.params.uid) {
                 Ok(None) => {
                     bump(&mut self.counters.ark_not_for_me);
@@ -442,6 +460,14 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
         let walk = match command {
             ArkCommand::Position(fix) => {
                 let Some(pose) = self.grid.pose(fix) else {
+                    return self.drop_ark(ArkError::OutsideArena);
+                };
+                let event = self.walk.on_fix(pose, now, &mut self.rng);
+                self.follow_walk(now);
+                event
+            }
+            ArkCommand::Individual(fix) => {
+                let Some(pose) = fix.pose(self.params.arena) else {
                     return self.drop_ark(ArkError::OutsideArena);
                 };
                 let event = self.walk.on_fix(pose, now, &mut self.rng);
@@ -490,9 +516,27 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
         self.motor = MotorOutput { motion, left, right, since: now, spin_up };
     }
 
-    /// Whether a broadcast attempt is due at kilo-tick `now`.
+    /// Whether a broadcast attempt is due at kilo-tick `now` (a query: it prepares nothing;
+    /// see [`Behaviour::poll_transmit`]). With [`TxTiming::Authors`], never before the first
+    /// position fix.
     pub fn transmit_due(&self, now: u32) -> bool {
-        self.tx.due(now)
+        self.may_transmit() && self.tx.due(now)
+    }
+
+    /// The runtime asks at kilo-tick `now` whether a frame is ready to send, and sends
+    /// [`Behaviour::message`] if so. kilolib's timing: the same as [`Behaviour::transmit_due`].
+    /// The authors' timing prepares a message here (their `talk()`), so how often the runtime
+    /// polls is part of the timing: the firmware polls on every main-loop pass, host-sim once
+    /// per control step.
+    pub fn poll_transmit(&mut self, now: u32) -> bool {
+        self.may_transmit() && self.tx.poll(now)
+    }
+
+    fn may_transmit(&self) -> bool {
+        match self.params.tx_timing {
+            TxTiming::Kilolib => true,
+            TxTiming::Authors => self.walk.pose().is_some(),
+        }
     }
 
     /// [`Behaviour::message`] went out at `now`.

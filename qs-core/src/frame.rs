@@ -16,6 +16,8 @@ pub const DATA_LEN: usize = 9;
 pub mod message_type {
     /// ARK "three-in-one" messages from the overhead tracking system.
     pub const ARK: u8 = 0x00;
+    /// ARK individual position fix, one robot a frame (see `crate::ark::IndividualFix`).
+    pub const ARK_FIX: u8 = 0x01;
     /// Robot-to-robot quorum message: one commitment bit, no identity.
     pub const QUORUM: u8 = 0x02;
     /// Lowest overhead-controller system type.

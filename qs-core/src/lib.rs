@@ -35,7 +35,7 @@ pub use ark::{ArkCommand, ArkError, ArkMessage, PositionFix, PositionGrid};
 pub use behaviour::{
     Behaviour, DropReason, FrameCounters, FrameOutcome, LedColour, MotorOutput, QuorumSink, SingleSensor,
 };
-pub use params::{Arena, MotorCalibration, ParamError, RobotParams, WalkParams};
+pub use params::{Arena, MotorCalibration, ParamError, RobotParams, TxTiming, WalkParams, WalkStyle};
 pub use transmit::TransmitSchedule;
 pub use waypoint::{Motion, Pose, RandomWaypoint, WalkEvent, WalkState};
 

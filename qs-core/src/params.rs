@@ -62,16 +62,58 @@ impl MotorCalibration {
         MotorCalibration { turn_left: 70, turn_right: 70, straight_left: 70, straight_right: 70 };
 }
 
+/// Whose walk the robot runs: the paper's text, or what the authors' controller (`bestN.c`)
+/// actually does. Both are the same random-waypoint walk; they differ in the push-back escape
+/// and in how the give-up time is measured (see [`crate::waypoint`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum WalkStyle {
+    /// The paper's text: pushed when the distance to the goal rises `push_mm` above the leg's
+    /// smallest; the escape holds left, right or straight until the distance falls
+    /// `escape_clear_mm` below its peak.
+    #[default]
+    Paper,
+    /// The authors' controller: pushed when the distance in whole cm is above the previous
+    /// fix's; "left" or "right" then alternate a one-motor turn and a straight step every
+    /// [`AUTHORS_ARC_TOGGLE_TICKS`] (one 10 Hz control step of their simulation) until the first
+    /// fix whose whole-cm distance is below the previous one; "straight" is no manoeuvre at
+    /// all. The give-up time is computed from the distance in whole cm.
+    Authors,
+}
+
+/// Kilo-ticks between the turn and straight halves of the authors' escape arc: their
+/// controller switches once per ARGoS control step (0.1 s = 3.1 kilo-ticks).
+pub const AUTHORS_ARC_TOGGLE_TICKS: u8 = 3;
+
+/// When the robot prepares a broadcast.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum TxTiming {
+    /// kilolib's schedule: an attempt is due `tx_period_ticks` after the last successful send;
+    /// a busy channel retries at the next tick. Broadcasting starts at once.
+    #[default]
+    Kilolib,
+    /// The authors' controller (`talk()`): a message is prepared when at least
+    /// `tx_period_ticks` have passed since the previous one was prepared, and held until it is
+    /// sent; nothing is prepared before the first position fix. Preparation happens when the
+    /// runtime polls ([`crate::Behaviour::poll_transmit`]).
+    Authors,
+}
+
 /// The random-waypoint walk's constants.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct WalkParams {
+    /// The paper's walk or the authors' controller's.
+    pub style: WalkStyle,
     /// Top straight speed, mm/s: sets the give-up time (Kilobot ~10).
     pub straight_speed_mm_s: u8,
     /// Pivot speed, degrees/s (Kilobot ~45). Not used by the walk's decisions (the give-up time
     /// is the straight-line time, as the authors had it); kept for the world models.
     pub turn_speed_deg_s: u8,
-    /// Waypoints are drawn at least this far from every wall, mm (paper: 50).
+    /// Waypoints are drawn at least this far from the walls at x = 0 and y = 0, mm (paper: 50).
     pub wall_margin_mm: u16,
+    /// ... and at least this far from the walls at x = width and y = height, mm (paper: 50;
+    /// the authors' arenas: 100, since their goal area [0.05, 0.50] m or [0.05, 1.00] m sits in
+    /// walls of 0.6 m or 1.1 m).
+    pub far_wall_margin_mm: u16,
     /// Reached when |dx| and |dy| are both below this, mm (paper: 20). Raised to half a
     /// position cell when ARK's grid is coarser (see [`crate::ark::PositionGrid`]).
     pub arrival_mm: u16,
@@ -94,15 +136,36 @@ impl WalkParams {
     /// The paper's walk on a Kilobot: 1 cm/s, 45 deg/s, 5 cm margin, 2 cm arrival, 1 cm push,
     /// +33 %, escapes bounded by one full pivot (8 s), motors stopped after 5 s without a fix.
     pub const PAPER: WalkParams = WalkParams {
+        style: WalkStyle::Paper,
         straight_speed_mm_s: 10,
         turn_speed_deg_s: 45,
         wall_margin_mm: 50,
+        far_wall_margin_mm: 50,
         arrival_mm: 20,
         push_mm: 10,
         escape_clear_mm: 10,
         give_up_percent: 133,
         escape_limit_ticks: 8 * 31,
         fix_timeout_ticks: 5 * 31,
+    };
+
+    /// The authors' controller (`bestN.c` on their `Parker_replica` branch) in their 0.6 m or
+    /// 1.1 m walls: goal area from 50 mm to 100 mm short of the far walls, 2 cm arrival, their
+    /// escape ([`WalkStyle::Authors`]), give-up after `trunc(d_cm) * 1.3 * 31` control steps of
+    /// 0.1 s, i.e. 4.03 s per cm (403 % of the straight-line time at 1 cm/s), no escape bound
+    /// and no fix watchdog (their controller has neither).
+    pub const AUTHORS: WalkParams = WalkParams {
+        style: WalkStyle::Authors,
+        straight_speed_mm_s: 10,
+        turn_speed_deg_s: 45,
+        wall_margin_mm: 50,
+        far_wall_margin_mm: 100,
+        arrival_mm: 20,
+        push_mm: 10,
+        escape_clear_mm: 10,
+        give_up_percent: 403,
+        escape_limit_ticks: 0,
+        fix_timeout_ticks: 0,
     };
 }
 
@@ -127,8 +190,11 @@ pub struct RobotParams {
     pub motors: MotorCalibration,
     /// Walk constants.
     pub walk: WalkParams,
-    /// Kilo-ticks between broadcasts (kilolib: 16, ~0.52 s; the authors' ARGoS runs: 15).
+    /// Kilo-ticks between broadcasts (kilolib: 16, ~0.52 s; the authors' `talk()`: more than
+    /// 15 since the previous one, i.e. 16).
     pub tx_period_ticks: u8,
+    /// How broadcasts are scheduled.
+    pub tx_timing: TxTiming,
 }
 
 /// Which parameter is wrong and why.
@@ -241,6 +307,12 @@ impl RobotParams {
             self.arena.height_mm
         };
         tri!(check("walk.wall_margin_mm", w.wall_margin_mm as u32, 0, (min_side as u32 - 1) / 2));
+        tri!(check(
+            "walk.far_wall_margin_mm",
+            w.far_wall_margin_mm as u32,
+            0,
+            min_side as u32 - 1 - w.wall_margin_mm as u32
+        ));
         tri!(check("walk.arrival_mm", w.arrival_mm as u32, 1, 500));
         tri!(check("walk.push_mm", w.push_mm as u32, 1, 1000));
         tri!(check("walk.escape_clear_mm", w.escape_clear_mm as u32, 1, 1000));
@@ -278,6 +350,7 @@ mod tests {
             motors: MotorCalibration::TYPICAL,
             walk: WalkParams::PAPER,
             tx_period_ticks: 16,
+            tx_timing: TxTiming::Kilolib,
         }
     }
 
@@ -341,6 +414,7 @@ mod tests {
             motors: MotorCalibration::TYPICAL,
             walk: WalkParams::PAPER,
             tx_period_ticks: 16,
+            tx_timing: TxTiming::Kilolib,
         }
         .validate();
         assert!(P.is_ok());

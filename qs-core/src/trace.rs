@@ -11,7 +11,7 @@
 //!
 //! Encoding (little-endian throughout, no allocation, decoding never panics):
 //! - header: `"QST1"`, then [`TraceHeader::LEN`] - 4 bytes of fields in declaration order;
-//! - input: 1 kind byte (1 tick, 2 frame, 3 transmitted, 4 channel busy), `now: u32`, and for a
+//! - input: 1 kind byte (1 tick, 2 frame, 3 transmitted, 4 channel busy, 5 poll), `now: u32`, and for a
 //!   frame `distance_mm: u8` and the 12 frame bytes;
 //! - output: [`TraceOutput::LEN`] bytes, see [`TraceOutput::encode`].
 
@@ -20,7 +20,7 @@ use core::hash::{Hash, Hasher};
 use crate::behaviour::{Behaviour, FrameOutcome, QuorumSink};
 use crate::crc::{crc16_update, CRC_INIT};
 use crate::frame::FRAME_LEN;
-use crate::params::{Arena, MotorCalibration, RobotParams, WalkParams};
+use crate::params::{Arena, MotorCalibration, RobotParams, TxTiming, WalkParams, WalkStyle};
 use crate::protocol::{Protocol, ProtocolConfig};
 use crate::quorum::{QuorumRule, Threshold};
 use crate::timeout::{TimeBase, TimeoutMean};
@@ -54,6 +54,12 @@ pub enum TraceInput {
         /// Kilo-ticks.
         now: u32,
     },
+    /// The runtime asked whether a frame is ready ([`Behaviour::poll_transmit`]; only the
+    /// authors' transmit timing prepares anything there).
+    Poll {
+        /// Kilo-ticks.
+        now: u32,
+    },
 }
 
 /// Why a record could not be decoded.
@@ -77,7 +83,8 @@ impl TraceInput {
             TraceInput::Tick { now }
             | TraceInput::Frame { now, .. }
             | TraceInput::Transmitted { now }
-            | TraceInput::ChannelBusy { now } => now,
+            | TraceInput::ChannelBusy { now }
+            | TraceInput::Poll { now } => now,
         }
     }
 
@@ -87,13 +94,14 @@ impl TraceInput {
             TraceInput::Frame { .. } => 2,
             TraceInput::Transmitted { .. } => 3,
             TraceInput::ChannelBusy { .. } => 4,
+            TraceInput::Poll { .. } => 5,
         }
     }
 
     /// Encoded length of a record starting with kind byte `kind`.
     pub const fn len_for_kind(kind: u8) -> Option<usize> {
         match kind {
-            1 | 3 | 4 => Some(5),
+            1 | 3 | 4 | 5 => Some(5),
             2 => Some(18),
             _ => None,
         }
@@ -125,6 +133,7 @@ impl TraceInput {
             1 => TraceInput::Tick { now },
             3 => TraceInput::Transmitted { now },
             4 => TraceInput::ChannelBusy { now },
+            5 => TraceInput::Poll { now },
             _ => {
                 // Checked accesses, so no slice-index panic is linked into the AVR build.
                 let (Some(&distance_mm), Some(body)) = (rec.get(5), rec.get(6..18)) else {
@@ -195,11 +204,11 @@ impl Writer<'_> {
     }
 }
 
-const MAGIC: [u8; 4] = *b"QST1";
+const MAGIC: [u8; 4] = *b"QST2";
 
 impl TraceHeader {
     /// Encoded length.
-    pub const LEN: usize = 4 + 2 + 1 + 4 + (1 + 4 + 1 + 1 + 1 + 1) + 1 + 4 + 2 + 4 + (2 + 14) + 1 + 8 + 4;
+    pub const LEN: usize = 4 + 2 + 1 + 4 + (1 + 4 + 1 + 1 + 1 + 1) + 1 + 4 + 2 + 4 + (3 + 16) + 2 + 8 + 4;
 
     /// Encodes the header.
     pub fn encode(&self) -> [u8; Self::LEN] {
@@ -226,9 +235,14 @@ impl TraceHeader {
         let m = &p.motors;
         w.put(&[m.turn_left, m.turn_right, m.straight_left, m.straight_right]);
         let wk = &p.walk;
-        w.put(&[wk.straight_speed_mm_s, wk.turn_speed_deg_s]);
+        let style = match wk.style {
+            WalkStyle::Paper => 0u8,
+            WalkStyle::Authors => 1,
+        };
+        w.put(&[style, wk.straight_speed_mm_s, wk.turn_speed_deg_s]);
         for v in [
             wk.wall_margin_mm,
+            wk.far_wall_margin_mm,
             wk.arrival_mm,
             wk.push_mm,
             wk.escape_clear_mm,
@@ -238,7 +252,11 @@ impl TraceHeader {
         ] {
             w.put(&v.to_le_bytes());
         }
-        w.put(&[p.tx_period_ticks]);
+        let timing = match p.tx_timing {
+            TxTiming::Kilolib => 0u8,
+            TxTiming::Authors => 1,
+        };
+        w.put(&[p.tx_period_ticks, timing]);
         w.put(&self.seed.to_le_bytes());
         w.put(&self.start.to_le_bytes());
         out
@@ -272,10 +290,17 @@ impl TraceHeader {
             straight_left: r.u8()?,
             straight_right: r.u8()?,
         };
+        let style = match r.u8()? {
+            0 => WalkStyle::Paper,
+            1 => WalkStyle::Authors,
+            _ => return Some(None),
+        };
         let walk = WalkParams {
+            style,
             straight_speed_mm_s: r.u8()?,
             turn_speed_deg_s: r.u8()?,
             wall_margin_mm: r.u16()?,
+            far_wall_margin_mm: r.u16()?,
             arrival_mm: r.u16()?,
             push_mm: r.u16()?,
             escape_clear_mm: r.u16()?,
@@ -284,6 +309,11 @@ impl TraceHeader {
             fix_timeout_ticks: r.u16()?,
         };
         let tx_period_ticks = r.u8()?;
+        let tx_timing = match r.u8()? {
+            0 => TxTiming::Kilolib,
+            1 => TxTiming::Authors,
+            _ => return Some(None),
+        };
         let seed = r.u64()?;
         let start = r.u32()?;
         let protocol = match kind {
@@ -307,6 +337,7 @@ impl TraceHeader {
             motors,
             walk,
             tx_period_ticks,
+            tx_timing,
         };
         match params.validate() {
             Ok(params) => Some(Some(TraceHeader { params, seed, start })),
@@ -449,6 +480,7 @@ pub fn apply<S: QuorumSink<T> + Hash, T: Copy + Hash>(
             0
         }
         TraceInput::ChannelBusy { now } => robot.on_channel_busy(now),
+        TraceInput::Poll { now } => robot.poll_transmit(now) as u8,
     };
     snapshot(robot, input, detail)
 }
@@ -565,6 +597,7 @@ mod tests {
             motors: MotorCalibration::TYPICAL,
             walk: WalkParams::PAPER,
             tx_period_ticks: 16,
+            tx_timing: crate::params::TxTiming::Kilolib,
         };
         let h = TraceHeader { params, seed: 0x1234_5678_9abc_def0, start: 42 };
         assert_eq!(TraceHeader::decode(&h.encode()), Ok(h));
@@ -590,6 +623,7 @@ mod tests {
             motors: MotorCalibration::TYPICAL,
             walk: WalkParams::PAPER,
             tx_period_ticks: 16,
+            tx_timing: crate::params::TxTiming::Kilolib,
         };
         let mut a = Robot::new_single(params, 5, 0).unwrap();
         let mut b = Robot::new_single(params, 5, 0).unwrap();

@@ -13,8 +13,17 @@
 //! which the firmware loads into the timer compare register and which the simulator may use
 //! to order retries within a tick. Elapsed times are wrapping differences, so the schedule is
 //! right across the u32 tick wrap and wherever the tick counter starts.
+//!
+//! With [`TxTiming::Authors`] the schedule is the authors' `talk()`: [`TransmitSchedule::poll`]
+//! prepares a message once at least `period` ticks have passed since the previous one was
+//! prepared (their `kilo_ticks > last_broadcast_ticks + 15`), the message stays prepared through
+//! busy attempts until it is sent, and the period counts from the preparation, not from the
+//! send. How often the runtime polls is then part of the timing: the firmware polls every main
+//! loop pass, host-sim once per control step, as the authors' ARGoS runs did.
 
 use rand_core::Rng;
+
+use crate::params::TxTiming;
 
 /// kilolib's period: 16 kilo-ticks (~0.52 s).
 pub const KILOLIB_PERIOD_TICKS: u8 = 16;
@@ -22,6 +31,9 @@ pub const KILOLIB_PERIOD_TICKS: u8 = 16;
 /// The broadcast schedule of one robot.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct TransmitSchedule {
+    timing: TxTiming,
+    /// [`TxTiming::Authors`]: a message is prepared and waits to be sent.
+    prepared: bool,
     period: u8,
     /// Tick of the last successful send, or of the last busy attempt, or the start.
     last: u32,
@@ -35,29 +47,68 @@ impl TransmitSchedule {
     /// A schedule whose first attempt is due `period` ticks after `start`
     /// (a period of 0 is taken as 1).
     pub const fn new(period: u8, start: u32) -> TransmitSchedule {
+        Self::with_timing(TxTiming::Kilolib, period, start)
+    }
+
+    /// A schedule of the given timing. [`TxTiming::Kilolib`]: the first attempt is due
+    /// `period` ticks after `start`. [`TxTiming::Authors`]: the first poll prepares at once
+    /// (the authors' `last_broadcast_ticks` starts at 0).
+    pub const fn with_timing(timing: TxTiming, period: u8, start: u32) -> TransmitSchedule {
         let period = if period == 0 { 1 } else { period };
-        TransmitSchedule { period, last: start, wait: period, sent: 0, busy: 0 }
+        let last = match timing {
+            TxTiming::Kilolib => start,
+            TxTiming::Authors => start.wrapping_sub(period as u32),
+        };
+        TransmitSchedule { timing, prepared: false, period, last, wait: period, sent: 0, busy: 0 }
     }
 
-    /// Whether an attempt is due at tick `now`.
+    /// Whether an attempt is due at tick `now`. [`TxTiming::Authors`]: whether a message is
+    /// prepared, or a poll at `now` would prepare one.
     pub const fn due(&self, now: u32) -> bool {
-        now.wrapping_sub(self.last) >= self.wait as u32
+        self.prepared || now.wrapping_sub(self.last) >= self.wait as u32
     }
 
-    /// The frame went out at tick `now`: the next attempt is a full period later.
+    /// The runtime asks at tick `now` whether a frame is ready; [`TxTiming::Authors`] prepares
+    /// one here when its period has passed. [`TxTiming::Kilolib`]: the same as [`Self::due`].
+    pub fn poll(&mut self, now: u32) -> bool {
+        match self.timing {
+            TxTiming::Kilolib => self.due(now),
+            TxTiming::Authors => {
+                if !self.prepared && now.wrapping_sub(self.last) >= self.period as u32 {
+                    self.prepared = true;
+                    self.last = now;
+                }
+                self.prepared
+            }
+        }
+    }
+
+    /// The frame went out at tick `now`: the next attempt is a full period later
+    /// ([`TxTiming::Authors`]: a period after it was prepared).
     pub fn sent(&mut self, now: u32) {
-        self.last = now;
-        self.wait = self.period;
+        if let TxTiming::Kilolib = self.timing {
+            self.last = now;
+            self.wait = self.period;
+        }
+        self.prepared = false;
         self.sent = self.sent.saturating_add(1);
     }
 
-    /// The channel was busy at tick `now`: retry at the next tick. Returns the random delay
-    /// (timer counts, 0..=255) kilolib puts before that next interrupt.
+    /// The channel was busy at tick `now`: retry at the next tick ([`TxTiming::Authors`]: the
+    /// message stays prepared). Returns the random delay (timer counts, 0..=255) kilolib puts
+    /// before that next interrupt.
     pub fn busy<R: Rng + ?Sized>(&mut self, now: u32, rng: &mut R) -> u8 {
-        self.last = now;
-        self.wait = 1;
+        if let TxTiming::Kilolib = self.timing {
+            self.last = now;
+            self.wait = 1;
+        }
         self.busy = self.busy.saturating_add(1);
         (rng.next_u32() >> 24) as u8
+    }
+
+    /// Whether a message is prepared ([`TxTiming::Authors`]; always false for kilolib's).
+    pub const fn prepared(&self) -> bool {
+        self.prepared
     }
 
     /// The period, kilo-ticks.
@@ -118,6 +169,29 @@ mod tests {
         assert!(delays.iter().filter(|&&c| c > 0).count() > 200);
         s.sent(5000);
         assert!(!s.due(5015) && s.due(5016));
+    }
+
+    #[test]
+    fn authors_timing_counts_from_preparation() {
+        let mut rng = RobotRng::seed_from_u64(3);
+        let mut s = TransmitSchedule::with_timing(TxTiming::Authors, 16, 100);
+        assert!(s.poll(100), "the first poll prepares at once");
+        // Busy for 7 ticks: stays prepared; sent at 107.
+        for t in 100..107 {
+            s.busy(t, &mut rng);
+            assert!(s.poll(t + 1));
+        }
+        s.sent(107);
+        // The next one is prepared 16 ticks after the previous preparation (100), not the send.
+        assert!(!s.poll(115));
+        assert!(s.poll(116));
+        s.sent(116);
+        // Polled only every 3 ticks (a control step): preparation at the first poll >= 132.
+        let polls: [u32; 6] = [119, 122, 125, 128, 131, 134];
+        let first = polls.iter().copied().find(|&t| s.poll(t));
+        assert_eq!(first, Some(134));
+        assert_eq!(s.sent_count(), 2);
+        assert_eq!(s.busy_count(), 7);
     }
 
     #[test]

@@ -29,12 +29,25 @@
 //!   `fix_timeout_ticks`, the robot stops until the next fix, which restarts the leg (same
 //!   waypoint, fresh timer).
 //!
+//! # The authors' walk ([`WalkStyle::Authors`])
+//! What the authors' controller does where it differs from the text above:
+//! - Waypoints stop `far_wall_margin_mm` short of the far walls (their goal area is not
+//!   centred in their walls).
+//! - Pushed when the distance to the goal in whole cm (truncated) is above the previous fix's.
+//!   The robot draws left, right or straight (1/3 each). Left or right: an *arc*, the turn and
+//!   a straight step alternating every [`AUTHORS_ARC_TOGGLE_TICKS`], starting with the turn,
+//!   until the first fix whose whole-cm distance is below the previous fix's. Straight: no
+//!   manoeuvre at all, the robot keeps steering for the goal.
+//! - A waypoint reached or given up during an arc draws a new one, and the arc goes on (their
+//!   flag is not cleared there).
+//! - The give-up time is computed from the distance truncated to whole cm.
+//!
 //! All arithmetic is integer: bearings by dot and cross products against a Q14 table of the 15
 //! sector directions, distances by an integer square root.
 
 use rand_core::Rng;
 
-use crate::params::RobotParams;
+use crate::params::{RobotParams, WalkStyle, AUTHORS_ARC_TOGGLE_TICKS};
 use crate::timeout::TICKS_PER_SECOND;
 
 /// Heading sectors in a full turn.
@@ -192,6 +205,7 @@ fn uniform<R: Rng + ?Sized>(rng: &mut R, lo: u16, hi: u16) -> u16 {
 /// The walk's constants, derived once from [`RobotParams`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 struct WalkConstants {
+    style: WalkStyle,
     x_lo: u16,
     x_hi: u16,
     y_lo: u16,
@@ -214,9 +228,13 @@ pub struct RandomWaypoint {
     waypoint: Option<(u16, u16)>,
     leg_start: u32,
     give_up_ticks: u32,
+    /// Paper: the smallest distance on this leg; authors: the previous fix's distance.
     best_mm: u16,
     peak_mm: u16,
     escape_start: u32,
+    /// The authors' arc: its turn, and the tick of its last switch.
+    arc_turn: Motion,
+    arc_switched: u32,
     state: WalkState,
     motion: Motion,
 }
@@ -245,11 +263,13 @@ impl RandomWaypoint {
         let give_up_q16 = (TICKS_PER_SECOND * w.give_up_percent as u32 * 65_536)
             / (100 * if w.straight_speed_mm_s == 0 { 1 } else { w.straight_speed_mm_s as u32 });
         let margin = w.wall_margin_mm;
+        let far = w.far_wall_margin_mm;
         let k = WalkConstants {
+            style: w.style,
             x_lo: min(margin, a.width_mm),
-            x_hi: max(a.width_mm.saturating_sub(margin), min(margin, a.width_mm)),
+            x_hi: max(a.width_mm.saturating_sub(far), min(margin, a.width_mm)),
             y_lo: min(margin, a.height_mm),
-            y_hi: max(a.height_mm.saturating_sub(margin), min(margin, a.height_mm)),
+            y_hi: max(a.height_mm.saturating_sub(far), min(margin, a.height_mm)),
             arrival_mm: max(w.arrival_mm, arrival_floor_mm),
             push_mm: w.push_mm,
             clear_mm: w.escape_clear_mm,
@@ -267,6 +287,8 @@ impl RandomWaypoint {
             best_mm: 0,
             peak_mm: 0,
             escape_start: 0,
+            arc_turn: Motion::Stop,
+            arc_switched: 0,
             state: WalkState::AwaitingFix,
             motion: Motion::Stop,
         }
@@ -312,8 +334,13 @@ impl RandomWaypoint {
         self.k.arrival_mm
     }
 
-    /// Give-up time for a leg of `d_mm`, kilo-ticks (rounded to nearest).
+    /// Give-up time for a leg of `d_mm`, kilo-ticks (rounded to nearest); the authors' walk
+    /// truncates the distance to whole cm first.
     pub fn give_up_time(&self, d_mm: u16) -> u32 {
+        let d_mm = match self.k.style {
+            WalkStyle::Paper => d_mm,
+            WalkStyle::Authors => d_mm / 10 * 10,
+        };
         let t = (d_mm as u64 * self.k.give_up_q16 as u64 + 0x8000) >> 16;
         if t > u32::MAX as u64 {
             u32::MAX
@@ -363,10 +390,13 @@ impl RandomWaypoint {
         let (dx, dy) = self.goal_vector(pose);
         if self.arrived(dx, dy) {
             self.draw_waypoint(rng);
-            self.start_leg(pose, now);
+            self.new_leg_keeping_arc(pose, now);
             return WalkEvent::Arrived;
         }
         let d = distance_mm(dx, dy);
+        if let WalkStyle::Authors = self.k.style {
+            return self.authors_fix(pose, d, now, rng);
+        }
         match self.state {
             WalkState::Escaping => {
                 self.peak_mm = self.peak_mm.max(d);
@@ -399,6 +429,49 @@ impl RandomWaypoint {
         }
     }
 
+    /// A new leg from `pose`; in the authors' walk an arc in progress goes on.
+    fn new_leg_keeping_arc(&mut self, pose: Pose, now: u32) {
+        let arc = self.k.style == WalkStyle::Authors && self.state == WalkState::Escaping;
+        let motion = self.motion;
+        self.start_leg(pose, now);
+        if arc {
+            self.state = WalkState::Escaping;
+            self.motion = motion;
+        }
+    }
+
+    /// The authors' push detection and arc end, on a fix at distance `d` (not arrived).
+    fn authors_fix<R: Rng + ?Sized>(&mut self, pose: Pose, d: u16, now: u32, rng: &mut R) -> WalkEvent {
+        let (d_cm, prev_cm) = (d / 10, self.best_mm / 10);
+        self.best_mm = d;
+        let (dx, dy) = self.goal_vector(pose);
+        if self.state == WalkState::Escaping {
+            if d_cm < prev_cm {
+                self.state = WalkState::ToWaypoint;
+                self.motion = steer(dx, dy, pose.sector);
+                return WalkEvent::EscapeEnded;
+            }
+            return WalkEvent::None;
+        }
+        if d_cm > prev_cm {
+            let turn = match (rng.next_u32() as u64 * 3) >> 32 {
+                0 => Motion::Left,
+                1 => Motion::Right,
+                _ => Motion::Straight,
+            };
+            if turn != Motion::Straight {
+                self.state = WalkState::Escaping;
+                self.escape_start = now;
+                self.arc_turn = turn;
+                self.arc_switched = now;
+                self.motion = turn;
+                return WalkEvent::Pushed;
+            }
+        }
+        self.motion = steer(dx, dy, pose.sector);
+        WalkEvent::None
+    }
+
     /// Time passed to kilo-tick `now`: the give-up timer and the fix watchdog.
     pub fn on_tick<R: Rng + ?Sized>(&mut self, now: u32, rng: &mut R) -> WalkEvent {
         if self.state == WalkState::AwaitingFix {
@@ -414,8 +487,15 @@ impl RandomWaypoint {
         };
         if now.wrapping_sub(self.leg_start) >= self.give_up_ticks {
             self.draw_waypoint(rng);
-            self.start_leg(pose, now);
+            self.new_leg_keeping_arc(pose, now);
             return WalkEvent::GaveUp;
+        }
+        if self.state == WalkState::Escaping
+            && self.k.style == WalkStyle::Authors
+            && now.wrapping_sub(self.arc_switched) >= AUTHORS_ARC_TOGGLE_TICKS as u32
+        {
+            self.arc_switched = now;
+            self.motion = if self.motion == Motion::Straight { self.arc_turn } else { Motion::Straight };
         }
         if self.state == WalkState::Escaping
             && self.k.escape_limit != 0

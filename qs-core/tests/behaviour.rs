@@ -38,6 +38,7 @@ fn params(arena: Arena) -> RobotParams {
         },
         walk: WalkParams::PAPER,
         tx_period_ticks: 16,
+        tx_timing: qs_core::TxTiming::Kilolib,
     }
 }
 

@@ -30,6 +30,7 @@ const fn params(uid: u16, committed: bool, tm: u16) -> RobotParams {
         motors: MotorCalibration::TYPICAL,
         walk: WalkParams::PAPER,
         tx_period_ticks: 16,
+        tx_timing: qs_core::TxTiming::Kilolib,
     }
 }
 

@@ -51,6 +51,7 @@ fn header(n: u16, protocol: &str) -> TraceHeader {
         motors: MotorCalibration::TYPICAL,
         walk: WalkParams::PAPER,
         tx_period_ticks: 16,
+        tx_timing: qs_core::TxTiming::Kilolib,
     }
     .validate()
     .unwrap();

@@ -31,6 +31,7 @@ fn default_params(uid: u16, duty: u8) -> RobotParams {
         motors: MotorCalibration { turn_left: duty, turn_right: duty, straight_left: duty, straight_right: duty },
         walk: WalkParams::PAPER,
         tx_period_ticks: 16,
+        tx_timing: qs_core::TxTiming::Kilolib,
     }
 }
 
