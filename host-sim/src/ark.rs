@@ -1,12 +1,20 @@
-//! The ARK model: which robot gets a position fix when, and the frames that carry the fixes.
+//! The ARK model: which robot gets a message when, and the frames that carry them.
 //!
-//! As in the authors' simulations, each robot gets a fix at most every
-//! max(`min_period`, N x `slot`) seconds (the overhead controller takes a packet of 3 slots
-//! every 50 ms, so `slot` = 50 ms / 3), each robot with its own random phase. Fixes are
-//! quantised and encoded by `qs_core::ark` exactly as a real ARK host would send them, and
-//! the robots decode them with their own code. Time is kept in integer microseconds.
+//! Each robot gets a message at most every max(`min_period`, N x `slot`) seconds (the overhead
+//! controller takes a packet of 3 slots every 50 ms, so `slot` = 50 ms / 3). Messages are
+//! encoded by `qs_core::ark` exactly as a real ARK host would send them, and the robots decode
+//! them with their own code. Time is kept in integer microseconds. Two schedules
+//! ([`ArkSchedule`]):
+//! - **Authors** (their loop function `BestN_ALF.cpp`, default): every robot is served at the
+//!   same instants, the first a period after the start. Its first message is an init (here:
+//!   the threshold, [`ArkCommand::SetThreshold`]), its second its state
+//!   ([`ArkCommand::SetCommitment`]), and from the third on position fixes, each robot in a
+//!   frame of its own ([`IndividualFix`]: 2 cm cells and 24 degree sectors, floored). So the
+//!   first fix comes with the third period: 3.0 s at N = 25, 5.1 s at N = 100 (10 steps/s).
+//! - **Phased** (this project's earlier model): fixes only, each robot with its own random
+//!   phase, three robots to a three-in-one message on the coarser [`PositionGrid`].
 
-use qs_core::ark::{ArkCommand, ArkMessage, PositionFix, PositionGrid, SLOTS};
+use qs_core::ark::{ArkCommand, ArkMessage, IndividualFix, PositionFix, PositionGrid, SLOTS};
 use qs_core::params::Arena;
 use qs_core::{Frame, RobotRng};
 use rand_core::Rng;
@@ -18,11 +26,32 @@ pub fn fix_period_us(n: usize, min_period_s: f64, slot_s: f64) -> u64 {
     min.max(per_robots).max(1)
 }
 
-/// When every robot's next fix is due, and the encoder for them.
+/// When ARK serves the robots (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ArkSchedule {
+    /// All robots together: init, state, then individual 2 cm fixes.
+    #[default]
+    Authors,
+    /// Fixes only, random phases, three-in-one messages.
+    Phased,
+}
+
+/// What ARK sends at start-up (the authors' schedule).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ArkStartup {
+    /// The threshold sent in the init message, percent.
+    pub tau_percent: u8,
+}
+
+/// When every robot's next message is due, and the encoder for them.
 #[derive(Clone, Debug)]
 pub struct ArkModel {
+    schedule: ArkSchedule,
     period_us: u64,
     next_us: Vec<u64>,
+    /// Messages sent to each robot so far (the authors' schedule).
+    sent: Vec<u32>,
+    tau_percent: u8,
     grid: PositionGrid,
     due: Vec<u16>,
     /// Frames of the last call, with the robots each one addresses.
@@ -30,10 +59,23 @@ pub struct ArkModel {
 }
 
 impl ArkModel {
-    /// Robots get their first fix at a random moment within the first period.
-    pub fn new(n: usize, arena: Arena, period_us: u64, rng: &mut RobotRng) -> ArkModel {
-        let next_us = (0..n).map(|_| rng.next_u64() % period_us).collect();
-        ArkModel { period_us, next_us, grid: PositionGrid::new(arena), due: Vec::with_capacity(n), frames: Vec::with_capacity(n / SLOTS + 1) }
+    /// Phased: robots get their first fix at a random moment within the first period
+    /// (one draw each from `rng`). Authors: everyone a period after the start, no draw.
+    pub fn new(n: usize, arena: Arena, period_us: u64, schedule: ArkSchedule, startup: ArkStartup, rng: &mut RobotRng) -> ArkModel {
+        let next_us = match schedule {
+            ArkSchedule::Phased => (0..n).map(|_| rng.next_u64() % period_us).collect(),
+            ArkSchedule::Authors => vec![period_us; n],
+        };
+        ArkModel {
+            schedule,
+            period_us,
+            next_us,
+            sent: vec![0; n],
+            tau_percent: startup.tau_percent,
+            grid: PositionGrid::new(arena),
+            due: Vec::with_capacity(n),
+            frames: Vec::with_capacity(n),
+        }
     }
 
     /// The fix period, microseconds.
@@ -41,28 +83,56 @@ impl ArkModel {
         self.period_us
     }
 
-    /// Builds the frames for every fix due up to `now_us`, from the poses (metres, radians).
-    /// Robots are served in index order, 3 to a frame.
-    pub fn fixes_due(&mut self, now_us: u64, x: &[f64], y: &[f64], heading: &[f64]) {
+    /// Builds the frames for every message due up to `now_us`, from the poses (metres,
+    /// radians) and commitments. Robots are served in index order (phased: 3 to a frame).
+    pub fn fixes_due(&mut self, now_us: u64, x: &[f64], y: &[f64], heading: &[f64], committed: &[bool]) {
         self.frames.clear();
         self.due.clear();
         for (i, next) in self.next_us.iter_mut().enumerate() {
             if *next <= now_us {
                 self.due.push(i as u16);
-                while *next <= now_us {
-                    *next += self.period_us;
+                match self.schedule {
+                    ArkSchedule::Phased => {
+                        while *next <= now_us {
+                            *next += self.period_us;
+                        }
+                    }
+                    // The authors' loop function: served again once the period has passed
+                    // since this message, whatever the step length.
+                    ArkSchedule::Authors => *next = now_us + self.period_us,
                 }
             }
+        }
+        if self.schedule == ArkSchedule::Authors {
+            for &i in &self.due {
+                let r = i as usize;
+                let n = self.sent[r];
+                self.sent[r] = n.saturating_add(1);
+                let command = match n {
+                    0 => ArkCommand::SetThreshold(self.tau_percent),
+                    1 => ArkCommand::SetCommitment(committed[r]),
+                    _ => {
+                        let (x_mm, y_mm, angle) = tracked(x[r], y[r], heading[r]);
+                        let fix = IndividualFix::quantise(i, x_mm, y_mm, angle);
+                        // Ids below 1023 and sectors below 15: cannot fail.
+                        if let Ok(frame) = fix.frame() {
+                            self.frames.push((frame, [i, qs_core::ark::EMPTY_ID, qs_core::ark::EMPTY_ID], 1));
+                        }
+                        continue;
+                    }
+                };
+                let mut msg = ArkMessage::new();
+                let _ = msg.push(i, command);
+                self.frames.push((msg.frame(), [i, qs_core::ark::EMPTY_ID, qs_core::ark::EMPTY_ID], 1));
+            }
+            return;
         }
         for chunk in self.due.chunks(SLOTS) {
             let mut msg = ArkMessage::new();
             let mut ids = [qs_core::ark::EMPTY_ID; SLOTS];
             for (s, &i) in chunk.iter().enumerate() {
                 let r = i as usize;
-                let x_mm = (x[r] * 1000.0).round().clamp(0.0, u16::MAX as f64) as u16;
-                let y_mm = (y[r] * 1000.0).round().clamp(0.0, u16::MAX as f64) as u16;
-                let turn = heading[r].rem_euclid(core::f64::consts::TAU) / core::f64::consts::TAU;
-                let angle = ((turn * 65536.0).round() as u32 & 0xFFFF) as u16;
+                let (x_mm, y_mm, angle) = tracked(x[r], y[r], heading[r]);
                 let fix = PositionFix::quantise(&self.grid, x_mm, y_mm, angle);
                 // Ids below 1023 and in-range fixes: cannot fail.
                 let _ = msg.push(i, ArkCommand::Position(fix));
@@ -71,6 +141,16 @@ impl ArkModel {
             self.frames.push((msg.frame(), ids, chunk.len() as u8));
         }
     }
+}
+
+/// A tracked pose in ARK's units: mm (rounded to the camera's 1 mm pixel) and a binary
+/// angle (65536 = one turn).
+fn tracked(x: f64, y: f64, heading: f64) -> (u16, u16, u16) {
+    let x_mm = (x * 1000.0).round().clamp(0.0, u16::MAX as f64) as u16;
+    let y_mm = (y * 1000.0).round().clamp(0.0, u16::MAX as f64) as u16;
+    let turn = heading.rem_euclid(core::f64::consts::TAU) / core::f64::consts::TAU;
+    let angle = ((turn * 65536.0).round() as u32 & 0xFFFF) as u16;
+    (x_mm, y_mm, angle)
 }
 
 #[cfg(test)]
@@ -90,12 +170,12 @@ mod tests {
         for n in [25usize, 100] {
             let period = fix_period_us(n, 1.0, 0.05 / 3.0);
             let mut rng = RobotRng::seed_from_u64(7);
-            let mut ark = ArkModel::new(n, Arena::LARGE, period, &mut rng);
+            let mut ark = ArkModel::new(n, Arena::LARGE, period, ArkSchedule::Phased, ArkStartup { tau_percent: 50 }, &mut rng);
             let (x, y, h) = (vec![0.5; n], vec![0.5; n], vec![0.0; n]);
             let mut fixes = vec![Vec::new(); n];
             let step = 100_000;
             for s in 1..=600u64 {
-                ark.fixes_due(s * step, &x, &y, &h);
+                ark.fixes_due(s * step, &x, &y, &h, &vec![false; n]);
                 for (_, ids, len) in &ark.frames {
                     for &id in &ids[..*len as usize] {
                         fixes[id as usize].push(s * step);

@@ -41,12 +41,17 @@ pub fn run(runs: u32, duration: u32, jobs: usize, only: &[String]) -> anyhow::Re
         let mut core_s = 0.0;
         let mut receptions = 0;
         let mut driven_mm = 0;
+        let (mut late_rx, mut late_tx, mut late_s) = (0u64, 0u64, 0u64);
         for p in per_run {
             let (s, st) = p?;
             core_s += s;
             receptions += st.receptions;
             driven_mm += st.driven_mm;
+            late_rx += st.late_receptions;
+            late_tx += st.late_frames_sent;
+            late_s += st.late_robot_s;
         }
+        let per_late = |v: u64| if late_s == 0 { f64::NAN } else { v as f64 / late_s as f64 };
         let robot_s = sc.shape.n as f64 * duration as f64 * runs as f64;
         let per_run_core = core_s / runs as f64 * (900.0 / duration as f64);
         grid_core_s += per_run_core * 100.0;
@@ -58,6 +63,12 @@ pub fn run(runs: u32, duration: u32, jobs: usize, only: &[String]) -> anyhow::Re
             per_run_core,
             receptions as f64 / robot_s,
             driven_mm as f64 / robot_s
+        );
+        println!(
+            "{name:>6}: calibration (t >= {} s): {:.2} robot frames received per robot-s, {:.2} own successful transmissions per robot-s",
+            crate::sim::CALIBRATION_FROM_S,
+            per_late(late_rx),
+            per_late(late_tx)
         );
     }
     println!(

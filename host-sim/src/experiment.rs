@@ -51,10 +51,37 @@ pub struct ScenarioEntry {
     pub protocols: Option<Vec<ProtocolEntry>>,
 }
 
+/// Which world and robot an experiment runs (TOML `model`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Model {
+    /// `"authors"`: the authors' ARGoS set-up item by item (host-sim/README.md, parity
+    /// table): rigid contacts with an offset body pivoting about a leg, ARK's init, state and
+    /// synchronous 2 cm fixes, at most 3 robot frames per step, the simulated kilolib transmit
+    /// clock, and on the robot the authors' walk and `talk()` timing.
+    #[default]
+    Authors,
+    /// `"paper-text"`: this project's earlier model of the paper's text: pushing contacts,
+    /// a centred body turning on the spot, phased three-in-one ARK fixes, kilolib's transmit
+    /// schedule and the walk as the paper describes it.
+    PaperText,
+}
+
+impl Model {
+    /// The TOML spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Authors => "authors",
+            Model::PaperText => "paper-text",
+        }
+    }
+}
+
 /// A whole experiment as written in TOML (every field but `scenarios` optional).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExperimentFile {
+    /// `"authors"` (default) or `"paper-text"`, see [`Model`].
+    pub model: String,
     /// Master seed.
     pub seed: u64,
     /// Runs per scenario.
@@ -90,7 +117,7 @@ pub struct ExperimentFile {
     pub drop_probability: f64,
     /// Distance noise standard deviation, mm.
     pub distance_noise_mm: f64,
-    /// Frames a receiver takes per step at most (0 = unlimited).
+    /// Robot frames a receiver takes per step at most (0 = unlimited).
     pub max_receptions_per_step: u8,
     /// Straight speed, m/s.
     pub speed_m_s: f64,
@@ -104,7 +131,8 @@ pub struct ExperimentFile {
     pub ark_min_period_s: f64,
     /// ARK time per robot slot, seconds (the OHC: 50 ms a packet of 3 slots).
     pub ark_slot_s: f64,
-    /// Placement keeps centres this far from the walls beyond the body radius, metres.
+    /// Placement keeps reference points this far from the arena's edges beyond the body
+    /// radius, metres.
     pub placement_margin_m: f64,
     /// The scenarios.
     pub scenarios: Vec<ScenarioEntry>,
@@ -113,6 +141,7 @@ pub struct ExperimentFile {
 impl Default for ExperimentFile {
     fn default() -> Self {
         ExperimentFile {
+            model: Model::Authors.name().into(),
             seed: 1,
             runs: 100,
             duration_s: 900,
@@ -129,14 +158,16 @@ impl Default for ExperimentFile {
             frame_ms: 4.4,
             drop_probability: 0.0,
             distance_noise_mm: 0.0,
-            max_receptions_per_step: 4,
+            // ARGoS delivers 4 a step, one of them always the loop function's ARK message.
+            max_receptions_per_step: 3,
             speed_m_s: 0.01,
             turn_deg_s: 45.0,
-            actuator_noise: 0.05,
-            drift_deg_s: 2.0,
+            actuator_noise: 0.0,
+            drift_deg_s: 0.0,
             ark_min_period_s: 1.0,
             ark_slot_s: 0.05 / 3.0,
-            placement_margin_m: 0.0,
+            // Reference points in the central square 50 mm inside the walls.
+            placement_margin_m: 0.05 - crate::world::ROBOT_RADIUS,
             scenarios: Vec::new(),
         }
     }
@@ -160,6 +191,8 @@ pub struct Scenario {
 /// A checked experiment.
 #[derive(Clone, Debug)]
 pub struct Experiment {
+    /// The world and robot model.
+    pub model: Model,
     /// The file it came from (defaults filled in), kept for the run directory's manifest.
     pub file: ExperimentFile,
     /// Scenarios.
@@ -200,13 +233,19 @@ fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigFieldE
     Ok(())
 }
 
-/// The paper's three scenarios.
-pub fn paper_scenario(name: &str) -> Option<ScenarioEntry> {
-    let (robots, side) = match name {
-        "hd25" => (25, 0.5),
-        "ld25" => (25, 1.0),
-        "hd100" => (100, 1.0),
+/// The paper's three scenarios, in the authors' walls: 0.6 m for HD25 (the paper's 0.25 m^2
+/// goal area is their 0.05-0.50 m), 1.1 m for LD25 and HD100 (goal area 0.05-1.00 m). For
+/// [`Model::PaperText`] the side is the paper's 0.5 m or 1.0 m.
+pub fn paper_scenario_for(name: &str, model: Model) -> Option<ScenarioEntry> {
+    let (robots, walls, paper) = match name {
+        "hd25" => (25, 0.6, 0.5),
+        "ld25" => (25, 1.1, 1.0),
+        "hd100" => (100, 1.1, 1.0),
         _ => return None,
+    };
+    let side = match model {
+        Model::Authors => walls,
+        Model::PaperText => paper,
     };
     Some(ScenarioEntry {
         name: name.into(),
@@ -216,6 +255,11 @@ pub fn paper_scenario(name: &str) -> Option<ScenarioEntry> {
         buffer_max: None,
         protocols: None,
     })
+}
+
+/// The paper's scenario `name` in the default model's walls.
+pub fn paper_scenario(name: &str) -> Option<ScenarioEntry> {
+    paper_scenario_for(name, Model::Authors)
 }
 
 /// Names of the paper's scenarios, in the paper's order.
@@ -261,6 +305,11 @@ impl ExperimentFile {
     /// Checks every field and builds the experiment.
     pub fn resolve(&self) -> Result<Experiment, ConfigFieldError> {
         let f = self;
+        let model = match f.model.as_str() {
+            "authors" => Model::Authors,
+            "paper-text" => Model::PaperText,
+            other => return bad("model", format!("{other:?} is neither \"authors\" nor \"paper-text\"")),
+        };
         if f.runs == 0 {
             return bad("runs", "must be at least 1");
         }
@@ -383,7 +432,12 @@ impl ExperimentFile {
             shape.validate().map_err(|e| ConfigFieldError { field: at("name"), problem: e.to_string() })?;
             scenarios.push(Scenario { shape, width_m: s.width_m, height_m: height, buffer_max, protocols });
         }
+        let base = match model {
+            Model::Authors => MotionModel::authors(),
+            Model::PaperText => MotionModel::pushing(),
+        };
         Ok(Experiment {
+            model,
             file: f.clone(),
             scenarios,
             motion: MotionModel {
@@ -391,7 +445,7 @@ impl ExperimentFile {
                 turn_rate: f.turn_deg_s.to_radians(),
                 noise: f.actuator_noise,
                 drift: f.drift_deg_s.to_radians(),
-                collision_passes: 3,
+                ..base
             },
             channel: ChannelModel {
                 range: f.range_m,

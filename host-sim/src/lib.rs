@@ -10,6 +10,7 @@ pub mod channel;
 pub mod experiment;
 pub mod figures;
 pub mod grid;
+pub mod kilolib;
 pub mod metrics;
 pub mod seeds;
 pub mod sim;

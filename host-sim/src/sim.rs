@@ -1,23 +1,27 @@
 //! One run: the world, the channel, ARK and N robots running qs-core, for `duration_s`
 //! simulated seconds, observed once per second.
 //!
-//! # Order of one physics step (of 1 / `steps_per_second` s)
+//! # Order of one physics step (of 1 / `steps_per_second` s, the control step)
 //! 1. Each robot's controller runs every kilo-tick that falls in the step (31 per second).
-//! 2. The bodies move under the motor commands; collisions and walls are resolved.
-//! 3. ARK sends the fixes that are due.
-//! 4. Robots whose transmit schedule (qs-core's, inside the behaviour) is due contend for the channel; delivered frames reach
-//!    the receivers' controllers; senders that lost contention retry at the next tick.
+//! 2. The bodies move under the motor commands; contacts and walls are resolved.
+//! 3. ARK sends the messages that are due.
+//! 4. Every robot is polled once for a frame ([`Behaviour::poll_transmit`]; the authors'
+//!    `talk()` prepares one there). Those with a frame whose kilolib transmit clock allows
+//!    ([`crate::kilolib`]) contend for the channel; delivered frames reach the receivers'
+//!    controllers; senders that lost contention retry at the next step.
 //! 5. At the end of every simulated second, every robot's bank is observed.
 //!
 //! Everything is in index order and every random draw comes from a named stream
 //! ([`crate::seeds`]), so a run is a pure function of (experiment, scenario, run index).
 
-use qs_core::params::{Arena, MotorCalibration, RobotParams, WalkParams};
+use qs_core::params::{Arena, MotorCalibration, RobotParams, TxTiming, WalkParams};
 use qs_core::behaviour::Behaviour;
 use qs_core::{QuorumRule, RobotRng, Threshold, TICKS_PER_SECOND};
 use rand_core::Rng;
 
-use crate::ark::{fix_period_us, ArkModel};
+use crate::ark::{fix_period_us, ArkModel, ArkSchedule, ArkStartup};
+use crate::experiment::Model;
+use crate::kilolib::TxClock;
 use crate::bank::{g_index_of_rank, Bank};
 use crate::channel::Channel;
 use crate::experiment::{Experiment, Scenario};
@@ -63,9 +67,19 @@ pub struct RunStats {
     pub fixes: u64,
     /// Distance driven straight by all robots, millimetres.
     pub driven_mm: u64,
-    /// Overlapping pairs pushed apart.
+    /// Overlapping pairs pushed apart (push contacts) or movers held out (rigid contacts).
     pub pushes: u64,
+    /// Robot frames received from [`CALIBRATION_FROM_S`] on (the authors' calibration window).
+    pub late_receptions: u64,
+    /// Successful sends from [`CALIBRATION_FROM_S`] on.
+    pub late_frames_sent: u64,
+    /// Robot-seconds from [`CALIBRATION_FROM_S`] on.
+    pub late_robot_s: u64,
 }
+
+/// Start of the window the calibration rates are measured in (the authors measured
+/// t >= 100 s).
+pub const CALIBRATION_FROM_S: u64 = 100;
 
 /// A random permutation of 0..n (Fisher-Yates).
 fn permutation(n: usize, rng: &mut RobotRng) -> Vec<u16> {
@@ -128,6 +142,10 @@ fn simulate_cap<const CAP: usize>(
         width_mm: (sc.width_m * 1000.0).round() as u16,
         height_mm: (sc.height_m * 1000.0).round() as u16,
     };
+    let (walk, tx_timing) = match exp.model {
+        Model::Authors => (WalkParams::AUTHORS, TxTiming::Authors),
+        Model::PaperText => (WalkParams::PAPER, TxTiming::Kilolib),
+    };
     let mut robots = Vec::with_capacity(n);
     for i in 0..n {
         let rng_for = |family: usize| seeds.rng(i as u32, Purpose::Protocol as u64 + family as u64);
@@ -144,9 +162,10 @@ fn simulate_cap<const CAP: usize>(
             walk: WalkParams {
                 straight_speed_mm_s: (f.speed_m_s * 1000.0).round().clamp(1.0, 255.0) as u8,
                 turn_speed_deg_s: f.turn_deg_s.round().clamp(1.0, 255.0) as u8,
-                ..WalkParams::PAPER
+                ..walk
             },
             tx_period_ticks: f.tx_period_ticks,
+            tx_timing,
         };
         let params = params.validate().map_err(|e| SimError::Params(format!("{e:?}")))?;
         let seed = stream_seed(seeds.master, seeds.scenario, run, i as u32, Purpose::Behaviour as u64);
@@ -158,7 +177,18 @@ fn simulate_cap<const CAP: usize>(
     }
     let mut actuator_rngs: Vec<RobotRng> = (0..n).map(|i| seeds.rng(i as u32, Purpose::Actuators as u64)).collect();
     let mut channel_rngs: Vec<RobotRng> = (0..n).map(|i| seeds.rng(i as u32, Purpose::Channel as u64)).collect();
-    let mut ark = ArkModel::new(n, arena, fix_period_us(n, f.ark_min_period_s, f.ark_slot_s), &mut seeds.rng(0, Purpose::Ark as u64));
+    let schedule = match exp.model {
+        Model::Authors => ArkSchedule::Authors,
+        Model::PaperText => ArkSchedule::Phased,
+    };
+    let startup = ArkStartup { tau_percent: sc.shape.tau_percents[0] };
+    let period = fix_period_us(n, f.ark_min_period_s, f.ark_slot_s);
+    let mut ark = ArkModel::new(n, arena, period, schedule, startup, &mut seeds.rng(0, Purpose::Ark as u64));
+    let mut tx_clock = match exp.model {
+        Model::Authors => TxClock::new(n, 1_000_000 / sps),
+        Model::PaperText => TxClock::always_ready(n),
+    };
+    let mut committed = vec![false; n];
     let mut channel = Channel::new(exp.channel, n);
 
     let mut acc = RunAccumulator::new(&sc.shape, run);
@@ -177,6 +207,7 @@ fn simulate_cap<const CAP: usize>(
 
     for step in 1..=(f.duration_s as u64 * sps) {
         let (from, now) = (ticks_at(step - 1), ticks_at(step));
+        tx_clock.step();
         for (i, robot) in robots.iter_mut().enumerate() {
             for t in from + 1..=now {
                 robot.on_tick(t);
@@ -191,7 +222,10 @@ fn simulate_cap<const CAP: usize>(
         world.step(&drives, dt, &mut actuator_rngs);
 
         let now_us = step * 1_000_000 / sps;
-        ark.fixes_due(now_us, &world.x, &world.y, &world.heading);
+        for (c, r) in committed.iter_mut().zip(&robots) {
+            *c = r.committed();
+        }
+        ark.fixes_due(now_us, &world.x, &world.y, &world.heading, &committed);
         for (frame, ids, len) in &ark.frames {
             for &id in &ids[..*len as usize] {
                 robots[id as usize].on_frame(frame.bytes(), 0, u16::MAX, now);
@@ -203,8 +237,12 @@ fn simulate_cap<const CAP: usize>(
         }
 
         pending.clear();
-        for (i, robot) in robots.iter().enumerate() {
-            if robot.transmit_due(now) {
+        for (i, robot) in robots.iter_mut().enumerate() {
+            let ready = robot.poll_transmit(now);
+            if tracing {
+                rec.input(i, TraceInput::Poll { now });
+            }
+            if ready && tx_clock.ready(i) {
                 pending.push(i as u32);
             }
         }
@@ -222,16 +260,22 @@ fn simulate_cap<const CAP: usize>(
             }
             stats.frames_sent += channel.sent.len() as u64;
             stats.receptions += channel.deliveries.len() as u64;
+            if step > CALIBRATION_FROM_S * sps {
+                stats.late_frames_sent += channel.sent.len() as u64;
+                stats.late_receptions += channel.deliveries.len() as u64;
+            }
             let mut k = 0;
             for &i in &pending {
                 if channel.sent.get(k) == Some(&i) {
                     robots[i as usize].on_transmitted(now);
+                    tx_clock.sent(i as usize);
                     if tracing {
                         rec.input(i as usize, TraceInput::Transmitted { now });
                     }
                     k += 1;
                 } else {
                     robots[i as usize].on_channel_busy(now);
+                    tx_clock.busy(i as usize);
                     if tracing {
                         rec.input(i as usize, TraceInput::ChannelBusy { now });
                     }
@@ -270,6 +314,7 @@ fn simulate_cap<const CAP: usize>(
             }
         }
     }
+    stats.late_robot_s = n as u64 * (f.duration_s as u64).saturating_sub(CALIBRATION_FROM_S);
     stats.driven_mm = (world.driven_m * 1000.0) as u64;
     stats.pushes = world.pushes;
     Ok((acc.finish(), stats))

@@ -1,9 +1,22 @@
-//! The arena and the robots' bodies: placement, motion from motor commands, and collisions.
+//! The arena and the robots' bodies: placement, motion from motor commands, and contacts.
 //!
 //! Positions are in metres with the origin at the arena's lower-left corner; headings in
-//! radians, counter-clockwise from +x. Robots are disks of 33 mm. Each step moves every robot
-//! by its motor command, then pushes overlapping robots apart and keeps them inside the walls,
-//! always in index order, so a step is a pure function of the previous state and the streams.
+//! radians, counter-clockwise from +x. A robot's position (`x`, `y`) is its *reference point*:
+//! what ARK tracks and where its IR transceiver sits. Its body is a 33 mm disk whose centre is
+//! `body_offset` ahead of that point. Everything runs in index order, so a step is a pure
+//! function of the previous state and the streams.
+//!
+//! Two contact models ([`ContactModel`]):
+//! - **Rigid** (the authors' ARGoS dynamics2d, default): a Kilobot's drive and grip are capped
+//!   at 0.001 N, so a driving robot cannot push another. Each robot moves in turn; where its
+//!   body would overlap another body or a wall, it is put back out along the contact normal,
+//!   so it jams or slides along the obstacle, and the other robot does not move.
+//! - **Push** (this project's earlier model): every robot moves, then overlapping pairs are
+//!   pushed apart by half the overlap each, so a driving robot shoves a stationary one.
+//!
+//! Turns: with `pivot_half_axle` > 0 a one-motor turn rotates the robot about its stationary
+//! leg, `pivot_half_axle` to the side of the reference point (ARGoS: the right wheel moves for
+//! a left turn, so the robot pivots about its left leg); with 0 it turns on the spot.
 
 use qs_core::RobotRng;
 
@@ -14,6 +27,23 @@ use crate::seeds::unit_f64;
 pub const ROBOT_DIAMETER: f64 = 0.033;
 /// Body radius, metres.
 pub const ROBOT_RADIUS: f64 = ROBOT_DIAMETER / 2.0;
+
+/// How bodies in contact interact (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum ContactModel {
+    /// No pushing: the mover is held out of the other body and the walls (ARGoS dynamics2d).
+    #[default]
+    Rigid,
+    /// Overlapping pairs pushed apart, half each.
+    Push,
+}
+
+/// ARGoS Kilobot: the body disk's centre sits 9.2 mm ahead of the wheel axle.
+pub const ARGOS_BODY_OFFSET: f64 = 0.0092;
+/// ARGoS Kilobot: half the distance between the two legs (interpin 25 mm).
+pub const ARGOS_HALF_AXLE: f64 = 0.0125;
+/// The authors' walls: boxes 1 cm thick centred on the arena's edge, so 5 mm of each edge is wall.
+pub const ARGOS_WALL_INSET: f64 = 0.005;
 
 /// Motion model parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -29,17 +59,53 @@ pub struct MotionModel {
     pub drift: f64,
     /// Overlap-resolution passes per step.
     pub collision_passes: u8,
+    /// Contact model.
+    pub contact: ContactModel,
+    /// Body centre ahead of the reference point, metres.
+    pub body_offset: f64,
+    /// A one-motor turn pivots about a leg this far to the side; 0 = on the spot.
+    pub pivot_half_axle: f64,
+    /// Each wall's thickness inside the arena's edge, metres.
+    pub wall_inset: f64,
 }
 
-impl Default for MotionModel {
-    fn default() -> Self {
+impl MotionModel {
+    /// The authors' ARGoS Kilobot: 1 cm/s, 45 deg/s about a leg, no actuator noise (their
+    /// differential steering has none configured), rigid contacts, offset body, 5 mm walls.
+    pub fn authors() -> MotionModel {
+        MotionModel {
+            speed: 0.01,
+            turn_rate: 45f64.to_radians(),
+            noise: 0.0,
+            drift: 0.0,
+            collision_passes: 3,
+            contact: ContactModel::Rigid,
+            body_offset: ARGOS_BODY_OFFSET,
+            pivot_half_axle: ARGOS_HALF_AXLE,
+            wall_inset: ARGOS_WALL_INSET,
+        }
+    }
+
+    /// This project's earlier model: centred disk turning on the spot, pushing contacts,
+    /// +-5 % actuator noise and 2 deg/s drift, walls at the arena's edge.
+    pub fn pushing() -> MotionModel {
         MotionModel {
             speed: 0.01,
             turn_rate: 45f64.to_radians(),
             noise: 0.05,
             drift: 2f64.to_radians(),
             collision_passes: 3,
+            contact: ContactModel::Push,
+            body_offset: 0.0,
+            pivot_half_axle: 0.0,
+            wall_inset: 0.0,
         }
+    }
+}
+
+impl Default for MotionModel {
+    fn default() -> Self {
+        MotionModel::authors()
     }
 }
 
@@ -107,8 +173,10 @@ impl core::fmt::Display for PlacementError {
 }
 
 impl World {
-    /// `n` robots placed uniformly at random without overlap, headings uniform.
-    /// `margin` keeps centres that far from the walls in addition to the body radius.
+    /// `n` robots placed uniformly at random without overlapping bodies, headings uniform.
+    /// `margin` keeps reference points that far from the arena's edges in addition to the body
+    /// radius (the authors: reference points in the central 0.5 m or 1.0 m square of 0.6 m or
+    /// 1.1 m walls, i.e. 50 mm = radius + 33.5 mm).
     pub fn place(
         n: usize,
         width: f64,
@@ -141,14 +209,17 @@ impl World {
             }
             let px = lo + unit_f64(rng) * wx;
             let py = lo + unit_f64(rng) * wy;
-            let free = world.x.iter().zip(&world.y).all(|(&ox, &oy)| {
-                let (dx, dy) = (px - ox, py - oy);
+            let ph = unit_f64(rng) * core::f64::consts::TAU;
+            let (bx, by) = world.body_at(px, py, ph);
+            let free = (0..world.x.len()).all(|j| {
+                let (ox, oy) = world.body(j);
+                let (dx, dy) = (bx - ox, by - oy);
                 dx * dx + dy * dy >= ROBOT_DIAMETER * ROBOT_DIAMETER
             });
             if free {
                 world.x.push(px);
                 world.y.push(py);
-                world.heading.push(unit_f64(rng) * core::f64::consts::TAU);
+                world.heading.push(ph);
             }
         }
         Ok(world)
@@ -179,6 +250,23 @@ impl World {
         self.x.is_empty()
     }
 
+    /// The body centre of a robot at (x, y) heading `h`.
+    #[inline]
+    fn body_at(&self, x: f64, y: f64, h: f64) -> (f64, f64) {
+        let off = self.motion.body_offset;
+        if off == 0.0 {
+            (x, y)
+        } else {
+            (x + off * libm::cos(h), y + off * libm::sin(h))
+        }
+    }
+
+    /// Robot `i`'s body centre.
+    #[inline]
+    pub fn body(&self, i: usize) -> (f64, f64) {
+        self.body_at(self.x[i], self.y[i], self.heading[i])
+    }
+
     /// Moves robot `i` for `dt` seconds under `drive`, with its actuator noise stream.
     #[inline]
     fn drive_one(&mut self, i: usize, drive: Drive, dt: f64, rng: &mut RobotRng) {
@@ -198,17 +286,84 @@ impl World {
             Drive::TurnLeft | Drive::TurnRight => {
                 let sign = if drive == Drive::TurnLeft { 1.0 } else { -1.0 };
                 let w = sign * m.turn_rate * jitter(rng) * dt;
-                self.heading[i] = (self.heading[i] + w).rem_euclid(core::f64::consts::TAU);
+                let h = self.heading[i];
+                if m.pivot_half_axle > 0.0 {
+                    // The stationary leg: to the left of the reference point for a left turn.
+                    let a = sign * m.pivot_half_axle;
+                    let (px, py) = (self.x[i] - a * libm::sin(h), self.y[i] + a * libm::cos(h));
+                    let (rx, ry) = (self.x[i] - px, self.y[i] - py);
+                    let (c, s) = (libm::cos(w), libm::sin(w));
+                    self.x[i] = px + c * rx - s * ry;
+                    self.y[i] = py + s * rx + c * ry;
+                }
+                self.heading[i] = (h + w).rem_euclid(core::f64::consts::TAU);
             }
         }
     }
 
-    /// One physics step: every robot moves under its drive, then collisions are resolved.
+    /// One physics step: every robot moves under its drive, and contacts are resolved by the
+    /// contact model.
     pub fn step(&mut self, drives: &[Drive], dt: f64, actuator_rngs: &mut [RobotRng]) {
-        for i in 0..self.len() {
-            self.drive_one(i, drives[i], dt, &mut actuator_rngs[i]);
+        match self.motion.contact {
+            ContactModel::Push => {
+                for i in 0..self.len() {
+                    self.drive_one(i, drives[i], dt, &mut actuator_rngs[i]);
+                }
+                self.resolve_collisions();
+            }
+            ContactModel::Rigid => {
+                self.grid.rebuild(&self.x, &self.y);
+                for i in 0..self.len() {
+                    if drives[i] == Drive::Stop {
+                        continue;
+                    }
+                    self.drive_one(i, drives[i], dt, &mut actuator_rngs[i]);
+                    self.hold_out(i);
+                }
+            }
         }
-        self.resolve_collisions();
+    }
+
+    /// Rigid contacts: puts robot `i` (which just moved) back out of every body it overlaps
+    /// and inside the walls, moving only `i`. The grid holds the positions of the step's start;
+    /// a robot moves at most a few mm a step, far less than a cell.
+    fn hold_out(&mut self, i: usize) {
+        let d2min = ROBOT_DIAMETER * ROBOT_DIAMETER;
+        let (cx, cy) = self.grid.cell_of(self.x[i], self.y[i]);
+        for _ in 0..self.motion.collision_passes {
+            let mut moved = false;
+            let (mut bx, mut by) = self.body(i);
+            for j in self.grid.neighbours(cx, cy) {
+                let j = j as usize;
+                if j == i {
+                    continue;
+                }
+                let (ox, oy) = self.body(j);
+                let (dx, dy) = (bx - ox, by - oy);
+                let d2 = dx * dx + dy * dy;
+                if d2 >= d2min {
+                    continue;
+                }
+                let d = d2.sqrt();
+                let (ux, uy) = if d > 1e-12 { (dx / d, dy / d) } else { (1.0, 0.0) };
+                let back = ROBOT_DIAMETER - d;
+                self.x[i] += ux * back;
+                self.y[i] += uy * back;
+                bx += ux * back;
+                by += uy * back;
+                moved = true;
+                self.pushes += 1;
+            }
+            // Walls: keep the body inside.
+            let inset = self.motion.wall_inset + ROBOT_RADIUS;
+            let ex = bx.clamp(inset, self.width - inset) - bx;
+            let ey = by.clamp(inset, self.height - inset) - by;
+            self.x[i] += ex;
+            self.y[i] += ey;
+            if !moved {
+                break;
+            }
+        }
     }
 
     /// Pushes overlapping robots apart (each by half the overlap, along the line of centres)
@@ -250,10 +405,11 @@ impl World {
     }
 
     fn clamp_to_walls(&mut self) {
-        let (lo, hx, hy) = (ROBOT_RADIUS, self.width - ROBOT_RADIUS, self.height - ROBOT_RADIUS);
+        let inset = self.motion.wall_inset + ROBOT_RADIUS;
         for i in 0..self.len() {
-            self.x[i] = self.x[i].clamp(lo, hx);
-            self.y[i] = self.y[i].clamp(lo, hy);
+            let (bx, by) = self.body(i);
+            self.x[i] += bx.clamp(inset, self.width - inset) - bx;
+            self.y[i] += by.clamp(inset, self.height - inset) - by;
         }
     }
 
@@ -282,7 +438,7 @@ mod tests {
 
     #[test]
     fn walls_hold() {
-        let mut w = World::from_poses(0.1, 0.1, &[(0.09, 0.05, 0.0)], MotionModel::default());
+        let mut w = World::from_poses(0.1, 0.1, &[(0.09, 0.05, 0.0)], MotionModel::pushing());
         let mut rngs = vec![RobotRng::seed_from_u64(1)];
         for _ in 0..1000 {
             w.step(&[Drive::Straight], 0.1, &mut rngs);
