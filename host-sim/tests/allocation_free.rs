@@ -40,6 +40,9 @@ fn allocations_for(scenario: &str, duration_s: u32) -> usize {
 
 #[test]
 fn allocations_do_not_grow_with_simulated_time() {
+    // One-time lazy initialisations (first use of the standard library's machinery in this
+    // thread) must not count against the first measurement.
+    allocations_for("hd25", 1);
     for scenario in ["hd25", "hd100"] {
         let short = allocations_for(scenario, 20);
         let long = allocations_for(scenario, 120);

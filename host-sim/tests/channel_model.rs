@@ -134,3 +134,36 @@ fn drops_happen_at_the_given_rate() {
     let f = got as f64 / trials as f64;
     assert!((f - 0.75).abs() < 0.015, "{f}");
 }
+
+/// The authors' set-up: ARGoS hands a robot 4 messages a step, and the loop function's ARK
+/// message, never cleared, always takes one: at most 3 robot frames per receiver per step.
+#[test]
+fn at_most_three_robot_frames_per_step_in_the_default_model() {
+    let exp = host_sim::experiment::ExperimentFile::paper(&["hd25".into()]).unwrap().resolve().unwrap();
+    assert_eq!(exp.channel.max_receptions_per_step, 3);
+    // A receiver at the centre of a ring of 12 transmitters 9 cm out: they contend with their
+    // ring neighbours only, so several succeed in most steps.
+    let mut x = vec![0.5];
+    let mut y = vec![0.5];
+    for k in 0..12 {
+        let a = k as f64 * std::f64::consts::TAU / 12.0;
+        x.push(0.5 + 0.099 * a.cos());
+        y.push(0.5 + 0.099 * a.sin());
+    }
+    let g = grid(&x, &y);
+    let pending: Vec<u32> = (1..13).collect();
+    let mut ch = Channel::new(exp.channel, 13);
+    let mut r = rngs(13);
+    let mut capped_steps = 0;
+    for _ in 0..500 {
+        ch.step(&g, &x, &y, &pending, 0.1, &mut r);
+        let to_centre = ch.deliveries.iter().filter(|d| d.to == 0).count();
+        assert!(to_centre <= 3, "{to_centre} frames in one step");
+        let sent_in_range = ch.sent.len();
+        if sent_in_range > 3 {
+            assert_eq!(to_centre, 3);
+            capped_steps += 1;
+        }
+    }
+    assert!(capped_steps > 50, "the cap was reached in only {capped_steps} steps");
+}

@@ -34,6 +34,7 @@ fn traces_leave_the_run_unchanged_and_replay() {
             match input {
                 TraceInput::Tick { .. } => ticks += 1,
                 TraceInput::Frame { .. } => frames += 1,
+                TraceInput::Poll { .. } => {}
                 // The simulator only sends when the robot's own schedule says so.
                 TraceInput::Transmitted { now } | TraceInput::ChannelBusy { now } => {
                     assert!(robot.transmit_due(now), "robot {id}: attempt at {now} while not due");
@@ -48,7 +49,8 @@ fn traces_leave_the_run_unchanged_and_replay() {
         // contend); fixes and messages received.
         assert_eq!(ticks, 60 * 31);
         assert!((40..=117).contains(&sent), "robot {id}: {sent} sends ({busy} busy)");
-        assert!(robot.counters().ark_applied >= 59, "robot {id}: {} fixes", robot.counters().ark_applied);
+        // 60 s of the authors' ARK: init, state, then a fix a second from 3 s on.
+        assert!(robot.counters().ark_applied >= 59, "robot {id}: {} ARK messages", robot.counters().ark_applied);
         assert!(robot.counters().quorum > 0 && frames > robot.counters().ark_applied as u32);
         assert!(moving > ticks / 2, "robot {id} hardly moved in the replay");
     }
