@@ -206,6 +206,28 @@ impl<const CAP: usize> Bank<CAP> {
         (stored, distinct)
     }
 
+    /// This robot's G-index (see [`g_index_of_rank`]).
+    pub fn own_g_index(&self) -> u8 {
+        self.own_g_index
+    }
+
+    /// Configuration `c`'s buffer, lowest remaining timeout first, and how many of its lowest
+    /// entries the view masks; empty for an unknown `c`.
+    pub fn buffer_of(&self, c: usize) -> (&[Entry<u16, SenderTag>], u8) {
+        let Some(&(f, mask)) = self.views.get(c) else { return (&[], 0) };
+        let entries = self.families[f as usize].sensor.buffer().entries();
+        (entries, mask.masked(entries.len() as u8, CAP as u8))
+    }
+
+    /// Configuration `c`'s estimate with the senders committed under G-index `g_index`: what
+    /// [`Bank::observe`]'s `max_percent[g_index]` is computed from, without touching the bank.
+    pub fn estimate_under(&self, c: usize, g_index: usize) -> QuorumEstimate {
+        let (entries, masked) = self.buffer_of(c);
+        let counted = entries.get(masked as usize..).unwrap_or(&[]);
+        let committed = counted.iter().filter(|e| self.g_index_of.get(e.tag as usize).is_some_and(|&g| (g as usize) <= g_index)).count();
+        QuorumEstimate { stored: entries.len() as u8, counted: counted.len() as u8, committed: committed as u8 }
+    }
+
     /// The estimate of configuration `c` under the on-air commitment bits.
     pub fn estimate_of(&self, c: usize) -> QuorumEstimate {
         let Some(&(f, mask)) = self.views.get(c) else { return QuorumEstimate::default() };
@@ -307,6 +329,7 @@ mod tests {
                     let committed = counted.iter().filter(|e| g_of[e.tag as usize] as usize <= j).count() as u8;
                     let e = QuorumEstimate { stored, counted: counted.len() as u8, committed };
                     assert_eq!(mp[j], e.max_percent(QuorumRule::PAPER, g_of[3] as usize <= j), "config {c} G {j}");
+                    assert_eq!(bank.estimate_under(c, j), e, "config {c} G {j}");
                 }
             }
         }

@@ -11,6 +11,7 @@ pub mod experiment;
 pub mod figures;
 pub mod grid;
 pub mod metrics;
+pub mod replay;
 pub mod seeds;
 pub mod sim;
 pub mod trace;

@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use host_sim::experiment::ExperimentFile;
+use host_sim::replay::ReplayChoice;
 use host_sim::sweep::{sweep, SweepOptions};
 
 #[derive(Parser)]
@@ -71,6 +72,42 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Write one run as a self-contained HTML page (re-simulated: the sweep's run, bit for bit).
+    Replay {
+        /// Scenario (hd25, ld25, hd100, or one of --config's); may be left out if --config has one.
+        #[arg(long)]
+        scenario: Option<String>,
+        /// Run index.
+        #[arg(long, default_value_t = 0)]
+        run: u32,
+        /// A TOML experiment instead of the paper's.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The HTML file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Protocol shown: an, an-t or an-tk.
+        #[arg(long, default_value = "an-t")]
+        protocol: String,
+        /// T_m in seconds (default: the scenario's first).
+        #[arg(long)]
+        t_m: Option<u32>,
+        /// k for an-tk (default: the scenario's first).
+        #[arg(long)]
+        k: Option<u16>,
+        /// Ground truth G (one of the experiment's).
+        #[arg(long, default_value_t = 0.76)]
+        g: f64,
+        /// Threshold tau.
+        #[arg(long, default_value_t = 0.70)]
+        tau: f64,
+        /// Simulated seconds (paper scenarios; a --config sets its own).
+        #[arg(long, default_value_t = 900, conflicts_with = "config")]
+        duration: u32,
+        /// Master seed (paper scenarios; a --config sets its own).
+        #[arg(long, default_value_t = 1, conflicts_with = "config")]
+        seed: u64,
+    },
     /// Measure simulation speed and extrapolate the full grid's wall time.
     Bench {
         /// Runs per scenario to time.
@@ -118,6 +155,28 @@ fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `host-sim replay`: the experiment, then the page.
+fn replay(scenario: Option<String>, run: u32, config: Option<PathBuf>, out: &std::path::Path, choice: ReplayChoice, duration: u32, seed: u64) -> anyhow::Result<()> {
+    let file = match &config {
+        Some(path) => std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+            .and_then(|t| ExperimentFile::from_toml(&t).map_err(|e| anyhow::anyhow!("{}: {e}", path.display())))?,
+        None => {
+            let name = scenario.clone().ok_or_else(|| anyhow::anyhow!("--scenario is required without --config"))?;
+            ExperimentFile { duration_s: duration, seed, ..ExperimentFile::paper(&[name])? }
+        }
+    };
+    let scenario = match (scenario, file.scenarios.as_slice()) {
+        (Some(s), _) => s,
+        (None, [only]) => only.name.clone(),
+        (None, _) => anyhow::bail!("--scenario: the experiment has several scenarios, name one"),
+    };
+    let exp = file.resolve()?;
+    let bytes = host_sim::replay::write_page(&exp, &scenario, run, &choice, out)?;
+    eprintln!("{}: {scenario} run {run}, {:.2} MB", out.display(), bytes as f64 / 1e6);
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -137,6 +196,9 @@ fn main() -> ExitCode {
             .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))
             .and_then(|t| ExperimentFile::from_toml(&t).map_err(|e| anyhow::anyhow!("{}: {e}", config.display())))
             .and_then(|f| run_sweep(f, &common)),
+        Some(Command::Replay { scenario, run, config, out, protocol, t_m, k, g, tau, duration, seed }) => {
+            replay(scenario, run, config, &out, ReplayChoice { protocol, t_m_s: t_m, k, g, tau }, duration, seed)
+        }
         Some(Command::Bench { runs, duration, jobs, scenarios }) => host_sim::bench::run(runs, duration, jobs, &scenarios),
     };
     match result {

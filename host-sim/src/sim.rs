@@ -19,7 +19,7 @@ use rand_core::Rng;
 
 use crate::ark::{fix_period_us, ArkModel};
 use crate::bank::{g_index_of_rank, Bank};
-use crate::channel::Channel;
+use crate::channel::{Channel, Delivery};
 use crate::experiment::{Experiment, Scenario};
 use crate::metrics::{RunAccumulator, RunResult};
 use crate::seeds::{name_hash, stream_seed, Purpose, RunSeeds};
@@ -83,18 +83,43 @@ pub fn simulate(exp: &Experiment, scenario: &Scenario, run: u32) -> Result<(RunR
     simulate_traced(exp, scenario, run, &mut no_traces)
 }
 
+/// Sees a run after every step without changing it (the replay records with one, see
+/// [`crate::replay`]); `()` sees nothing and compiles away.
+pub trait StepObserver {
+    /// Called for step 0 (the placement, before any tick) and at the end of every step, with
+    /// that step's receptions.
+    fn on_step<const CAP: usize>(&mut self, step: u64, world: &World, robots: &[Behaviour<Bank<CAP>, u16>], deliveries: &[Delivery]);
+}
+
+impl StepObserver for () {
+    #[inline(always)]
+    fn on_step<const CAP: usize>(&mut self, _: u64, _: &World, _: &[Behaviour<Bank<CAP>, u16>], _: &[Delivery]) {}
+}
+
 /// Simulates run `run` of `scenario`, recording every behaviour input of the robots `traces`
-/// was built for (see [`crate::trace`]); dispatches on B_M (the sensors' const capacity).
+/// was built for (see [`crate::trace`]).
 pub fn simulate_traced(
     exp: &Experiment,
     scenario: &Scenario,
     run: u32,
     traces: &mut TraceRecorder,
 ) -> Result<(RunResult, RunStats), SimError> {
+    simulate_observed(exp, scenario, run, traces, &mut ())
+}
+
+/// [`simulate_traced`] with an observer of every step; dispatches on B_M (the sensors' const
+/// capacity).
+pub fn simulate_observed<O: StepObserver>(
+    exp: &Experiment,
+    scenario: &Scenario,
+    run: u32,
+    traces: &mut TraceRecorder,
+    observer: &mut O,
+) -> Result<(RunResult, RunStats), SimError> {
     macro_rules! dispatch {
         ($($cap:literal),*) => {
             match scenario.buffer_max {
-                $($cap => simulate_cap::<$cap>(exp, scenario, run, traces),)*
+                $($cap => simulate_cap::<$cap, O>(exp, scenario, run, traces, observer),)*
                 other => Err(SimError::Capacity(other)),
             }
         };
@@ -102,11 +127,12 @@ pub fn simulate_traced(
     dispatch!(4, 9, 14, 19, 24, 29, 39, 49, 74, 99, 149, 199, 254)
 }
 
-fn simulate_cap<const CAP: usize>(
+fn simulate_cap<const CAP: usize, O: StepObserver>(
     exp: &Experiment,
     sc: &Scenario,
     run: u32,
     rec: &mut TraceRecorder,
+    observer: &mut O,
 ) -> Result<(RunResult, RunStats), SimError> {
     let tracing = !rec.is_empty();
     let f = &exp.file;
@@ -174,6 +200,7 @@ fn simulate_cap<const CAP: usize>(
     let mut ready = vec![false; n_configs * n];
     let rule: QuorumRule = exp.rule;
     let ticks_at = |step: u64| (step * TICKS_PER_SECOND as u64 / sps) as u32;
+    observer.on_step(0, &world, &robots, &[]);
 
     for step in 1..=(f.duration_s as u64 * sps) {
         let (from, now) = (ticks_at(step - 1), ticks_at(step));
@@ -269,6 +296,8 @@ fn simulate_cap<const CAP: usize>(
                 acc.observe_diversity(t, c, d);
             }
         }
+        // `channel.deliveries` holds this step's receptions only if someone transmitted.
+        observer.on_step(step, &world, &robots, if pending.is_empty() { &[] } else { &channel.deliveries });
     }
     stats.driven_mm = (world.driven_m * 1000.0) as u64;
     stats.pushes = world.pushes;
