@@ -18,7 +18,8 @@ echo "== host tests, firmware tests in simavr, memory budget, firmware/host equi
 log="$(mktemp)"
 trap 'rm -f "$log"' EXIT
 status=0
-cargo test --workspace --release 2>&1 | tee "$log" || status=$?
+# setup.sh installed chromium: the replay page's browser tests must run, not skip.
+QS_REQUIRE_CHROMIUM=1 cargo test --workspace --release 2>&1 | tee "$log" || status=$?
 # One closing line over every test binary (cargo's own last line is the doc tests').
 awk '/^test result:/ { p += $4; f += $6; i += $8 } END { printf "tests: %d passed, %d failed, %d skipped\n", p, f, i }' "$log"
 exit "$status"

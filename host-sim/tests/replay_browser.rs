@@ -33,7 +33,11 @@ fn chromium_binary() -> Option<PathBuf> {
             std::env::var("QS_REQUIRE_CHROMIUM").as_deref() != Ok("1"),
             "chromium is not installed but QS_REQUIRE_CHROMIUM=1: run scripts/setup.sh"
         );
-        eprintln!("\n\n*** SKIPPED: no `chromium` on PATH, the replay's browser tests did not run (scripts/setup.sh installs it) ***\n");
+        // Straight to stderr, past the test harness's capture, so the skip is seen.
+        let _ = writeln!(
+            std::io::stderr(),
+            "\n*** SKIPPED: no `chromium` on PATH, the replay's browser tests did not run (scripts/setup.sh installs it) ***\n"
+        );
     }
     found
 }
