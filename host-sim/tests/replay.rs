@@ -19,30 +19,70 @@ fn check_against_sweep(exp: &host_sim::experiment::Experiment, run: u32, choice:
     let sc = &exp.scenarios[0];
     let (sweep_run, _) = simulate(exp, sc, run).unwrap();
     let (replayed, rec) = record_run(exp, &sc.shape.scenario, run, choice).unwrap();
-    assert_eq!(runfile::encode(&sweep_run), runfile::encode(&replayed), "the replay's run differs from the sweep's");
+    assert_eq!(
+        runfile::encode(&sweep_run),
+        runfile::encode(&replayed),
+        "the replay's run differs from the sweep's"
+    );
 
-    let (n_g, n_tau, duration) = (sweep_run.n_g as usize, sweep_run.n_tau as usize, sweep_run.duration_s as usize);
-    let tau = sc.shape.tau_percents.iter().position(|&t| t == rec.tau_percent).unwrap();
+    let (n_g, n_tau, duration) = (
+        sweep_run.n_g as usize,
+        sweep_run.n_tau as usize,
+        sweep_run.duration_s as usize,
+    );
+    let tau = sc
+        .shape
+        .tau_percents
+        .iter()
+        .position(|&t| t == rec.tau_percent)
+        .unwrap();
     let base = ((rec.config * n_g + rec.g_index) * n_tau + tau) * duration;
     let mut some_quorum = false;
     for t in 1..=duration {
-        assert_eq!(rec.quorum_count[t], sweep_run.quorum_counts[base + t - 1], "b_q count at t = {t}");
-        assert_eq!(rec.diversity_sum[t] as u64, sweep_run.diversity_sum[rec.config * duration + t - 1], "diversity at t = {t}");
+        assert_eq!(
+            rec.quorum_count[t],
+            sweep_run.quorum_counts[base + t - 1],
+            "b_q count at t = {t}"
+        );
+        assert_eq!(
+            rec.diversity_sum[t] as u64,
+            sweep_run.diversity_sum[rec.config * duration + t - 1],
+            "diversity at t = {t}"
+        );
         // The LED bits of the frame at that second say the same.
         let step = t * rec.steps_per_second as usize;
-        let from_leds = (0..rec.n).filter(|&i| rec.led[i * rec.steps + step] & LED_QUORUM != 0).count();
+        let from_leds = (0..rec.n)
+            .filter(|&i| rec.led[i * rec.steps + step] & LED_QUORUM != 0)
+            .count();
         assert_eq!(from_leds, rec.quorum_count[t] as usize, "LEDs at t = {t}");
         some_quorum |= from_leds > 0;
     }
-    assert!(some_quorum, "no robot ever reached b_q = 1: the check above proved little");
+    assert!(
+        some_quorum,
+        "no robot ever reached b_q = 1: the check above proved little"
+    );
     let committed = rec.committed.iter().filter(|&&c| c).count();
     let g = sc.shape.g_percents[rec.g_index] as usize;
-    assert_eq!(committed, (g * rec.n).div_ceil(100), "committed robots under G");
+    assert_eq!(
+        committed,
+        (g * rec.n).div_ceil(100),
+        "committed robots under G"
+    );
     for i in 0..rec.n {
-        assert_eq!(rec.led[i * rec.steps] & LED_COMMITTED != 0, rec.committed[i]);
+        assert_eq!(
+            rec.led[i * rec.steps] & LED_COMMITTED != 0,
+            rec.committed[i]
+        );
     }
-    assert_eq!(rec.rx_per_step.iter().map(|&c| c as usize).sum::<usize>(), rec.rx_from.len());
-    assert!(rec.rx_from.len() > 10 * rec.n, "too few receptions recorded: {}", rec.rx_from.len());
+    assert_eq!(
+        rec.rx_per_step.iter().map(|&c| c as usize).sum::<usize>(),
+        rec.rx_from.len()
+    );
+    assert!(
+        rec.rx_from.len() > 10 * rec.n,
+        "too few receptions recorded: {}",
+        rec.rx_from.len()
+    );
 }
 
 #[test]
@@ -50,21 +90,56 @@ fn replay_is_the_sweeps_run_and_shows_its_observations() {
     let exp = hd25(120);
     check_against_sweep(&exp, 3, &ReplayChoice::default());
     // AN_t^k masks entries once the buffer is full; AN has no timeouts.
-    check_against_sweep(&exp, 3, &ReplayChoice { protocol: "an-tk".into(), t_m_s: Some(120), k: Some(5), g: 0.64, tau: 0.55 });
-    check_against_sweep(&exp, 0, &ReplayChoice { protocol: "an".into(), g: 0.88, tau: 0.81, ..Default::default() });
+    check_against_sweep(
+        &exp,
+        3,
+        &ReplayChoice {
+            protocol: "an-tk".into(),
+            t_m_s: Some(120),
+            k: Some(5),
+            g: 0.64,
+            tau: 0.55,
+        },
+    );
+    check_against_sweep(
+        &exp,
+        0,
+        &ReplayChoice {
+            protocol: "an".into(),
+            g: 0.88,
+            tau: 0.81,
+            ..Default::default()
+        },
+    );
 }
 
 #[test]
 fn replay_from_a_toml_experiment() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/experiments/example.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/experiments/example.toml"
+    ))
+    .unwrap();
     let mut f = ExperimentFile::from_toml(&text).unwrap();
     f.duration_s = 60;
     let exp = f.resolve().unwrap();
     let sc = &exp.scenarios[0];
-    let has_ant = sc.shape.configs.iter().any(|c| c.protocol == host_sim::metrics::ProtocolName::AnT);
-    let choice = if has_ant { ReplayChoice::default() } else { ReplayChoice { protocol: "an".into(), ..Default::default() } };
+    let has_ant = sc
+        .shape
+        .configs
+        .iter()
+        .any(|c| c.protocol == host_sim::metrics::ProtocolName::AnT);
+    let choice = if has_ant {
+        ReplayChoice::default()
+    } else {
+        ReplayChoice {
+            protocol: "an".into(),
+            ..Default::default()
+        }
+    };
     let g = sc.shape.g_percents[0] as f64 / 100.0;
-    let (html, rec) = replay_page(&exp, &sc.shape.scenario, 0, &ReplayChoice { g, ..choice }).unwrap();
+    let (html, rec) =
+        replay_page(&exp, &sc.shape.scenario, 0, &ReplayChoice { g, ..choice }).unwrap();
     assert_eq!(rec.n, sc.shape.n as usize);
     assert!(html.contains(&format!("\"robots\":{}", sc.shape.n)));
 }
@@ -73,12 +148,34 @@ fn replay_from_a_toml_experiment() {
 fn bad_choices_are_named() {
     let exp = hd25(10);
     let err = |c: ReplayChoice| record_run(&exp, "hd25", 0, &c).unwrap_err().to_string();
-    assert!(err(ReplayChoice { protocol: "fifo".into(), ..Default::default() }).contains("--protocol"));
-    assert!(err(ReplayChoice { g: 0.75, ..Default::default() }).contains("--g"));
-    assert!(err(ReplayChoice { tau: 0.705, ..Default::default() }).contains("--tau"));
-    assert!(err(ReplayChoice { t_m_s: Some(61), ..Default::default() }).contains("T_m"));
-    assert!(record_run(&exp, "hd26", 0, &ReplayChoice::default()).unwrap_err().to_string().contains("hd26"));
-    assert!(record_run(&exp, "hd25", 100, &ReplayChoice::default()).unwrap_err().to_string().contains("--run"));
+    assert!(err(ReplayChoice {
+        protocol: "fifo".into(),
+        ..Default::default()
+    })
+    .contains("--protocol"));
+    assert!(err(ReplayChoice {
+        g: 0.75,
+        ..Default::default()
+    })
+    .contains("--g"));
+    assert!(err(ReplayChoice {
+        tau: 0.705,
+        ..Default::default()
+    })
+    .contains("--tau"));
+    assert!(err(ReplayChoice {
+        t_m_s: Some(61),
+        ..Default::default()
+    })
+    .contains("T_m"));
+    assert!(record_run(&exp, "hd26", 0, &ReplayChoice::default())
+        .unwrap_err()
+        .to_string()
+        .contains("hd26"));
+    assert!(record_run(&exp, "hd25", 100, &ReplayChoice::default())
+        .unwrap_err()
+        .to_string()
+        .contains("--run"));
 }
 
 #[test]
@@ -86,7 +183,13 @@ fn page_is_self_contained() {
     let exp = hd25(20);
     let (html, _) = replay_page(&exp, "hd25", 1, &ReplayChoice::default()).unwrap();
     for outside in ["http://", "https://", "src=", "href=", "@import", "url("] {
-        assert!(!html.contains(outside), "the page refers to something outside itself: {outside}");
+        assert!(
+            !html.contains(outside),
+            "the page refers to something outside itself: {outside}"
+        );
     }
-    assert!(!html.contains("__META__") && !html.contains("__DATA__"), "a placeholder was left in");
+    assert!(
+        !html.contains("__META__") && !html.contains("__DATA__"),
+        "a placeholder was left in"
+    );
 }

@@ -26,8 +26,11 @@ const WAIT: Duration = Duration::from_secs(30);
 
 /// The `chromium` binary, or `None` (with the loud message) when the test may skip.
 fn chromium_binary() -> Option<PathBuf> {
-    let found = std::env::var_os("PATH")
-        .and_then(|p| std::env::split_paths(&p).map(|d| d.join("chromium")).find(|c| c.is_file()));
+    let found = std::env::var_os("PATH").and_then(|p| {
+        std::env::split_paths(&p)
+            .map(|d| d.join("chromium"))
+            .find(|c| c.is_file())
+    });
     if found.is_none() {
         assert!(
             std::env::var("QS_REQUIRE_CHROMIUM").as_deref() != Ok("1"),
@@ -58,7 +61,11 @@ fn pipe() -> (OwnedFd, OwnedFd) {
     // SAFETY: `fds` is a valid array of two ints for pipe2 to fill; on success both are fresh
     // descriptors that nothing else owns, so wrapping them in OwnedFd is sound.
     unsafe {
-        assert_eq!(libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC), 0, "pipe2 failed");
+        assert_eq!(
+            libc::pipe2(fds.as_mut_ptr(), libc::O_CLOEXEC),
+            0,
+            "pipe2 failed"
+        );
         (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1]))
     }
 }
@@ -71,8 +78,19 @@ impl Browser {
         let (cr, aw) = (cmd_read.as_raw_fd(), ans_write.as_raw_fd());
         let mut command = Command::new(binary);
         command
-            .args(["--headless", "--no-sandbox", "--disable-gpu", "--remote-debugging-pipe", "--no-first-run"])
-            .args(["--no-default-browser-check", "--hide-scrollbars", "--window-size=1280,1000", "--force-device-scale-factor=1"])
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--remote-debugging-pipe",
+                "--no-first-run",
+            ])
+            .args([
+                "--no-default-browser-check",
+                "--hide-scrollbars",
+                "--window-size=1280,1000",
+                "--force-device-scale-factor=1",
+            ])
             .arg(format!("--user-data-dir={}", profile.path().display()))
             .arg("about:blank")
             .stdin(Stdio::null())
@@ -86,7 +104,11 @@ impl Browser {
             command.pre_exec(move || {
                 let high_cr = libc::fcntl(cr, libc::F_DUPFD_CLOEXEC, 10);
                 let high_aw = libc::fcntl(aw, libc::F_DUPFD_CLOEXEC, 10);
-                if high_cr < 0 || high_aw < 0 || libc::dup2(high_cr, 3) < 0 || libc::dup2(high_aw, 4) < 0 {
+                if high_cr < 0
+                    || high_aw < 0
+                    || libc::dup2(high_cr, 3) < 0
+                    || libc::dup2(high_aw, 4) < 0
+                {
                     return Err(std::io::Error::last_os_error());
                 }
                 Ok(())
@@ -114,27 +136,45 @@ impl Browser {
                 }
             }
         });
-        let mut b =
-            Browser { child, commands: File::from(cmd_write), answers, next_id: 0, session: String::new(), _profile: profile };
+        let mut b = Browser {
+            child,
+            commands: File::from(cmd_write),
+            answers,
+            next_id: 0,
+            session: String::new(),
+            _profile: profile,
+        };
         let start = Instant::now();
         let target = loop {
             let targets = b.call("Target.getTargets", json!({}));
-            let page = targets["targetInfos"].as_array().and_then(|t| t.iter().find(|t| t["type"] == "page").cloned());
+            let page = targets["targetInfos"]
+                .as_array()
+                .and_then(|t| t.iter().find(|t| t["type"] == "page").cloned());
             if let Some(p) = page {
                 break p["targetId"].as_str().unwrap().to_string();
             }
             assert!(start.elapsed() < WAIT, "chromium shows no page target");
             std::thread::sleep(Duration::from_millis(100));
         };
-        let attached = b.call("Target.attachToTarget", json!({ "targetId": target, "flatten": true }));
-        b.session = attached["sessionId"].as_str().expect("no session").to_string();
-        b.call("Emulation.setDeviceMetricsOverride", json!({ "width": 1280, "height": 1000, "deviceScaleFactor": 1, "mobile": false }));
+        let attached = b.call(
+            "Target.attachToTarget",
+            json!({ "targetId": target, "flatten": true }),
+        );
+        b.session = attached["sessionId"]
+            .as_str()
+            .expect("no session")
+            .to_string();
+        b.call(
+            "Emulation.setDeviceMetricsOverride",
+            json!({ "width": 1280, "height": 1000, "deviceScaleFactor": 1, "mobile": false }),
+        );
         b
     }
 
     /// Sends one command (to the page's session once attached) and waits for its answer.
     fn call(&mut self, method: &str, params: Value) -> Value {
-        self.try_call(method, params).unwrap_or_else(|e| panic!("{method}: {e}"))
+        self.try_call(method, params)
+            .unwrap_or_else(|e| panic!("{method}: {e}"))
     }
 
     /// [`Browser::call`], with DevTools' error answer as `Err`.
@@ -147,7 +187,9 @@ impl Browser {
         }
         let mut bytes = serde_json::to_vec(&message).unwrap();
         bytes.push(0);
-        self.commands.write_all(&bytes).expect("chromium closed its command pipe");
+        self.commands
+            .write_all(&bytes)
+            .expect("chromium closed its command pipe");
         let deadline = Instant::now() + WAIT;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
@@ -167,8 +209,15 @@ impl Browser {
 
     /// Evaluates `expression` in the page and returns its value (JSON).
     fn eval(&mut self, expression: &str) -> Value {
-        let r = self.call("Runtime.evaluate", json!({ "expression": expression, "returnByValue": true, "awaitPromise": true }));
-        assert!(r.get("exceptionDetails").is_none(), "{expression}: {}", r["exceptionDetails"]);
+        let r = self.call(
+            "Runtime.evaluate",
+            json!({ "expression": expression, "returnByValue": true, "awaitPromise": true }),
+        );
+        assert!(
+            r.get("exceptionDetails").is_none(),
+            "{expression}: {}",
+            r["exceptionDetails"]
+        );
         r["result"]["value"].clone()
     }
 
@@ -177,7 +226,11 @@ impl Browser {
     fn wait_for(&mut self, expression: &str) {
         let start = Instant::now();
         let params = json!({ "expression": expression, "returnByValue": true });
-        while self.try_call("Runtime.evaluate", params.clone()).map(|r| r["result"]["value"].clone()) != Ok(json!(true)) {
+        while self
+            .try_call("Runtime.evaluate", params.clone())
+            .map(|r| r["result"]["value"].clone())
+            != Ok(json!(true))
+        {
             assert!(start.elapsed() < WAIT, "page never reached: {expression}");
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -190,24 +243,36 @@ impl Browser {
         self.call("Page.navigate", json!({ "url": "about:blank" }));
         self.wait_for("location.href === 'about:blank'");
         let start = Instant::now();
-        self.call("Page.navigate", json!({ "url": format!("file://{}#{hash}", path.display()) }));
+        self.call(
+            "Page.navigate",
+            json!({ "url": format!("file://{}#{hash}", path.display()) }),
+        );
         self.wait_for("location.protocol === 'file:' && document.readyState !== 'loading' && (document.body.dataset.ready === '1' || 'error' in document.body.dataset)");
         start.elapsed()
     }
 
     fn body(&mut self, attribute: &str) -> String {
-        self.eval(&format!("document.body.dataset.{attribute} ?? ''")).as_str().unwrap_or("").to_string()
+        self.eval(&format!("document.body.dataset.{attribute} ?? ''"))
+            .as_str()
+            .unwrap_or("")
+            .to_string()
     }
 
     fn click(&mut self, x: f64, y: f64) {
         for kind in ["mousePressed", "mouseReleased"] {
-            self.call("Input.dispatchMouseEvent", json!({ "type": kind, "x": x, "y": y, "button": "left", "clickCount": 1 }));
+            self.call(
+                "Input.dispatchMouseEvent",
+                json!({ "type": kind, "x": x, "y": y, "button": "left", "clickCount": 1 }),
+            );
         }
     }
 
     fn key(&mut self, key: &str, code: u32) {
         for kind in ["keyDown", "keyUp"] {
-            self.call("Input.dispatchKeyEvent", json!({ "type": kind, "key": key, "code": key, "windowsVirtualKeyCode": code }));
+            self.call(
+                "Input.dispatchKeyEvent",
+                json!({ "type": kind, "key": key, "code": key, "windowsVirtualKeyCode": code }),
+            );
         }
     }
 
@@ -220,7 +285,10 @@ impl Browser {
         let mut buf = vec![0; reader.output_buffer_size()];
         let info = reader.next_frame(&mut buf).unwrap();
         let channels = info.color_type.samples();
-        let rgb = buf[..info.buffer_size()].chunks(channels).flat_map(|p| [p[0], p[1], p[2]]).collect();
+        let rgb = buf[..info.buffer_size()]
+            .chunks(channels)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
         (info.width as usize, rgb, png_bytes)
     }
 }
@@ -244,7 +312,10 @@ fn base64_decode(text: &str) -> Vec<u8> {
     let digits: Vec<u8> = text.bytes().filter(|&c| c != b'=').map(value).collect();
     let mut out = Vec::with_capacity(digits.len() * 3 / 4);
     for c in digits.chunks(4) {
-        let w = c.iter().enumerate().fold(0u32, |w, (i, &d)| w | (d as u32) << (18 - 6 * i));
+        let w = c
+            .iter()
+            .enumerate()
+            .fold(0u32, |w, (i, &d)| w | (d as u32) << (18 - 6 * i));
         out.extend(&w.to_be_bytes()[1..c.len()]);
     }
     out
@@ -266,12 +337,24 @@ struct ArenaMap {
 
 impl ArenaMap {
     fn read(b: &mut Browser) -> ArenaMap {
-        let v: Vec<f64> = b.body("arena").split(',').map(|x| x.parse().unwrap()).collect();
+        let v: Vec<f64> = b
+            .body("arena")
+            .split(',')
+            .map(|x| x.parse().unwrap())
+            .collect();
         assert_eq!(v.len(), 4, "data-arena");
-        ArenaMap { left: v[0], top: v[1], scale: v[2], height_mm: v[3] }
+        ArenaMap {
+            left: v[0],
+            top: v[1],
+            scale: v[2],
+            height_mm: v[3],
+        }
     }
     fn px(&self, x_mm: u16, y_mm: u16) -> (f64, f64) {
-        (self.left + x_mm as f64 * self.scale, self.top + (self.height_mm - y_mm as f64) * self.scale)
+        (
+            self.left + x_mm as f64 * self.scale,
+            self.top + (self.height_mm - y_mm as f64) * self.scale,
+        )
     }
 }
 
@@ -284,7 +367,12 @@ fn led_rgb(b: u8) -> [u8; 3] {
 /// Robots whose centre no robot drawn later can cover at `step` (disk, halo, heading line).
 fn uncovered(rec: &Recording, map: &ArenaMap, step: usize) -> Vec<usize> {
     let r_px = 16.5 * map.scale;
-    let at = |i: usize| map.px(rec.x_mm[i * rec.steps + step], rec.y_mm[i * rec.steps + step]);
+    let at = |i: usize| {
+        map.px(
+            rec.x_mm[i * rec.steps + step],
+            rec.y_mm[i * rec.steps + step],
+        )
+    };
     (0..rec.n)
         .filter(|&i| {
             let (xi, yi) = at(i);
@@ -313,17 +401,25 @@ fn check_pixels(b: &mut Browser, rec: &Recording, step: usize) -> (usize, usize)
         let (x, y) = map.px(rec.x_mm[k], rec.y_mm[k]);
         let expect = led_rgb(rec.led[k]);
         let got = pixel(x, y);
-        assert!(close(got, expect), "robot {i} at step {step}: pixel ({x:.1}, {y:.1}) is {got:?}, its LED is {expect:?}");
+        assert!(
+            close(got, expect),
+            "robot {i} at step {step}: pixel ({x:.1}, {y:.1}) is {got:?}, its LED is {expect:?}"
+        );
         colours.insert(expect);
     }
     // The walls and an empty patch of floor, to show the mapping is the page's.
-    assert!(close(pixel(map.left - 2.0, map.top + 50.0), [0x37, 0x47, 0x4f]), "wall left of the arena");
+    assert!(
+        close(pixel(map.left - 2.0, map.top + 50.0), [0x37, 0x47, 0x4f]),
+        "wall left of the arena"
+    );
     (checked.len(), colours.len())
 }
 
 #[test]
 fn pixels_scrubbing_and_selection_in_chromium() {
-    let Some(chromium) = chromium_binary() else { return };
+    let Some(chromium) = chromium_binary() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let exp = hd25(120);
     let (html, rec) = replay_page(&exp, "hd25", 2, &ReplayChoice::default()).unwrap();
@@ -337,29 +433,61 @@ fn pixels_scrubbing_and_selection_in_chromium() {
     assert_eq!(b.body("robots"), "25");
     assert_eq!(b.body("step"), "613");
     let (checked, colours) = check_pixels(&mut b, &rec, 613);
-    assert!(checked >= 15, "only {checked} of 25 robots were free to check");
-    assert!(colours >= 2, "every checked robot had the same LED colour: the check cannot tell states apart");
+    assert!(
+        checked >= 15,
+        "only {checked} of 25 robots were free to check"
+    );
+    assert!(
+        colours >= 2,
+        "every checked robot had the same LED colour: the check cannot tell states apart"
+    );
 
     // Scrub by clicking the page's own slider at 3/4 of its width.
     let s: Value = serde_json::from_str(
-        b.eval("JSON.stringify(document.getElementById('slider').getBoundingClientRect())").as_str().unwrap(),
+        b.eval("JSON.stringify(document.getElementById('slider').getBoundingClientRect())")
+            .as_str()
+            .unwrap(),
     )
     .unwrap();
-    let (left, width, mid) = (s["left"].as_f64().unwrap(), s["width"].as_f64().unwrap(), s["top"].as_f64().unwrap() + s["height"].as_f64().unwrap() / 2.0);
+    let (left, width, mid) = (
+        s["left"].as_f64().unwrap(),
+        s["width"].as_f64().unwrap(),
+        s["top"].as_f64().unwrap() + s["height"].as_f64().unwrap() / 2.0,
+    );
     b.click(left + 0.75 * width, mid);
     let step: usize = b.body("step").parse().unwrap();
     let expect = 0.75 * (rec.steps - 1) as f64;
-    assert!((step as f64 - expect).abs() < 0.03 * rec.steps as f64, "slider click at 3/4 gave step {step}, expected about {expect}");
+    assert!(
+        (step as f64 - expect).abs() < 0.03 * rec.steps as f64,
+        "slider click at 3/4 gave step {step}, expected about {expect}"
+    );
     let check_dom = |b: &mut Browser, step: usize| {
         assert_eq!(b.body("step"), step.to_string());
-        assert_eq!(b.eval("document.getElementById('slider').value"), json!(step.to_string()));
+        assert_eq!(
+            b.eval("document.getElementById('slider').value"),
+            json!(step.to_string())
+        );
         assert_eq!(b.body("time"), format!("{:.1}", step as f64 / 10.0));
-        let quorum = (0..rec.n).filter(|&i| rec.led[i * rec.steps + step] & LED_QUORUM != 0).count();
-        let committed = (0..rec.n).filter(|&i| rec.led[i * rec.steps + step] & LED_COMMITTED != 0).count();
-        assert_eq!(b.body("quorum"), quorum.to_string(), "b_q count at step {step}");
+        let quorum = (0..rec.n)
+            .filter(|&i| rec.led[i * rec.steps + step] & LED_QUORUM != 0)
+            .count();
+        let committed = (0..rec.n)
+            .filter(|&i| rec.led[i * rec.steps + step] & LED_COMMITTED != 0)
+            .count();
+        assert_eq!(
+            b.body("quorum"),
+            quorum.to_string(),
+            "b_q count at step {step}"
+        );
         assert_eq!(b.body("committed"), committed.to_string());
         let clock = b.eval("document.getElementById('clock').textContent");
-        assert!(clock.as_str().unwrap().contains(&format!("t = {:.1} s", step as f64 / 10.0)), "{clock}");
+        assert!(
+            clock
+                .as_str()
+                .unwrap()
+                .contains(&format!("t = {:.1} s", step as f64 / 10.0)),
+            "{clock}"
+        );
     };
     check_dom(&mut b, step);
     let (checked, _) = check_pixels(&mut b, &rec, step);
@@ -372,7 +500,10 @@ fn pixels_scrubbing_and_selection_in_chromium() {
     // Click an uncovered robot: its receptions of the last second and its buffer.
     let map = ArenaMap::read(&mut b);
     let i = *uncovered(&rec, &map, step).first().unwrap();
-    let (x, y) = map.px(rec.x_mm[i * rec.steps + step], rec.y_mm[i * rec.steps + step]);
+    let (x, y) = map.px(
+        rec.x_mm[i * rec.steps + step],
+        rec.y_mm[i * rec.steps + step],
+    );
     b.click(x, y);
     assert_eq!(b.body("selected"), i.to_string());
     let mut first = 0usize;
@@ -380,31 +511,55 @@ fn pixels_scrubbing_and_selection_in_chromium() {
     for s in 0..=step {
         let count = rec.rx_per_step[s] as usize;
         if s + 10 > step {
-            rx += rec.rx_to[first..first + count].iter().filter(|&&to| to as usize == i).count();
+            rx += rec.rx_to[first..first + count]
+                .iter()
+                .filter(|&&to| to as usize == i)
+                .count();
         }
         first += count;
     }
-    assert_eq!(b.body("selectedRx"), rx.to_string(), "robot {i}'s receptions in the last second");
-    assert_eq!(b.body("selectedBuffer"), rec.buffer_len[i * rec.seconds + step / 10].to_string());
+    assert_eq!(
+        b.body("selectedRx"),
+        rx.to_string(),
+        "robot {i}'s receptions in the last second"
+    );
+    assert_eq!(
+        b.body("selectedBuffer"),
+        rec.buffer_len[i * rec.seconds + step / 10].to_string()
+    );
     let listed = b.eval("document.querySelectorAll('#rx-list li:not(.muted)').length");
     assert_eq!(listed, json!(rx));
 
     // Play, then pause, with the page's button.
-    let p: Value = serde_json::from_str(b.eval("JSON.stringify(document.getElementById('play').getBoundingClientRect())").as_str().unwrap()).unwrap();
-    let (bx, by) = (p["left"].as_f64().unwrap() + 10.0, p["top"].as_f64().unwrap() + 8.0);
+    let p: Value = serde_json::from_str(
+        b.eval("JSON.stringify(document.getElementById('play').getBoundingClientRect())")
+            .as_str()
+            .unwrap(),
+    )
+    .unwrap();
+    let (bx, by) = (
+        p["left"].as_f64().unwrap() + 10.0,
+        p["top"].as_f64().unwrap() + 8.0,
+    );
     b.click(bx, by);
     b.wait_for(&format!("Number(document.body.dataset.step) > {step}"));
     b.click(bx, by);
     assert_eq!(b.body("playing"), "0");
     let paused: usize = b.body("step").parse().unwrap();
     std::thread::sleep(Duration::from_millis(300));
-    assert_eq!(b.body("step"), paused.to_string(), "still moving after pause");
+    assert_eq!(
+        b.body("step"),
+        paused.to_string(),
+        "still moving after pause"
+    );
     check_dom(&mut b, paused);
 }
 
 #[test]
 fn damaged_pages_say_so_in_chromium() {
-    let Some(chromium) = chromium_binary() else { return };
+    let Some(chromium) = chromium_binary() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let (html, _) = replay_page(&hd25(30), "hd25", 0, &ReplayChoice::default()).unwrap();
     let start = html.find("id=\"data\">").unwrap() + "id=\"data\">".len();
@@ -417,10 +572,31 @@ fn damaged_pages_say_so_in_chromium() {
         String::from_utf8(d).unwrap()
     };
     let cases = [
-        ("data block cut in half", format!("{}{}{}", &html[..start], &data[..data.len() / 2], &html[end..])),
-        ("file truncated inside the data block", html[..start + data.len() / 2].to_string()),
-        ("one character changed", format!("{}{}{}", &html[..start], flipped, &html[end..])),
-        ("data block removed", format!("{}{}", &html[..start - "<script type=\"application/octet-stream\" id=\"data\">".len()], "</body></html>")),
+        (
+            "data block cut in half",
+            format!(
+                "{}{}{}",
+                &html[..start],
+                &data[..data.len() / 2],
+                &html[end..]
+            ),
+        ),
+        (
+            "file truncated inside the data block",
+            html[..start + data.len() / 2].to_string(),
+        ),
+        (
+            "one character changed",
+            format!("{}{}{}", &html[..start], flipped, &html[end..]),
+        ),
+        (
+            "data block removed",
+            format!(
+                "{}{}",
+                &html[..start - "<script type=\"application/octet-stream\" id=\"data\">".len()],
+                "</body></html>"
+            ),
+        ),
     ];
     let mut b = Browser::launch(&chromium);
     for (name, text) in &cases {
@@ -431,9 +607,21 @@ fn damaged_pages_say_so_in_chromium() {
         assert!(!error.is_empty(), "{name}: no error reported");
         assert_ne!(b.body("ready"), "1", "{name}");
         let shown = b.eval("document.getElementById('error').hidden === false && document.getElementById('error').innerText");
-        let shown = shown.as_str().unwrap_or_else(|| panic!("{name}: error not visible"));
-        assert!(shown.contains("cannot be shown") && (shown.contains("damaged") || shown.contains("truncated") || shown.contains("missing")), "{name}: {shown}");
-        assert_eq!(b.body("robots"), "25", "{name}: the metadata still says how many robots");
+        let shown = shown
+            .as_str()
+            .unwrap_or_else(|| panic!("{name}: error not visible"));
+        assert!(
+            shown.contains("cannot be shown")
+                && (shown.contains("damaged")
+                    || shown.contains("truncated")
+                    || shown.contains("missing")),
+            "{name}: {shown}"
+        );
+        assert_eq!(
+            b.body("robots"),
+            "25",
+            "{name}: the metadata still says how many robots"
+        );
     }
     // The intact page loads in the same browser (the damage, not the browser, made the errors).
     let page = dir.path().join("intact.html");
@@ -446,13 +634,22 @@ fn damaged_pages_say_so_in_chromium() {
 /// The figures: size <= 10 MB and first frame within 2 s for a 900 s HD100 run.
 #[test]
 fn hd100_page_size_and_first_frame_in_chromium() {
-    let Some(chromium) = chromium_binary() else { return };
+    let Some(chromium) = chromium_binary() else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
-    let exp = ExperimentFile::paper(&["hd100".into()]).unwrap().resolve().unwrap();
+    let exp = ExperimentFile::paper(&["hd100".into()])
+        .unwrap()
+        .resolve()
+        .unwrap();
     let (html, rec) = replay_page(&exp, "hd100", 0, &ReplayChoice::default()).unwrap();
     let page = dir.path().join("hd100.html");
     std::fs::write(&page, &html).unwrap();
-    assert!(html.len() <= 10_000_000, "HD100 page is {} bytes", html.len());
+    assert!(
+        html.len() <= 10_000_000,
+        "HD100 page is {} bytes",
+        html.len()
+    );
     let mut b = Browser::launch(&chromium);
     let wall = b.open(&page, "t=450");
     assert_eq!(b.body("ready"), "1", "error: {}", b.body("error"));
@@ -464,7 +661,10 @@ fn hd100_page_size_and_first_frame_in_chromium() {
         rec.rx_from.len(),
         wall.as_millis()
     );
-    assert!(first_frame_ms <= 2000.0, "first frame after {first_frame_ms} ms");
+    assert!(
+        first_frame_ms <= 2000.0,
+        "first frame after {first_frame_ms} ms"
+    );
     let (checked, _) = check_pixels(&mut b, &rec, 4500);
     assert!(checked >= 50, "only {checked} of 100 robots free to check");
     if let Ok(shot) = std::env::var("QS_REPLAY_SCREENSHOT") {

@@ -55,7 +55,7 @@ impl Payload {
         self.bytes.extend(data);
         self.planes
             .insert(name.into(), json!([start, self.bytes.len() - start]));
-        while self.bytes.len() % 4 != 0 {
+        while !self.bytes.len().is_multiple_of(4) {
             self.bytes.push(0);
         }
     }

@@ -171,8 +171,9 @@ impl StepObserver for ReplayRecorder {
                 r.committed[i] = (robot.sink().own_g_index() as usize) <= r.g_index;
             }
         }
-        let second =
-            (step % r.steps_per_second == 0).then_some((step / r.steps_per_second) as usize);
+        let second = step
+            .is_multiple_of(r.steps_per_second)
+            .then_some((step / r.steps_per_second) as usize);
         let mut quorum = 0u16;
         let mut diversity = 0u32;
         let seen = &mut self.seen;
