@@ -193,3 +193,53 @@ fn page_is_self_contained() {
         "a placeholder was left in"
     );
 }
+
+#[test]
+fn replay_command_writes_the_page_and_names_bad_flags() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.html");
+    let host_sim = || std::process::Command::new(env!("CARGO_BIN_EXE_host-sim"));
+    let o = host_sim()
+        .args([
+            "replay",
+            "--scenario",
+            "hd25",
+            "--run",
+            "4",
+            "--duration",
+            "20",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (html, _) = replay_page(&hd25(20), "hd25", 4, &ReplayChoice::default()).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        html,
+        "the command's page differs from the library's"
+    );
+
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments/example.toml");
+    let o = host_sim()
+        .args([
+            "replay",
+            "--config",
+            config,
+            "--scenario",
+            "hd50",
+            "--g",
+            "0.75",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("--g"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
