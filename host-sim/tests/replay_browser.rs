@@ -95,7 +95,9 @@ impl Browser {
             .arg("about:blank")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
-            .stderr(Stdio::null());
+            .stderr(Stdio::null())
+            // Its own process group, so that dropping the browser ends its helpers too.
+            .process_group(0);
         // SAFETY: between fork and exec the closure calls only fcntl and dup2, which are
         // async-signal-safe. It copies the pipe ends above fd 10 first (close-on-exec), so that
         // neither can be overwritten or be already at 3 or 4, then onto the fds 3 and 4 Chromium
@@ -295,6 +297,13 @@ impl Browser {
 
 impl Drop for Browser {
     fn drop(&mut self) {
+        if let Ok(pid) = i32::try_from(self.child.id()) {
+            // SAFETY: kill has no memory effects; -pid names the group this browser leads
+            // (process_group(0) at spawn), which holds only it and its helpers.
+            unsafe {
+                libc::kill(-pid, libc::SIGKILL);
+            }
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
