@@ -12,6 +12,7 @@ pub mod figures;
 pub mod grid;
 pub mod kilolib;
 pub mod metrics;
+pub mod replay;
 pub mod seeds;
 pub mod sim;
 pub mod trace;
