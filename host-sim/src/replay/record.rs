@@ -179,8 +179,11 @@ impl StepObserver for ReplayRecorder {
         let seen = &mut self.seen;
         for (i, robot) in robots.iter().enumerate() {
             let k = i * r.steps + s;
-            r.x_mm[k] = mm(world.x[i]);
-            r.y_mm[k] = mm(world.y[i]);
+            // The body disk as one sees it (its centre sits ahead of the tracked reference point
+            // in the authors' model).
+            let (bx, by) = world.body(i);
+            r.x_mm[k] = mm(bx);
+            r.y_mm[k] = mm(by);
             r.heading[k] = heading_units(world.heading[i]);
             let bank = robot.sink();
             let est = bank.estimate_under(r.config, r.g_index);
