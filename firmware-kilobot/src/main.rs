@@ -219,7 +219,7 @@ impl Runtime {
         let robot = &mut *self.robot;
         if new_tick {
             robot.on_tick(now);
-            if robot.transmit_due(now) && !ir_rx::busy() {
+            if robot.poll_transmit(now) && !ir_rx::busy() {
                 let frame: Frame = robot.message();
                 match self.tx.send(frame.bytes()) {
                     Ok(()) => {

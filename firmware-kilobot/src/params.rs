@@ -1,7 +1,7 @@
 //! The experiment's parameters, fixed at build time (see build.rs and README.md) and checked at
 //! compile time: a combination qs-core rejects does not build.
 
-use qs_core::params::{Arena, MotorCalibration, RobotParams, WalkParams};
+use qs_core::params::{Arena, MotorCalibration, RobotParams, TxTiming, WalkParams};
 use qs_core::protocol::{Protocol, ProtocolConfig};
 use qs_core::quorum::{QuorumRule, Threshold};
 use qs_core::timeout::{TimeBase, TimeoutMean};
@@ -33,6 +33,7 @@ pub const PARAMS: RobotParams = match (RobotParams {
     motors: MotorCalibration::TYPICAL,
     walk: WalkParams::PAPER,
     tx_period_ticks: TX_PERIOD_TICKS,
+    tx_timing: TxTiming::Kilolib,
 })
 .validate()
 {
