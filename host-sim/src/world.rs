@@ -151,6 +151,10 @@ pub struct World {
     pub heading: Vec<f64>,
     motion: MotionModel,
     grid: Grid,
+    /// Body centres as of each robot's last move (rigid contacts; saves the sines and
+    /// cosines of every neighbour's body in every contact test).
+    body_x: Vec<f64>,
+    body_y: Vec<f64>,
     /// Distance driven straight, summed over robots, metres.
     pub driven_m: f64,
     /// Overlapping pairs pushed apart, summed over passes and steps.
@@ -195,6 +199,8 @@ impl World {
             heading: Vec::with_capacity(n),
             motion,
             grid: Grid::new(width, height, 0.1, n),
+            body_x: Vec::with_capacity(n),
+            body_y: Vec::with_capacity(n),
             driven_m: 0.0,
             pushes: 0,
         };
@@ -235,6 +241,8 @@ impl World {
             heading: poses.iter().map(|p| p.2.rem_euclid(core::f64::consts::TAU)).collect(),
             motion,
             grid: Grid::new(width, height, 0.1, poses.len()),
+            body_x: Vec::with_capacity(poses.len()),
+            body_y: Vec::with_capacity(poses.len()),
             driven_m: 0.0,
             pushes: 0,
         }
@@ -313,12 +321,22 @@ impl World {
             }
             ContactModel::Rigid => {
                 self.grid.rebuild(&self.x, &self.y);
+                self.body_x.clear();
+                self.body_y.clear();
+                for i in 0..self.len() {
+                    let (bx, by) = self.body(i);
+                    self.body_x.push(bx);
+                    self.body_y.push(by);
+                }
                 for i in 0..self.len() {
                     if drives[i] == Drive::Stop {
                         continue;
                     }
                     self.drive_one(i, drives[i], dt, &mut actuator_rngs[i]);
                     self.hold_out(i);
+                    let (bx, by) = self.body(i);
+                    self.body_x[i] = bx;
+                    self.body_y[i] = by;
                 }
             }
         }
@@ -338,7 +356,7 @@ impl World {
                 if j == i {
                     continue;
                 }
-                let (ox, oy) = self.body(j);
+                let (ox, oy) = (self.body_x[j], self.body_y[j]);
                 let (dx, dy) = (bx - ox, by - oy);
                 let d2 = dx * dx + dy * dy;
                 if d2 >= d2min {
