@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use qs_core::{Protocol, ProtocolConfig, QuorumRule, TimeBase, TimeoutMean};
 
 use crate::channel::{ChannelModel, Contention};
-use crate::metrics::{paper_ks, ConfigId, ProtocolName, ScenarioShape, PAPER_T_M_S};
+use crate::metrics::{paper, ConfigId, ProtocolName, ScenarioShape};
 use crate::world::MotionModel;
 
 /// Buffer capacities (B_M) the simulator is compiled for; the sensors' capacity is a const
@@ -114,12 +114,12 @@ impl Default for ExperimentFile {
     fn default() -> Self {
         ExperimentFile {
             seed: 1,
-            runs: 100,
-            duration_s: 900,
+            runs: paper::RUNS,
+            duration_s: paper::DURATION_S,
             steps_per_second: 10,
-            g_percents: (0..13).map(|j| 52 + 4 * j).collect(),
-            tau_percents: (50..=100).collect(),
-            min_messages: 5,
+            g_percents: paper::G_PERCENTS.to_vec(),
+            tau_percents: paper::tau_percents(),
+            min_messages: paper::MIN_MESSAGES,
             count_own_state: false,
             timeout_bits: 15,
             timeout_shift: 3,
@@ -224,11 +224,11 @@ pub const PAPER_SCENARIOS: [&str; 3] = ["hd25", "ld25", "hd100"];
 /// The paper's 21 protocol configurations for N robots.
 pub fn paper_protocols(n: u16) -> Vec<ProtocolEntry> {
     let mut v = vec![ProtocolEntry { protocol: "an".into(), t_m_s: 0, k: 0, mask_when_above_k: false }];
-    for &t in &PAPER_T_M_S {
+    for &t in &paper::T_M_S {
         v.push(ProtocolEntry { protocol: "an-t".into(), t_m_s: t, k: 0, mask_when_above_k: false });
     }
-    for k in paper_ks(n) {
-        for &t in &PAPER_T_M_S {
+    for k in paper::ks(n) {
+        for &t in &paper::T_M_S {
             v.push(ProtocolEntry { protocol: "an-tk".into(), t_m_s: t, k, mask_when_above_k: false });
         }
     }

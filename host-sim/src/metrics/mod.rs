@@ -33,6 +33,7 @@ pub mod accumulate;
 pub mod isolines;
 pub mod latency;
 pub mod manifest;
+pub mod paper;
 pub mod resilience;
 pub mod stats;
 pub mod summary;
@@ -72,10 +73,6 @@ pub struct ConfigId {
     pub k: u16,
 }
 
-/// The paper's timeout means, in seconds, ascending (the figure rows).
-pub const PAPER_T_M_S: [u32; 5] = [60, 120, 180, 300, 600];
-/// The paper's minimum buffer size B_m.
-pub const PAPER_MIN_MESSAGES: u8 = 5;
 /// Detection isoline and latency level (Q >= 0.8), as a fraction.
 pub const DETECT_LEVEL: f64 = 0.8;
 /// Rejection isoline level (Q <= 0.2).
@@ -113,15 +110,15 @@ impl ScenarioShape {
             t_m_s: 0,
             k: 0,
         }];
-        for &t_m_s in &PAPER_T_M_S {
+        for &t_m_s in &paper::T_M_S {
             configs.push(ConfigId {
                 protocol: ProtocolName::AnT,
                 t_m_s,
                 k: 0,
             });
         }
-        for k in paper_ks(n) {
-            for &t_m_s in &PAPER_T_M_S {
+        for k in paper::ks(n) {
+            for &t_m_s in &paper::T_M_S {
                 configs.push(ConfigId {
                     protocol: ProtocolName::AnTk,
                     t_m_s,
@@ -132,10 +129,10 @@ impl ScenarioShape {
         ScenarioShape {
             scenario: scenario.to_string(),
             n,
-            min_messages: PAPER_MIN_MESSAGES,
+            min_messages: paper::MIN_MESSAGES,
             configs,
-            g_percents: (0..13u8).map(|j| 52 + 4 * j).collect(),
-            tau_percents: (50..=100u8).collect(),
+            g_percents: paper::G_PERCENTS.to_vec(),
+            tau_percents: paper::tau_percents(),
             duration_s,
         }
     }
@@ -163,11 +160,6 @@ impl ScenarioShape {
         }
         Ok(())
     }
-}
-
-/// k1 = 1, k2 = N/5, k3 = 2N/5 (integer division; at least 1).
-pub fn paper_ks(n: u16) -> [u16; 3] {
-    [1, (n / 5).max(1), (2 * n / 5).max(1)]
 }
 
 /// Errors of the metrics layer: inconsistent inputs and I/O.
