@@ -2,7 +2,8 @@
 //!
 //! Layout (little-endian): magic `QSRUN\0\0\x01`, then the scalar fields of
 //! [`RunResult`], then each array as a u64 length and its elements (`quorum_counts` as one
-//! byte per value when N <= 255), then an FNV-1a-64 checksum of everything before it. A file
+//! byte per value when N <= 255; each episode bin as four u32: cell, length, closed, censored),
+//! then an FNV-1a-64 checksum of everything before it. A file
 //! that is truncated, corrupted or of another version reads as an error, and `--resume`
 //! simulates that run again.
 //!
@@ -13,9 +14,10 @@ use std::fs;
 use std::io::Write;
 use std::path::Path;
 
-use crate::metrics::RunResult;
+use crate::metrics::{EpisodeBin, RunResult};
 
-const MAGIC: &[u8; 8] = b"QSRUN\0\0\x01";
+/// Version 2: error episodes per (configuration, resilience pair).
+const MAGIC: &[u8; 8] = b"QSRUN\0\0\x02";
 
 fn fnv(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -49,8 +51,12 @@ pub fn encode(r: &RunResult) -> Vec<u8> {
     put32(&mut b, &r.latency_s);
     b.extend_from_slice(&(r.diversity_sum.len() as u64).to_le_bytes());
     r.diversity_sum.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
-    put32(&mut b, &r.episodes_closed);
-    put32(&mut b, &r.episodes_censored);
+    b.extend_from_slice(&(r.episodes.len() as u64).to_le_bytes());
+    for e in &r.episodes {
+        for v in [e.cell, e.length_s, e.closed, e.censored] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+    }
     let h = fnv(&b);
     b.extend_from_slice(&h.to_le_bytes());
     b
@@ -127,8 +133,15 @@ pub fn decode(bytes: &[u8]) -> Result<RunResult, DecodeError> {
         .chunks_exact(8)
         .map(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
         .collect();
-    let episodes_closed = r.vec32()?;
-    let episodes_censored = r.vec32()?;
+    let en = r.len(16)?;
+    let episodes = r
+        .take(en * 16)?
+        .chunks_exact(16)
+        .map(|c| {
+            let word = |i: usize| u32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+            EpisodeBin { cell: word(0), length_s: word(4), closed: word(8), censored: word(12) }
+        })
+        .collect();
     if !r.b.is_empty() {
         return Err(DecodeError("trailing bytes"));
     }
@@ -146,8 +159,7 @@ pub fn decode(bytes: &[u8]) -> Result<RunResult, DecodeError> {
         quorum_counts: q,
         latency_s,
         diversity_sum,
-        episodes_closed,
-        episodes_censored,
+        episodes,
     })
 }
 
@@ -184,8 +196,10 @@ mod tests {
             quorum_counts: (0..12).map(|i| i * n / 12).collect(),
             latency_s: vec![3, 1, 2, 3],
             diversity_sum: vec![1, 2, 3, 4, 5, 6],
-            episodes_closed: vec![0; 8],
-            episodes_censored: vec![1; 8],
+            episodes: vec![
+                EpisodeBin { cell: 0, length_s: 1, closed: 4, censored: 0 },
+                EpisodeBin { cell: 3, length_s: 2, closed: 0, censored: 1 },
+            ],
         }
     }
 

@@ -2,7 +2,8 @@
 
 use host_sim::metrics::tables::{csv_files, ResilienceRow};
 use host_sim::metrics::{
-    isolines, latency, Aggregate, ConfigId, ProtocolName, RunAccumulator, ScenarioShape, Tables,
+    isolines, latency, resilience, Aggregate, ConfigId, EpisodeBin, ProtocolName, RunAccumulator,
+    ScenarioShape, Tables,
 };
 
 const AN: ConfigId = ConfigId {
@@ -70,10 +71,14 @@ fn run_counts_latency_and_episodes() {
     // Episodes of robot 0 at G=60 for tau 55 and 60 (both G >= tau, so b_q = 0 is the error): t=2..3 closed
     // (2 s), t=5..6 still open at the end (censored, observed 2 s). t=1 is not an error: buffer not ready.
     // G = 60, tau = 65 is outside the tau grid; G = 50 pairs (tau 50, 55) are always right.
-    let mut closed = vec![0u32; 7];
-    closed[2] = 2;
-    assert_eq!(run.episodes_closed, closed);
-    assert_eq!(run.episodes_censored, closed);
+    // Pairs in order: (50, 50), (50, 55), (60, 55), (60, 60); cells 2 and 3 hold the episodes.
+    let bin = |cell| EpisodeBin {
+        cell,
+        length_s: 2,
+        closed: 1,
+        censored: 1,
+    };
+    assert_eq!(run.episodes, vec![bin(2), bin(3)]);
     assert_eq!(run.diversity_sum, vec![4, 8, 12, 16, 20, 24]);
 }
 
@@ -104,12 +109,16 @@ fn aggregate_requires_run_order_and_builds_tables() {
     // m_frac = sum / (R N (N - 1)) = 2 * 4 t / (2 * 5 * 4).
     let d: Vec<f64> = t.diversity.iter().map(|r| r.m_frac).collect();
     assert_eq!(d, vec![0.2, 0.4, 0.6, 0.8, 1.0, 1.2]);
-    // Resilience: 4 episodes per run, 2 runs; E_r = 8 / (2 * 5); too few to fit.
-    let res: &ResilienceRow = &t.resilience[0];
+    // Resilience, one row per pair: (60, 55) and (60, 60) have 2 episodes per run, 2 runs: E_r = 4 / (2 * 5);
+    // too few to fit. The G = 50 pairs have none.
+    let pairs: Vec<(u8, u8)> = t.resilience.iter().map(|r| (r.g_pct, r.tau_pct)).collect();
+    assert_eq!(pairs, vec![(50, 50), (50, 55), (60, 55), (60, 60)]);
+    let res: &ResilienceRow = &t.resilience[2];
     assert_eq!(
         (res.episodes, res.censored, res.e_r, res.t_r),
-        (8, 4, 0.8, None)
+        (4, 2, 0.4, None)
     );
+    assert_eq!((t.resilience[0].episodes, t.resilience[0].e_r), (0, 0.0));
     // Latency at tau = 50: G = 60 is the only G with G - tau >= 0.1, map 1.0 there; T_c median 1 s.
     let lat = t.latency.iter().find(|r| r.tau_pct == 50).unwrap();
     assert_eq!((lat.g_pct, lat.t_c), (Some(60), Some(1.0)));
@@ -181,7 +190,7 @@ fn csv_headers_are_exact_and_missing_values_are_empty_cells() {
         ("latency.csv", "scenario,protocol,t_m,k,tau,g,t_c"),
         (
             "resilience.csv",
-            "scenario,protocol,t_m,k,episodes,censored,e_r,t_r",
+            "scenario,protocol,t_m,k,g,tau,episodes,censored,e_r,t_r",
         ),
     ];
     for (name, h) in expect {
@@ -191,7 +200,9 @@ fn csv_headers_are_exact_and_missing_values_are_empty_cells() {
     assert!(lat.contains("\ntiny,an,0,0,0.55,,\n"), "{lat}");
     assert!(lat.contains("\ntiny,an,0,0,0.50,0.60,1\n"), "{lat}");
     let (_, res) = header("resilience.csv");
-    assert_eq!(res.lines().nth(1), Some("tiny,an,0,0,4,2,0.8,"));
+    assert_eq!(res.lines().count(), 1 + 4, "one row per pair");
+    assert_eq!(res.lines().nth(1), Some("tiny,an,0,0,0.50,0.50,0,0,0,"));
+    assert_eq!(res.lines().nth(3), Some("tiny,an,0,0,0.60,0.55,2,1,0.4,"));
     let (_, map) = header("quorum_map.csv");
     assert_eq!(map.lines().count(), 1 + 2 * 3);
     assert!(map.contains("\ntiny,an,0,0,0.60,0.55,0.8\n"));
@@ -280,7 +291,7 @@ fn summary_judges_all_seven_findings() {
 
 #[test]
 fn spearman_rank_correlation() {
-    use host_sim::metrics::summary::spearman;
+    use host_sim::metrics::stats::spearman;
     assert_eq!(spearman(&[(1.0, 3.0), (2.0, 2.0), (3.0, 1.0)]), Some(-1.0));
     assert_eq!(
         spearman(&[(1.0, 1.0), (2.0, 4.0), (3.0, 9.0), (4.0, 16.0)]),
@@ -298,8 +309,13 @@ fn spearman_rank_correlation() {
 }
 
 #[test]
-fn weibull_is_fitted_only_above_100_episodes() {
-    use host_sim::metrics::resilience;
+#[allow(clippy::needless_range_loop)] // the index is the episode length
+fn weibull_is_fitted_from_100_episodes() {
+    let pair = resilience::ResiliencePair {
+        g_index: 0,
+        g_pct: 60,
+        tau_pct: 60,
+    };
     // Durations 1..=10 s: 10 each of 1..=9 and the rest at 10, plus one censored episode.
     let hist = |total_closed: u64| {
         let mut closed = vec![0u64; 12];
@@ -311,23 +327,25 @@ fn weibull_is_fitted_only_above_100_episodes() {
         censored[11] = 1;
         (closed, censored)
     };
-    let (c, z) = hist(99); // 99 + 1 censored = 100 episodes: not fitted
-    let row = resilience::row("s", AN, &c, &z, 10.0);
-    assert_eq!((row.episodes, row.censored, row.t_r), (100, 1, None));
+    // The authors fit when len(durations) > 100 after prepending one padding entry: from 100 episodes on.
+    let (c, z) = hist(98); // 98 + 1 censored = 99 episodes: not fitted
+    let row = resilience::row("s", AN, pair, &c, &z, 10.0);
+    assert_eq!((row.episodes, row.censored, row.t_r), (99, 1, None));
     assert!(!row.km.is_empty(), "the Kaplan-Meier curve is still given");
-    let (c, z) = hist(100); // 101 episodes: fitted
-    let row = resilience::row("s", AN, &c, &z, 10.0);
-    assert_eq!(row.episodes, 101);
+    let (c, z) = hist(99); // 100 episodes: fitted
+    let row = resilience::row("s", AN, pair, &c, &z, 10.0);
+    assert_eq!((row.episodes, row.g_pct, row.tau_pct), (100, 60, 60));
     let t_r = row.t_r.expect("fitted");
     assert!(
         (3.0..9.0).contains(&t_r),
         "mean of durations near 5.5 s, got {t_r}"
     );
-    assert!((row.e_r - 10.1).abs() < 1e-12);
+    assert!((row.e_r - 10.0).abs() < 1e-12);
 }
 
 /// The accumulator's episode histograms equal a direct per-(robot, G, tau) scan of the same random inputs.
 #[test]
+#[allow(clippy::needless_range_loop)] // the same indices address the inputs and the expected histograms
 fn episodes_match_a_direct_scan_of_random_inputs() {
     let shape = ScenarioShape {
         scenario: "rand".into(),
@@ -385,15 +403,20 @@ fn episodes_match_a_direct_scan_of_random_inputs() {
         }
     }
     let run = acc.finish();
-    let mut closed = vec![0u32; nc * (nt + 1)];
-    let mut censored = vec![0u32; nc * (nt + 1)];
+    // Expected per (config, pair) histograms, pairs G-major as the accumulator orders them.
+    let n_pairs = resilience::pairs(&shape).len();
+    let mut closed = vec![0u32; nc * n_pairs * (nt + 1)];
+    let mut censored = vec![0u32; nc * n_pairs * (nt + 1)];
     for c in 0..nc {
+        let mut pair = 0;
         for (g, &gp) in shape.g_percents.iter().enumerate() {
             for &tau in shape
                 .tau_percents
                 .iter()
                 .filter(|&&tau| gp.abs_diff(tau) <= 5)
             {
+                let cell = c * n_pairs + pair;
+                pair += 1;
                 for r in 0..nr {
                     let wrong: Vec<bool> = inputs[c][g][r]
                         .iter()
@@ -407,7 +430,7 @@ fn episodes_match_a_direct_scan_of_random_inputs() {
                                 t += 1;
                             }
                             let hist = if t == nt { &mut censored } else { &mut closed };
-                            hist[c * (nt + 1) + (t - start)] += 1;
+                            hist[cell * (nt + 1) + (t - start)] += 1;
                         } else {
                             t += 1;
                         }
@@ -421,8 +444,29 @@ fn episodes_match_a_direct_scan_of_random_inputs() {
         "the inputs make many episodes"
     );
     assert!(censored.iter().sum::<u32>() > 5);
-    assert_eq!(run.episodes_closed, closed);
-    assert_eq!(run.episodes_censored, censored);
+    let expected: Vec<EpisodeBin> = (0..nc * n_pairs * (nt + 1))
+        .filter(|&i| closed[i] + censored[i] > 0)
+        .map(|i| EpisodeBin {
+            cell: (i / (nt + 1)) as u32,
+            length_s: (i % (nt + 1)) as u32,
+            closed: closed[i],
+            censored: censored[i],
+        })
+        .collect();
+    assert_eq!(run.episodes, expected);
+    // Merged, each pair's row counts exactly its own episodes.
+    let t = Aggregate::merge(&shape, [&run]).unwrap().tables();
+    assert_eq!(t.resilience.len(), nc * n_pairs);
+    for (i, row) in t.resilience.iter().enumerate() {
+        let sum = |h: &[u32]| -> u64 {
+            h[i * (nt + 1)..(i + 1) * (nt + 1)]
+                .iter()
+                .map(|&x| u64::from(x))
+                .sum()
+        };
+        assert_eq!(row.episodes, sum(&closed) + sum(&censored), "row {i}");
+        assert_eq!(row.censored, sum(&censored), "row {i}");
+    }
 }
 
 #[test]
@@ -464,4 +508,114 @@ fn manifest_records_parameters_seeds_versions_and_scenarios() {
         "{versions:?}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Per-pair E_r and T_r on a hand-built case with a censored episode. 5 robots, one run, G = 0.60 and
+/// tau in {0.58, 0.60, 0.62}. Robot r's inputs: 1 s not ready; 1 s right; (5 - r) times 2 s of max_percent 63
+/// (wrong only for tau = 0.62: G < tau, b_q = 1) each followed by 1 s right; then 21 times L(r, j) =
+/// 1 + (3 j + r) mod 7 seconds of max_percent 59 (wrong only for tau = 0.60: G >= tau, b_q = 0) each followed by
+/// 1 s right, except robot 0's last, which runs to the end of the run (censored, observed 5 s). "Right" is 61.
+/// Known answers: pair (0.60, 0.60) has 105 episodes, 1 censored, E_r = 105 / 5 = 21, and its censored Weibull
+/// MLE has mean 4.016063954599 s, computed independently in Python (Nelder-Mead on the full two-parameter
+/// log-likelihood, not host-sim's profile-score bisection; sketch below); pair (0.60, 0.62) has 15 episodes of
+/// 2 s, E_r = 3, too few to fit; (0.60, 0.58) none.
+///
+/// ```text
+/// obs = [(1 + (3*j + r) % 7, not (r == 0 and j == 20)) for r in range(5) for j in range(21)]
+/// maximise sum_events [ln rho - ln lam + (rho - 1)(ln t - ln lam)] - sum_all (t / lam)^rho
+/// -> rho = 2.105283626628, lambda = 4.534444327681, mean = lambda Gamma(1 + 1/rho) = 4.016063954599
+/// ```
+#[test]
+fn per_pair_resilience_on_a_hand_built_case_with_censoring() {
+    const RIGHT: Option<u8> = Some(61);
+    let length = |r: usize, j: usize| 1 + (3 * j + r) % 7;
+    let mut timelines: Vec<Vec<(Option<u8>, bool)>> = Vec::new();
+    for r in 0..5usize {
+        let mut t = vec![(None, false), (RIGHT, true)];
+        for _ in 0..5 - r {
+            t.extend([(Some(63), true); 2]);
+            t.push((RIGHT, true));
+        }
+        for j in 0..21 {
+            t.extend(std::iter::repeat_n((Some(59), true), length(r, j)));
+            if !(r == 0 && j == 20) {
+                t.push((RIGHT, true));
+            }
+        }
+        timelines.push(t);
+    }
+    let duration = timelines[0].len();
+    assert_eq!(duration, 121, "robot 0's censored episode ends the run");
+    for t in &mut timelines {
+        assert!(t.len() <= duration);
+        t.resize(duration, (RIGHT, true));
+    }
+    let shape = ScenarioShape {
+        scenario: "hand".into(),
+        n: 5,
+        min_messages: 5,
+        configs: vec![AN],
+        g_percents: vec![60],
+        tau_percents: vec![58, 60, 62],
+        duration_s: duration as u32,
+    };
+    let mut acc = RunAccumulator::new(&shape, 0);
+    for t in 0..duration {
+        for (r, line) in timelines.iter().enumerate() {
+            let (m, ready) = line[t];
+            acc.observe_second(t as u32 + 1, r as u16, 0, 0, m, ready);
+        }
+    }
+    let tables = Aggregate::merge(&shape, [&acc.finish()]).unwrap().tables();
+    let row = |tau: u8| {
+        tables
+            .resilience
+            .iter()
+            .find(|r| r.g_pct == 60 && r.tau_pct == tau)
+            .unwrap()
+    };
+    let (r58, r60, r62) = (row(58), row(60), row(62));
+    assert_eq!((r58.episodes, r58.e_r, r58.t_r), (0, 0.0, None));
+    assert_eq!(
+        (r62.episodes, r62.censored, r62.e_r, r62.t_r),
+        (15, 0, 3.0, None)
+    );
+    assert_eq!((r60.episodes, r60.censored, r60.e_r), (105, 1, 21.0));
+    let t_r = r60.t_r.expect("105 episodes are fitted");
+    assert!((t_r - 4.016_063_954_599).abs() < 1e-6, "T_r = {t_r}");
+    let w = r60.weibull.unwrap();
+    assert!(
+        (w.shape - 2.105_283_626_628).abs() < 1e-6,
+        "rho = {}",
+        w.shape
+    );
+    assert!(
+        (w.scale - 4.534_444_327_681).abs() < 1e-6,
+        "lambda = {}",
+        w.scale
+    );
+    // Ignoring the censoring (counting robot 0's last episode as a recovery) would give another answer.
+    let mut closed = vec![0u64; duration + 1];
+    for r in 0..5 {
+        for j in 0..21 {
+            closed[length(r, j)] += 1;
+        }
+    }
+    let pair = resilience::pairs(&shape)[1];
+    let naive = resilience::row("hand", AN, pair, &closed, &vec![0; duration + 1], 5.0);
+    assert!((naive.t_r.unwrap() - t_r).abs() > 1e-3);
+}
+
+#[test]
+fn the_paper_grid_has_134_resilience_pairs() {
+    let shape = ScenarioShape::paper("hd25", 25, 900);
+    let pairs = resilience::pairs(&shape);
+    assert_eq!(pairs.len(), 134);
+    assert!(pairs.iter().all(|p| p.g_pct.abs_diff(p.tau_pct) <= 5));
+    assert!(pairs.contains(&resilience::ResiliencePair {
+        g_index: 2,
+        g_pct: 60,
+        tau_pct: 65
+    }));
+    assert_eq!(pairs.iter().filter(|p| p.g_pct == 100).count(), 6);
 }

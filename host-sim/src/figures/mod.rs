@@ -15,7 +15,7 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::metrics::tables::ScenarioMeta;
-use crate::metrics::{ConfigId, MetricsError, ProtocolName, Tables};
+use crate::metrics::{paper, ConfigId, MetricsError, ProtocolName, Tables};
 
 /// The family name the figures ask plotters for; registered from the embedded font.
 const FONT: &str = "sans-serif";
@@ -86,38 +86,38 @@ impl Spacing {
     }
 }
 
-/// Colour index of a configuration within its scenario: AN 0, AN_t 1, AN_t^k 2 + rank of k among the scenario's ks.
 /// The distinct k of a scenario's AN_t^k configurations, ascending (k1, k2, k3).
 fn tk_ks(meta: &ScenarioMeta) -> Vec<u16> {
-    let mut ks: Vec<u16> =
-        meta.configs.iter().filter(|c| c.protocol == ProtocolName::AnTk).map(|c| c.k).collect();
+    let mut ks: Vec<u16> = meta
+        .configs
+        .iter()
+        .filter(|c| c.protocol == ProtocolName::AnTk)
+        .map(|c| c.k)
+        .collect();
     ks.sort_unstable();
     ks.dedup();
     ks
 }
 
+/// Colour index of a configuration within its scenario: AN 0, AN_t 1, AN_t^k 2 + rank of k among the scenario's ks.
 fn colour_index(meta: &ScenarioMeta, config: ConfigId) -> usize {
     match config.protocol {
         ProtocolName::An => 0,
         ProtocolName::AnT => 1,
         ProtocolName::AnTk => {
-            2 + tk_ks(meta).iter().position(|&k| k == config.k).unwrap_or(0).min(2)
+            2 + tk_ks(meta)
+                .iter()
+                .position(|&k| k == config.k)
+                .unwrap_or(0)
+                .min(2)
         }
     }
 }
 
 /// Columns in the paper's order (LD25, HD25, HD100), then custom scenarios in table order.
 fn columns(tables: &Tables) -> Vec<&ScenarioMeta> {
-    let mut cols: Vec<&ScenarioMeta> = ["ld25", "hd25", "hd100"]
-        .iter()
-        .filter_map(|n| tables.scenario(n))
-        .collect();
-    cols.extend(
-        tables
-            .scenarios
-            .iter()
-            .filter(|s| !["ld25", "hd25", "hd100"].contains(&s.scenario.as_str())),
-    );
+    let mut cols: Vec<&ScenarioMeta> = tables.scenarios.iter().collect();
+    cols.sort_by_key(|s| paper::figure_rank(&s.scenario));
     cols
 }
 
@@ -192,6 +192,10 @@ pub(crate) enum LegendMark {
     Solid(RGBColor),
     Dashed(RGBColor),
     Dotted(RGBColor),
+    /// A small translucent point (one data point of a cloud).
+    Dot(RGBColor),
+    /// A large outlined marker (a cloud's median).
+    Marker(RGBColor),
 }
 
 /// Protocol legend entries; the k labels say what k1..k3 are for each N present.
@@ -243,6 +247,10 @@ fn draw_mark<DB: DrawingBackend>(
             }
             Ok(())
         }
+        LegendMark::Dot(c) => area.draw(&Circle::new((x + w / 2, y), 3, c.mix(0.45).filled())),
+        LegendMark::Marker(c) => area
+            .draw(&Circle::new((x + w / 2, y), 8, c.filled()))
+            .and_then(|_| area.draw(&Circle::new((x + w / 2, y), 8, BLACK.stroke_width(2)))),
         LegendMark::Dotted(c) => {
             for s in (0..w).step_by(6) {
                 area.draw(&PathElement::new(

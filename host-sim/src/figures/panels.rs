@@ -8,7 +8,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::{plot_err, series_name, LegendMark, Panel, PanelPainter, Spacing, FONT};
-use crate::metrics::{MetricsError, Tables};
+use crate::metrics::{resilience, MetricsError, Tables};
 
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
@@ -335,40 +335,43 @@ impl PanelPainter for Latency<'_> {
     }
 }
 
-/// Fig. 4: error rate E_r against recovery time T_r, one point per configuration.
+/// Fig. 4: error rate E_r against recovery time T_r (log scale, as the paper's scatter): each configuration is
+/// the cloud of its fitted (G, tau) pairs, with a large marker at the cloud's median (median E_r, median T_r).
 pub(crate) struct Resilience<'t> {
     tables: &'t Tables,
     x_max: HashMap<String, f64>,
-    y_max: HashMap<String, f64>,
+    /// Smallest and largest fitted T_r per scenario.
+    y_range: HashMap<String, (f64, f64)>,
 }
 
 impl<'t> Resilience<'t> {
     pub fn new(tables: &'t Tables) -> Self {
-        let pad = |m: HashMap<String, f64>, floor: f64| -> HashMap<String, f64> {
-            m.into_iter()
-                .map(|(k, v)| (k, (v * 1.15).max(floor)))
-                .collect()
+        let fitted = || {
+            tables
+                .resilience
+                .iter()
+                .filter_map(|r| Some((r.scenario.as_str(), r.e_r, r.t_r?)))
+                .filter(|&(_, _, t)| t.is_finite() && t > 0.0)
         };
+        let x_max = max_per_scenario(fitted().map(|(s, e, _)| (s, e)))
+            .into_iter()
+            .map(|(k, v)| (k, (v * 1.1).max(1e-3)))
+            .collect();
+        let mut y_range: HashMap<String, (f64, f64)> = HashMap::new();
+        for (s, _, t) in fitted() {
+            let e = y_range.entry(s.to_string()).or_insert((t, t));
+            *e = (e.0.min(t), e.1.max(t));
+        }
+        for e in y_range.values_mut() {
+            // At least a factor 10 shown, padded on both sides of the log axis.
+            let mid = (e.0 * e.1).sqrt();
+            let half = (e.1 / e.0).sqrt().max(10f64.sqrt()) * 1.3;
+            *e = (mid / half, mid * half);
+        }
         Resilience {
             tables,
-            x_max: pad(
-                max_per_scenario(
-                    tables
-                        .resilience
-                        .iter()
-                        .map(|r| (r.scenario.as_str(), r.e_r)),
-                ),
-                1e-3,
-            ),
-            y_max: pad(
-                max_per_scenario(
-                    tables
-                        .resilience
-                        .iter()
-                        .filter_map(|r| Some((r.scenario.as_str(), r.t_r?))),
-                ),
-                1.0,
-            ),
+            x_max,
+            y_range,
         }
     }
 }
@@ -378,10 +381,13 @@ impl PanelPainter for Resilience<'_> {
         "fig_resilience"
     }
     fn title(&self) -> &'static str {
-        "Resilience on |G - tau| <= 0.05: error rate E_r against mean recovery time T_r (censored Weibull fit)"
+        "Resilience on |G - tau| <= 0.05: error rate E_r against mean recovery time T_r (censored Weibull fit), one point per fitted (G, tau) pair, large marker at the median"
     }
     fn legend_extra(&self) -> Vec<(&'static str, LegendMark)> {
-        Vec::new()
+        vec![
+            ("one (G, tau) pair", LegendMark::Dot(GREY)),
+            ("median of the pairs", LegendMark::Marker(GREY)),
+        ]
     }
     fn paint<DB: DrawingBackend>(
         &self,
@@ -391,37 +397,66 @@ impl PanelPainter for Resilience<'_> {
     ) -> Result<(), MetricsError> {
         let sc = &p.meta.scenario;
         let x_max = self.x_max.get(sc).copied().unwrap_or(1.0);
-        let y_max = self.y_max.get(sc).copied().unwrap_or(1.0);
-        let mut c = chart(
-            area,
-            p.spacing,
-            caption,
-            0.0..x_max,
-            0.0..y_max,
-            ("E_r [episodes per robot and run]", adaptive),
-            ("T_r [s]", whole),
-        )?;
+        let (y_lo, y_hi) = self.y_range.get(sc).copied().unwrap_or((1.0, 100.0));
+        let mut c = ChartBuilder::on(area)
+            .caption(caption, (FONT, 17))
+            .margin_top(4)
+            .margin_left(6)
+            .margin_right(14)
+            .margin_bottom(4)
+            .x_label_area_size(42)
+            .y_label_area_size(58)
+            .build_cartesian_2d(0.0..x_max, (y_lo..y_hi).log_scale())
+            .map_err(plot_err)?;
+        c.configure_mesh()
+            .x_desc(p.spacing.set("E_r [episodes per robot and run, per pair]"))
+            .y_desc(p.spacing.set("T_r [s]"))
+            .x_labels(6)
+            .y_labels(6)
+            .x_label_formatter(&adaptive)
+            .y_label_formatter(&adaptive)
+            .label_style((FONT, 13))
+            .axis_desc_style((FONT, 15))
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(215, 215, 215))
+            .draw()
+            .map_err(plot_err)?;
         let mut unfitted = Vec::new();
+        let mut medians = Vec::new();
         for s in &p.series {
-            let row = self
-                .tables
-                .resilience
+            let rows: Vec<_> = self.tables.resilience_of(sc, s.config).collect();
+            let points: Vec<(f64, f64)> = rows
                 .iter()
-                .find(|r| &r.scenario == sc && r.config == s.config);
-            match row.and_then(|r| Some((r.e_r, r.t_r?))) {
-                Some(pt) => {
-                    c.draw_series([
-                        Circle::new(pt, 7, s.colour.filled()),
-                        Circle::new(pt, 7, WHITE.stroke_width(1)),
-                    ])
-                    .map_err(plot_err)?;
-                }
-                None => unfitted.push(series_name(p, s.config)),
+                .filter_map(|r| Some((r.e_r, r.t_r?)))
+                .filter(|&(_, t)| t > 0.0)
+                .collect();
+            if points.is_empty() {
+                unfitted.push(series_name(p, s.config));
+                continue;
             }
+            c.draw_series(
+                points
+                    .iter()
+                    .map(|&pt| Circle::new(pt, 3, s.colour.mix(0.45).filled())),
+            )
+            .map_err(plot_err)?;
+            let cloud = resilience::cloud(rows.iter().copied());
+            if let (Some(e), Some(t)) = (cloud.e_r_fitted, cloud.t_r_fitted) {
+                medians.push(((e, t), s.colour));
+            }
+        }
+        // Medians last, so no cloud hides them.
+        for (pt, colour) in medians {
+            c.draw_series([
+                Circle::new(pt, 8, colour.filled()),
+                Circle::new(pt, 8, BLACK.stroke_width(2)),
+            ])
+            .map_err(plot_err)?;
         }
         if !unfitted.is_empty() {
             let note = p.spacing.set(&format!(
-                "no T_r (<= 100 episodes): {}",
+                "no pair fitted (< {} episodes): {}",
+                resilience::MIN_EPISODES_FOR_FIT,
                 unfitted.join(", ")
             ));
             let style = TextStyle::from((FONT, 13).into_font()).color(&GREY);
@@ -434,8 +469,8 @@ impl PanelPainter for Resilience<'_> {
     }
 }
 
-/// The empirical check of T_r: Kaplan-Meier survival of error episodes (solid steps) against the fitted
-/// Weibull survival (dashed), per configuration.
+/// The empirical check of T_r: for each configuration's check pair (its fitted (G, tau) pair with most
+/// episodes), the Kaplan-Meier survival of the error episodes (solid steps) against the fitted Weibull (dashed).
 pub(crate) struct RecoveryKm<'t> {
     tables: &'t Tables,
     x_max: HashMap<String, f64>,
@@ -444,7 +479,7 @@ pub(crate) struct RecoveryKm<'t> {
 impl<'t> RecoveryKm<'t> {
     pub fn new(tables: &'t Tables) -> Self {
         // Show durations up to where every curve of the scenario has fallen below 2 %.
-        let mut x_max = max_per_scenario(tables.resilience.iter().filter_map(|r| {
+        let mut x_max = max_per_scenario(tables.km_check_pairs().into_iter().filter_map(|r| {
             let last = r.km.iter().find(|s| s.survival < 0.02).or(r.km.last())?;
             Some((r.scenario.as_str(), last.time))
         }));
@@ -461,7 +496,7 @@ impl PanelPainter for RecoveryKm<'_> {
         "fig_recovery_km"
     }
     fn title(&self) -> &'static str {
-        "Error episodes on |G - tau| <= 0.05: Kaplan-Meier survival (solid) against the fitted Weibull (dashed)"
+        "Error episodes of each configuration's check pair (its fitted (G, tau) with most episodes): Kaplan-Meier survival (solid) against the fitted Weibull (dashed)"
     }
     fn legend_extra(&self) -> Vec<(&'static str, LegendMark)> {
         vec![
@@ -491,12 +526,7 @@ impl PanelPainter for RecoveryKm<'_> {
             ("P(episode longer)", one),
         )?;
         for s in &p.series {
-            let Some(row) = self
-                .tables
-                .resilience
-                .iter()
-                .find(|r| &r.scenario == sc && r.config == s.config)
-            else {
+            let Some(row) = resilience::check_pair(self.tables.resilience_of(sc, s.config)) else {
                 continue;
             };
             let mut steps = vec![(0.0, 1.0)];

@@ -3,26 +3,21 @@
 //! The hot path is `robots x configs x G` calls per second. Each call bumps one histogram bin over
 //! `max_percent` (0..=100, plus "none"); at the end of the second the histogram's suffix sums give, for every
 //! tau at once, how many robots have b_q = 1. Only pairs with |G - tau| <= 0.05 keep per-robot state (error
-//! episodes). Every sum is an integer, so merging runs gives the same bits in any order; runs are still
-//! required in ascending run order so that floating-point steps downstream see one fixed order.
+//! episodes), and their episode-length histograms are kept per (configuration, pair), as the authors'
+//! analysis fits each pair on its own. Every sum is an integer, so merging runs gives the same bits in any
+//! order; runs are still required in ascending run order so that floating-point steps downstream see one
+//! fixed order.
 
 use serde::{Deserialize, Serialize};
 
-use super::{MetricsError, ScenarioShape, RESILIENCE_HALF_WIDTH_PCT};
+use super::resilience::{self, ResiliencePair};
+use super::{MetricsError, ScenarioShape};
 
 /// Histogram bins per (config, G): max_percent 0..=100 and one for "fewer than B_m messages".
 const BINS: usize = 102;
 const BIN_NONE: usize = 101;
 /// A `last_input` value no observation produces (bins are <= 101, the ready flag is bit 7).
 const NO_INPUT: u8 = 0x7f;
-
-/// One (G, tau) pair of the resilience set, as indices into the shape's lists.
-#[derive(Clone, Copy, Debug)]
-struct ResiliencePair {
-    tau_pct: u8,
-    /// G < tau: b_q = 1 is the error; otherwise b_q = 0 is.
-    error_is_detection: bool,
-}
 
 /// Everything one run contributes; fed by the simulator, consumed by [`Aggregate::add_run`].
 pub struct RunAccumulator {
@@ -42,23 +37,37 @@ pub struct RunAccumulator {
     first_detect_s: Vec<u32>,
     /// [config * duration + (t - 1)]: distinct senders summed over robots.
     diversity_sum: Vec<u64>,
-    /// Resilience pairs of each G index: `pairs[pair_start[g]..pair_start[g + 1]]`.
+    /// Resilience pairs, G-major; those of G index g are `pairs[pair_start[g]..pair_start[g + 1]]`.
     pairs: Vec<ResiliencePair>,
     pair_start: Vec<usize>,
     /// [(config * n + robot) * pairs.len() + pair]: second the open error episode began; 0 = none open.
     open_since: Vec<u32>,
     /// [(config * n + robot) * n_g + g]: last (bin | ready << 7) observed; NO_INPUT before the first.
     last_input: Vec<u8>,
-    /// [config * (duration + 1) + d]: finished episodes lasting d seconds.
+    /// [(config * pairs.len() + pair) * (duration + 1) + d]: finished episodes lasting d seconds.
     closed_hist: Vec<u32>,
-    /// [config * (duration + 1) + d]: episodes still open at the end, observed for d seconds.
+    /// Same layout: episodes still open at the end, observed for d seconds.
     censored_hist: Vec<u32>,
+}
+
+/// Error episodes of one (configuration, resilience pair) and one length, as a run file keeps them: only
+/// lengths that occurred are listed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EpisodeBin {
+    /// `config * n_pairs + pair`, pairs in [`resilience::pairs`] order.
+    pub cell: u32,
+    /// Episode length in seconds, 1..=duration_s.
+    pub length_s: u32,
+    /// Episodes of this length that ended (the robot recovered).
+    pub closed: u32,
+    /// Episodes still open at the end of the run, observed this long (right-censored).
+    pub censored: u32,
 }
 
 /// The serialisable outcome of one run (write it atomically per run; reload it on --resume).
 ///
 /// Size: 2 bytes per (config, G, tau, second); the paper's grid has 21 x 13 x 51 x 900 = 12.5 M of them
-/// (25 MB) whatever N is. A runner that does not want to keep them per run can keep an [`Aggregate`] instead,
+/// (25 MB) whatever N is; the episode bins add 16 bytes per occurring (config, pair, length). A runner that does not want to keep them per run can keep an [`Aggregate`] instead,
 /// which is serialisable too.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunResult {
@@ -75,27 +84,8 @@ pub struct RunResult {
     pub latency_s: Vec<u32>,
     /// [config * duration + (t - 1)]: distinct senders among unmasked entries, summed over robots.
     pub diversity_sum: Vec<u64>,
-    /// [config * (duration + 1) + d]: recovered error episodes of length d seconds.
-    pub episodes_closed: Vec<u32>,
-    /// [config * (duration + 1) + d]: right-censored episodes, observed for d seconds.
-    pub episodes_censored: Vec<u32>,
-}
-
-fn resilience_pairs(shape: &ScenarioShape) -> (Vec<ResiliencePair>, Vec<usize>) {
-    let mut pairs = Vec::new();
-    let mut start = vec![0];
-    for &g in &shape.g_percents {
-        for &tau in &shape.tau_percents {
-            if g.abs_diff(tau) <= RESILIENCE_HALF_WIDTH_PCT {
-                pairs.push(ResiliencePair {
-                    tau_pct: tau,
-                    error_is_detection: g < tau,
-                });
-            }
-        }
-        start.push(pairs.len());
-    }
-    (pairs, start)
+    /// Error episodes per (config, resilience pair) and length, ascending by (cell, length), no empty bin.
+    pub episodes: Vec<EpisodeBin>,
 }
 
 impl RunAccumulator {
@@ -106,7 +96,15 @@ impl RunAccumulator {
         let n_g = shape.g_percents.len();
         let n_tau = shape.tau_percents.len();
         let duration = shape.duration_s as usize;
-        let (pairs, pair_start) = resilience_pairs(shape);
+        let pairs = resilience::pairs(shape);
+        let mut pair_start = vec![0; n_g + 1];
+        for p in &pairs {
+            pair_start[p.g_index + 1] += 1;
+        }
+        for g in 0..n_g {
+            pair_start[g + 1] += pair_start[g];
+        }
+        let n_pairs = pairs.len();
         RunAccumulator {
             shape: shape.clone(),
             run_index,
@@ -119,12 +117,12 @@ impl RunAccumulator {
             quorum_counts: vec![0; n_cfg * n_g * n_tau * duration],
             first_detect_s: vec![0; n_cfg * n_g * n_tau],
             diversity_sum: vec![0; n_cfg * duration],
-            open_since: vec![0; n_cfg * pairs.len() * n],
+            open_since: vec![0; n_cfg * n_pairs * n],
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
             pairs,
             pair_start,
-            closed_hist: vec![0; n_cfg * (duration + 1)],
-            censored_hist: vec![0; n_cfg * (duration + 1)],
+            closed_hist: vec![0; n_cfg * n_pairs * (duration + 1)],
+            censored_hist: vec![0; n_cfg * n_pairs * (duration + 1)],
         }
     }
 
@@ -180,16 +178,16 @@ impl RunAccumulator {
         let (first, last) = (self.pair_start[g_index], self.pair_start[g_index + 1]);
         let base = (config * self.n + robot) * self.pairs.len();
         let states = &mut self.open_since[base + first..base + last];
-        let closed =
-            &mut self.closed_hist[config * (self.duration + 1)..(config + 1) * (self.duration + 1)];
-        for (open, pair) in states.iter_mut().zip(&self.pairs[first..last]) {
+        let stride = self.duration + 1;
+        for (i, (open, pair)) in states.iter_mut().zip(&self.pairs[first..last]).enumerate() {
             let detects = max_percent.is_some_and(|m| pair.tau_pct <= m);
-            let wrong = buffer_ready && detects == pair.error_is_detection;
+            let wrong = buffer_ready && detects == pair.error_is_detection();
             if wrong != (*open != 0) {
                 if wrong {
                     *open = t;
                 } else {
-                    closed[(t - *open) as usize] += 1;
+                    let cell = config * self.pairs.len() + first + i;
+                    self.closed_hist[cell * stride + (t - *open) as usize] += 1;
                     *open = 0;
                 }
             }
@@ -241,11 +239,33 @@ impl RunAccumulator {
         self.flush();
         let end = self.shape.duration_s + 1;
         let n_pairs = self.pairs.len();
+        let stride = self.duration + 1;
         for config in 0..self.shape.configs.len() {
-            for slot in 0..n_pairs * self.n {
-                let open = self.open_since[config * n_pairs * self.n + slot];
-                if open != 0 {
-                    self.censored_hist[config * (self.duration + 1) + (end - open) as usize] += 1;
+            for robot in 0..self.n {
+                for pair in 0..n_pairs {
+                    let open = self.open_since[(config * self.n + robot) * n_pairs + pair];
+                    if open != 0 {
+                        let cell = config * n_pairs + pair;
+                        self.censored_hist[cell * stride + (end - open) as usize] += 1;
+                    }
+                }
+            }
+        }
+        let mut episodes = Vec::new();
+        for (cell, (closed, censored)) in self
+            .closed_hist
+            .chunks_exact(stride)
+            .zip(self.censored_hist.chunks_exact(stride))
+            .enumerate()
+        {
+            for (length, (&c, &z)) in closed.iter().zip(censored).enumerate() {
+                if c + z > 0 {
+                    episodes.push(EpisodeBin {
+                        cell: cell as u32,
+                        length_s: length as u32,
+                        closed: c,
+                        censored: z,
+                    });
                 }
             }
         }
@@ -265,8 +285,7 @@ impl RunAccumulator {
                 .map(|&s| if s == 0 { duration_s } else { s })
                 .collect(),
             diversity_sum: self.diversity_sum,
-            episodes_closed: self.closed_hist,
-            episodes_censored: self.censored_hist,
+            episodes,
         }
     }
 }
@@ -282,7 +301,9 @@ pub struct Aggregate {
     /// [run][cell]: each run's T_c per (config, G, tau), in run order.
     pub latency_by_run: Vec<Vec<u32>>,
     pub diversity_sum: Vec<u64>,
+    /// [(config * n_pairs + pair) * (duration + 1) + d]: recovered error episodes of length d, summed over runs.
     pub episodes_closed: Vec<u64>,
+    /// Same layout: right-censored episodes observed for d seconds.
     pub episodes_censored: Vec<u64>,
 }
 
@@ -291,14 +312,15 @@ impl Aggregate {
         let n_cfg = shape.configs.len();
         let cells = n_cfg * shape.g_percents.len() * shape.tau_percents.len();
         let duration = shape.duration_s as usize;
+        let episode_cells = n_cfg * resilience::pairs(shape).len() * (duration + 1);
         Aggregate {
             shape: shape.clone(),
             run_indices: Vec::new(),
             quorum_sum: vec![0; cells * duration],
             latency_by_run: Vec::new(),
             diversity_sum: vec![0; n_cfg * duration],
-            episodes_closed: vec![0; n_cfg * (duration + 1)],
-            episodes_censored: vec![0; n_cfg * (duration + 1)],
+            episodes_closed: vec![0; episode_cells],
+            episodes_censored: vec![0; episode_cells],
         }
     }
 
@@ -313,10 +335,14 @@ impl Aggregate {
             && run.duration_s == s.duration_s
             && run.quorum_counts.len() == self.quorum_sum.len()
             && run.latency_s.len() * s.duration_s as usize == self.quorum_sum.len()
-            && run.diversity_sum.len() == self.diversity_sum.len()
-            && run.episodes_closed.len() == self.episodes_closed.len()
-            && run.episodes_censored.len() == self.episodes_censored.len();
-        if !same_shape {
+            && run.diversity_sum.len() == self.diversity_sum.len();
+        let stride = s.duration_s as usize + 1;
+        let bins_fit = run.episodes.iter().all(|b| {
+            b.length_s >= 1
+                && b.length_s as usize <= s.duration_s as usize
+                && (b.cell as usize + 1) * stride <= self.episodes_closed.len()
+        });
+        if !same_shape || !bins_fit {
             return Err(MetricsError::Shape(format!(
                 "run {} of scenario {} does not match the scenario shape of {}",
                 run.run_index, run.scenario, s.scenario
@@ -339,15 +365,10 @@ impl Aggregate {
         for (sum, &d) in self.diversity_sum.iter_mut().zip(&run.diversity_sum) {
             *sum += d;
         }
-        for (sum, &e) in self.episodes_closed.iter_mut().zip(&run.episodes_closed) {
-            *sum += u64::from(e);
-        }
-        for (sum, &e) in self
-            .episodes_censored
-            .iter_mut()
-            .zip(&run.episodes_censored)
-        {
-            *sum += u64::from(e);
+        for b in &run.episodes {
+            let at = b.cell as usize * stride + b.length_s as usize;
+            self.episodes_closed[at] += u64::from(b.closed);
+            self.episodes_censored[at] += u64::from(b.censored);
         }
         self.latency_by_run.push(run.latency_s.clone());
         self.run_indices.push(run.run_index);

@@ -10,7 +10,7 @@ use std::path::Path;
 use serde::Serialize;
 use serde_json::{json, Value};
 
-use super::stats::MIN_EPISODES_FOR_FIT;
+use super::resilience::MIN_EPISODES_FOR_FIT;
 use super::summary::{ACCURACY_TOLERANCE_G, AN_BIAS_MIN_G, LATENCY_SIMILAR_FRACTION};
 use super::{
     MetricsError, Tables, DETECT_LEVEL, LATENCY_MARGIN_PCT, REJECT_LEVEL, RESILIENCE_HALF_WIDTH_PCT,
@@ -55,16 +55,20 @@ pub fn crate_versions() -> BTreeMap<String, String> {
 /// The conventions the tables follow, written out so a reader of the outputs needs no source.
 fn conventions() -> Value {
     json!({
-        "sampling": "one observation per robot per simulated second, t = 1..=duration_s, state at the end of second t",
+        "sampling": "one observation per robot per simulated second, t = 1..=duration_s, the state at the end of second t, counted from the run's start (ARK's start-up included, nothing subtracted)",
+        "first_sample_s": 1,
+        "authors_sample_index": "the authors' analysis indexes its 1 Hz samples from 0 (every 10th line of the 10 Hz log, aligned to the run's end), sample i being about the end of second i + 1: here t = i + 1. A detected T_c here is theirs + 1 s; never detected is duration_s in both",
         "quorum_map": "median over t of the run-averaged Q(t) (sum over runs of robots with b_q = 1, divided by R N)",
         "detect_level": DETECT_LEVEL,
         "reject_level": REJECT_LEVEL,
         "isolines": "per tau, the first j with map(G_j) >= level > map(G_{j-1}), linear interpolation in G; empty if the map is already >= level at the smallest G or never reaches it",
-        "latency": format!("per run the first second with at least 0.8 N robots at b_q = 1 (duration_s if never), median over runs; per tau at the smallest G with G - tau >= {:.2} (integer percents, exact) and map >= 0.8 (tolerance 1e-9)", f64::from(LATENCY_MARGIN_PCT) / 100.0),
+        "latency": format!("per run the first second t (1-based, from the run's start) with at least 0.8 N robots at b_q = 1 (duration_s if never), median over runs; per tau at the smallest G with G - tau >= {:.2} (integer percents, exact) and map >= 0.8 (tolerance 1e-9)", f64::from(LATENCY_MARGIN_PCT) / 100.0),
         "resilience_set": format!("|G - tau| <= {:.2} (integer percents, exact)", f64::from(RESILIENCE_HALF_WIDTH_PCT) / 100.0),
         "error_episode": "maximal run of seconds in which b_q is wrong (1 when G < tau, 0 when G >= tau) while the buffer holds >= B_m entries; its length is the number of such seconds; still open at the end: right-censored, observed length",
-        "e_r": "episodes pooled over the resilience set / (R N)",
-        "t_r": format!("mean lambda Gamma(1 + 1/rho) of a Weibull fitted by maximum likelihood with right censoring; empty below {MIN_EPISODES_FOR_FIT} episodes or when the fit is undefined"),
+        "resilience_rows": "one row per configuration and (G, tau) pair of the resilience set; a configuration is the cloud of its pairs, summarised by per-pair medians",
+        "e_r": "per (G, tau) pair: that pair's episodes / (R N)",
+        "t_r": format!("per (G, tau) pair: mean lambda Gamma(1 + 1/rho) of a Weibull fitted by maximum likelihood with right censoring to that pair's episodes; empty below {MIN_EPISODES_FOR_FIT} episodes (the authors' len > 100 counts one padding entry) or when the fit is undefined"),
+        "km_curve": "Kaplan-Meier and fitted Weibull survival of each configuration's fit-check pair (the fitted pair with most episodes)",
         "diversity": "distinct senders among unmasked buffer entries, summed over robots and runs, / (R N (N - 1))",
         "summary_tolerances": {
             "an_bias_min_g": AN_BIAS_MIN_G,

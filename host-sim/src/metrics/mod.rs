@@ -16,20 +16,24 @@
 //! let mut agg = Aggregate::new(&shape);
 //! for run in runs { agg.add_run(&run)?; }
 //! let mut tables = Tables::default();
-//! tables.extend(agg.tables());                                // one per scenario
+//! tables.extend(agg.tables());                                // one per scenario (analysis.rs)
 //! tables::write_csv(dir, &tables)?; figures::draw_all(dir, &tables)?; summary::write(dir, &tables)?;
 //! manifest::write(dir, &tables, &experiment_parameters, &seeds, wall_time_s)?;
 //! ```
 //!
 //! Conventions (the authors log once per simulated second):
-//! - Seconds are `t = 1..=duration_s`; an observation at second t is the robot's state at the end of second t.
-//!   Observations with `t = 0` or `t > duration_s` are ignored (and trip a debug assertion).
+//! - Seconds are `t = 1..=duration_s`, counted from the run's start (ARK's start-up included, nothing is
+//!   subtracted); an observation at second t is the robot's state at the end of second t. Observations with
+//!   `t = 0` or `t > duration_s` are ignored (and trip a debug assertion). T_c is such a t. The authors' 1 Hz
+//!   samples carry a 0-based index i, sample i being (about) the end of second i + 1: t = i + 1.
 //! - G and tau are integer percents: G_j = 52 + 4 j, tau = 50..=100; b_q(tau = p/100) is
 //!   `max_percent.is_some_and(|m| p <= m)`. No floating-point comparison decides membership anywhere.
 //! - Q(t) = (robots with b_q = 1) / N. Detection at second t: at least 0.8 N robots (`5 count >= 4 N`).
-//! - Error episodes only for pairs with |G - tau| <= 5 percent points; see [`accumulate`].
+//! - Error episodes only for pairs with |G - tau| <= 5 percent points, kept per pair; see [`accumulate`] and
+//!   [`resilience`].
 
 pub mod accumulate;
+pub mod analysis;
 pub mod isolines;
 pub mod latency;
 pub mod manifest;
@@ -39,7 +43,7 @@ pub mod stats;
 pub mod summary;
 pub mod tables;
 
-pub use accumulate::{Aggregate, RunAccumulator, RunResult};
+pub use accumulate::{Aggregate, EpisodeBin, RunAccumulator, RunResult};
 pub use tables::Tables;
 
 use serde::{Deserialize, Serialize};

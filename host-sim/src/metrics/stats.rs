@@ -1,11 +1,22 @@
-//! Statistics written here (no statistics crate): median, gamma function, Kaplan-Meier with right censoring,
-//! and the Weibull maximum-likelihood fit with right censoring.
+//! Statistics written here (no statistics crate): mean, median, paired differences, Spearman rank
+//! correlation, gamma function, Kaplan-Meier with right censoring, and the Weibull maximum-likelihood fit with
+//! right censoring.
 //!
 //! Observations are weighted: `Observation { time, events, censored }` says how many episodes ended (recovered)
 //! after `time` seconds and how many were still open when the run ended after being observed `time` seconds.
 
-/// The authors fitted the Weibull only when there were more than 100 episodes; below that T_r is left empty.
-pub const MIN_EPISODES_FOR_FIT: u64 = 101;
+use std::collections::HashMap;
+use std::hash::Hash;
+
+/// Arithmetic mean; None for no values.
+pub fn mean(values: impl IntoIterator<Item = f64>) -> Option<f64> {
+    let (mut s, mut n) = (0.0, 0usize);
+    for x in values {
+        s += x;
+        n += 1;
+    }
+    (n > 0).then(|| s / n as f64)
+}
 
 /// Median of the values (mean of the two middle ones for an even count); None for no values or a NaN.
 pub fn median(values: &[f64]) -> Option<f64> {
@@ -35,6 +46,50 @@ pub fn median_u32(values: &[u32]) -> Option<f64> {
     } else {
         (u64::from(sorted[mid - 1]) + u64::from(sorted[mid])) as f64 / 2.0
     })
+}
+
+/// `b[key] - a[key]` for every key of `a` that `b` has too, in `a`'s order (paired differences: the same
+/// unit measured under two conditions).
+pub fn paired_differences<K: Eq + Hash + Copy>(a: &[(K, f64)], b: &[(K, f64)]) -> Vec<f64> {
+    let b: HashMap<K, f64> = b.iter().copied().collect();
+    a.iter().filter_map(|(k, x)| Some(b.get(k)? - x)).collect()
+}
+
+/// Ranks 1..=n, ties given the average of their ranks.
+fn ranks(v: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+    let mut r = vec![0.0; v.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+            j += 1;
+        }
+        let avg = (i + j) as f64 / 2.0 + 1.0;
+        for &k in &idx[i..=j] {
+            r[k] = avg;
+        }
+        i = j + 1;
+    }
+    r
+}
+
+/// Spearman correlation (Pearson on ranks); None for fewer than 3 points or no variation.
+pub fn spearman(points: &[(f64, f64)]) -> Option<f64> {
+    if points.len() < 3 {
+        return None;
+    }
+    let rx = ranks(&points.iter().map(|p| p.0).collect::<Vec<_>>());
+    let ry = ranks(&points.iter().map(|p| p.1).collect::<Vec<_>>());
+    let (mx, my) = (mean(rx.iter().copied())?, mean(ry.iter().copied())?);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (x, y) in rx.iter().zip(&ry) {
+        sxy += (x - mx) * (y - my);
+        sxx += (x - mx) * (x - mx);
+        syy += (y - my) * (y - my);
+    }
+    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
 }
 
 /// Lanczos coefficients (g = 7, 9 terms): about 15 significant digits for positive arguments.
@@ -187,8 +242,12 @@ pub fn fit_weibull_censored(observations: &[Observation]) -> Option<Weibull> {
     if score(libm::exp(hi)) > 0.0 || score(libm::exp(lo)) < 0.0 {
         return None;
     }
+    // Bisection until the interval cannot shrink any more (about 60 halvings of the 18.4-wide start).
     for _ in 0..200 {
         let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
         if score(libm::exp(mid)) > 0.0 {
             lo = mid;
         } else {

@@ -9,8 +9,10 @@ use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use super::resilience::{self, ResilienceRow};
+use super::stats::{mean, median, paired_differences, spearman};
 use super::tables::ScenarioMeta;
-use super::{ConfigId, MetricsError, ProtocolName, Tables};
+use super::{paper, ConfigId, MetricsError, ProtocolName, Tables, DETECT_LEVEL};
 
 /// "No significant loss of accuracy": AN_t^k's isoline bias and band width within this many G units of AN_t's
 /// (half the G sampling step of 0.04).
@@ -19,6 +21,8 @@ pub const ACCURACY_TOLERANCE_G: f64 = 0.02;
 pub const LATENCY_SIMILAR_FRACTION: f64 = 0.25;
 /// "Well above the diagonal": AN's mean detection isoline at least this far above G = tau.
 pub const AN_BIAS_MIN_G: f64 = 0.05;
+/// Finding 3's false positives are looked for above this G and this tau, in percent (G > 0.9, tau > 0.9).
+pub const FALSE_POSITIVE_ABOVE_PCT: u8 = 90;
 
 /// Writes `summary.md` into `dir`.
 pub fn write(dir: &Path, tables: &Tables) -> Result<(), MetricsError> {
@@ -93,19 +97,10 @@ struct Index<'t> {
     isolines: HashMap<Key<'t>, IsolinePoints>,
     /// tau percent -> t_c
     latency: HashMap<Key<'t>, Vec<(u8, Option<f64>)>>,
-    /// (e_r, t_r)
-    resilience: HashMap<Key<'t>, (f64, Option<f64>)>,
+    /// One row per resilience pair.
+    resilience: HashMap<Key<'t>, Vec<&'t ResilienceRow>>,
     /// (g, tau) -> q
     map: HashMap<Key<'t>, HashMap<(u8, u8), f64>>,
-}
-
-fn mean(v: impl IntoIterator<Item = f64>) -> Option<f64> {
-    let (mut s, mut n) = (0.0, 0usize);
-    for x in v {
-        s += x;
-        n += 1;
-    }
-    (n > 0).then(|| s / n as f64)
 }
 
 fn f(v: Option<f64>, digits: usize) -> String {
@@ -144,6 +139,13 @@ impl<'t> Index<'t> {
                 .or_default()
                 .push((r.tau_pct, r.t_c));
         }
+        let mut resilience: HashMap<_, Vec<_>> = HashMap::new();
+        for r in &tables.resilience {
+            resilience
+                .entry((r.scenario.as_str(), r.config))
+                .or_default()
+                .push(r);
+        }
         let mut map: HashMap<_, HashMap<_, _>> = HashMap::new();
         for r in &tables.quorum_map {
             map.entry((r.scenario.as_str(), r.config))
@@ -158,28 +160,15 @@ impl<'t> Index<'t> {
                 .collect(),
             isolines,
             latency,
-            resilience: tables
-                .resilience
-                .iter()
-                .map(|r| ((r.scenario.as_str(), r.config), (r.e_r, r.t_r)))
-                .collect(),
+            resilience,
             map,
         }
     }
 
     /// Scenarios in the figures' column order.
     fn scenarios(&self) -> Vec<&'t ScenarioMeta> {
-        let paper = ["ld25", "hd25", "hd100"];
-        let mut v: Vec<&ScenarioMeta> = paper
-            .iter()
-            .filter_map(|n| self.tables.scenario(n))
-            .collect();
-        v.extend(
-            self.tables
-                .scenarios
-                .iter()
-                .filter(|s| !paper.contains(&s.scenario.as_str())),
-        );
+        let mut v: Vec<&ScenarioMeta> = self.tables.scenarios.iter().collect();
+        v.sort_by_key(|s| paper::figure_rank(&s.scenario));
         v
     }
 
@@ -277,46 +266,28 @@ impl<'t> Index<'t> {
         spearman(&pts)
     }
 
-    fn res(&self, s: &str, c: Option<ConfigId>) -> Option<(f64, Option<f64>)> {
-        self.resilience.get(&(s, c?)).copied()
+    /// The resilience rows (one per pair) of a configuration.
+    fn res<'a>(&'a self, s: &'a str, c: Option<ConfigId>) -> Option<&'a [&'t ResilienceRow]> {
+        self.resilience.get(&(s, c?)).map(|v| v.as_slice())
     }
 }
 
-/// Ranks with ties averaged.
-fn ranks(v: &[f64]) -> Vec<f64> {
-    let mut idx: Vec<usize> = (0..v.len()).collect();
-    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
-    let mut r = vec![0.0; v.len()];
-    let mut i = 0;
-    while i < idx.len() {
-        let mut j = i;
-        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
-            j += 1;
-        }
-        let avg = (i + j) as f64 / 2.0 + 1.0;
-        for &k in &idx[i..=j] {
-            r[k] = avg;
-        }
-        i = j + 1;
-    }
-    r
+/// Per-pair E_r of a configuration's rows, keyed by (G, tau).
+fn e_r_by_pair(rows: &[&ResilienceRow]) -> Vec<((u8, u8), f64)> {
+    rows.iter().map(|r| ((r.g_pct, r.tau_pct), r.e_r)).collect()
 }
 
-/// Spearman correlation (Pearson on ranks); None for fewer than 3 points or no variation.
-pub fn spearman(points: &[(f64, f64)]) -> Option<f64> {
-    if points.len() < 3 {
-        return None;
-    }
-    let rx = ranks(&points.iter().map(|p| p.0).collect::<Vec<_>>());
-    let ry = ranks(&points.iter().map(|p| p.1).collect::<Vec<_>>());
-    let (mx, my) = (mean(rx.iter().copied())?, mean(ry.iter().copied())?);
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (x, y) in rx.iter().zip(&ry) {
-        sxy += (x - mx) * (y - my);
-        sxx += (x - mx) * (x - mx);
-        syy += (y - my) * (y - my);
-    }
-    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
+/// Per-pair T_r of the fitted pairs, keyed by (G, tau).
+fn t_r_by_pair(rows: &[&ResilienceRow]) -> Vec<((u8, u8), f64)> {
+    rows.iter()
+        .filter_map(|r| Some(((r.g_pct, r.tau_pct), r.t_r?)))
+        .collect()
+}
+
+/// Median of `b - a` over the pairs both have, and how many pairs that was.
+fn median_paired(a: &[((u8, u8), f64)], b: &[((u8, u8), f64)]) -> Option<(f64, usize)> {
+    let d = paired_differences(a, b);
+    Some((median(&d)?, d.len()))
 }
 
 /// The summary text.
@@ -449,30 +420,112 @@ fn finding2(ix: &Index, out: &mut String) {
     );
 }
 
+/// Where AN's detection isoline lies at one tau above 0.9, relative to the diagonal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IsolinePoint {
+    pub tau_pct: u8,
+    /// G (fraction) where the map crosses 0.8.
+    pub g_detect: f64,
+    /// The sampled G on either side of the crossing, in percent: map(below) < 0.8 <= map(above).
+    pub g_below_pct: u8,
+    pub g_above_pct: u8,
+}
+
+impl IsolinePoint {
+    /// Below the diagonal: detection at a G smaller than tau.
+    pub fn below_diagonal(&self) -> bool {
+        self.g_detect < f64::from(self.tau_pct) / 100.0 - 1e-12
+    }
+    /// Below the diagonal only because of the linear interpolation: no sampled G < tau reaches 0.8 (the first
+    /// sampled G that does is >= tau).
+    pub fn interpolated_only(&self) -> bool {
+        self.below_diagonal() && self.g_above_pct >= self.tau_pct
+    }
+}
+
+/// AN's detection isoline for tau > 0.9, with the sampled G that bracket each crossing (`g_percents` ascending).
+pub fn isoline_points_above_90(
+    g_percents: &[u8],
+    isoline: &[(u8, Option<f64>, Option<f64>)],
+) -> Vec<IsolinePoint> {
+    isoline
+        .iter()
+        .filter(|&&(tau, _, _)| tau > FALSE_POSITIVE_ABOVE_PCT)
+        .filter_map(|&(tau_pct, detect, _)| {
+            let g_detect = detect?;
+            let above = g_percents
+                .iter()
+                .position(|&g| f64::from(g) / 100.0 >= g_detect - 1e-12)?;
+            Some(IsolinePoint {
+                tau_pct,
+                g_detect,
+                g_below_pct: g_percents[above.checked_sub(1)?],
+                g_above_pct: g_percents[above],
+            })
+        })
+        .collect()
+}
+
 fn finding3(ix: &Index, out: &mut String) {
     let mut v = Verdict::new();
-    let mut body = String::from("| scenario | AN isoline bias | false positives (G > 0.9, G < tau, Q >= 0.8) | example (G, tau, Q) | biased | false positives |\n|---|---|---|---|---|---|\n");
+    let mut notes = String::new();
+    let mut body = String::from(
+        "| scenario | AN isoline bias | taus > 0.9 with the Q = 0.8 isoline below G = tau | of which only interpolated | \
+         map cells G > 0.9, G < tau, Q >= 0.8 | example cell (G, tau, Q) | biased | isoline below the diagonal |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
     for m in ix.scenarios() {
         let s = m.scenario.as_str();
         let Some(an) = Index::an(m) else { continue };
         let bias = ix.bias(s, Some(an));
-        let mut fps: Vec<(u8, u8, f64)> = ix
-            .map
+        let map = ix.map.get(&(s, an));
+        let mut g_percents: Vec<u8> = map
+            .map(|mp| mp.keys().map(|&(g, _)| g).collect())
+            .unwrap_or_default();
+        g_percents.sort_unstable();
+        g_percents.dedup();
+        let points = ix
+            .isolines
             .get(&(s, an))
+            .map(|iso| isoline_points_above_90(&g_percents, iso))
+            .unwrap_or_default();
+        let below: Vec<&IsolinePoint> = points.iter().filter(|p| p.below_diagonal()).collect();
+        let interpolated: Vec<&IsolinePoint> = below
+            .iter()
+            .copied()
+            .filter(|p| p.interpolated_only())
+            .collect();
+        let mut cells: Vec<(u8, u8, f64)> = map
             .map(|mp| {
                 mp.iter()
-                    .filter(|(&(g, tau), &q)| g > 90 && g < tau && q >= 0.8 - 1e-9)
+                    .filter(|(&(g, tau), &q)| {
+                        g > FALSE_POSITIVE_ABOVE_PCT && g < tau && q >= DETECT_LEVEL - 1e-9
+                    })
                     .map(|(&(g, tau), &q)| (g, tau, q))
                     .collect()
             })
             .unwrap_or_default();
-        fps.sort_by_key(|&(g, tau, _)| (g, tau));
+        cells.sort_by_key(|&(g, tau, _)| (g, tau));
         let c1 = match bias {
             Some(b) => v.check(b >= AN_BIAS_MIN_G),
             None => "-",
         };
-        let c2 = v.check(!fps.is_empty());
-        let ex = fps
+        let c2 = if points.is_empty() {
+            "-"
+        } else {
+            v.check(!below.is_empty())
+        };
+        let taus = |ps: &[&IsolinePoint]| {
+            if ps.is_empty() {
+                "none".to_string()
+            } else {
+                ps.iter()
+                    .map(|p| format!("{:.2}", f64::from(p.tau_pct) / 100.0))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            }
+        };
+        let ex = cells
             .first()
             .map(|&(g, t, q)| {
                 format!(
@@ -484,15 +537,54 @@ fn finding3(ix: &Index, out: &mut String) {
             .unwrap_or_else(|| "-".into());
         let _ = writeln!(
             body,
-            "| {s} | {} | {} | {ex} | {c1} | {c2} |",
+            "| {s} | {} | {} of {} ({}) | {} | {} | {ex} | {c1} | {c2} |",
             f(bias, 3),
-            fps.len()
+            below.len(),
+            points.len(),
+            taus(&below),
+            interpolated.len(),
+            cells.len()
         );
+        if !below.is_empty() && interpolated.len() == below.len() {
+            let gaps: Vec<String> = {
+                let mut g: Vec<String> = interpolated
+                    .iter()
+                    .map(|p| {
+                        format!(
+                            "{:.2} -> {:.2}",
+                            f64::from(p.g_below_pct) / 100.0,
+                            f64::from(p.g_above_pct) / 100.0
+                        )
+                    })
+                    .collect();
+                g.dedup();
+                g
+            };
+            let _ = writeln!(
+                notes,
+                "- {s}: the isoline's dip below the diagonal comes only from interpolating across the {} gap in G \
+                 (no sampled G < tau reaches Q = 0.8 there){}.",
+                gaps.join(", "),
+                if cells.is_empty() {
+                    "; no map cell shows a false positive"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
+    if !notes.is_empty() {
+        let _ = write!(body, "\n{notes}");
     }
     section(
         out,
         "3. AN is biased: its Q = 0.8 isoline lies well above the diagonal; for G > 0.9 it shows false positives",
-        &format!("per scenario: AN's isoline bias >= {AN_BIAS_MIN_G}; at least one (G, tau) with G > 0.9, G < tau and quorum map >= 0.8."),
+        &format!(
+            "per scenario: AN's isoline bias >= {AN_BIAS_MIN_G}; and, as the paper's figure shows it, AN's Q = 0.8 \
+             isoline drops below the diagonal (G at Q = 0.8 < tau) for at least one tau > 0.9. Reported beside it, not \
+             judged: the quorum-map cells with G > 0.9, G < tau and Q >= 0.8, i.e. false positives at a sampled G. \
+             A dip is \"only interpolated\" when the first sampled G reaching Q = 0.8 is not below tau."
+        ),
         &v,
         &body,
     );
@@ -624,10 +716,11 @@ fn finding6(ix: &Index, out: &mut String) {
             body,
             "| {s} | {neg} of {} | {} | {} |",
             rhos.len(),
-            f(super::stats::median(&rhos), 2),
+            f(median(&rhos), 2),
             f(mean_t, 0)
         );
     }
+    // The paper's latency order: HD25 fastest, then HD100, then LD25.
     let order = ["hd25", "hd100", "ld25"];
     if order.iter().all(|n| means.contains_key(n)) {
         v.check(means["hd25"] < means["hd100"] && means["hd100"] < means["ld25"]);
@@ -652,64 +745,117 @@ fn finding6(ix: &Index, out: &mut String) {
 
 fn finding7(ix: &Index, out: &mut String) {
     let mut v = Verdict::new();
-    let mut body = String::from("| scenario | T_m [s] | E_r AN_t | E_r k1 / k2 / k3 | T_r AN_t [s] | T_r k1 [s] | k1 lowers E_r | k1 raises T_r | k3 loses it |\n|---|---|---|---|---|---|---|---|---|\n");
+    let mut body = String::from(
+        "| scenario | T_m [s] | E_r AN_t | E_r k1 / k2 / k3 | T_r AN_t [s] | T_r k1 [s] | E_r k1 - AN_t (pairs) | \
+         T_r k1 - AN_t [s] (pairs) | E_r k3 - k1 (pairs) | k1 lowers E_r | k1 raises T_r | k3 loses it |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let diff = |d: Option<(f64, usize)>, digits: usize| match d {
+        Some((x, n)) => format!("{x:+.digits$} ({n})"),
+        None => "-".into(),
+    };
     for m in ix.scenarios() {
         let s = m.scenario.as_str();
         for (t, ant, ks) in Index::rows(m) {
             let r_ant = ix.res(s, ant);
-            let rk: Vec<Option<(f64, Option<f64>)>> =
+            let rk: Vec<Option<&[&ResilienceRow]>> =
                 ks.iter().map(|&k| ix.res(s, Some(k))).collect();
             let k1 = rk.first().copied().flatten();
-            let k3 = rk.get(2).copied().flatten();
-            let c1 = match (r_ant, k1) {
-                (Some(a), Some(b)) => v.check(b.0 < a.0),
-                _ => "-",
+            let k3 = if ks.len() >= 3 {
+                rk.last().copied().flatten()
+            } else {
+                None
             };
-            let c2 = match (r_ant.and_then(|a| a.1), k1.and_then(|b| b.1)) {
-                (Some(a), Some(b)) => v.check(b > a),
-                _ => "-",
+            let cloud = |rows: Option<&[&ResilienceRow]>| {
+                rows.map(|r| resilience::cloud(r.iter().copied()))
             };
-            let c3 = match (k1, k3) {
-                (Some(a), Some(b)) => v.check(b.0 > a.0),
-                _ => "-",
-            };
-            let e_rs: Vec<String> = rk.iter().map(|r| f(r.map(|x| x.0), 3)).collect();
+            let (c_ant, c_k1) = (cloud(r_ant), cloud(k1));
+            let d_e = r_ant
+                .zip(k1)
+                .and_then(|(a, b)| median_paired(&e_r_by_pair(a), &e_r_by_pair(b)));
+            let d_t = r_ant
+                .zip(k1)
+                .and_then(|(a, b)| median_paired(&t_r_by_pair(a), &t_r_by_pair(b)));
+            let d_k3 = k1
+                .zip(k3)
+                .and_then(|(a, b)| median_paired(&e_r_by_pair(a), &e_r_by_pair(b)));
+            let c1 = d_e.map(|(x, _)| v.check(x < 0.0)).unwrap_or("-");
+            let c2 = d_t.map(|(x, _)| v.check(x > 0.0)).unwrap_or("-");
+            let c3 = d_k3.map(|(x, _)| v.check(x > 0.0)).unwrap_or("-");
+            let e_rs: Vec<String> = rk
+                .iter()
+                .map(|r| f(cloud(*r).and_then(|c| c.e_r_all), 3))
+                .collect();
             let _ = writeln!(
                 body,
-                "| {s} | {t} | {} | {} | {} | {} | {c1} | {c2} | {c3} |",
-                f(r_ant.map(|x| x.0), 3),
+                "| {s} | {t} | {} | {} | {} | {} | {} | {} | {} | {c1} | {c2} | {c3} |",
+                f(c_ant.and_then(|c| c.e_r_all), 3),
                 e_rs.join(" / "),
-                f(r_ant.and_then(|x| x.1), 1),
-                f(k1.and_then(|x| x.1), 1)
+                f(c_ant.and_then(|c| c.t_r_fitted), 1),
+                f(c_k1.and_then(|c| c.t_r_fitted), 1),
+                diff(d_e, 3),
+                diff(d_t, 1),
+                diff(d_k3, 3),
             );
         }
     }
     let _ = writeln!(
         body,
-        "\nWeibull fits (T_r = lambda Gamma(1 + 1/rho)) against the Kaplan-Meier curve of the same episodes \
-         (km_curve.csv); sup |S_KM - S_Weibull| is the largest gap at the KM steps:\n\n\
-         | scenario | protocol | T_m [s] | k | episodes | censored | rho | lambda [s] | T_r [s] | sup gap |\n|---|---|---|---|---|---|---|---|---|---|"
+        "\nWeibull fits per configuration (T_r = lambda Gamma(1 + 1/rho), fitted per pair with at least {} episodes) \
+         and their check against the Kaplan-Meier curve of the same episodes: sup |S_KM - S_Weibull| is the largest \
+         gap at the KM steps. The check pair (most episodes) is the one fig_recovery_km draws and km_curve.csv lists.\n\n\
+         | scenario | protocol | T_m [s] | k | pairs fitted | median rho | median lambda [s] | median T_r [s] | \
+         median / max sup gap | check pair (G, tau): episodes, censored, sup gap |\n|---|---|---|---|---|---|---|---|---|---|",
+        resilience::MIN_EPISODES_FOR_FIT
     );
-    for r in &ix.tables.resilience {
-        let _ = writeln!(
-            body,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            r.scenario,
-            r.config.protocol.as_str(),
-            r.config.t_m_s,
-            r.config.k,
-            r.episodes,
-            r.censored,
-            f(r.weibull.map(|w| w.shape), 3),
-            f(r.weibull.map(|w| w.scale), 1),
-            f(r.t_r, 1),
-            f(r.km_sup_distance, 3)
-        );
+    for m in ix.scenarios() {
+        for &c in &m.configs {
+            let rows: Vec<&ResilienceRow> = ix.res(&m.scenario, Some(c)).unwrap_or(&[]).to_vec();
+            let fits: Vec<_> = rows
+                .iter()
+                .filter_map(|r| Some((r.weibull?, r.km_sup_distance?)))
+                .collect();
+            let rho: Vec<f64> = fits.iter().map(|(w, _)| w.shape).collect();
+            let lambda: Vec<f64> = fits.iter().map(|(w, _)| w.scale).collect();
+            let gaps: Vec<f64> = fits.iter().map(|(_, g)| *g).collect();
+            let cl = resilience::cloud(rows.iter().copied());
+            let check = resilience::check_pair(rows.iter().copied())
+                .map(|r| {
+                    format!(
+                        "({:.2}, {:.2}): {}, {}, {}",
+                        f64::from(r.g_pct) / 100.0,
+                        f64::from(r.tau_pct) / 100.0,
+                        r.episodes,
+                        r.censored,
+                        f(r.km_sup_distance, 3)
+                    )
+                })
+                .unwrap_or_else(|| "-".into());
+            let _ = writeln!(
+                body,
+                "| {} | {} | {} | {} | {} of {} | {} | {} | {} | {} / {} | {check} |",
+                m.scenario,
+                c.protocol.as_str(),
+                c.t_m_s,
+                c.k,
+                cl.fitted,
+                cl.pairs,
+                f(median(&rho), 3),
+                f(median(&lambda), 1),
+                f(cl.t_r_fitted, 1),
+                f(median(&gaps), 3),
+                f(gaps.iter().copied().reduce(f64::max), 3),
+            );
+        }
     }
     section(
         out,
         "7. AN_t^k with k = 1 lowers E_r relative to AN_t and raises T_r; large k (data starvation) loses the effect",
-        "per scenario and T_m: E_r(k1) < E_r(AN_t); T_r(k1) > T_r(AN_t) (where both were fitted); E_r(k3) > E_r(k1).",
+        "per scenario and T_m, on the per-pair values of the resilience set |G - tau| <= 0.05 (each configuration is a \
+         cloud of pairs): the median over pairs of the paired difference E_r(k1) - E_r(AN_t) (same G, tau) is < 0; \
+         the median over pairs fitted in both of T_r(k1) - T_r(AN_t) is > 0; the median over pairs of \
+         E_r(k3) - E_r(k1) is > 0. The E_r and T_r columns are per-pair medians: E_r over every pair, T_r over the \
+         fitted pairs; the counts in parentheses are the pairs compared.",
         &v,
         &body,
     );

@@ -1,11 +1,10 @@
-//! The output tables: one row struct per CSV, built from an [`Aggregate`], written with exact headers.
+//! The output tables: one row struct per CSV (built by [`super::analysis`]), written with exact headers.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::accumulate::Aggregate;
-use super::stats::{median_u32, SurvivalStep, Weibull};
-use super::{isolines, latency, resilience, ConfigId, MetricsError, DETECT_LEVEL, REJECT_LEVEL};
+pub use super::resilience::ResilienceRow;
+use super::{ConfigId, MetricsError};
 
 /// What the figures and the summary need to know about a scenario beyond its rows.
 #[derive(Clone, Debug, PartialEq)]
@@ -59,22 +58,6 @@ pub struct LatencyRow {
     pub t_c: Option<f64>,
 }
 
-#[derive(Clone, Debug, PartialEq)]
-pub struct ResilienceRow {
-    pub scenario: String,
-    pub config: ConfigId,
-    pub episodes: u64,
-    pub censored: u64,
-    /// Episodes / (R N).
-    pub e_r: f64,
-    /// Weibull mean recovery time in seconds; None below [`super::stats::MIN_EPISODES_FOR_FIT`] episodes.
-    pub t_r: Option<f64>,
-    pub weibull: Option<Weibull>,
-    /// Largest gap between the Kaplan-Meier curve and the fitted Weibull survival.
-    pub km_sup_distance: Option<f64>,
-    pub km: Vec<SurvivalStep>,
-}
-
 /// Every table of a reproduction, for any number of scenarios.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Tables {
@@ -101,6 +84,29 @@ impl Tables {
         self.scenarios.iter().find(|s| s.scenario == name)
     }
 
+    /// The resilience rows (one per pair) of one configuration.
+    pub fn resilience_of<'a>(
+        &'a self,
+        scenario: &'a str,
+        config: ConfigId,
+    ) -> impl Iterator<Item = &'a ResilienceRow> + 'a {
+        self.resilience
+            .iter()
+            .filter(move |r| r.scenario == scenario && r.config == config)
+    }
+
+    /// Each configuration's fit-check pair, in scenario and configuration order.
+    pub fn km_check_pairs(&self) -> Vec<&ResilienceRow> {
+        self.scenarios
+            .iter()
+            .flat_map(|s| {
+                s.configs.iter().filter_map(|&c| {
+                    super::resilience::check_pair(self.resilience_of(&s.scenario, c))
+                })
+            })
+            .collect()
+    }
+
     /// The quorum map value at (scenario, config, G, tau), if present.
     pub fn q(&self, scenario: &str, config: ConfigId, g_pct: u8, tau_pct: u8) -> Option<f64> {
         self.quorum_map
@@ -115,100 +121,15 @@ impl Tables {
     }
 }
 
-impl Aggregate {
-    /// All tables of this scenario. Empty (no rows) before any run was added.
-    pub fn tables(&self) -> Tables {
-        let s = &self.shape;
-        let runs = self.runs();
-        let mut t = Tables {
-            scenarios: vec![ScenarioMeta {
-                scenario: s.scenario.clone(),
-                n: s.n,
-                min_messages: s.min_messages,
-                runs: runs as u32,
-                duration_s: s.duration_s,
-                configs: s.configs.clone(),
-            }],
-            ..Tables::default()
-        };
-        if runs == 0 {
-            return t;
-        }
-        let n = f64::from(s.n);
-        let r_n = runs as f64 * n;
-        let duration = s.duration_s as usize;
-        let (n_g, n_tau) = (s.g_percents.len(), s.tau_percents.len());
-        for (ci, &config) in s.configs.iter().enumerate() {
-            for second in 0..duration {
-                t.diversity.push(DiversityRow {
-                    scenario: s.scenario.clone(),
-                    config,
-                    time_s: second as u32 + 1,
-                    m_frac: self.diversity_sum[ci * duration + second] as f64 / (r_n * (n - 1.0)),
-                });
-            }
-            // map[g][tau]
-            let mut map = vec![vec![0.0; n_tau]; n_g];
-            for (gi, &g_pct) in s.g_percents.iter().enumerate() {
-                for (ti, &tau_pct) in s.tau_percents.iter().enumerate() {
-                    let cell = (ci * n_g + gi) * n_tau + ti;
-                    let series = &self.quorum_sum[cell * duration..(cell + 1) * duration];
-                    let q = median_u32(series).unwrap_or(0.0) / r_n;
-                    map[gi][ti] = q;
-                    t.quorum_map.push(QuorumMapRow {
-                        scenario: s.scenario.clone(),
-                        config,
-                        g_pct,
-                        tau_pct,
-                        q,
-                    });
-                }
-            }
-            for (ti, &tau_pct) in s.tau_percents.iter().enumerate() {
-                let column: Vec<f64> = map.iter().map(|row| row[ti]).collect();
-                t.isolines.push(IsolineRow {
-                    scenario: s.scenario.clone(),
-                    config,
-                    tau_pct,
-                    g_detect: isolines::crossing(&s.g_percents, &column, DETECT_LEVEL),
-                    g_reject: isolines::crossing(&s.g_percents, &column, REJECT_LEVEL),
-                });
-                let selected = latency::select_g(&s.g_percents, tau_pct, &column);
-                let t_c = selected.and_then(|gi| {
-                    let cell = (ci * n_g + gi) * n_tau + ti;
-                    let per_run: Vec<u32> =
-                        self.latency_by_run.iter().map(|run| run[cell]).collect();
-                    median_u32(&per_run)
-                });
-                t.latency.push(LatencyRow {
-                    scenario: s.scenario.clone(),
-                    config,
-                    tau_pct,
-                    g_pct: selected.map(|gi| s.g_percents[gi]),
-                    t_c,
-                });
-            }
-            let stride = duration + 1;
-            t.resilience.push(resilience::row(
-                &s.scenario,
-                config,
-                &self.episodes_closed[ci * stride..(ci + 1) * stride],
-                &self.episodes_censored[ci * stride..(ci + 1) * stride],
-                r_n,
-            ));
-        }
-        t
-    }
-}
-
 pub const DIVERSITY_HEADER: &str = "scenario,protocol,t_m,k,time_s,m_frac";
 pub const QUORUM_MAP_HEADER: &str = "scenario,protocol,t_m,k,g,tau,q";
 pub const ISOLINES_HEADER: &str = "scenario,protocol,t_m,k,tau,g_detect,g_reject";
 pub const LATENCY_HEADER: &str = "scenario,protocol,t_m,k,tau,g,t_c";
-pub const RESILIENCE_HEADER: &str = "scenario,protocol,t_m,k,episodes,censored,e_r,t_r";
-/// Not part of the output contract: the Kaplan-Meier curve and the fitted Weibull survival at each step.
+pub const RESILIENCE_HEADER: &str = "scenario,protocol,t_m,k,g,tau,episodes,censored,e_r,t_r";
+/// Not part of the output contract: for each configuration's fit-check pair ([`super::resilience::check_pair`]),
+/// the Kaplan-Meier curve and the fitted Weibull survival at each step.
 pub const KM_HEADER: &str =
-    "scenario,protocol,t_m,k,time_s,at_risk,events,km_survival,weibull_survival";
+    "scenario,protocol,t_m,k,g,tau,time_s,at_risk,events,km_survival,weibull_survival";
 
 /// A percent as a fraction with two decimals, exactly (52 -> "0.52").
 pub fn pct(p: u8) -> String {
@@ -270,16 +191,26 @@ pub fn csv_files(t: &Tables) -> Vec<(&'static str, String)> {
         );
     }
     let mut res = format!("{RESILIENCE_HEADER}\n");
-    let mut km = format!("{KM_HEADER}\n");
     for r in &t.resilience {
-        let k = key(&r.scenario, &r.config);
         let _ = writeln!(
             res,
-            "{k},{},{},{},{}",
+            "{},{},{},{},{},{},{}",
+            key(&r.scenario, &r.config),
+            pct(r.g_pct),
+            pct(r.tau_pct),
             r.episodes,
             r.censored,
             r.e_r,
             opt(r.t_r)
+        );
+    }
+    let mut km = format!("{KM_HEADER}\n");
+    for r in t.km_check_pairs() {
+        let k = format!(
+            "{},{},{}",
+            key(&r.scenario, &r.config),
+            pct(r.g_pct),
+            pct(r.tau_pct)
         );
         for s in &r.km {
             let w = r.weibull.map(|w| w.survival(s.time));
