@@ -251,7 +251,14 @@ impl RunAccumulator {
                 }
             }
         }
-        let mut episodes = Vec::new();
+        // Counted first, so the list is one allocation whatever the run's length.
+        let occupied = self
+            .closed_hist
+            .iter()
+            .zip(&self.censored_hist)
+            .filter(|&(&c, &z)| c + z > 0)
+            .count();
+        let mut episodes = Vec::with_capacity(occupied);
         for (cell, (closed, censored)) in self
             .closed_hist
             .chunks_exact(stride)

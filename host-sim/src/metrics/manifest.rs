@@ -57,7 +57,7 @@ fn conventions() -> Value {
     json!({
         "sampling": "one observation per robot per simulated second, t = 1..=duration_s, the state at the end of second t, counted from the run's start (ARK's start-up included, nothing subtracted)",
         "first_sample_s": 1,
-        "authors_sample_index": "the authors' analysis indexes its 1 Hz samples from 0 (every 10th line of the 10 Hz log, aligned to the run's end), sample i being about the end of second i + 1: here t = i + 1. A detected T_c here is theirs + 1 s; never detected is duration_s in both",
+        "authors_sample_index": "the authors' analysis (data_extractor.py) indexes its 1 Hz samples from 0: it keeps every 10th line of the 10 Hz per-robot log and pads missing samples at the front, so the last sample is the run's last second and sample i lies within the 0.9 s before the end of second i + 1. Here t = i + 1: a detected T_c here is theirs + 1 s; never detected is duration_s in both (their `ticks`, the sample count)",
         "quorum_map": "median over t of the run-averaged Q(t) (sum over runs of robots with b_q = 1, divided by R N)",
         "detect_level": DETECT_LEVEL,
         "reject_level": REJECT_LEVEL,
