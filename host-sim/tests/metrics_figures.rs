@@ -131,6 +131,19 @@ fn every_figure_renders_as_png_and_svg() {
         );
         assert!(svg.contains("AN_t^k k3"), "{name}.svg lacks the legend");
     }
+    // The resilience scatter draws every fitted pair (a cloud per configuration), not one point each.
+    let fitted = t.resilience.iter().filter(|r| r.t_r.is_some()).count();
+    let configs: usize = t.scenarios.iter().map(|s| s.configs.len()).sum();
+    assert!(
+        fitted > 10 * configs,
+        "the synthetic data fits {fitted} pairs"
+    );
+    let svg = std::fs::read_to_string(dir.join("fig_resilience.svg")).unwrap();
+    assert!(
+        svg.matches("<circle").count() >= fitted,
+        "one circle per fitted pair at least"
+    );
+    assert!(svg.contains("median of the pairs"), "fig_resilience legend");
     if std::env::var_os("METRICS_FIGURES_DIR").is_none() {
         std::fs::remove_dir_all(&dir).unwrap();
     }
