@@ -81,6 +81,7 @@ impl Aggregate {
                 });
             }
             let stride = duration + 1;
+            let first_row = t.resilience.len();
             for (pi, &pair) in pairs.iter().enumerate() {
                 let at = (ci * pairs.len() + pi) * stride;
                 t.resilience.push(resilience::row(
@@ -91,6 +92,15 @@ impl Aggregate {
                     &self.episodes_censored[at..at + stride],
                     r_n,
                 ));
+            }
+            // Only the check pair's Kaplan-Meier curve is drawn and written; the others would hold up to
+            // duration steps for each of the grid's thousands of rows.
+            let rows = &mut t.resilience[first_row..];
+            let check = resilience::check_pair(rows.iter()).map(|r| (r.g_pct, r.tau_pct));
+            for r in rows.iter_mut() {
+                if check != Some((r.g_pct, r.tau_pct)) {
+                    r.km = Vec::new();
+                }
             }
         }
         t

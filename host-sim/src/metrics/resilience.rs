@@ -67,6 +67,8 @@ pub struct ResilienceRow {
     pub weibull: Option<Weibull>,
     /// Largest gap between the Kaplan-Meier curve and the fitted Weibull survival.
     pub km_sup_distance: Option<f64>,
+    /// The Kaplan-Meier curve of the episodes. The tables keep it only for each configuration's
+    /// [`check_pair`] (empty for the other rows).
     pub km: Vec<SurvivalStep>,
 }
 
