@@ -3,6 +3,7 @@
 use std::collections::HashMap;
 use std::ops::Range;
 
+use plotters::coord::combinators::BindKeyPoints;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -37,6 +38,23 @@ fn adaptive(v: &f64) -> String {
     } else {
         format!("{v:.1e}")
     }
+}
+
+/// The 1-2-5 values of each decade within [lo, hi]: tick labels for a log axis (plotters' own labels only the
+/// powers of ten on a short range).
+fn one_two_five(lo: f64, hi: f64) -> Vec<f64> {
+    let mut out = Vec::new();
+    let mut decade = 10f64.powi(libm::floor(libm::log10(lo.max(1e-9))) as i32);
+    while decade <= hi {
+        for m in [1.0, 2.0, 5.0] {
+            let v = m * decade;
+            if v >= lo && v <= hi {
+                out.push(v);
+            }
+        }
+        decade *= 10.0;
+    }
+    out
 }
 
 /// A panel's axes: caption, ranges, labelled axes with units, light grid.
@@ -406,13 +424,18 @@ impl PanelPainter for Resilience<'_> {
             .margin_bottom(4)
             .x_label_area_size(42)
             .y_label_area_size(58)
-            .build_cartesian_2d(0.0..x_max, (y_lo..y_hi).log_scale())
+            .build_cartesian_2d(
+                0.0..x_max,
+                (y_lo..y_hi)
+                    .log_scale()
+                    .with_key_points(one_two_five(y_lo, y_hi)),
+            )
             .map_err(plot_err)?;
         c.configure_mesh()
             .x_desc(p.spacing.set("E_r [episodes per robot and run, per pair]"))
             .y_desc(p.spacing.set("T_r [s]"))
             .x_labels(6)
-            .y_labels(6)
+            .y_labels(12)
             .x_label_formatter(&adaptive)
             .y_label_formatter(&adaptive)
             .label_style((FONT, 13))
