@@ -1,6 +1,7 @@
 //! Accumulation, episode extraction, isolines, latency selection and the CSV contract, on hand-made inputs.
 
-use host_sim::metrics::tables::{csv_files, ResilienceRow};
+use host_sim::metrics::resilience::ResilienceRow;
+use host_sim::metrics::tables::csv_files;
 use host_sim::metrics::{
     isolines, latency, resilience, Aggregate, ConfigId, EpisodeBin, ProtocolName, RunAccumulator,
     ScenarioShape, Tables,

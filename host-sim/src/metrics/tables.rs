@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-pub use super::resilience::ResilienceRow;
+use super::resilience::ResilienceRow;
 use super::{ConfigId, MetricsError};
 
 /// What the figures and the summary need to know about a scenario beyond its rows.
