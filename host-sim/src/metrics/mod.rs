@@ -16,29 +16,34 @@
 //! let mut agg = Aggregate::new(&shape);
 //! for run in runs { agg.add_run(&run)?; }
 //! let mut tables = Tables::default();
-//! tables.extend(agg.tables());                                // one per scenario
+//! tables.extend(agg.tables());                                // one per scenario (analysis.rs)
 //! tables::write_csv(dir, &tables)?; figures::draw_all(dir, &tables)?; summary::write(dir, &tables)?;
 //! manifest::write(dir, &tables, &experiment_parameters, &seeds, wall_time_s)?;
 //! ```
 //!
 //! Conventions (the authors log once per simulated second):
-//! - Seconds are `t = 1..=duration_s`; an observation at second t is the robot's state at the end of second t.
-//!   Observations with `t = 0` or `t > duration_s` are ignored (and trip a debug assertion).
+//! - Seconds are `t = 1..=duration_s`, counted from the run's start (ARK's start-up included, nothing is
+//!   subtracted); an observation at second t is the robot's state at the end of second t. Observations with
+//!   `t = 0` or `t > duration_s` are ignored (and trip a debug assertion). T_c is such a t. The authors' 1 Hz
+//!   samples carry a 0-based index i, sample i being (about) the end of second i + 1: t = i + 1.
 //! - G and tau are integer percents: G_j = 52 + 4 j, tau = 50..=100; b_q(tau = p/100) is
 //!   `max_percent.is_some_and(|m| p <= m)`. No floating-point comparison decides membership anywhere.
 //! - Q(t) = (robots with b_q = 1) / N. Detection at second t: at least 0.8 N robots (`5 count >= 4 N`).
-//! - Error episodes only for pairs with |G - tau| <= 5 percent points; see [`accumulate`].
+//! - Error episodes only for pairs with |G - tau| <= 5 percent points, kept per pair; see [`accumulate`] and
+//!   [`resilience`].
 
 pub mod accumulate;
+pub mod analysis;
 pub mod isolines;
 pub mod latency;
 pub mod manifest;
+pub mod paper;
 pub mod resilience;
 pub mod stats;
 pub mod summary;
 pub mod tables;
 
-pub use accumulate::{Aggregate, RunAccumulator, RunResult};
+pub use accumulate::{Aggregate, EpisodeBin, RunAccumulator, RunResult};
 pub use tables::Tables;
 
 use serde::{Deserialize, Serialize};
@@ -72,10 +77,6 @@ pub struct ConfigId {
     pub k: u16,
 }
 
-/// The paper's timeout means, in seconds, ascending (the figure rows).
-pub const PAPER_T_M_S: [u32; 5] = [60, 120, 180, 300, 600];
-/// The paper's minimum buffer size B_m.
-pub const PAPER_MIN_MESSAGES: u8 = 5;
 /// Detection isoline and latency level (Q >= 0.8), as a fraction.
 pub const DETECT_LEVEL: f64 = 0.8;
 /// Rejection isoline level (Q <= 0.2).
@@ -113,15 +114,15 @@ impl ScenarioShape {
             t_m_s: 0,
             k: 0,
         }];
-        for &t_m_s in &PAPER_T_M_S {
+        for &t_m_s in &paper::T_M_S {
             configs.push(ConfigId {
                 protocol: ProtocolName::AnT,
                 t_m_s,
                 k: 0,
             });
         }
-        for k in paper_ks(n) {
-            for &t_m_s in &PAPER_T_M_S {
+        for k in paper::ks(n) {
+            for &t_m_s in &paper::T_M_S {
                 configs.push(ConfigId {
                     protocol: ProtocolName::AnTk,
                     t_m_s,
@@ -132,10 +133,10 @@ impl ScenarioShape {
         ScenarioShape {
             scenario: scenario.to_string(),
             n,
-            min_messages: PAPER_MIN_MESSAGES,
+            min_messages: paper::MIN_MESSAGES,
             configs,
-            g_percents: (0..13u8).map(|j| 52 + 4 * j).collect(),
-            tau_percents: (50..=100u8).collect(),
+            g_percents: paper::G_PERCENTS.to_vec(),
+            tau_percents: paper::tau_percents(),
             duration_s,
         }
     }
@@ -163,11 +164,6 @@ impl ScenarioShape {
         }
         Ok(())
     }
-}
-
-/// k1 = 1, k2 = N/5, k3 = 2N/5 (integer division; at least 1).
-pub fn paper_ks(n: u16) -> [u16; 3] {
-    [1, (n / 5).max(1), (2 * n / 5).max(1)]
 }
 
 /// Errors of the metrics layer: inconsistent inputs and I/O.
