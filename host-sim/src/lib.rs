@@ -16,5 +16,7 @@ pub mod sim;
 pub mod trace;
 pub mod world;
 pub mod bench;
+pub mod merge;
 pub mod runfile;
+pub mod shard;
 pub mod sweep;

@@ -9,6 +9,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use host_sim::experiment::ExperimentFile;
+use host_sim::shard::Shard;
 use host_sim::sweep::{sweep, SweepOptions};
 
 #[derive(Parser)]
@@ -42,6 +43,11 @@ struct Common {
     /// Stop after simulating this many runs, leaving the sweep for --resume (testing).
     #[arg(long, hide = true)]
     stop_after: Option<usize>,
+    /// Simulate only shard I of N of the (scenario, run) units into a shared --out (keeping its
+    /// finished runs), and merge nothing: `host-sim merge OUT` does, once every shard is done.
+    /// Default under a Slurm array job: the task's position in the array.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<Shard>,
 }
 
 #[derive(Subcommand)]
@@ -86,10 +92,23 @@ enum Command {
         #[arg(long = "scenario")]
         scenarios: Vec<String>,
     },
+    /// Merge the runs that shards wrote into OUT: tables, summary, figures, manifest. Lists the
+    /// missing runs and fails, writing nothing, unless every run is there.
+    Merge {
+        /// The shards' shared output directory.
+        out: PathBuf,
+        /// Write tables and summary but no figures.
+        #[arg(long)]
+        no_figures: bool,
+    },
 }
 
 fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
     let exp = file.resolve()?;
+    let shard = match c.shard {
+        Some(s) => Some(s),
+        None => Shard::from_slurm(|k| std::env::var(k).ok())?,
+    };
     let opts = SweepOptions {
         out: c.out.clone(),
         jobs: c.jobs,
@@ -98,8 +117,15 @@ fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
         stop_after: c.stop_after,
         skip_figures: c.no_figures,
         trace: c.trace.clone(),
+        shard,
     };
     let r = sweep(&exp, &opts)?;
+    if let Some(s) = shard {
+        let done = r.simulated + r.reused == r.units;
+        eprintln!("shard {s}: {} of its {} runs simulated, {} reused, {:.1} s", r.simulated, r.units, r.reused, r.simulate_s);
+        eprintln!("{}", if done { format!("shard done; `host-sim merge {}` once every shard is", c.out.display()) } else { "incomplete: run this shard again".into() });
+        return Ok(());
+    }
     let robot_s: f64 = exp.scenarios.iter().map(|s| s.shape.n as f64).sum::<f64>() * exp.file.runs as f64 * exp.file.duration_s as f64;
     eprintln!(
         "{} runs simulated, {} reused, simulation {:.1} s, merge and outputs {:.1} s{}",
@@ -122,7 +148,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         None => {
-            let common = Common { out: "results".into(), jobs: 0, resume: true, quiet: false, no_figures: false, trace: Vec::new(), stop_after: None };
+            let common = Common { out: "results".into(), jobs: 0, resume: true, quiet: false, no_figures: false, trace: Vec::new(), stop_after: None, shard: None };
             ExperimentFile::paper(&[]).map_err(anyhow::Error::from).and_then(|f| run_sweep(f, &common))
         }
         Some(Command::Reproduce { runs, scenarios, duration, seed, common }) => ExperimentFile::paper(&scenarios)
@@ -138,6 +164,9 @@ fn main() -> ExitCode {
             .and_then(|t| ExperimentFile::from_toml(&t).map_err(|e| anyhow::anyhow!("{}: {e}", config.display())))
             .and_then(|f| run_sweep(f, &common)),
         Some(Command::Bench { runs, duration, jobs, scenarios }) => host_sim::bench::run(runs, duration, jobs, &scenarios),
+        Some(Command::Merge { out, no_figures }) => host_sim::merge::merge_directory(&out, no_figures).map(|r| {
+            eprintln!("{} runs merged in {:.1} s, outputs in {}", r.runs, r.merge_s, out.display());
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

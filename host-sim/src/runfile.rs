@@ -162,6 +162,29 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     fs::rename(&tmp, path)
 }
 
+/// Creates `path` with `bytes` unless it exists, atomically and without replacing it: the
+/// bytes go to a temporary file named after this process, which is then hard-linked to
+/// `path`. Returns whether this call created it. Concurrent shards writing the same
+/// experiment file this way never see a partial file and never overwrite one another.
+pub fn write_once(path: &Path, bytes: &[u8]) -> std::io::Result<bool> {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0);
+    let tmp = path.with_file_name(format!(".{name}.{}.{nanos}.tmp", std::process::id()));
+    {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    let linked = fs::hard_link(&tmp, path);
+    // The link (if made) holds the bytes; the temporary name is never needed again.
+    let _ = fs::remove_file(&tmp);
+    match linked {
+        Ok(()) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
+        Err(e) => Err(e),
+    }
+}
+
 /// Reads a run file.
 pub fn read(path: &Path) -> anyhow::Result<RunResult> {
     let bytes = fs::read(path)?;
@@ -195,6 +218,17 @@ mod tests {
             let r = sample(n);
             assert_eq!(decode(&encode(&r)).unwrap(), r);
         }
+    }
+
+    #[test]
+    fn write_once_never_replaces() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("experiment.toml");
+        assert!(write_once(&p, b"first").unwrap());
+        assert!(!write_once(&p, b"second").unwrap());
+        assert_eq!(fs::read(&p).unwrap(), b"first");
+        // No temporary file is left behind.
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 
     #[test]

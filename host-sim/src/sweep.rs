@@ -1,16 +1,21 @@
 //! The experiment runner: every (scenario, run) in parallel, each finished run written
-//! atomically, then the runs merged in run order into the tables and figures.
+//! atomically, then the runs merged in run order into the tables and figures
+//! ([`crate::merge`]). With a [`Shard`] it simulates only that shard's units and leaves the
+//! merge to `host-sim merge`, so many machines can share one output directory.
 //!
 //! Layout of an output directory:
-//! - `experiment.toml`: the experiment, every default filled in; `--resume` refuses a
-//!   directory holding another experiment.
+//! - `experiment.toml`: the experiment, every default filled in, written once
+//!   ([`runfile::write_once`]); `--resume` and every shard refuse a directory holding another
+//!   experiment.
+//! - `shards.toml`: how many shards the directory is split into, written by the first shard;
+//!   a shard of another count is refused, since its units would overlap others'.
 //! - `runs/<scenario>/run-NNNNN.qsrun`: one file per finished run ([`crate::runfile`]).
 //! - the tables, figures, summary and `manifest.json` the metrics module writes. The manifest
 //!   records the wall time, so it is the one output that differs between two sweeps.
 //!
 //! A run's content depends on (experiment, scenario, run index) only, and the merge reads
-//! runs in index order, so the output bytes are the same for any `--jobs` and for an
-//! interrupted-and-resumed sweep.
+//! runs in index order, so the output bytes are the same for any `--jobs`, for an
+//! interrupted-and-resumed sweep and for any split into shards.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -21,8 +26,8 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
 use crate::experiment::{Experiment, ExperimentFile};
-use crate::metrics::{tables, Aggregate, Tables};
 use crate::runfile;
+use crate::shard::{self, Shard};
 use crate::sim::{simulate_traced, RunStats};
 use crate::trace::TraceRecorder;
 
@@ -44,6 +49,8 @@ pub struct SweepOptions {
     /// Robots whose behaviour inputs are recorded in every simulated run, into
     /// `OUT/traces/<scenario>/run-NNNNN/robot-<i>.qst` (see [`crate::trace`]).
     pub trace: Vec<u16>,
+    /// Simulate only this shard's units, keeping its finished ones, and merge nothing.
+    pub shard: Option<Shard>,
 }
 
 /// What a sweep did.
@@ -51,9 +58,11 @@ pub struct SweepOptions {
 pub struct SweepReport {
     /// Runs simulated by this call.
     pub simulated: usize,
-    /// Runs found finished in the directory.
+    /// Runs found finished in the directory (of this call's units).
     pub reused: usize,
-    /// Whether every run is finished and the outputs were written.
+    /// Units this call is responsible for: the whole experiment, or one shard's share.
+    pub units: usize,
+    /// Whether every run is finished and the outputs were written (never for a shard).
     pub complete: bool,
     /// Wall time of the simulation phase, seconds.
     pub simulate_s: f64,
@@ -63,50 +72,84 @@ pub struct SweepReport {
     pub stats: RunStats,
 }
 
-/// How the run's random streams are derived, for the manifest.
-#[derive(serde::Serialize)]
-struct SeedDerivation {
-    master: u64,
-    stream: &'static str,
-}
-
 /// Path of one run's file.
 pub fn run_path(out: &Path, scenario: &str, run: u32) -> PathBuf {
     out.join("runs").join(scenario).join(format!("run-{run:05}.qsrun"))
 }
 
-fn manifest(file: &ExperimentFile) -> Result<String> {
+/// The experiment as `experiment.toml` holds it.
+pub fn experiment_text(file: &ExperimentFile) -> Result<String> {
     toml::to_string(file).context("serialising the experiment")
+}
+
+/// Path of the file naming the shard count of a sharded directory.
+pub fn shards_path(out: &Path) -> PathBuf {
+    out.join("shards.toml")
+}
+
+/// The shard count `shards.toml` records, if the directory is sharded.
+pub fn recorded_shard_count(out: &Path) -> Result<Option<u32>> {
+    let path = shards_path(out);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let count = text.trim().strip_prefix("count = ").and_then(|n| n.parse::<u32>().ok());
+    count.map(Some).with_context(|| format!("{}: expected `count = N`, found {text:?}", path.display()))
+}
+
+/// Writes `experiment.toml` (or checks the one there) and, for a shard, `shards.toml`.
+fn claim_directory(exp: &Experiment, opts: &SweepOptions) -> Result<()> {
+    let out = &opts.out;
+    let manifest_path = out.join("experiment.toml");
+    let text = experiment_text(&exp.file)?;
+    if !runfile::write_once(&manifest_path, text.as_bytes()).with_context(|| format!("writing {}", manifest_path.display()))? {
+        let old = std::fs::read_to_string(&manifest_path)?;
+        if old != text {
+            let who = opts.shard.map(|s| format!(" than this shard {s}")).unwrap_or_default();
+            bail!("{} holds a different experiment{who} ({}); choose another --out", out.display(), manifest_path.display());
+        }
+        if !opts.resume && opts.shard.is_none() {
+            bail!("{} already holds this experiment; pass --resume to continue it or choose another --out", out.display());
+        }
+    }
+    if let Some(s) = opts.shard {
+        let path = shards_path(out);
+        runfile::write_once(&path, format!("count = {}\n", s.count).as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+        let recorded = recorded_shard_count(out)?;
+        if recorded != Some(s.count) {
+            bail!(
+                "{} is split into {} shards ({}), this process is shard {s}: pass --shard I/{0} \
+                 (a single resubmitted array task needs its --shard), or remove {} to split it anew",
+                out.display(),
+                recorded.map_or("?".into(), |c| c.to_string()),
+                path.display(),
+                path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+            );
+        }
+    }
+    Ok(())
 }
 
 /// Runs (or resumes) the experiment into `opts.out`.
 pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
     let out = &opts.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let manifest_path = out.join("experiment.toml");
-    let text = manifest(&exp.file)?;
-    if manifest_path.exists() {
-        let old = std::fs::read_to_string(&manifest_path)?;
-        if old != text {
-            bail!("{} holds a different experiment ({}); choose another --out", out.display(), manifest_path.display());
-        }
-        if !opts.resume {
-            bail!("{} already holds this experiment; pass --resume to continue it or choose another --out", out.display());
-        }
-    } else {
-        runfile::write_atomic(&manifest_path, text.as_bytes())?;
-    }
+    claim_directory(exp, opts)?;
     for s in &exp.scenarios {
         std::fs::create_dir_all(out.join("runs").join(&s.shape.scenario))?;
     }
 
-    // Every (scenario, run), the largest swarms first so the longest runs start early.
+    // Every (scenario, run) of this shard, the largest swarms first so the longest runs start early.
     let mut tasks: Vec<(usize, u32)> = Vec::new();
     let mut order: Vec<usize> = (0..exp.scenarios.len()).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(exp.scenarios[i].shape.n));
     for &si in &order {
         for run in 0..exp.file.runs {
-            tasks.push((si, run));
+            if opts.shard.is_none_or(|s| s.owns(shard::unit(si, exp.file.runs, run))) {
+                tasks.push((si, run));
+            }
         }
     }
     let jobs = if opts.jobs == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { opts.jobs };
@@ -122,7 +165,7 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
             .collect()
     });
     let todo: Vec<(usize, u32)> = tasks.iter().zip(&done).filter(|(_, &d)| !d).map(|(t, _)| *t).collect();
-    let mut report = SweepReport { reused: tasks.len() - todo.len(), ..Default::default() };
+    let mut report = SweepReport { reused: tasks.len() - todo.len(), units: tasks.len(), ..Default::default() };
 
     let bar = if opts.progress { ProgressBar::new(todo.len() as u64) } else { ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden()) };
     bar.set_style(
@@ -167,39 +210,13 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
             report.stats.fixes += s.fixes;
         }
     }
-    if report.simulated + report.reused < tasks.len() {
+    if report.simulated + report.reused < tasks.len() || opts.shard.is_some() {
         return Ok(report);
     }
     let t1 = Instant::now();
-    let tables = merge(exp, out)?;
-    tables::write_csv(out, &tables)?;
-    crate::metrics::summary::write(out, &tables)?;
-    if !opts.skip_figures {
-        crate::figures::draw_all(out, &tables)?;
-    }
+    let tables = crate::merge::merge(exp, out)?;
+    crate::merge::write_outputs(exp, out, &tables, opts.skip_figures, report.simulate_s, t1)?;
     report.merge_s = t1.elapsed().as_secs_f64();
-    let seeds = SeedDerivation {
-        master: exp.file.seed,
-        stream: "SplitMix64 chain over (master, FNV-1a-64(scenario name), run, robot, purpose); \
-                 purposes: placement 1, ranks 2, behaviour 3, actuators 4, channel 5, ARK 6, \
-                 protocol timeout family f 1000 + f",
-    };
-    crate::metrics::manifest::write(out, &tables, &exp.file, &seeds, report.simulate_s + report.merge_s)?;
     report.complete = true;
     Ok(report)
-}
-
-/// Merges every scenario's runs, in run order, into the tables.
-pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
-    let mut all = Tables::default();
-    for sc in &exp.scenarios {
-        let mut agg = Aggregate::new(&sc.shape);
-        for run in 0..exp.file.runs {
-            let path = run_path(out, &sc.shape.scenario, run);
-            let r = runfile::read(&path)?;
-            agg.add_run(&r).with_context(|| format!("merging {}", path.display()))?;
-        }
-        all.extend(agg.tables());
-    }
-    Ok(all)
 }

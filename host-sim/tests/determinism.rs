@@ -6,7 +6,7 @@ use common_support::{assert_same_tree, small_experiment, tree};
 use host_sim::sweep::{sweep, SweepOptions};
 
 fn opts(out: &std::path::Path, jobs: usize) -> SweepOptions {
-    SweepOptions { out: out.into(), jobs, resume: false, progress: false, stop_after: None, skip_figures: true, trace: Vec::new() }
+    SweepOptions { out: out.into(), jobs, resume: false, progress: false, stop_after: None, skip_figures: true, trace: Vec::new(), shard: None }
 }
 
 #[test]

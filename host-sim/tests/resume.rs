@@ -6,7 +6,7 @@ use common_support::{assert_same_tree, small_experiment};
 use host_sim::sweep::{run_path, sweep, SweepOptions};
 
 fn opts(out: &std::path::Path, resume: bool, stop_after: Option<usize>) -> SweepOptions {
-    SweepOptions { out: out.into(), jobs: 2, resume, progress: false, stop_after, skip_figures: true, trace: Vec::new() }
+    SweepOptions { out: out.into(), jobs: 2, resume, progress: false, stop_after, skip_figures: true, trace: Vec::new(), shard: None }
 }
 
 #[test]

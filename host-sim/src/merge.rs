@@ -1,0 +1,164 @@
+//! The merge: an output directory's runs, read in run order, into the tables, summary,
+//! figures and manifest. A sweep on one machine ends with it; `host-sim merge OUT` runs it on
+//! a directory that shards filled, and writes nothing unless every run is there and intact.
+
+use std::fmt;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+
+use crate::experiment::{Experiment, ExperimentFile};
+use crate::metrics::{tables, Aggregate, Tables};
+use crate::runfile;
+use crate::shard;
+use crate::sweep::{recorded_shard_count, run_path};
+
+/// How the run's random streams are derived, for the manifest.
+#[derive(serde::Serialize)]
+struct SeedDerivation {
+    master: u64,
+    stream: &'static str,
+}
+
+/// A run the merge needs but cannot read.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MissingRun {
+    /// Scenario name.
+    pub scenario: String,
+    /// Run index.
+    pub run: u32,
+    /// Its unit number in experiment order ([`shard::unit`]).
+    pub unit: u64,
+    /// `None`: no file; otherwise why the file does not read back.
+    pub damage: Option<String>,
+}
+
+/// The merge found runs missing or damaged, so it wrote nothing.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Incomplete {
+    /// The unreadable runs, in experiment order.
+    pub missing: Vec<MissingRun>,
+    /// Runs the experiment has.
+    pub total: u64,
+    /// Shard count recorded in the directory, to name the shards to rerun.
+    pub shards: Option<u32>,
+}
+
+impl fmt::Display for Incomplete {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "{} of {} runs are missing or damaged, so no table was written:", self.missing.len(), self.total)?;
+        let mut i = 0;
+        while i < self.missing.len() {
+            let m = &self.missing[i];
+            if let Some(why) = &m.damage {
+                writeln!(f, "  {} run {} (damaged: {why})", m.scenario, m.run)?;
+                i += 1;
+                continue;
+            }
+            // A range of consecutive absent runs of one scenario on one line.
+            let mut j = i;
+            while j + 1 < self.missing.len() {
+                let n = &self.missing[j + 1];
+                if n.damage.is_some() || n.scenario != m.scenario || n.run != self.missing[j].run + 1 {
+                    break;
+                }
+                j += 1;
+            }
+            let last = self.missing[j].run;
+            if j == i {
+                writeln!(f, "  {} run {} (absent)", m.scenario, m.run)?;
+            } else {
+                writeln!(f, "  {} runs {}-{last} (absent)", m.scenario, m.run)?;
+            }
+            i = j + 1;
+        }
+        if let Some(count) = self.shards {
+            let mut owners: Vec<u64> = self.missing.iter().map(|m| m.unit % u64::from(count) + 1).collect();
+            owners.dedup();
+            owners.sort_unstable();
+            owners.dedup();
+            let list: Vec<String> = owners.iter().map(|s| format!("{s}/{count}")).collect();
+            write!(f, "they belong to shard {}; run those again (--shard I/N), then merge", list.join(", "))
+        } else {
+            write!(f, "run the sweep again with --resume, then merge")
+        }
+    }
+}
+
+impl std::error::Error for Incomplete {}
+
+/// Merges every scenario's runs, in run order, into the tables. Fails with [`Incomplete`]
+/// (listing every unreadable run) if any run is absent or damaged.
+pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
+    let mut all = Tables::default();
+    let mut missing = Vec::new();
+    for (si, sc) in exp.scenarios.iter().enumerate() {
+        let mut agg = Aggregate::new(&sc.shape);
+        for run in 0..exp.file.runs {
+            let path = run_path(out, &sc.shape.scenario, run);
+            let damage = match std::fs::read(&path) {
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => Some(None),
+                Err(e) => Some(Some(e.to_string())),
+                Ok(bytes) => match runfile::decode(&bytes) {
+                    Err(e) => Some(Some(e.to_string())),
+                    // Once a run is missing nothing is written; the rest are only checked.
+                    Ok(r) if missing.is_empty() => {
+                        agg.add_run(&r).with_context(|| format!("merging {}", path.display()))?;
+                        None
+                    }
+                    Ok(_) => None,
+                },
+            };
+            if let Some(damage) = damage {
+                missing.push(MissingRun { scenario: sc.shape.scenario.clone(), run, unit: shard::unit(si, exp.file.runs, run), damage });
+            }
+        }
+        all.extend(agg.tables());
+    }
+    if !missing.is_empty() {
+        let total = exp.scenarios.len() as u64 * u64::from(exp.file.runs);
+        return Err(Incomplete { missing, total, shards: recorded_shard_count(out)? }.into());
+    }
+    Ok(all)
+}
+
+/// Writes the tables, summary, figures (unless `skip_figures`) and manifest into `out`. The
+/// manifest's wall time is `earlier_s` plus the time since `started`.
+pub fn write_outputs(exp: &Experiment, out: &Path, tables: &Tables, skip_figures: bool, earlier_s: f64, started: Instant) -> Result<()> {
+    tables::write_csv(out, tables)?;
+    crate::metrics::summary::write(out, tables)?;
+    if !skip_figures {
+        crate::figures::draw_all(out, tables)?;
+    }
+    let seeds = SeedDerivation {
+        master: exp.file.seed,
+        stream: "SplitMix64 chain over (master, FNV-1a-64(scenario name), run, robot, purpose); \
+                 purposes: placement 1, ranks 2, behaviour 3, actuators 4, channel 5, ARK 6, \
+                 protocol timeout family f 1000 + f",
+    };
+    crate::metrics::manifest::write(out, tables, &exp.file, &seeds, earlier_s + started.elapsed().as_secs_f64())?;
+    Ok(())
+}
+
+/// What `host-sim merge` did.
+#[derive(Clone, Debug)]
+pub struct MergeReport {
+    /// Runs merged.
+    pub runs: u64,
+    /// Wall time, seconds.
+    pub merge_s: f64,
+}
+
+/// `host-sim merge OUT`: the experiment in `out/experiment.toml`, every one of its runs, merged
+/// into the outputs. Nothing is written unless every run reads back intact.
+pub fn merge_directory(out: &Path, skip_figures: bool) -> Result<MergeReport> {
+    let started = Instant::now();
+    let path = out.join("experiment.toml");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: no experiment to merge here", path.display()))?;
+    let file = ExperimentFile::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let exp = file.resolve().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let tables = merge(&exp, out)?;
+    write_outputs(&exp, out, &tables, skip_figures, 0.0, started)?;
+    Ok(MergeReport { runs: exp.scenarios.len() as u64 * u64::from(exp.file.runs), merge_s: started.elapsed().as_secs_f64() })
+}
