@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what building and testing need on a fresh Debian machine. Idempotent.
 set -euo pipefail
-pkgs=(gcc-avr avr-libc binutils-avr simavr libelf-dev libzstd-dev zlib1g-dev pkg-config clang libclang-dev)
+# slurm-wlm and munge: scripts/test-slurm.sh runs host-sim's array jobs on a one-node cluster.
+pkgs=(gcc-avr avr-libc binutils-avr simavr libelf-dev libzstd-dev zlib1g-dev pkg-config clang libclang-dev slurm-wlm munge)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

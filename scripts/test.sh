@@ -21,4 +21,7 @@ status=0
 cargo test --workspace --release 2>&1 | tee "$log" || status=$?
 # One closing line over every test binary (cargo's own last line is the doc tests').
 awk '/^test result:/ { p += $4; f += $6; i += $8 } END { printf "tests: %d passed, %d failed, %d skipped\n", p, f, i }' "$log"
+
+echo "== host-sim on a one-node Slurm cluster: array of 4 shards + merge, a task cancelled and resubmitted"
+HOST_SIM="$PWD/target/release/host-sim" timeout --kill-after=30 600 scripts/test-slurm.sh || { echo "slurm test: FAILED"; status=1; }
 exit "$status"

@@ -47,7 +47,12 @@ pub struct Incomplete {
 
 impl fmt::Display for Incomplete {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(f, "{} of {} runs are missing or damaged, so no table was written:", self.missing.len(), self.total)?;
+        writeln!(
+            f,
+            "{} of {} runs are missing or damaged, so no table was written:",
+            self.missing.len(),
+            self.total
+        )?;
         let mut i = 0;
         while i < self.missing.len() {
             let m = &self.missing[i];
@@ -60,7 +65,10 @@ impl fmt::Display for Incomplete {
             let mut j = i;
             while j + 1 < self.missing.len() {
                 let n = &self.missing[j + 1];
-                if n.damage.is_some() || n.scenario != m.scenario || n.run != self.missing[j].run + 1 {
+                if n.damage.is_some()
+                    || n.scenario != m.scenario
+                    || n.run != self.missing[j].run + 1
+                {
                     break;
                 }
                 j += 1;
@@ -74,12 +82,20 @@ impl fmt::Display for Incomplete {
             i = j + 1;
         }
         if let Some(count) = self.shards {
-            let mut owners: Vec<u64> = self.missing.iter().map(|m| m.unit % u64::from(count) + 1).collect();
+            let mut owners: Vec<u64> = self
+                .missing
+                .iter()
+                .map(|m| m.unit % u64::from(count) + 1)
+                .collect();
             owners.dedup();
             owners.sort_unstable();
             owners.dedup();
             let list: Vec<String> = owners.iter().map(|s| format!("{s}/{count}")).collect();
-            write!(f, "they belong to shard {}; run those again (--shard I/N), then merge", list.join(", "))
+            write!(
+                f,
+                "they belong to shard {}; run those again (--shard I/N), then merge",
+                list.join(", ")
+            )
         } else {
             write!(f, "run the sweep again with --resume, then merge")
         }
@@ -104,28 +120,46 @@ pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
                     Err(e) => Some(Some(e.to_string())),
                     // Once a run is missing nothing is written; the rest are only checked.
                     Ok(r) if missing.is_empty() => {
-                        agg.add_run(&r).with_context(|| format!("merging {}", path.display()))?;
+                        agg.add_run(&r)
+                            .with_context(|| format!("merging {}", path.display()))?;
                         None
                     }
                     Ok(_) => None,
                 },
             };
             if let Some(damage) = damage {
-                missing.push(MissingRun { scenario: sc.shape.scenario.clone(), run, unit: shard::unit(si, exp.file.runs, run), damage });
+                missing.push(MissingRun {
+                    scenario: sc.shape.scenario.clone(),
+                    run,
+                    unit: shard::unit(si, exp.file.runs, run),
+                    damage,
+                });
             }
         }
         all.extend(agg.tables());
     }
     if !missing.is_empty() {
         let total = exp.scenarios.len() as u64 * u64::from(exp.file.runs);
-        return Err(Incomplete { missing, total, shards: recorded_shard_count(out)? }.into());
+        return Err(Incomplete {
+            missing,
+            total,
+            shards: recorded_shard_count(out)?,
+        }
+        .into());
     }
     Ok(all)
 }
 
 /// Writes the tables, summary, figures (unless `skip_figures`) and manifest into `out`. The
 /// manifest's wall time is `earlier_s` plus the time since `started`.
-pub fn write_outputs(exp: &Experiment, out: &Path, tables: &Tables, skip_figures: bool, earlier_s: f64, started: Instant) -> Result<()> {
+pub fn write_outputs(
+    exp: &Experiment,
+    out: &Path,
+    tables: &Tables,
+    skip_figures: bool,
+    earlier_s: f64,
+    started: Instant,
+) -> Result<()> {
     tables::write_csv(out, tables)?;
     crate::metrics::summary::write(out, tables)?;
     if !skip_figures {
@@ -137,7 +171,13 @@ pub fn write_outputs(exp: &Experiment, out: &Path, tables: &Tables, skip_figures
                  purposes: placement 1, ranks 2, behaviour 3, actuators 4, channel 5, ARK 6, \
                  protocol timeout family f 1000 + f",
     };
-    crate::metrics::manifest::write(out, tables, &exp.file, &seeds, earlier_s + started.elapsed().as_secs_f64())?;
+    crate::metrics::manifest::write(
+        out,
+        tables,
+        &exp.file,
+        &seeds,
+        earlier_s + started.elapsed().as_secs_f64(),
+    )?;
     Ok(())
 }
 
@@ -155,10 +195,17 @@ pub struct MergeReport {
 pub fn merge_directory(out: &Path, skip_figures: bool) -> Result<MergeReport> {
     let started = Instant::now();
     let path = out.join("experiment.toml");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("{}: no experiment to merge here", path.display()))?;
-    let file = ExperimentFile::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let exp = file.resolve().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("{}: no experiment to merge here", path.display()))?;
+    let file =
+        ExperimentFile::from_toml(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let exp = file
+        .resolve()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let tables = merge(&exp, out)?;
     write_outputs(&exp, out, &tables, skip_figures, 0.0, started)?;
-    Ok(MergeReport { runs: exp.scenarios.len() as u64 * u64::from(exp.file.runs), merge_s: started.elapsed().as_secs_f64() })
+    Ok(MergeReport {
+        runs: exp.scenarios.len() as u64 * u64::from(exp.file.runs),
+        merge_s: started.elapsed().as_secs_f64(),
+    })
 }

@@ -30,7 +30,11 @@ fn shard(i: u32, extra: &[&str], out: &Path) -> Output {
 }
 
 fn merge(out: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_host-sim")).arg("merge").arg(out).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_host-sim"))
+        .arg("merge")
+        .arg(out)
+        .output()
+        .unwrap()
 }
 
 fn stderr(o: &Output) -> String {
@@ -49,7 +53,14 @@ fn run_files(out: &Path) -> Vec<String> {
 }
 
 fn outputs_written(out: &Path) -> bool {
-    ["quorum_map.csv", "summary.md", "manifest.json", "fig_latency.png"].iter().any(|f| out.join(f).exists())
+    [
+        "quorum_map.csv",
+        "summary.md",
+        "manifest.json",
+        "fig_latency.png",
+    ]
+    .iter()
+    .any(|f| out.join(f).exists())
 }
 
 #[test]
@@ -61,32 +72,82 @@ fn four_shards_and_a_merge_equal_one_machine() {
     // Shard 2: units 1, 5 of hd25 (0-2), ld25 (3-5), hd100 (6-8).
     let o = shard(2, &[], parts.path());
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("shard 2/4: 2 of its 2 runs simulated"), "{}", stderr(&o));
-    assert_eq!(run_files(parts.path()), ["hd25/run-00001.qsrun", "ld25/run-00002.qsrun"]);
-    assert_eq!(std::fs::read_to_string(parts.path().join("shards.toml")).unwrap(), "count = 4\n");
+    assert!(
+        stderr(&o).contains("shard 2/4: 2 of its 2 runs simulated"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(
+        run_files(parts.path()),
+        ["hd25/run-00001.qsrun", "ld25/run-00002.qsrun"]
+    );
+    assert_eq!(
+        std::fs::read_to_string(parts.path().join("shards.toml")).unwrap(),
+        "count = 4\n"
+    );
 
     // The merge lists what is missing, names the shards that own it, and writes nothing.
     let o = merge(parts.path());
     assert!(!o.status.success());
     let msg = stderr(&o);
     assert!(msg.contains("7 of 9 runs are missing"), "{msg}");
-    assert!(msg.contains("hd25 run 0 (absent)") && msg.contains("hd100 runs 0-2 (absent)"), "{msg}");
+    assert!(
+        msg.contains("hd25 run 0 (absent)") && msg.contains("hd100 runs 0-2 (absent)"),
+        "{msg}"
+    );
     assert!(msg.contains("shard 1/4, 3/4, 4/4"), "{msg}");
     assert!(!outputs_written(parts.path()));
 
     // A shard of another experiment, or of another split, is refused before it simulates.
-    let o = host_sim(&["reproduce", "--runs", "3", "--duration", "31", "--quiet", "--shard", "1/4"], parts.path());
+    let o = host_sim(
+        &[
+            "reproduce",
+            "--runs",
+            "3",
+            "--duration",
+            "31",
+            "--quiet",
+            "--shard",
+            "1/4",
+        ],
+        parts.path(),
+    );
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("different experiment than this shard 1/4"), "{}", stderr(&o));
-    let o = host_sim(&["reproduce", "--runs", "3", "--duration", "30", "--quiet", "--shard", "1/3"], parts.path());
+    assert!(
+        stderr(&o).contains("different experiment than this shard 1/4"),
+        "{}",
+        stderr(&o)
+    );
+    let o = host_sim(
+        &[
+            "reproduce",
+            "--runs",
+            "3",
+            "--duration",
+            "30",
+            "--quiet",
+            "--shard",
+            "1/3",
+        ],
+        parts.path(),
+    );
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("split into 4 shards") && stderr(&o).contains("shards.toml"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("split into 4 shards") && stderr(&o).contains("shards.toml"),
+        "{}",
+        stderr(&o)
+    );
     assert_eq!(run_files(parts.path()).len(), 2);
 
     // Shard 3 from a Slurm array's environment: --array=5-8, task 7 is the third.
     let mut c = Command::new(env!("CARGO_BIN_EXE_host-sim"));
     c.args(EXPERIMENT).arg("--out").arg(parts.path());
-    for (k, v) in [("SLURM_ARRAY_TASK_ID", "7"), ("SLURM_ARRAY_TASK_MIN", "5"), ("SLURM_ARRAY_TASK_MAX", "8"), ("SLURM_ARRAY_TASK_COUNT", "4")] {
+    for (k, v) in [
+        ("SLURM_ARRAY_TASK_ID", "7"),
+        ("SLURM_ARRAY_TASK_MIN", "5"),
+        ("SLURM_ARRAY_TASK_MAX", "8"),
+        ("SLURM_ARRAY_TASK_COUNT", "4"),
+    ] {
         c.env(k, v);
     }
     c.env_remove("SLURM_ARRAY_TASK_STEP");
@@ -101,7 +162,11 @@ fn four_shards_and_a_merge_equal_one_machine() {
     assert_eq!(run_files(parts.path()).len(), 9);
     // A shard run again keeps its finished runs.
     let o = shard(1, &[], parts.path());
-    assert!(stderr(&o).contains("0 of its 3 runs simulated, 3 reused"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("0 of its 3 runs simulated, 3 reused"),
+        "{}",
+        stderr(&o)
+    );
 
     // A damaged run is named and blocks the merge too.
     let victim = parts.path().join("runs/hd100/run-00001.qsrun");
@@ -109,13 +174,21 @@ fn four_shards_and_a_merge_equal_one_machine() {
     std::fs::write(&victim, &good[..good.len() / 2]).unwrap();
     let o = merge(parts.path());
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("hd100 run 1 (damaged: run file: checksum mismatch)") && stderr(&o).contains("shard 4/4"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("hd100 run 1 (damaged: run file: checksum mismatch)")
+            && stderr(&o).contains("shard 4/4"),
+        "{}",
+        stderr(&o)
+    );
     assert!(!outputs_written(parts.path()));
     std::fs::write(&victim, &good).unwrap();
 
     let o = merge(parts.path());
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(parts.path().join("quorum_map.csv").is_file() && parts.path().join("fig_latency.svg").is_file());
+    assert!(
+        parts.path().join("quorum_map.csv").is_file()
+            && parts.path().join("fig_latency.svg").is_file()
+    );
     // Byte for byte: run files, CSVs, summary and figures. Only the manifest (wall time) and
     // the shard count differ.
     std::fs::remove_file(parts.path().join("shards.toml")).unwrap();
