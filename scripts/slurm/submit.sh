@@ -30,6 +30,11 @@ shards="$1" out="$2"
 shift 2
 case "$shards" in '' | *[!0-9]* | 0) echo "submit.sh: SHARDS must be a positive number, not '$shards'" >&2; exit 2 ;; esac
 case "$1" in reproduce | run) ;; *) echo "submit.sh: the experiment is 'reproduce ...' or 'run --config FILE ...', not '$1'" >&2; exit 2 ;; esac
+for a in "$@"; do
+  case "$a" in --out | --out=* | --shard | --shard=*)
+    echo "submit.sh: OUT and the shards are submit.sh's arguments, drop $a from the experiment's" >&2; exit 2 ;;
+  esac
+done
 export HOST_SIM="${HOST_SIM:-$repo/target/release/host-sim}"
 [ -x "$HOST_SIM" ] || { echo "submit.sh: no host-sim binary at $HOST_SIM (cargo build --release -p host-sim)" >&2; exit 2; }
 out="$(realpath -m "$out")"
