@@ -78,7 +78,7 @@ pub fn run_path(out: &Path, scenario: &str, run: u32) -> PathBuf {
 }
 
 /// The experiment as `experiment.toml` holds it.
-pub fn experiment_text(file: &ExperimentFile) -> Result<String> {
+fn experiment_text(file: &ExperimentFile) -> Result<String> {
     toml::to_string(file).context("serialising the experiment")
 }
 
@@ -119,13 +119,12 @@ fn claim_directory(exp: &Experiment, opts: &SweepOptions) -> Result<()> {
         runfile::write_once(&path, format!("count = {}\n", s.count).as_bytes()).with_context(|| format!("writing {}", path.display()))?;
         let recorded = recorded_shard_count(out)?;
         if recorded != Some(s.count) {
+            let n = recorded.map_or("?".into(), |c| c.to_string());
             bail!(
-                "{} is split into {} shards ({}), this process is shard {s}: pass --shard I/{0} \
-                 (a single resubmitted array task needs its --shard), or remove {} to split it anew",
+                "{} is split into {n} shards ({}), this process is shard {s}: pass --shard I/{n} \
+                 (a single resubmitted array task needs its --shard), or remove shards.toml to split it anew",
                 out.display(),
-                recorded.map_or("?".into(), |c| c.to_string()),
                 path.display(),
-                path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
             );
         }
     }

@@ -133,7 +133,7 @@ fn four_shards_and_a_merge_equal_one_machine() {
     );
     assert!(!o.status.success());
     assert!(
-        stderr(&o).contains("split into 4 shards") && stderr(&o).contains("shards.toml"),
+        stderr(&o).contains("split into 4 shards") && stderr(&o).contains("pass --shard I/4"),
         "{}",
         stderr(&o)
     );
