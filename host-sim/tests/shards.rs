@@ -194,3 +194,48 @@ fn four_shards_and_a_merge_equal_one_machine() {
     std::fs::remove_file(parts.path().join("shards.toml")).unwrap();
     assert_same_tree(whole.path(), parts.path());
 }
+
+/// Any split, shards run at the same time into one directory (racing to write
+/// `experiment.toml` and `shards.toml`), merges to the bytes of one machine.
+#[test]
+fn concurrent_shards_of_any_split_equal_one_machine() {
+    use host_sim::shard::Shard;
+    use host_sim::sweep::{sweep, SweepOptions};
+
+    let exp = common_support::small_experiment(3, 20).resolve().unwrap();
+    let opts = |out: &Path, shard: Option<Shard>| SweepOptions {
+        out: out.into(),
+        jobs: 1,
+        resume: false,
+        progress: false,
+        stop_after: None,
+        skip_figures: true,
+        trace: Vec::new(),
+        shard,
+    };
+    let whole = tempfile::tempdir().unwrap();
+    assert!(sweep(&exp, &opts(whole.path(), None)).unwrap().complete);
+    for count in [1, 2, 5, 8] {
+        let parts = tempfile::tempdir().unwrap();
+        let reports: Vec<_> = std::thread::scope(|s| {
+            let handles: Vec<_> = (1..=count)
+                .map(|i| {
+                    let o = opts(parts.path(), Some(Shard::new(i, count).unwrap()));
+                    let exp = &exp;
+                    s.spawn(move || sweep(exp, &o).unwrap())
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        // 6 units: every shard simulated its own, none merged.
+        assert_eq!(
+            reports.iter().map(|r| r.simulated).sum::<usize>(),
+            6,
+            "{count} shards"
+        );
+        assert!(reports.iter().all(|r| !r.complete && r.reused == 0));
+        host_sim::merge::merge_directory(parts.path(), true).unwrap();
+        std::fs::remove_file(parts.path().join("shards.toml")).unwrap();
+        assert_same_tree(whole.path(), parts.path());
+    }
+}
