@@ -36,3 +36,27 @@ fn another_seed_changes_the_runs() {
     assert_eq!(r1, r1b);
     assert_ne!(r1.quorum_counts, r2.quorum_counts);
 }
+
+/// The earlier model of the paper's text stays a working, deterministic option: jobs 1 and 2
+/// agree, and it differs from the authors' model on the same seed.
+#[test]
+fn the_paper_text_model_is_deterministic_and_distinct() {
+    let mut f = small_experiment(2, 40);
+    f.model = "paper-text".into();
+    f.actuator_noise = 0.05;
+    f.drift_deg_s = 2.0;
+    let exp = f.resolve().unwrap();
+    assert_eq!(exp.model, host_sim::experiment::Model::PaperText);
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    assert!(sweep(&exp, &opts(a.path(), 1)).unwrap().complete);
+    assert!(sweep(&exp, &opts(b.path(), 2)).unwrap().complete);
+    assert_same_tree(a.path(), b.path());
+    let authors = small_experiment(2, 40).resolve().unwrap();
+    let (pt, _) = host_sim::sim::simulate(&exp, &exp.scenarios[0], 0).unwrap();
+    let (au, _) = host_sim::sim::simulate(&authors, &authors.scenarios[0], 0).unwrap();
+    assert_ne!(pt.quorum_counts, au.quorum_counts);
+    // A misspelt model is refused by name.
+    let mut bad = small_experiment(1, 10);
+    bad.model = "paper".into();
+    assert_eq!(bad.resolve().unwrap_err().field, "model");
+}
