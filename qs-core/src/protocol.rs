@@ -179,8 +179,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> QuorumSensor<W, T, CAP> {
 
     /// Brings the timeouts to kilo-tick `now` (wrapping; a `now` behind the last one is a wrap).
     pub fn advance_to(&mut self, now: u32) {
-        let base = self.buffer.time_base();
-        let units = base.units(now).wrapping_sub(base.units(self.last_ticks));
+        let units = self.buffer.time_base().units_between(self.last_ticks, now);
         self.last_ticks = now;
         self.buffer.advance(units);
     }

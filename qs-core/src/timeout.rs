@@ -34,9 +34,20 @@ impl TimeBase {
         ((1u32 << self.bits) - 1) as u16
     }
 
-    /// The unit clock for a kilo-tick count: wraps with the tick counter.
+    /// The unit clock for a kilo-tick count. It wraps at 2^(32 - shift), not at 2^32: compare
+    /// two readings with [`TimeBase::units_between`].
     pub const fn units(self, ticks: u32) -> u32 {
         ticks >> self.shift
+    }
+
+    /// Whole units elapsed from kilo-tick `from` to kilo-tick `to`, counting a `to` behind
+    /// `from` as a wrap of the u32 tick counter. The unit clock wraps at 2^(32 - shift), so the
+    /// difference is taken modulo that: across the wrap the step stays small, not the
+    /// near-2^32 jump a plain wrapping subtraction of unit readings gives for `shift > 0`.
+    pub const fn units_between(self, from: u32, to: u32) -> u32 {
+        // A valid base has shift <= 15; clamp so that no input can overflow the shift.
+        let shift = if self.shift > 31 { 31 } else { self.shift };
+        (to >> shift).wrapping_sub(from >> shift) & (u32::MAX >> shift)
     }
 
     /// Whether the fields are in range.

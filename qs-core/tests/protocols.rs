@@ -274,18 +274,65 @@ proptest! {
     }
 }
 
-#[test]
-fn tick_counter_wrap_is_a_short_step() {
-    let base = TimeBase { bits: 15, shift: 0 };
-    let mean = TimeoutMean::from_seconds(60, base).unwrap();
+/// Runs the same receptions and ticks on two sensors, one `offset` kilo-ticks after the other
+/// (mod 2^32), and requires the same buffer after every step. `offset` is a whole number of
+/// units, so both see the same unit boundaries; the later run crosses the u32 tick wrap.
+fn same_run_shifted(shift: u8, offset: u32) {
+    let base = TimeBase { bits: 15, shift };
+    let mean = TimeoutMean::from_seconds(20, base).unwrap();
     let cfg = ProtocolConfig { protocol: Protocol::AnT { mean }, time_base: base };
-    let start = u32::MAX - 5;
-    let mut s: QuorumSensor<u16, (), 8> = QuorumSensor::new(cfg, start).unwrap();
-    let mut rng = RobotRng::seed_from_u64(7);
-    s.receive(true, (), start, &mut rng, &mut ());
-    let before = s.buffer().remaining(0);
-    s.advance_to(4); // 10 ticks later, across the wrap
-    assert_eq!(s.buffer().remaining(0), before.saturating_sub(10));
+    let mut plain: QuorumSensor<u16, u32, 16> = QuorumSensor::new(cfg, 0).unwrap();
+    let mut shifted: QuorumSensor<u16, u32, 16> = QuorumSensor::new(cfg, offset).unwrap();
+    let (mut rng_a, mut rng_b) = (RobotRng::seed_from_u64(7), RobotRng::seed_from_u64(7));
+    let contents = |s: &MessageBuffer<u16, u32, 16>| -> Vec<(bool, u16, u32)> {
+        (0..s.len() as usize).map(|i| (s.entries()[i].committed(), s.remaining(i), s.entries()[i].tag)).collect()
+    };
+    let (mut steps, mut saw_expired, mut saw_live) = (0u32, false, false);
+    // 40,000 ticks, a reception every 60 (T_m is 620 ticks), so entries expire, the buffer
+    // fills and (for the shifted run) the counter wraps in the middle.
+    for t in (0u32..40_000).step_by(3) {
+        let now = t.wrapping_add(offset);
+        if t % 60 == 0 {
+            plain.receive(t % 2 == 0, t, t, &mut rng_a, &mut ());
+            shifted.receive(t % 2 == 0, t, now, &mut rng_b, &mut ());
+        } else {
+            plain.advance_to(t);
+            shifted.advance_to(now);
+        }
+        let (a, b) = (plain.buffer(), shifted.buffer());
+        assert_eq!(a.expired(), b.expired(), "shift {shift}, tick {t}");
+        assert_eq!(contents(a), contents(b), "shift {shift}, tick {t}");
+        assert_eq!(plain.estimate(), shifted.estimate());
+        saw_expired |= a.expired() > 0;
+        saw_live |= a.is_full() && a.expired() < a.len();
+        steps += 1;
+    }
+    assert!(steps > 10_000);
+    // The run expired entries and kept live ones, so equal expiry is a real check.
+    assert!(saw_expired && saw_live, "shift {shift}");
+}
+
+#[test]
+fn tick_counter_wrap_is_a_short_step_at_every_shift() {
+    for shift in 0..=5u8 {
+        // The wrap 20,000 ticks into the run (20,000 = 625 x 32, a whole number of units).
+        same_run_shifted(shift, 0u32.wrapping_sub(20_000));
+        // The wrap one unit after the start.
+        same_run_shifted(shift, 0u32.wrapping_sub(1 << shift));
+    }
+}
+
+#[test]
+fn units_between_wraps_with_the_tick_counter() {
+    for shift in 0..=5u8 {
+        let base = TimeBase { bits: 15, shift };
+        let unit = 1u32 << shift;
+        assert_eq!(base.units_between(u32::MAX, 0), 1, "shift {shift}");
+        assert_eq!(base.units_between(0u32.wrapping_sub(unit), unit), 2, "shift {shift}");
+        assert_eq!(base.units_between(0u32.wrapping_sub(10 * unit), 6 * unit - 1), 15, "shift {shift}");
+        assert_eq!(base.units_between(7 * unit, 7 * unit), 0);
+        assert_eq!(base.units_between(3, 3 + 1000 * unit), 1000);
+    }
 }
 
 #[test]
