@@ -16,7 +16,7 @@ use qs_core::params::{Arena, MotorCalibration, RobotParams, WalkParams};
 use qs_core::protocol::{Protocol, ProtocolConfig};
 use qs_core::quorum::{QuorumRule, Threshold};
 use qs_core::timeout::{TimeBase, TimeoutMean};
-use qs_core::trace::TraceHeader;
+use qs_core::trace::{TraceHeader, TraceInput, TraceOutput};
 
 /// 10 simulated minutes.
 const TEN_MINUTES_TICKS: u32 = 10 * 60 * 31;
@@ -153,6 +153,46 @@ fn ant_n100_generated() {
 #[test]
 fn antk_n100_generated() {
     generated_case(100, "antk");
+}
+
+/// The tick wrap at every timeout-unit shift 0..=5: a 2-minute AN_t trace whose u32 tick
+/// counter wraps 41 s in. The host build must give the outputs of the same trace started
+/// at tick 0 (apart from the tick itself and the state CRC, which holds absolute ticks), and the
+/// firmware must match the host byte for byte.
+#[test]
+fn tick_wrap_at_every_shift() {
+    for shift in 0..=5u8 {
+        let mut header = header(25, "ant");
+        let time_base = TimeBase { bits: 15, shift };
+        header.params.protocol = ProtocolConfig { protocol: Protocol::AnT { mean: TimeoutMean::from_seconds(60, time_base).unwrap() }, time_base };
+        header.start = 0;
+        let cfg = GenConfig { header, ticks: 2 * 60 * 31, neighbours: 5, seed: 0x5eed_0a00 ^ u64::from(shift) };
+        let (plain, _) = generate(&cfg).unwrap();
+        // 1,280 ticks (41 s) before the wrap: a whole number of units at every shift.
+        let offset = 0u32.wrapping_sub(1280);
+        let moved = |now: u32| now.wrapping_add(offset);
+        let mut wrapped = Trace { header: plain.header, inputs: plain.inputs.clone() };
+        wrapped.header.start = moved(0);
+        for input in &mut wrapped.inputs {
+            match input {
+                TraceInput::Tick { now } | TraceInput::Frame { now, .. } | TraceInput::Transmitted { now } | TraceInput::ChannelBusy { now } => *now = moved(*now),
+            }
+        }
+        let (host_plain, host_wrapped) = (replay_host(&plain).unwrap(), replay_host(&wrapped).unwrap());
+        let last = wrapped.inputs.last().unwrap().now();
+        assert!(last < 10_000, "shift {shift}: the trace does not cross the wrap");
+        let stored = host_plain.iter().map(|o| o.estimate.0).max().unwrap();
+        assert_eq!(stored, 24, "shift {shift}: the buffer never filled");
+        for (i, (a, b)) in host_plain.iter().zip(&host_wrapped).enumerate() {
+            let strip = |o: &TraceOutput, now| TraceOutput { now, state_crc: 0, ..*o };
+            assert_eq!(strip(a, 0), strip(b, 0), "shift {shift}: event {i} differs across the wrap");
+        }
+        let fw = replay_firmware(&replay_elf(24, false), &wrapped).unwrap();
+        if let Some((_, report)) = first_divergence(&wrapped.inputs, &fw.outputs, &host_wrapped) {
+            panic!("shift {shift}: the firmware and the host build differ across the wrap\n{report}");
+        }
+        println!("shift {shift}: {} events across the tick wrap, host unchanged by the wrap, firmware identical", wrapped.inputs.len());
+    }
 }
 
 /// The comparison can fail: the `trace-fault` build passes the seed through a `usize` (16 bits
