@@ -40,6 +40,7 @@
 use crate::frame::{message_type, Frame, DATA_LEN};
 use crate::params::Arena;
 use crate::waypoint::{sector_from_binary_angle, Pose, SECTORS};
+use crate::digest::{Digest, StateDigest};
 
 /// The id of an empty slot.
 pub const EMPTY_ID: u16 = 1023;
@@ -226,6 +227,8 @@ impl core::fmt::Display for ArkError {
     }
 }
 
+impl core::error::Error for ArkError {}
+
 impl ArkCommand {
     /// The (kind, data) pair of this command; `Malformed` if a field is out of range.
     pub const fn to_kind_data(self) -> Result<(u8, u16), ArkError> {
@@ -354,6 +357,13 @@ pub fn read_for(frame: &Frame, uid: u16) -> Result<Option<ArkCommand>, ArkError>
         i += 1;
     }
     Ok(None)
+}
+
+impl StateDigest for PositionGrid {
+    fn digest(&self, d: &mut Digest) {
+        let PositionGrid { arena, cell_x_mm, cell_y_mm } = self;
+        d.put(arena).put(cell_x_mm).put(cell_y_mm);
+    }
 }
 
 #[cfg(test)]

@@ -67,6 +67,7 @@ use crate::quorum::{QuorumEstimate, Threshold};
 use crate::transmit::TransmitSchedule;
 use crate::waypoint::{Motion, Pose, RandomWaypoint, WalkEvent, WalkState};
 use crate::RobotRng;
+use crate::digest::{Digest, StateDigest};
 
 /// Salt of [`SingleSensor`]'s timeout stream seed.
 pub const SINK_SEED_SALT: u64 = 0x5153_5f53_656e_736f; // "QS_Senso"
@@ -589,6 +590,69 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
     /// The quorum sink, mutably (the simulator reads and resets its statistics).
     pub fn sink_mut(&mut self) -> &mut S {
         &mut self.sink
+    }
+}
+
+impl<W: TimeoutWord, const CAP: usize> StateDigest for SingleSensor<W, CAP> {
+    fn digest(&self, d: &mut Digest) {
+        let SingleSensor { sensor, rng } = self;
+        d.put(sensor).put(rng);
+    }
+}
+
+impl StateDigest for MotorOutput {
+    fn digest(&self, d: &mut Digest) {
+        let MotorOutput { motion, left, right, since, spin_up } = self;
+        d.put(motion).put(left).put(right).put(since).put(spin_up);
+    }
+}
+
+impl StateDigest for FrameCounters {
+    fn digest(&self, d: &mut Digest) {
+        let FrameCounters {
+            quorum,
+            ark_applied,
+            ark_not_for_me,
+            system,
+            bad_crc,
+            malformed_quorum,
+            malformed_ark,
+            unknown_type,
+        } = self;
+        d.put(quorum).put(ark_applied).put(ark_not_for_me).put(system).put(bad_crc);
+        d.put(malformed_quorum).put(malformed_ark).put(unknown_type);
+    }
+}
+
+/// Everything the robot holds, the sink included; the frame counters last, so that
+/// [`Behaviour::digest_without_counters`] encodes a prefix of the same bytes.
+impl<S: StateDigest, T> StateDigest for Behaviour<S, T> {
+    fn digest(&self, d: &mut Digest) {
+        self.digest_without_counters(d);
+        d.put(&self.counters);
+    }
+}
+
+impl<S: StateDigest, T> Behaviour<S, T> {
+    /// The state digest's encoding of everything but the frame counters: what a dropped frame
+    /// must leave unchanged.
+    pub fn digest_without_counters(&self, d: &mut Digest) {
+        let Behaviour {
+            params,
+            grid,
+            sink,
+            walk,
+            rng,
+            tx_rng,
+            tx,
+            committed,
+            motor,
+            last_spin_up,
+            counters: _,
+            _tag,
+        } = self;
+        d.put(params).put(grid).put(sink).put(walk).put(rng).put(tx_rng).put(tx);
+        d.put(committed).put(motor).put(last_spin_up);
     }
 }
 

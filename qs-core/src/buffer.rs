@@ -26,6 +26,7 @@
 use heapless::Vec;
 
 use crate::timeout::TimeBase;
+use crate::digest::{Digest, StateDigest};
 
 /// Storage word of one entry: commitment in the top bit, the timeout stamp in the low B_t bits.
 ///
@@ -420,5 +421,37 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
     pub fn clear(&mut self) {
         self.entries.clear();
         self.expired = 0;
+    }
+}
+
+/// The word as a u16, commitment in bit 15 and the stamp below (for either storage word),
+/// then the tag.
+impl<W: TimeoutWord, T: StateDigest> StateDigest for Entry<W, T> {
+    fn digest(&self, d: &mut Digest) {
+        let Entry { word, tag } = self;
+        d.put(&((word.committed() as u16) << 15 | word.stamp())).put(tag);
+    }
+}
+
+/// Variant index (None 0, WhenFull 1, WhenAbove 2), then k.
+impl StateDigest for Mask {
+    fn digest(&self, d: &mut Digest) {
+        match *self {
+            Mask::None => d.variant(0),
+            Mask::WhenFull(k) => d.variant(1).put(&k),
+            Mask::WhenAbove(k) => d.variant(2).put(&k),
+        };
+    }
+}
+
+/// The number of entries (one byte), the entries lowest first, then the other fields.
+impl<W: TimeoutWord, T: StateDigest, const CAP: usize> StateDigest for MessageBuffer<W, T, CAP> {
+    fn digest(&self, d: &mut Digest) {
+        let MessageBuffer { entries, expired, clock, base, mask } = self;
+        d.put(&(entries.len() as u8));
+        for e in entries {
+            d.put(e);
+        }
+        d.put(expired).put(clock).put(base).put(mask);
     }
 }

@@ -33,6 +33,18 @@ pub enum FrameError {
     Malformed,
 }
 
+impl core::fmt::Display for FrameError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            FrameError::BadCrc => write!(f, "frame CRC does not match its first 10 bytes"),
+            FrameError::WrongType(t) => write!(f, "frame type {t:#04x} is not the one expected"),
+            FrameError::Malformed => write!(f, "frame payload has reserved bits or bytes set"),
+        }
+    }
+}
+
+impl core::error::Error for FrameError {}
+
 /// One CRC-checked frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Frame {

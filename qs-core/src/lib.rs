@@ -15,6 +15,7 @@ pub mod ark;
 pub mod behaviour;
 pub mod buffer;
 pub mod crc;
+pub mod digest;
 pub mod frame;
 pub mod params;
 pub mod protocol;

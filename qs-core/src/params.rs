@@ -18,6 +18,7 @@
 use crate::protocol::{ConfigError, ProtocolConfig};
 use crate::quorum::{QuorumRule, Threshold};
 use crate::timeout::MAX_TIMEOUT_BITS;
+use crate::digest::{Digest, StateDigest};
 
 /// Rectangular arena, origin at one corner, x along the width, y along the height, in mm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -171,6 +172,15 @@ impl core::fmt::Display for ParamError {
     }
 }
 
+impl core::error::Error for ParamError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            ParamError::Protocol(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
 impl From<ConfigError> for ParamError {
     fn from(e: ConfigError) -> Self {
         ParamError::Protocol(e)
@@ -247,6 +257,57 @@ impl RobotParams {
         tri!(check("walk.give_up_percent", w.give_up_percent as u32, 100, 1000));
         tri!(check("tx_period_ticks", self.tx_period_ticks as u32, 1, 255));
         Ok(self)
+    }
+}
+
+impl StateDigest for Arena {
+    fn digest(&self, d: &mut Digest) {
+        let Arena { width_mm, height_mm } = self;
+        d.put(width_mm).put(height_mm);
+    }
+}
+
+impl StateDigest for MotorCalibration {
+    fn digest(&self, d: &mut Digest) {
+        let MotorCalibration { turn_left, turn_right, straight_left, straight_right } = self;
+        d.put(turn_left).put(turn_right).put(straight_left).put(straight_right);
+    }
+}
+
+impl StateDigest for WalkParams {
+    fn digest(&self, d: &mut Digest) {
+        let WalkParams {
+            straight_speed_mm_s,
+            turn_speed_deg_s,
+            wall_margin_mm,
+            arrival_mm,
+            push_mm,
+            escape_clear_mm,
+            give_up_percent,
+            escape_limit_ticks,
+            fix_timeout_ticks,
+        } = self;
+        d.put(straight_speed_mm_s).put(turn_speed_deg_s).put(wall_margin_mm).put(arrival_mm).put(push_mm);
+        d.put(escape_clear_mm).put(give_up_percent).put(escape_limit_ticks).put(fix_timeout_ticks);
+    }
+}
+
+impl StateDigest for RobotParams {
+    fn digest(&self, d: &mut Digest) {
+        let RobotParams {
+            uid,
+            committed,
+            arena,
+            protocol,
+            buffer_capacity,
+            threshold,
+            rule,
+            motors,
+            walk,
+            tx_period_ticks,
+        } = self;
+        d.put(uid).put(committed).put(arena).put(protocol).put(buffer_capacity).put(threshold);
+        d.put(rule).put(motors).put(walk).put(tx_period_ticks);
     }
 }
 

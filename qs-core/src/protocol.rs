@@ -10,6 +10,7 @@ use rand_core::Rng;
 use crate::buffer::{Entry, Mask, MessageBuffer, Tally, TimeoutWord};
 use crate::quorum::QuorumEstimate;
 use crate::timeout::{sample_timeout, TimeBase, TimeoutMean};
+use crate::digest::{Digest, StateDigest};
 
 /// Which protocol, with its parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -75,6 +76,8 @@ impl core::fmt::Display for ConfigError {
         }
     }
 }
+
+impl core::error::Error for ConfigError {}
 
 impl ProtocolConfig {
     /// Checks the configuration against a buffer of capacity `cap` with words of `max_bits`.
@@ -218,5 +221,36 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> QuorumSensor<W, T, CAP> {
     pub fn clear(&mut self) {
         self.buffer.clear();
         self.committed = 0;
+    }
+}
+
+/// Variant index (AN 0, AN_t 1, AN_t^k 2), then the fields.
+impl StateDigest for Protocol {
+    fn digest(&self, d: &mut Digest) {
+        match *self {
+            Protocol::An => {
+                d.variant(0);
+            }
+            Protocol::AnT { mean } => {
+                d.variant(1).put(&mean);
+            }
+            Protocol::AnTk { mean, k, mask_when_above_k } => {
+                d.variant(2).put(&mean).put(&k).put(&mask_when_above_k);
+            }
+        }
+    }
+}
+
+impl StateDigest for ProtocolConfig {
+    fn digest(&self, d: &mut Digest) {
+        let ProtocolConfig { protocol, time_base } = *self;
+        d.put(&protocol).put(&time_base);
+    }
+}
+
+impl<W: TimeoutWord, T: StateDigest, const CAP: usize> StateDigest for QuorumSensor<W, T, CAP> {
+    fn digest(&self, d: &mut Digest) {
+        let QuorumSensor { buffer, protocol, committed, last_ticks } = self;
+        d.put(buffer).put(protocol).put(committed).put(last_ticks);
     }
 }

@@ -4,6 +4,8 @@
 //! entries. tau is a fraction `num / den` of integers, compared by cross-multiplication, so
 //! tau = 0.57 means exactly 57/100 and no float rounding moves the boundary.
 
+use crate::digest::{Digest, StateDigest};
+
 /// A quorum threshold tau = num / den with 0 <= num <= den, den > 0.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Threshold {
@@ -106,6 +108,20 @@ impl QuorumEstimate {
             return Some(100);
         }
         Some(((yes as u32 * 100) / total as u32).min(100) as u8)
+    }
+}
+
+impl StateDigest for Threshold {
+    fn digest(&self, d: &mut Digest) {
+        let Threshold { num, den } = self;
+        d.put(num).put(den);
+    }
+}
+
+impl StateDigest for QuorumRule {
+    fn digest(&self, d: &mut Digest) {
+        let QuorumRule { min_messages, count_own_state } = self;
+        d.put(min_messages).put(count_own_state);
     }
 }
 

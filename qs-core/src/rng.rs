@@ -8,6 +8,7 @@
 use core::convert::Infallible;
 
 use rand_core::{SeedableRng, TryRng};
+use crate::digest::{Digest, StateDigest};
 
 /// xorshift128 with 32-bit words (16 bytes of state).
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
@@ -95,6 +96,13 @@ impl SeedableRng for RobotRng {
 
     fn seed_from_u64(seed: u64) -> RobotRng {
         RobotRng::seed_from_u64(seed)
+    }
+}
+
+impl StateDigest for RobotRng {
+    fn digest(&self, d: &mut Digest) {
+        let RobotRng { x, y, z, w } = self;
+        d.put(x).put(y).put(z).put(w);
     }
 }
 

@@ -12,6 +12,7 @@
 
 use fixed::types::{U16F16, U24F8};
 use rand_core::Rng;
+use crate::digest::{Digest, StateDigest};
 
 /// Kilo-ticks per second, as kilolib's `TICKS_PER_SEC` and the authors' simulations count.
 pub const TICKS_PER_SECOND: u32 = 31;
@@ -124,6 +125,20 @@ pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &
         max as u16
     } else {
         units as u16
+    }
+}
+
+impl StateDigest for TimeBase {
+    fn digest(&self, d: &mut Digest) {
+        let TimeBase { bits, shift } = *self;
+        d.put(&bits).put(&shift);
+    }
+}
+
+/// The mean's Q24.8 bits, as a u32.
+impl StateDigest for TimeoutMean {
+    fn digest(&self, d: &mut Digest) {
+        d.put(&self.0.to_bits());
     }
 }
 

@@ -15,10 +15,8 @@
 //!   frame `distance_mm: u8` and the 12 frame bytes;
 //! - output: [`TraceOutput::LEN`] bytes, see [`TraceOutput::encode`].
 
-use core::hash::{Hash, Hasher};
-
 use crate::behaviour::{Behaviour, FrameOutcome, QuorumSink};
-use crate::crc::{crc16_update, CRC_INIT};
+use crate::digest::StateDigest;
 use crate::frame::FRAME_LEN;
 use crate::params::{Arena, MotorCalibration, RobotParams, WalkParams};
 use crate::protocol::{Protocol, ProtocolConfig};
@@ -66,6 +64,18 @@ pub enum TraceError {
     /// The header's parameters do not validate.
     BadParams,
 }
+
+impl core::fmt::Display for TraceError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            TraceError::Truncated => write!(f, "trace record is truncated"),
+            TraceError::BadTag(t) => write!(f, "trace record kind or header magic byte {t:#04x} is unknown"),
+            TraceError::BadParams => write!(f, "trace header parameters do not validate"),
+        }
+    }
+}
+
+impl core::error::Error for TraceError {}
 
 impl TraceInput {
     /// Longest encoded input.
@@ -337,8 +347,9 @@ pub struct TraceOutput {
     pub waypoint: (u16, u16),
     /// CRC of the frame the robot would broadcast now.
     pub message_crc: u16,
-    /// CRC-16 of the robot's whole state ([`state_digest`]): buffer entries and stamps,
-    /// random generators, timers, walk. Catches a difference before it shows in an output.
+    /// CRC-16 of the robot's whole state ([`crate::digest::state_digest`], an explicit byte
+    /// encoding): buffer entries and stamps, random generators, timers, walk, counters.
+    /// Catches a difference before it shows in an output.
     pub state_crc: u16,
 }
 
@@ -431,7 +442,7 @@ pub const fn outcome_code(o: &FrameOutcome) -> u8 {
 }
 
 /// Feeds one input to `robot` and snapshots its outputs. `tag` goes with a received frame.
-pub fn apply<S: QuorumSink<T> + Hash, T: Copy + Hash>(
+pub fn apply<S: QuorumSink<T> + StateDigest, T: Copy>(
     robot: &mut Behaviour<S, T>,
     input: &TraceInput,
     tag: T,
@@ -453,7 +464,7 @@ pub fn apply<S: QuorumSink<T> + Hash, T: Copy + Hash>(
     snapshot(robot, input, detail)
 }
 
-fn snapshot<S: QuorumSink<T> + Hash, T: Copy + Hash>(
+fn snapshot<S: QuorumSink<T> + StateDigest, T: Copy>(
     robot: &Behaviour<S, T>,
     input: &TraceInput,
     detail: u8,
@@ -492,51 +503,8 @@ fn snapshot<S: QuorumSink<T> + Hash, T: Copy + Hash>(
         detail,
         waypoint: (wx, wy),
         message_crc: crc,
-        state_crc: state_digest(robot),
+        state_crc: crate::digest::state_digest(robot),
     }
-}
-
-/// CRC-16/MCRF4XX over a value's `Hash` stream, with `usize`/`isize` written as 32 bits so that
-/// AVR (16-bit `usize`) and the host (64-bit) fold the same bytes.
-struct Crc16Hasher(u16);
-
-impl Hasher for Crc16Hasher {
-    fn finish(&self) -> u64 {
-        self.0 as u64
-    }
-    // Out of line: the derived `Hash` impls call it for every field, and inlined CRC loops
-    // would not fit the ATmega328P's flash.
-    #[inline(never)]
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = crc16_update(self.0, b);
-        }
-    }
-    fn write_u8(&mut self, n: u8) {
-        self.write(&[n]);
-    }
-    fn write_u16(&mut self, n: u16) {
-        self.write(&n.to_le_bytes());
-    }
-    fn write_u32(&mut self, n: u32) {
-        self.write(&n.to_le_bytes());
-    }
-    fn write_u64(&mut self, n: u64) {
-        self.write(&n.to_le_bytes());
-    }
-    fn write_usize(&mut self, n: usize) {
-        self.write(&(n as u32).to_le_bytes());
-    }
-    fn write_isize(&mut self, n: isize) {
-        self.write(&(n as i32).to_le_bytes());
-    }
-}
-
-/// A checksum of everything `value` holds (via its `Hash`), the same on AVR and the host.
-pub fn state_digest<H: Hash + ?Sized>(value: &H) -> u16 {
-    let mut h = Crc16Hasher(CRC_INIT);
-    value.hash(&mut h);
-    h.0
 }
 
 #[cfg(test)]
@@ -576,6 +544,7 @@ mod tests {
 
     #[test]
     fn the_state_digest_sees_what_outputs_do_not() {
+        use crate::digest::state_digest;
         use crate::behaviour::SingleSensor;
         type Robot = Behaviour<SingleSensor<u16, 24>, ()>;
         let base = TimeBase { bits: 15, shift: 0 };

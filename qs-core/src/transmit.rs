@@ -15,6 +15,7 @@
 //! right across the u32 tick wrap and wherever the tick counter starts.
 
 use rand_core::Rng;
+use crate::digest::{Digest, StateDigest};
 
 /// kilolib's period: 16 kilo-ticks (~0.52 s).
 pub const KILOLIB_PERIOD_TICKS: u8 = 16;
@@ -73,6 +74,13 @@ impl TransmitSchedule {
     /// Busy-channel attempts so far (saturating).
     pub const fn busy_count(&self) -> u16 {
         self.busy
+    }
+}
+
+impl StateDigest for TransmitSchedule {
+    fn digest(&self, d: &mut Digest) {
+        let TransmitSchedule { period, last, wait, sent, busy } = self;
+        d.put(period).put(last).put(wait).put(sent).put(busy);
     }
 }
 

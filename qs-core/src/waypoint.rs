@@ -36,6 +36,7 @@ use rand_core::Rng;
 
 use crate::params::RobotParams;
 use crate::timeout::TICKS_PER_SECOND;
+use crate::digest::{Digest, StateDigest};
 
 /// Heading sectors in a full turn.
 pub const SECTORS: u8 = 15;
@@ -428,6 +429,75 @@ impl RandomWaypoint {
             return WalkEvent::EscapeTimedOut;
         }
         WalkEvent::None
+    }
+}
+
+impl StateDigest for Pose {
+    fn digest(&self, d: &mut Digest) {
+        let Pose { x_mm, y_mm, sector } = self;
+        d.put(x_mm).put(y_mm).put(sector);
+    }
+}
+
+/// Variant index: Stop 0, Straight 1, Left 2, Right 3.
+impl StateDigest for Motion {
+    fn digest(&self, d: &mut Digest) {
+        d.variant(match self {
+            Motion::Stop => 0,
+            Motion::Straight => 1,
+            Motion::Left => 2,
+            Motion::Right => 3,
+        });
+    }
+}
+
+/// Variant index: AwaitingFix 0, ToWaypoint 1, Escaping 2.
+impl StateDigest for WalkState {
+    fn digest(&self, d: &mut Digest) {
+        d.variant(match self {
+            WalkState::AwaitingFix => 0,
+            WalkState::ToWaypoint => 1,
+            WalkState::Escaping => 2,
+        });
+    }
+}
+
+impl StateDigest for WalkConstants {
+    fn digest(&self, d: &mut Digest) {
+        let WalkConstants {
+            x_lo,
+            x_hi,
+            y_lo,
+            y_hi,
+            arrival_mm,
+            push_mm,
+            clear_mm,
+            fix_timeout,
+            escape_limit,
+            give_up_q16,
+        } = self;
+        d.put(x_lo).put(x_hi).put(y_lo).put(y_hi).put(arrival_mm).put(push_mm).put(clear_mm);
+        d.put(fix_timeout).put(escape_limit).put(give_up_q16);
+    }
+}
+
+impl StateDigest for RandomWaypoint {
+    fn digest(&self, d: &mut Digest) {
+        let RandomWaypoint {
+            k,
+            pose,
+            last_fix,
+            waypoint,
+            leg_start,
+            give_up_ticks,
+            best_mm,
+            peak_mm,
+            escape_start,
+            state,
+            motion,
+        } = self;
+        d.put(k).put(pose).put(last_fix).put(waypoint).put(leg_start).put(give_up_ticks);
+        d.put(best_mm).put(peak_mm).put(escape_start).put(state).put(motion);
     }
 }
 
