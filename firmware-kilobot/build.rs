@@ -19,7 +19,7 @@ fn var<T: std::str::FromStr>(name: &str, default: &str) -> T {
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
-    let protocol: String = var("QS_PROTOCOL", "antk");
+    let protocol: String = var("QS_PROTOCOL", "an-tk");
     let tm_seconds: u16 = var("QS_TM_SECONDS", "60");
     let k: u8 = var("QS_K", "2");
     let mask_above_k: u8 = var("QS_MASK_WHEN_ABOVE_K", "0");
@@ -34,15 +34,16 @@ fn main() {
     let arena_mm: u16 = var("QS_ARENA_MM", "1000");
     let tx_period: u8 = var("QS_TX_PERIOD_TICKS", "16");
 
-    let protocol_expr = match protocol.to_ascii_lowercase().as_str() {
-        "an" => "Protocol::An".to_string(),
-        "ant" => format!("Protocol::AnT {{ mean: mean({tm_seconds}) }}"),
-        "antk" => format!(
+    // The names are qs-core's (`qs_core::abi`), spelled as in host-sim's TOML.
+    let protocol_expr = match qs_core::abi::parse_protocol_name(&protocol.to_ascii_lowercase()) {
+        Some(0) => "Protocol::An".to_string(),
+        Some(1) => format!("Protocol::AnT {{ mean: mean({tm_seconds}) }}"),
+        Some(_) => format!(
             "Protocol::AnTk {{ mean: mean({tm_seconds}), k: {k}, mask_when_above_k: {} }}",
             mask_above_k != 0
         ),
-        other => {
-            eprintln!("error: QS_PROTOCOL={other:?}: expected an, ant or antk");
+        None => {
+            eprintln!("error: QS_PROTOCOL={protocol:?}: expected one of {:?}", qs_core::abi::PROTOCOL_NAMES);
             std::process::exit(1);
         }
     };

@@ -51,15 +51,15 @@ static mut ROBOT: Robot = match Robot::new_single(params::PARAMS, 0, 0) {
 #[derive(Clone, Copy, PartialEq, Eq)]
 #[repr(u8)]
 pub enum State {
-    Sleeping = 0,
-    Idle = 1,
-    Battery = 2,
-    Running = 4,
-    Charging = 5,
+    Sleeping = qs_core::abi::state::SLEEPING,
+    Idle = qs_core::abi::state::IDLE,
+    Battery = qs_core::abi::state::BATTERY,
+    Running = qs_core::abi::state::RUNNING,
+    Charging = qs_core::abi::state::CHARGING,
     /// Calibration and uid read-out driven by the OHC.
-    Moving = 6,
+    Moving = qs_core::abi::state::MOVING,
     /// The build parameters and the EEPROM data were rejected: nothing runs.
-    Error = 7,
+    Error = qs_core::abi::state::ERROR,
 }
 
 /// What the calibration mode drives (kilolib's `cur_motion`).
@@ -248,7 +248,7 @@ impl Runtime {
         self.motors.on();
         if !self.started {
             let p = params::for_robot(self.data.uid, self.data.motors);
-            let seed = u64::from(p.uid) ^ 0x4b69_6c6f_626f_7400; // "Kilobot"
+            let seed = qs_core::abi::robot_seed(p.uid);
             // Started at this tick: the sink's clock and the first broadcast count from here.
             if self.robot.restart(p, seed, self.clock.ticks()).is_err() {
                 self.state = State::Error;

@@ -2,50 +2,12 @@
 //! symbol `FW_PROBE`): state, tick, counters and the last frame handed to the behaviour.
 
 use crate::distance::Amplitudes;
+use qs_core::abi::Probe;
 use qs_core::frame::FRAME_LEN;
 
-#[repr(C)]
-pub struct Probe {
-    /// 0x4B ('K') once initialised.
-    pub magic: u8,
-    pub state: u8,
-    pub ticks: u32,
-    pub uid: u16,
-    pub sent: u16,
-    pub busy: u16,
-    pub received: u16,
-    pub dropped: u16,
-    /// Frames lost because the receive mailbox was still full.
-    pub overruns: u16,
-    pub last_system: u8,
-    pub last_distance: u8,
-    pub last_high_gain: u16,
-    pub last_low_gain: u16,
-    pub last_frame: [u8; FRAME_LEN],
-    /// size_of the behaviour and of the whole runtime state (on main's stack), bytes.
-    pub robot_size: u16,
-    pub runtime_size: u16,
-}
-
+/// The record's layout is the ABI's (`qs_core::abi::Probe`), which the host reads.
 #[no_mangle]
-pub static mut FW_PROBE: Probe = Probe {
-    magic: 0,
-    state: 0,
-    ticks: 0,
-    uid: 0,
-    sent: 0,
-    busy: 0,
-    received: 0,
-    dropped: 0,
-    overruns: 0,
-    last_system: 0,
-    last_distance: 0,
-    last_high_gain: 0,
-    last_low_gain: 0,
-    last_frame: [0; FRAME_LEN],
-    robot_size: 0,
-    runtime_size: 0,
-};
+pub static mut FW_PROBE: Probe = Probe::ZERO;
 
 fn probe() -> *mut Probe {
     core::ptr::addr_of_mut!(FW_PROBE)
@@ -58,7 +20,7 @@ pub fn boot(uid: u16, robot_size: u16, runtime_size: u16) {
         core::ptr::addr_of_mut!((*probe()).robot_size).write_volatile(robot_size);
         core::ptr::addr_of_mut!((*probe()).runtime_size).write_volatile(runtime_size);
         core::ptr::addr_of_mut!((*probe()).uid).write_volatile(uid);
-        core::ptr::addr_of_mut!((*probe()).magic).write_volatile(0x4B);
+        core::ptr::addr_of_mut!((*probe()).magic).write_volatile(Probe::MAGIC);
     }
 }
 

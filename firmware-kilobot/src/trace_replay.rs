@@ -22,33 +22,8 @@ use qs_core::trace::{apply, TraceHeader, TraceInput, TraceOutput};
 
 use crate::Robot;
 
-/// Values of [`Mailbox::state`].
-pub mod state {
-    /// The firmware waits for a record.
-    pub const READY: u8 = 1;
-    /// The harness has written a record.
-    pub const POSTED: u8 = 2;
-    /// The input was applied; `bytes` hold its output.
-    pub const OUTPUT: u8 = 3;
-    /// The header restarted the robot.
-    pub const STARTED: u8 = 4;
-    /// The record was refused; `bytes[0]` is a [`super::reject`] code.
-    pub const REJECTED: u8 = 5;
-}
-
-/// Why a record was refused (`bytes[0]` with [`state::REJECTED`]).
-pub mod reject {
-    /// `len` is 0 or above the mailbox.
-    pub const LENGTH: u8 = 1;
-    /// The header did not decode (magic, truncation, parameters).
-    pub const HEADER: u8 = 2;
-    /// `Robot::restart` refused the parameters (B_M or B_t do not match this build).
-    pub const RESTART: u8 = 3;
-    /// The input did not decode.
-    pub const INPUT: u8 = 4;
-    /// An input came before any header.
-    pub const NOT_STARTED: u8 = 5;
-}
+/// Values of [`Mailbox::state`] and the refusal codes: the ABI's, which the harness uses.
+use qs_core::abi::mailbox::{self as state, reject};
 
 /// The largest record: a trace header.
 pub const MAILBOX_BYTES: usize = TraceHeader::LEN;

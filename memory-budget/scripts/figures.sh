@@ -11,7 +11,7 @@ bin="${CARGO_TARGET_DIR:-$root/target}/release/memory-budget"
 variants="$root/target/kilobot-variants"
 echo "| protocol | N | B_M | flash (B) | static RAM (B) | peak stack (B) | static + stack (B) | main + largest interrupt (B) | budget | ROBOT static (B) | paper buffer (B) |"
 echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
-for protocol in an ant antk; do
+for protocol in an an-t an-tk; do
   for robots in 25 100; do
     out="$variants/memory-budget-$protocol-n$robots"
     FIRMWARE_TARGET_DIR="$variants/memory-budget-cargo" QS_PROTOCOL="$protocol" QS_BUFFER=$((robots - 1)) QS_TIMEOUT_BITS=8 \

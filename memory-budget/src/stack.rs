@@ -35,17 +35,14 @@ const RUN: u8 = 0x88;
 /// Cycles per millisecond at the Kilobot's 8 MHz.
 const CYCLES_PER_MS: u64 = simavr_kilobot::FREQUENCY_HZ as u64 / 1000;
 
-/// The firmware's `FW_PROBE` record: the leading fields this module reads, by byte offset
-/// (repr(C); every type has alignment 1 on AVR).
+/// The firmware's `FW_PROBE` record: the fields this module reads, at the offsets of
+/// `qs_core::abi::Probe` (the firmware's own definition).
 mod probe {
+    pub use qs_core::abi::probe_offset::{LEN, MAGIC, RECEIVED, SENT, STATE};
+    pub use qs_core::abi::state::RUNNING as STATE_RUNNING;
+    pub use qs_core::abi::Probe;
     pub const SYMBOL: &str = "FW_PROBE";
-    pub const MAGIC: usize = 0;
-    pub const MAGIC_VALUE: u8 = 0x4B;
-    pub const STATE: usize = 1;
-    pub const STATE_RUNNING: u8 = 4;
-    pub const SENT: usize = 8;
-    pub const RECEIVED: usize = 12;
-    pub const LEN: usize = 14;
+    pub const MAGIC_VALUE: u8 = Probe::MAGIC;
 }
 
 /// The scripted worst case the firmware is run through.

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
 
+use qs_core::abi::{self, Probe};
 use simavr_kilobot::{EepromImage, Kilobot};
 
 /// Cycles in one kilo-tick (Timer0: 256 counts of 1024 cycles).
@@ -62,60 +63,11 @@ pub fn boot(elf: &Path, eeprom: &EepromImage) -> Kilobot {
     kb
 }
 
-/// The firmware's `FW_PROBE` record.
-#[derive(Debug, Clone)]
-pub struct Probe {
-    pub magic: u8,
-    pub state: u8,
-    pub ticks: u32,
-    pub uid: u16,
-    pub sent: u16,
-    pub busy: u16,
-    pub received: u16,
-    pub dropped: u16,
-    pub overruns: u16,
-    pub last_system: u8,
-    pub last_distance: u8,
-    pub last_high_gain: u16,
-    pub last_low_gain: u16,
-    pub last_frame: [u8; 12],
-    pub robot_size: u16,
-    pub runtime_size: u16,
-}
-
-/// State numbers of the firmware (`State` in main.rs).
-pub mod state {
-    pub const SLEEPING: u8 = 0;
-    pub const IDLE: u8 = 1;
-    pub const BATTERY: u8 = 2;
-    pub const RUNNING: u8 = 4;
-    pub const CHARGING: u8 = 5;
-    pub const MOVING: u8 = 6;
-}
-
+/// The firmware's `FW_PROBE` record (its layout is `qs_core::abi::Probe`).
 pub fn probe(kb: &Kilobot) -> Probe {
     let b = kb.read_symbol("FW_PROBE").expect("FW_PROBE symbol");
-    let u16_at = |i: usize| u16::from_le_bytes([b[i], b[i + 1]]);
-    let mut last_frame = [0u8; 12];
-    last_frame.copy_from_slice(&b[24..36]);
-    Probe {
-        magic: b[0],
-        state: b[1],
-        ticks: u32::from_le_bytes([b[2], b[3], b[4], b[5]]),
-        uid: u16_at(6),
-        sent: u16_at(8),
-        busy: u16_at(10),
-        received: u16_at(12),
-        dropped: u16_at(14),
-        overruns: u16_at(16),
-        last_system: b[18],
-        last_distance: b[19],
-        last_high_gain: u16_at(20),
-        last_low_gain: u16_at(22),
-        last_frame,
-        robot_size: u16_at(36),
-        runtime_size: u16_at(38),
-    }
+    assert_eq!(b.len(), qs_core::abi::probe_offset::LEN, "FW_PROBE is not qs_core::abi::Probe");
+    Probe::from_bytes(&b).expect("FW_PROBE bytes")
 }
 
 /// Sends RUN through the comparator and runs until the behaviour is running (at most 200k
@@ -128,7 +80,7 @@ pub fn start_running(kb: &mut Kilobot) -> bool {
         let end = kb.inject_frame_now(&simavr_kilobot::waveform::ohc(0x88, [0; 9]));
         kb.run_until(end);
         for _ in 0..200 {
-            if probe(kb).state == state::RUNNING {
+            if probe(kb).state == abi::state::RUNNING {
                 return true;
             }
             kb.run_cycles(1000);

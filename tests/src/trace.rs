@@ -9,17 +9,9 @@ use qs_core::ark::{ArkCommand, ArkMessage, PositionFix, PositionGrid, Slot};
 use qs_core::behaviour::{Behaviour, SingleSensor};
 use qs_core::frame::{message_type, Frame, QuorumMessage, FRAME_LEN};
 use qs_core::trace::{apply, TraceHeader, TraceInput, TraceOutput, TraceReader};
+use qs_core::abi::mailbox;
 use qs_core::RobotRng;
 use simavr_kilobot::{EepromImage, Kilobot};
-
-/// The mailbox states of `firmware-kilobot/src/trace_replay.rs`.
-pub mod mailbox {
-    pub const READY: u8 = 1;
-    pub const POSTED: u8 = 2;
-    pub const OUTPUT: u8 = 3;
-    pub const STARTED: u8 = 4;
-    pub const REJECTED: u8 = 5;
-}
 
 /// A trace file split into its header and inputs.
 pub struct Trace {

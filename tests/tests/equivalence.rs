@@ -56,7 +56,7 @@ fn header(n: u16, protocol: &str) -> TraceHeader {
     .unwrap();
     // N = 25 crosses the u16 boundary of the tick count, N = 100 the u32 wrap, 5 minutes in.
     let start = if n == 25 { 65_536 - TEN_MINUTES_TICKS / 2 } else { 0u32.wrapping_sub(TEN_MINUTES_TICKS / 2) };
-    TraceHeader { params, seed: u64::from(uid) ^ 0x4b69_6c6f_626f_7400, start }
+    TraceHeader { params, seed: qs_core::abi::robot_seed(uid), start }
 }
 
 fn generated(n: u16, protocol: &str, ticks: u32) -> (Trace, GenStats) {

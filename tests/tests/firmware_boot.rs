@@ -1,6 +1,7 @@
 //! The real firmware ELF in simavr: boot, RUN, transmit timing, motors.
 
-use integration_tests::firmware::{boot, default_elf, probe, start_running, state, TICK_CYCLES};
+use integration_tests::firmware::{boot, default_elf, probe, start_running, TICK_CYCLES};
+use qs_core::abi::state;
 use qs_core::frame::QuorumMessage;
 use simavr_kilobot::waveform::{self, decode};
 use simavr_kilobot::{EepromImage, Kilobot};

@@ -58,7 +58,7 @@ fn pwm_follows_the_behaviours_motor_command_with_spin_up() {
 
     // The same behaviour on the host: same seed and parameters, RUN and the fix at the same ticks.
     let params = default_params(uid, duty);
-    let seed = u64::from(uid) ^ 0x4b69_6c6f_626f_7400;
+    let seed = qs_core::abi::robot_seed(uid);
     let sink = SingleSensor::<u16, 20>::new(params.protocol, run_tick, seed).unwrap();
     let mut host: Behaviour<_, ()> = Behaviour::new_at(params, sink, seed, run_tick).unwrap();
     for t in run_tick + 1..=fix_tick {

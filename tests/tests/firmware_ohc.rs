@@ -1,6 +1,7 @@
 //! Overhead-controller system messages on the real ELF, and frames that must be dropped.
 
-use integration_tests::firmware::{boot, default_elf, probe, start_running, state, TICK_CYCLES};
+use integration_tests::firmware::{boot, default_elf, probe, start_running, TICK_CYCLES};
+use qs_core::abi::state;
 use simavr_kilobot::waveform::{self, ohc};
 use simavr_kilobot::EepromImage;
 

@@ -13,7 +13,7 @@ use std::sync::{Mutex, OnceLock};
 use integration_tests::firmware::repo_root;
 use memory_budget::{measure_peak_stack, BufferShape, Options, Report, Scenario};
 
-const PROTOCOLS: [&str; 3] = ["an", "ant", "antk"];
+const PROTOCOLS: [&str; 3] = qs_core::abi::PROTOCOL_NAMES;
 /// B_t of every variant (the firmware's default): entries are u16 words.
 const TIMEOUT_BITS: u8 = 8;
 /// The firmware's static behaviour, which holds the buffer.
@@ -106,22 +106,22 @@ fn an_fits_for_100_robots() {
 
 #[test]
 fn an_t_fits_for_25_robots() {
-    assert_budget_holds("ant", 25);
+    assert_budget_holds("an-t", 25);
 }
 
 #[test]
 fn an_t_fits_for_100_robots() {
-    assert_budget_holds("ant", 100);
+    assert_budget_holds("an-t", 100);
 }
 
 #[test]
 fn an_tk_fits_for_25_robots() {
-    assert_budget_holds("antk", 25);
+    assert_budget_holds("an-tk", 25);
 }
 
 #[test]
 fn an_tk_fits_for_100_robots() {
-    assert_budget_holds("antk", 100);
+    assert_budget_holds("an-tk", 100);
 }
 
 /// The buffer is in the measured figures (static or stack, wherever the firmware keeps it):
