@@ -32,8 +32,14 @@ use crate::world::{Drive, World};
 pub enum SimError {
     /// The robots do not fit the arena.
     Placement(crate::world::PlacementError),
+    /// The protocol configurations were refused by qs-core.
+    Protocols(qs_core::ConfigError),
     /// The robot parameters were refused by qs-core.
-    Params(String),
+    Params(qs_core::ParamError),
+    /// The scenario's first tau (the robot's own LED threshold) is not a percentage.
+    Threshold(u8),
+    /// The scenario has no tau to show.
+    NoThreshold,
     /// B_M is not one of the compiled capacities.
     Capacity(u16),
 }
@@ -42,13 +48,25 @@ impl core::fmt::Display for SimError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             SimError::Placement(e) => write!(f, "placement: {e}"),
+            SimError::Protocols(e) => write!(f, "protocol configurations: {e}"),
             SimError::Params(e) => write!(f, "robot parameters: {e}"),
+            SimError::Threshold(t) => write!(f, "tau = {t} % is not in 0..=100"),
+            SimError::NoThreshold => write!(f, "the scenario lists no tau"),
             SimError::Capacity(c) => write!(f, "buffer capacity B_M = {c} is not compiled in"),
         }
     }
 }
 
-impl std::error::Error for SimError {}
+impl std::error::Error for SimError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            SimError::Placement(e) => Some(e),
+            SimError::Protocols(e) => Some(e),
+            SimError::Params(e) => Some(e),
+            _ => None,
+        }
+    }
+}
 
 /// Counters of one run, for benchmarks and sanity checks.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -128,17 +146,22 @@ fn simulate_cap<const CAP: usize>(
         width_mm: (sc.width_m * 1000.0).round() as u16,
         height_mm: (sc.height_m * 1000.0).round() as u16,
     };
+    // The robots' own threshold (their LED's quorum bit): the first tau, never a default.
+    let threshold = match sc.shape.tau_percents.first() {
+        Some(&t) => Threshold::from_percent(t).ok_or(SimError::Threshold(t))?,
+        None => return Err(SimError::NoThreshold),
+    };
     let mut robots = Vec::with_capacity(n);
     for i in 0..n {
         let rng_for = |family: usize| seeds.rng(i as u32, Purpose::Protocol as u64 + family as u64);
-        let bank = Bank::<CAP>::new(&sc.protocols, rng_for, &g_index_of, i, 0).map_err(|e| SimError::Params(e.to_string()))?;
+        let bank = Bank::<CAP>::new(&sc.protocols, rng_for, &g_index_of, i, 0).map_err(SimError::Protocols)?;
         let params = RobotParams {
             uid: i as u16,
             committed: reference_committed(i),
             arena,
             protocol: sc.protocols[0],
             buffer_capacity: CAP as u8,
-            threshold: Threshold::from_percent(sc.shape.tau_percents[0]).unwrap_or(Threshold::from_percent(50).unwrap()),
+            threshold,
             rule: exp.rule,
             motors: MotorCalibration::TYPICAL,
             walk: WalkParams {
@@ -148,9 +171,9 @@ fn simulate_cap<const CAP: usize>(
             },
             tx_period_ticks: f.tx_period_ticks,
         };
-        let params = params.validate().map_err(|e| SimError::Params(format!("{e:?}")))?;
+        let params = params.validate().map_err(SimError::Params)?;
         let seed = stream_seed(seeds.master, seeds.scenario, run, i as u32, Purpose::Behaviour as u64);
-        let robot: Behaviour<Bank<CAP>, u16> = Behaviour::new(params, bank, seed).map_err(|e| SimError::Params(format!("{e:?}")))?;
+        let robot: Behaviour<Bank<CAP>, u16> = Behaviour::new(params, bank, seed).map_err(SimError::Params)?;
         if tracing {
             rec.header(i, &TraceHeader { params, seed, start: 0 });
         }

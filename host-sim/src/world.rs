@@ -106,6 +106,8 @@ impl core::fmt::Display for PlacementError {
     }
 }
 
+impl std::error::Error for PlacementError {}
+
 impl World {
     /// `n` robots placed uniformly at random without overlap, headings uniform.
     /// `margin` keeps centres that far from the walls in addition to the body radius.
