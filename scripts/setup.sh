@@ -16,3 +16,16 @@ if ! rustup component list --toolchain nightly --installed 2>/dev/null | grep -q
   echo "setup: adding rust-src to the nightly toolchain"
   rustup component add rust-src --toolchain nightly
 fi
+for c in clippy rustfmt; do
+  for tc in stable nightly; do
+    if ! rustup component list --toolchain "$tc" --installed 2>/dev/null | grep -q "^$c"; then
+      echo "setup: adding $c to the $tc toolchain"
+      rustup component add "$c" --toolchain "$tc"
+    fi
+  done
+done
+# cargo-fuzz (crates.io) for scripts/fuzz.sh; --locked: the versions its release was tested with.
+if ! cargo fuzz --version >/dev/null 2>&1; then
+  echo "setup: installing cargo-fuzz"
+  cargo install cargo-fuzz --locked --quiet
+fi

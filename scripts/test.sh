@@ -4,6 +4,17 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
 
+echo "== formatting: cargo fmt --check (workspace, firmware, fuzz)"
+cargo fmt --all -- --check
+(cd firmware-kilobot && cargo fmt -- --check)
+cargo fmt --manifest-path fuzz/Cargo.toml -- --check
+
+echo "== clippy -D warnings (workspace, all targets)"
+cargo clippy --workspace --all-targets --release -q -- -D warnings
+
+echo "== clippy -D warnings on the firmware, every unsafe block documented"
+(cd firmware-kilobot && cargo clippy --release -q -- -D warnings -D clippy::undocumented_unsafe_blocks 2> >(grep -v "no-pie" >&2))
+
 echo "== qs-core for the Kilobot (avr-none)"
 RUSTFLAGS="-C target-cpu=atmega328p" cargo +nightly build -p qs-core --release \
   --target avr-none -Z build-std=core --target-dir target/avr-core
@@ -21,4 +32,7 @@ status=0
 cargo test --workspace --release 2>&1 | tee "$log" || status=$?
 # One closing line over every test binary (cargo's own last line is the doc tests').
 awk '/^test result:/ { p += $4; f += $6; i += $8 } END { printf "tests: %d passed, %d failed, %d skipped\n", p, f, i }' "$log"
+
+echo "== fuzz targets, 30 s each on the committed corpus (fuzz/README.md)"
+scripts/fuzz.sh 30 || status=$?
 exit "$status"
