@@ -1,4 +1,6 @@
 //! Accumulation, episode extraction, isolines, latency selection and the CSV contract, on hand-made inputs.
+// The reference sums index the tables by (run, G, tau) as the definitions write them.
+#![allow(clippy::needless_range_loop)]
 
 use host_sim::metrics::tables::{csv_files, ResilienceRow};
 use host_sim::metrics::{

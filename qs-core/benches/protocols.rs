@@ -2,11 +2,13 @@
 //!
 //! `cargo bench -p qs-core --bench protocols`
 
-use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use qs_core::protocol::{Protocol, ProtocolConfig, QuorumSensor};
 use qs_core::timeout::{TimeBase, TimeoutMean};
 use qs_core::{QuorumRule, RobotRng, Threshold};
-use rand_core::{Rng, SeedableRng};
+use rand_core::Rng;
 
 fn configs(n: u8) -> [(&'static str, ProtocolConfig); 3] {
     let base = TimeBase { bits: 15, shift: 0 };

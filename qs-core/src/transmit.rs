@@ -88,7 +88,6 @@ impl StateDigest for TransmitSchedule {
 mod tests {
     use super::*;
     use crate::RobotRng;
-    use rand_core::SeedableRng;
 
     #[test]
     fn every_sixteenth_tick() {

@@ -10,7 +10,6 @@ use qs_core::buffer::{Entry, Mask, MessageBuffer, Tally};
 use qs_core::protocol::{Protocol, ProtocolConfig, QuorumSensor};
 use qs_core::timeout::{TimeBase, TimeoutMean};
 use qs_core::{QuorumRule, RobotRng, Threshold};
-use rand_core::SeedableRng;
 
 /// The count-down model: (committed, remaining, tag), lowest remaining first.
 #[derive(Clone, Debug, Default)]

@@ -52,7 +52,7 @@ fn run_message_starts_the_behaviour_which_transmits_its_frame_with_exact_timing(
     assert_eq!(ticks, 16, "broadcast period {gap} cycles");
     // Whole frame: first rising to last falling edge.
     let first = edges.iter().find(|e| e.high).unwrap().cycle;
-    let last = edges.iter().filter(|e| !e.high && e.cycle < first + 100_000).last().unwrap().cycle;
+    let last = edges.iter().rfind(|e| !e.high && e.cycle < first + 100_000).unwrap().cycle;
     assert_eq!(last - first, waveform::FRAME_CYCLES);
     assert_eq!(waveform::FRAME_CYCLES, 34_977);
     assert_eq!(probe(&kb).sent as usize, frames.len());
