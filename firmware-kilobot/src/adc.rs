@@ -18,14 +18,18 @@ pub mod channel {
 }
 
 fn regs() -> ADC {
+    // SAFETY: the ADC registers are used only through this module (main loop and the receive interrupt, which never run at once); `steal` only names them.
     unsafe { avr_device::atmega328p::Peripherals::steal() }.ADC
 }
 
 /// Arms a conversion of `ch` on the next comparator edge (kilolib `adc_trigger_*_gain`).
 pub fn trigger_on_comparator(ch: u8) {
     let adc = regs();
+    // SAFETY: a raw ADMUX value made of its datasheet bit fields; the register accepts every such value.
     adc.admux().write(|w| unsafe { w.bits(ch) });
+    // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
     adc.adcsra().write(|w| unsafe { w.bits(ADEN | ADATE | ADPS_8) });
+    // SAFETY: a raw ADCSRB value made of its datasheet bit fields; the register accepts every such value.
     adc.adcsrb().write(|w| unsafe { w.bits(ADTS_COMPARATOR) });
 }
 
@@ -40,6 +44,7 @@ pub fn read_triggered() -> Option<u16> {
     let adc = regs();
     let status = adc.adcsra().read().bits();
     if status & (ADSC | ADIF) == 0 {
+        // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
         adc.adcsra().write(|w| unsafe { w.bits(status | ADSC) });
         return None;
     }
@@ -53,6 +58,7 @@ pub fn finish() -> u16 {
     while adc.adcsra().read().bits() & ADSC != 0 {}
     let value = adc.adc().read().bits();
     let status = adc.adcsra().read().bits();
+    // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
     adc.adcsra().write(|w| unsafe { w.bits(status | ADIF) });
     value
 }
@@ -61,7 +67,9 @@ pub fn finish() -> u16 {
 /// high-gain channel. Call with the receiver idle and interrupts off.
 pub fn read_once(ch: u8) -> u16 {
     let adc = regs();
+    // SAFETY: a raw ADMUX value made of its datasheet bit fields; the register accepts every such value.
     adc.admux().write(|w| unsafe { w.bits(ch) });
+    // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
     adc.adcsra().write(|w| unsafe { w.bits(ADEN | ADPS_8 | ADSC) });
     while adc.adcsra().read().bits() & ADSC != 0 {}
     let value = adc.adc().read().bits();
@@ -72,11 +80,13 @@ pub fn read_once(ch: u8) -> u16 {
 /// Powers the ADC down (sleep).
 pub fn off() {
     let adc = regs();
+    // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
     adc.adcsra().modify(|r, w| unsafe { w.bits(r.bits() & !ADEN) });
 }
 
 /// Powers the ADC up again.
 pub fn on() {
     let adc = regs();
+    // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
     adc.adcsra().modify(|r, w| unsafe { w.bits(r.bits() | ADEN) });
 }

@@ -22,9 +22,13 @@ pub struct Clock {
 
 impl Clock {
     pub fn new(regs: TC0) -> Clock {
+        // SAFETY: a raw TCCR0A value made of its datasheet bit fields; the register accepts every such value.
         regs.tccr0a().write(|w| unsafe { w.bits(0) });
+        // SAFETY: a raw TCCR0B value made of its datasheet bit fields; the register accepts every such value.
         regs.tccr0b().write(|w| unsafe { w.bits(CS02 | CS00) });
+        // SAFETY: a raw OCR0A value made of its datasheet bit fields; the register accepts every such value.
         regs.ocr0a().write(|w| unsafe { w.bits(TICK_COMPARE) });
+        // SAFETY: a raw TIMSK0 value made of its datasheet bit fields; the register accepts every such value.
         regs.timsk0().write(|w| unsafe { w.bits(OCIE0A) });
         Clock { regs }
     }
@@ -49,6 +53,7 @@ impl Clock {
         interrupt::free(|_| {
             let now = self.regs.tcnt0().read().bits();
             let compare = if counts > now { counts } else { now.saturating_add(1) };
+            // SAFETY: a raw OCR0A value made of its datasheet bit fields; the register accepts every such value.
             self.regs.ocr0a().write(|w| unsafe { w.bits(compare) });
         });
     }
@@ -57,12 +62,15 @@ impl Clock {
     /// with its interrupt off only the watchdog can wake the MCU (simavr does not stop the
     /// timers in power-down, so without this it would wake at the next tick).
     pub fn pause(&self, paused: bool) {
+        // SAFETY: a raw TIMSK0 value made of its datasheet bit fields; the register accepts every such value.
         self.regs.timsk0().write(|w| unsafe { w.bits(if paused { 0 } else { OCIE0A }) });
     }
 
     /// Stops the tick interrupt (before jumping to the bootloader, as kilolib does).
     pub fn stop(&self) {
+        // SAFETY: a raw TIMSK0 value made of its datasheet bit fields; the register accepts every such value.
         self.regs.timsk0().write(|w| unsafe { w.bits(0) });
+        // SAFETY: a raw TCNT0 value made of its datasheet bit fields; the register accepts every such value.
         self.regs.tcnt0().write(|w| unsafe { w.bits(0) });
     }
 }
@@ -70,7 +78,9 @@ impl Clock {
 #[avr_device::interrupt(atmega328p)]
 fn TIMER0_COMPA() {
     // Only count: the protocol and the transmit attempt run in the main loop.
+    // SAFETY: in the tick interrupt, where nothing else can touch Timer0; `steal` only names its registers.
     let regs = unsafe { avr_device::atmega328p::Peripherals::steal() }.TC0;
+    // SAFETY: a raw OCR0A value made of its datasheet bit fields; the register accepts every such value.
     regs.ocr0a().write(|w| unsafe { w.bits(TICK_COMPARE) });
     interrupt::free(|cs| {
         let t = TICKS.borrow(cs);
@@ -88,6 +98,7 @@ impl Delay {
         if half_us == 0 {
             return;
         }
+        // SAFETY: a register-only countdown loop (`nomem, nostack`): it touches nothing but its own counter register.
         unsafe {
             core::arch::asm!(
                 "1:",

@@ -69,6 +69,8 @@ fn interpolate(table: &Table, amp: u16, beyond: Option<i32>) -> i32 {
     clamp_u8(d)
 }
 
+// Not `i32::clamp`: it carries a panic path (min > max), and the firmware links none.
+#[allow(clippy::manual_clamp)]
 fn clamp_u8(v: i32) -> i32 {
     if v < 0 {
         0

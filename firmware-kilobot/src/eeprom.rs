@@ -41,7 +41,9 @@ impl Eeprom {
 
     pub fn read(&self, address: u16) -> u8 {
         self.wait_ready();
+        // SAFETY: a raw EEAR value made of its datasheet bit fields; the register accepts every such value.
         self.regs.eear().write(|w| unsafe { w.bits(address) });
+        // SAFETY: a raw EECR value made of its datasheet bit fields; the register accepts every such value.
         self.regs.eecr().write(|w| unsafe { w.bits(EERE) });
         self.regs.eedr().read().bits()
     }
@@ -57,11 +59,15 @@ impl Eeprom {
             return;
         }
         self.wait_ready();
+        // SAFETY: a raw EEAR value made of its datasheet bit fields; the register accepts every such value.
         self.regs.eear().write(|w| unsafe { w.bits(address) });
+        // SAFETY: a raw EEDR value made of its datasheet bit fields; the register accepts every such value.
         self.regs.eedr().write(|w| unsafe { w.bits(value) });
         // EEPE must follow EEMPE within four cycles: no interrupt in between.
         avr_device::interrupt::free(|_| {
+            // SAFETY: a raw EECR value made of its datasheet bit fields; the register accepts every such value.
             self.regs.eecr().write(|w| unsafe { w.bits(EEMPE) });
+            // SAFETY: a raw EECR value made of its datasheet bit fields; the register accepts every such value.
             self.regs.eecr().write(|w| unsafe { w.bits(EEMPE | EEPE) });
         });
     }

@@ -73,29 +73,40 @@ static OVERRUNS: Mutex<Cell<u16>> = Mutex::new(Cell::new(0));
 static BUSY: AtomicBool = AtomicBool::new(false);
 
 fn peripherals() -> avr_device::atmega328p::Peripherals {
+    // SAFETY: Timer1 and the comparator belong to the receiver, set up before interrupts are on and then used only by its two interrupts, which do not nest; `steal` only names them.
     unsafe { avr_device::atmega328p::Peripherals::steal() }
 }
 
 fn timer_on() {
     let tc1 = peripherals().TC1;
+    // SAFETY: a raw TCNT1 value made of its datasheet bit fields; the register accepts every such value.
     tc1.tcnt1().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw TCCR1B value made of its datasheet bit fields; the register accepts every such value.
     tc1.tccr1b().write(|w| unsafe { w.bits(1) });
 }
 
 fn timer_off() {
     let tc1 = peripherals().TC1;
+    // SAFETY: a raw TCCR1B value made of its datasheet bit fields; the register accepts every such value.
     tc1.tccr1b().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw TCNT1 value made of its datasheet bit fields; the register accepts every such value.
     tc1.tcnt1().write(|w| unsafe { w.bits(0) });
 }
 
 /// Sets up comparator, Timer1 and ADC trigger (kilolib's `rx_timer_setup`, `acomp_setup`).
 pub fn init() {
     let dp = peripherals();
+    // SAFETY: a raw TCCR1A value made of its datasheet bit fields; the register accepts every such value.
     dp.TC1.tccr1a().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw TCCR1B value made of its datasheet bit fields; the register accepts every such value.
     dp.TC1.tccr1b().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw OCR1A value made of its datasheet bit fields; the register accepts every such value.
     dp.TC1.ocr1a().write(|w| unsafe { w.bits(11 * RX_BIT_CYCLES) });
+    // SAFETY: a raw TIMSK1 value made of its datasheet bit fields; the register accepts every such value.
     dp.TC1.timsk1().write(|w| unsafe { w.bits(OCIE1A) });
+    // SAFETY: a raw ACSR value made of its datasheet bit fields; the register accepts every such value.
     dp.AC.acsr().write(|w| unsafe { w.bits(ACIE | ACIS1 | ACIS0) });
+    // SAFETY: a raw DIDR1 value made of its datasheet bit fields; the register accepts every such value.
     dp.AC.didr1().write(|w| unsafe { w.bits(3) });
     adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
     reset();
@@ -104,6 +115,7 @@ pub fn init() {
 /// Comparator interrupt off (sleep) / back on with its flag cleared.
 pub fn enable(on: bool) {
     let ac = peripherals().AC;
+    // SAFETY: a raw ACSR value made of its datasheet bit fields; the register accepts every such value.
     ac.acsr().modify(|r, w| unsafe { w.bits(if on { r.bits() | ACIE | ACI } else { r.bits() & !ACIE }) });
 }
 

@@ -21,10 +21,13 @@ pub struct LedPin {
 
 impl LedPin {
     fn ddr_modify(&self, on: bool) {
+        // SAFETY: port registers shared with other pins are changed only read-modify-write inside `interrupt::free`; `steal` only names them.
         let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
         let m = 1u8 << self.bit;
         avr_device::interrupt::free(|_| match self.port {
+            // SAFETY: a raw DDRC value made of its datasheet bit fields; the register accepts every such value.
             Port::C => dp.PORTC.ddrc().modify(|r, w| unsafe { w.bits(if on { r.bits() | m } else { r.bits() & !m }) }),
+            // SAFETY: a raw DDRD value made of its datasheet bit fields; the register accepts every such value.
             Port::D => dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(if on { r.bits() | m } else { r.bits() & !m }) }),
         });
     }
@@ -69,10 +72,8 @@ impl Led {
             return;
         }
         self.shown = rgb;
-        let mut bit = 0u8;
-        for pin in self.pins.iter_mut() {
+        for (bit, pin) in self.pins.iter_mut().enumerate() {
             let _ = if rgb & (1 << bit) != 0 { pin.set_low() } else { pin.set_high() };
-            bit += 1;
         }
     }
 }

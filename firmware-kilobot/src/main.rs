@@ -100,8 +100,11 @@ fn main() -> ! {
     };
     avr_device::interrupt::disable();
     // Watchdog off after a reset (kilolib's wdt_init).
+    // SAFETY: a raw MCUSR value made of its datasheet bit fields; the register accepts every such value.
     dp.CPU.mcusr().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw WDTCSR value made of its datasheet bit fields; the register accepts every such value.
     dp.WDT.wdtcsr().write(|w| unsafe { w.bits(0x18) });
+    // SAFETY: a raw WDTCSR value made of its datasheet bit fields; the register accepts every such value.
     dp.WDT.wdtcsr().write(|w| unsafe { w.bits(0) });
     ports_off();
     ports_on();
@@ -109,6 +112,7 @@ fn main() -> ! {
     let eeprom = Eeprom::new(dp.EEPROM);
     let data = RobotData::load(&eeprom);
     if data.osccal != 0xFF {
+        // SAFETY: a raw OSCCAL value made of its datasheet bit fields; the register accepts every such value.
         dp.CPU.osccal().write(|w| unsafe { w.bits(data.osccal) });
     }
     let clock = Clock::new(dp.TC0);
@@ -132,6 +136,7 @@ fn main() -> ! {
         run_requested: false,
     };
     probe::boot(rt.data.uid, core::mem::size_of::<Robot>() as u16, core::mem::size_of::<Runtime>() as u16);
+    // SAFETY: the timers and the receiver the interrupts drive are set up above and their statics are initialised at compile time, so the interrupts may run from here on.
     unsafe { avr_device::interrupt::enable() };
     loop {
         rt.step();
@@ -140,19 +145,29 @@ fn main() -> ! {
 
 /// kilolib `ports_off`.
 fn ports_off() {
+    // SAFETY: the main loop is the only code that touches these port, CPU and watchdog registers (the interrupts use Timer0, Timer1, the comparator and the ADC); `steal` only names them.
     let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
+    // SAFETY: a raw DDRB value made of its datasheet bit fields; the register accepts every such value.
     dp.PORTB.ddrb().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw DDRC value made of its datasheet bit fields; the register accepts every such value.
     dp.PORTC.ddrc().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw DDRD value made of its datasheet bit fields; the register accepts every such value.
     dp.PORTD.ddrd().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw PORTB value made of its datasheet bit fields; the register accepts every such value.
     dp.PORTB.portb().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw PORTC value made of its datasheet bit fields; the register accepts every such value.
     dp.PORTC.portc().write(|w| unsafe { w.bits(0) });
+    // SAFETY: a raw PORTD value made of its datasheet bit fields; the register accepts every such value.
     dp.PORTD.portd().write(|w| unsafe { w.bits(0) });
 }
 
 /// kilolib `ports_on`: PD2 high (the regulators).
 fn ports_on() {
+    // SAFETY: the main loop is the only code that touches these port, CPU and watchdog registers (the interrupts use Timer0, Timer1, the comparator and the ADC); `steal` only names them.
     let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
+    // SAFETY: a raw DDRD value made of its datasheet bit fields; the register accepts every such value.
     dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(r.bits() | (1 << 2)) });
+    // SAFETY: a raw PORTD value made of its datasheet bit fields; the register accepts every such value.
     dp.PORTD.portd().modify(|r, w| unsafe { w.bits(r.bits() | (1 << 2)) });
 }
 
@@ -167,6 +182,7 @@ fn halt() -> ! {
 /// Jumps to a flash byte address with interrupts off (kilolib calls these from its interrupt).
 fn jump_to(address: u16) -> ! {
     avr_device::interrupt::disable();
+    // SAFETY: interrupts are off and the target is the application (0) or bootloader (0x7000) entry, which expect a fresh start; nothing returns here.
     unsafe {
         core::arch::asm!("ijmp", in("Z") address >> 1, options(noreturn));
     }
@@ -200,6 +216,7 @@ impl Runtime {
                 }
             }
             State::Charging => {
+                // SAFETY: a read of the PIND input register, which has no side effect; `steal` only names it.
                 let charging = unsafe { avr_device::atmega328p::Peripherals::steal() }.PORTD.pind().read().bits() & 1 == 0;
                 let lit = charging && now & 7 == 0 && self.clock.counts() & 0xFF < 8;
                 self.led.set(if lit { 1 } else { 0 }, 0, 0);
@@ -266,14 +283,12 @@ impl Runtime {
             return;
         };
         if !frame.is_system() {
-            if self.state == State::Running {
-                if self.started {
-                    let robot = &mut *self.robot;
-                    let distance = distance::DistanceTables { eeprom: &self.eeprom }.estimate_mm(raw.amplitudes);
-                    let now = self.clock.ticks();
-                    robot.on_frame(&raw.bytes, distance, (), now);
-                    probe::received(&raw.bytes, distance, raw.amplitudes);
-                }
+            if self.state == State::Running && self.started {
+                let robot = &mut *self.robot;
+                let distance = distance::DistanceTables { eeprom: &self.eeprom }.estimate_mm(raw.amplitudes);
+                let now = self.clock.ticks();
+                robot.on_frame(&raw.bytes, distance, (), now);
+                probe::received(&raw.bytes, distance, raw.amplitudes);
             }
             return;
         }
@@ -402,6 +417,7 @@ impl Runtime {
     /// unless a message is on the air on waking (a WAKEUP then moves the state on).
     #[inline(never)]
     fn sleep(&mut self) {
+        // SAFETY: the main loop is the only code that touches these port, CPU and watchdog registers (the interrupts use Timer0, Timer1, the comparator and the ADC); `steal` only names them.
         let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
         avr_device::interrupt::disable();
         ir_rx::enable(false);
@@ -410,12 +426,17 @@ impl Runtime {
         self.motors.off();
         self.clock.pause(true);
         // Watchdog interrupt after 8 s (WDP3 | WDP0), timed change sequence.
+        // SAFETY: a raw WDTCSR value made of its datasheet bit fields; the register accepts every such value.
         dp.WDT.wdtcsr().write(|w| unsafe { w.bits(0x18) });
+        // SAFETY: a raw WDTCSR value made of its datasheet bit fields; the register accepts every such value.
         dp.WDT.wdtcsr().write(|w| unsafe { w.bits(0x40 | 0x20 | 0x01) });
+        // SAFETY: a raw SMCR value made of its datasheet bit fields; the register accepts every such value.
         dp.CPU.smcr().write(|w| unsafe { w.bits(0b0000_0101) }); // power-down, SE
+        // SAFETY: `sei; sleep` enables interrupts and sleeps in one step, so the wake-up interrupt cannot slip in before the sleep; no memory is touched.
         unsafe {
             core::arch::asm!("sei", "sleep", options(nomem, nostack));
         }
+        // SAFETY: a raw SMCR value made of its datasheet bit fields; the register accepts every such value.
         dp.CPU.smcr().write(|w| unsafe { w.bits(0) });
         self.clock.pause(false);
         ir_rx::clear_busy();
@@ -438,8 +459,11 @@ impl Runtime {
 #[avr_device::interrupt(atmega328p)]
 fn WDT() {
     // Wake-up only: turn the watchdog off again.
+    // SAFETY: in the watchdog interrupt, where nothing else runs; `steal` only names the watchdog registers.
     let wdt = unsafe { avr_device::atmega328p::Peripherals::steal() }.WDT;
+    // SAFETY: a raw WDTCSR value made of its datasheet bit fields; the register accepts every such value.
     wdt.wdtcsr().write(|w| unsafe { w.bits(0x18) });
+    // SAFETY: a raw WDTCSR value made of its datasheet bit fields; the register accepts every such value.
     wdt.wdtcsr().write(|w| unsafe { w.bits(0) });
 }
 

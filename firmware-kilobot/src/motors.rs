@@ -41,9 +41,12 @@ impl SetDutyCycle for MotorChannel {
     }
     fn set_duty_cycle(&mut self, duty: u16) -> Result<(), Infallible> {
         let duty = if duty > 255 { 255 } else { duty as u8 };
+        // SAFETY: Timer2 is driven only by this module, from the main loop; `steal` only names its registers.
         let tc2 = unsafe { avr_device::atmega328p::Peripherals::steal() }.TC2;
         match self.side {
+            // SAFETY: a raw OCR2A value made of its datasheet bit fields; the register accepts every such value.
             Side::Left => tc2.ocr2a().write(|w| unsafe { w.bits(duty) }),
+            // SAFETY: a raw OCR2B value made of its datasheet bit fields; the register accepts every such value.
             Side::Right => tc2.ocr2b().write(|w| unsafe { w.bits(duty) }),
         };
         Ok(())
@@ -62,7 +65,9 @@ pub struct Motors {
 
 impl Motors {
     pub fn new(regs: TC2) -> Motors {
+        // SAFETY: a raw TCCR2A value made of its datasheet bit fields; the register accepts every such value.
         regs.tccr2a().write(|w| unsafe { w.bits(COM2A1 | COM2B1 | WGM20) });
+        // SAFETY: a raw TCCR2B value made of its datasheet bit fields; the register accepts every such value.
         regs.tccr2b().write(|w| unsafe { w.bits(CS21) });
         let mut m = Motors {
             left: MotorChannel { side: Side::Left },
@@ -81,9 +86,12 @@ impl Motors {
     }
 
     fn pins_output(on: bool) {
+        // SAFETY: port registers shared with other pins are changed only read-modify-write inside `interrupt::free`; `steal` only names them.
         let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
         avr_device::interrupt::free(|_| {
+            // SAFETY: a raw DDRB value made of its datasheet bit fields; the register accepts every such value.
             dp.PORTB.ddrb().modify(|r, w| unsafe { w.bits(if on { r.bits() | (1 << 3) } else { r.bits() & !(1 << 3) }) });
+            // SAFETY: a raw DDRD value made of its datasheet bit fields; the register accepts every such value.
             dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(if on { r.bits() | (1 << 3) } else { r.bits() & !(1 << 3) }) });
         });
     }

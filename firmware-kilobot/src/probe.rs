@@ -13,9 +13,8 @@ fn probe() -> *mut Probe {
     core::ptr::addr_of_mut!(FW_PROBE)
 }
 
-// SAFETY (all below): the probe is written only from the main loop and read only by the
-// simulator; volatile writes keep the stores in place.
 pub fn boot(uid: u16, robot_size: u16, runtime_size: u16) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe {
         core::ptr::addr_of_mut!((*probe()).robot_size).write_volatile(robot_size);
         core::ptr::addr_of_mut!((*probe()).runtime_size).write_volatile(runtime_size);
@@ -25,6 +24,7 @@ pub fn boot(uid: u16, robot_size: u16, runtime_size: u16) {
 }
 
 pub fn state(state: u8, ticks: u32) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe {
         core::ptr::addr_of_mut!((*probe()).overruns).write_volatile(crate::ir_rx::overruns());
         core::ptr::addr_of_mut!((*probe()).state).write_volatile(state);
@@ -33,27 +33,34 @@ pub fn state(state: u8, ticks: u32) {
 }
 
 fn bump(field: *mut u16) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe { field.write_volatile(field.read_volatile().saturating_add(1)) }
 }
 
 pub fn sent() {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).sent) });
 }
 
 pub fn busy() {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).busy) });
 }
 
 pub fn dropped() {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).dropped) });
 }
 
 pub fn system(msg_type: u8) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe { core::ptr::addr_of_mut!((*probe()).last_system).write_volatile(msg_type) }
 }
 
 pub fn received(bytes: &[u8; FRAME_LEN], distance: u8, a: Amplitudes) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).received) });
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe {
         let p = probe();
         core::ptr::addr_of_mut!((*p).last_distance).write_volatile(distance);
