@@ -28,8 +28,7 @@ pub fn trigger_on_comparator(ch: u8) {
     // SAFETY: a raw ADMUX value made of its datasheet bit fields; the register accepts every such value.
     adc.admux().write(|w| unsafe { w.bits(ch) });
     // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
-    adc.adcsra()
-        .write(|w| unsafe { w.bits(ADEN | ADATE | ADPS_8) });
+    adc.adcsra().write(|w| unsafe { w.bits(ADEN | ADATE | ADPS_8) });
     // SAFETY: a raw ADCSRB value made of its datasheet bit fields; the register accepts every such value.
     adc.adcsrb().write(|w| unsafe { w.bits(ADTS_COMPARATOR) });
 }
@@ -71,8 +70,7 @@ pub fn read_once(ch: u8) -> u16 {
     // SAFETY: a raw ADMUX value made of its datasheet bit fields; the register accepts every such value.
     adc.admux().write(|w| unsafe { w.bits(ch) });
     // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
-    adc.adcsra()
-        .write(|w| unsafe { w.bits(ADEN | ADPS_8 | ADSC) });
+    adc.adcsra().write(|w| unsafe { w.bits(ADEN | ADPS_8 | ADSC) });
     while adc.adcsra().read().bits() & ADSC != 0 {}
     let value = adc.adc().read().bits();
     trigger_on_comparator(channel::HIGH_GAIN);
@@ -83,14 +81,12 @@ pub fn read_once(ch: u8) -> u16 {
 pub fn off() {
     let adc = regs();
     // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
-    adc.adcsra()
-        .modify(|r, w| unsafe { w.bits(r.bits() & !ADEN) });
+    adc.adcsra().modify(|r, w| unsafe { w.bits(r.bits() & !ADEN) });
 }
 
 /// Powers the ADC up again.
 pub fn on() {
     let adc = regs();
     // SAFETY: a raw ADCSRA value made of its datasheet bit fields; the register accepts every such value.
-    adc.adcsra()
-        .modify(|r, w| unsafe { w.bits(r.bits() | ADEN) });
+    adc.adcsra().modify(|r, w| unsafe { w.bits(r.bits() | ADEN) });
 }

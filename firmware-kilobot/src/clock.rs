@@ -52,11 +52,7 @@ impl Clock {
     pub fn back_off(&self, counts: u8) {
         interrupt::free(|_| {
             let now = self.regs.tcnt0().read().bits();
-            let compare = if counts > now {
-                counts
-            } else {
-                now.saturating_add(1)
-            };
+            let compare = if counts > now { counts } else { now.saturating_add(1) };
             // SAFETY: a raw OCR0A value made of its datasheet bit fields; the register accepts every such value.
             self.regs.ocr0a().write(|w| unsafe { w.bits(compare) });
         });
@@ -67,9 +63,7 @@ impl Clock {
     /// timers in power-down, so without this it would wake at the next tick).
     pub fn pause(&self, paused: bool) {
         // SAFETY: a raw TIMSK0 value made of its datasheet bit fields; the register accepts every such value.
-        self.regs
-            .timsk0()
-            .write(|w| unsafe { w.bits(if paused { 0 } else { OCIE0A }) });
+        self.regs.timsk0().write(|w| unsafe { w.bits(if paused { 0 } else { OCIE0A }) });
     }
 
     /// Stops the tick interrupt (before jumping to the bootloader, as kilolib does).

@@ -60,25 +60,13 @@ static mut DECODER: Decoder = Decoder {
     index: 0,
     value: 0,
     pending: Pending::Nothing,
-    frame: RawFrame {
-        bytes: [0; FRAME_LEN],
-        amplitudes: Amplitudes {
-            high_gain: 0,
-            low_gain: 0,
-        },
-    },
+    frame: RawFrame { bytes: [0; FRAME_LEN], amplitudes: Amplitudes { high_gain: 0, low_gain: 0 } },
 };
 
 /// The single-slot mailbox: the interrupt fills `SLOT` only while `FULL` is false, the main
 /// loop copies it out only while `FULL` is true, so neither side needs a critical section
 /// (a long one in the main loop would delay the comparator interrupt and skew the bit timing).
-static mut SLOT: RawFrame = RawFrame {
-    bytes: [0; FRAME_LEN],
-    amplitudes: Amplitudes {
-        high_gain: 0,
-        low_gain: 0,
-    },
-};
+static mut SLOT: RawFrame = RawFrame { bytes: [0; FRAME_LEN], amplitudes: Amplitudes { high_gain: 0, low_gain: 0 } };
 static FULL: AtomicBool = AtomicBool::new(false);
 static OVERRUNS: Mutex<Cell<u16>> = Mutex::new(Cell::new(0));
 /// A frame is being received (carrier present): the main loop does not transmit then.
@@ -113,15 +101,11 @@ pub fn init() {
     // SAFETY: a raw TCCR1B value made of its datasheet bit fields; the register accepts every such value.
     dp.TC1.tccr1b().write(|w| unsafe { w.bits(0) });
     // SAFETY: a raw OCR1A value made of its datasheet bit fields; the register accepts every such value.
-    dp.TC1
-        .ocr1a()
-        .write(|w| unsafe { w.bits(11 * RX_BIT_CYCLES) });
+    dp.TC1.ocr1a().write(|w| unsafe { w.bits(11 * RX_BIT_CYCLES) });
     // SAFETY: a raw TIMSK1 value made of its datasheet bit fields; the register accepts every such value.
     dp.TC1.timsk1().write(|w| unsafe { w.bits(OCIE1A) });
     // SAFETY: a raw ACSR value made of its datasheet bit fields; the register accepts every such value.
-    dp.AC
-        .acsr()
-        .write(|w| unsafe { w.bits(ACIE | ACIS1 | ACIS0) });
+    dp.AC.acsr().write(|w| unsafe { w.bits(ACIE | ACIS1 | ACIS0) });
     // SAFETY: a raw DIDR1 value made of its datasheet bit fields; the register accepts every such value.
     dp.AC.didr1().write(|w| unsafe { w.bits(3) });
     adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
@@ -132,13 +116,7 @@ pub fn init() {
 pub fn enable(on: bool) {
     let ac = peripherals().AC;
     // SAFETY: a raw ACSR value made of its datasheet bit fields; the register accepts every such value.
-    ac.acsr().modify(|r, w| unsafe {
-        w.bits(if on {
-            r.bits() | ACIE | ACI
-        } else {
-            r.bits() & !ACIE
-        })
-    });
+    ac.acsr().modify(|r, w| unsafe { w.bits(if on { r.bits() | ACIE | ACI } else { r.bits() & !ACIE }) });
 }
 
 /// Whether a frame is on the air (kilolib's `rx_busy`).

@@ -26,15 +26,9 @@ impl LedPin {
         let m = 1u8 << self.bit;
         avr_device::interrupt::free(|_| match self.port {
             // SAFETY: a raw DDRC value made of its datasheet bit fields; the register accepts every such value.
-            Port::C => dp
-                .PORTC
-                .ddrc()
-                .modify(|r, w| unsafe { w.bits(if on { r.bits() | m } else { r.bits() & !m }) }),
+            Port::C => dp.PORTC.ddrc().modify(|r, w| unsafe { w.bits(if on { r.bits() | m } else { r.bits() & !m }) }),
             // SAFETY: a raw DDRD value made of its datasheet bit fields; the register accepts every such value.
-            Port::D => dp
-                .PORTD
-                .ddrd()
-                .modify(|r, w| unsafe { w.bits(if on { r.bits() | m } else { r.bits() & !m }) }),
+            Port::D => dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(if on { r.bits() | m } else { r.bits() & !m }) }),
         });
     }
 }
@@ -64,14 +58,7 @@ impl Led {
     pub fn new() -> Led {
         let p = |port, bit| LedPin { port, bit };
         let mut led = Led {
-            pins: [
-                p(Port::D, 5),
-                p(Port::D, 4),
-                p(Port::C, 3),
-                p(Port::C, 2),
-                p(Port::C, 5),
-                p(Port::C, 4),
-            ],
+            pins: [p(Port::D, 5), p(Port::D, 4), p(Port::C, 3), p(Port::C, 2), p(Port::C, 5), p(Port::C, 4)],
             shown: 0xFF,
         };
         led.set(0, 0, 0);
@@ -86,11 +73,7 @@ impl Led {
         }
         self.shown = rgb;
         for (bit, pin) in self.pins.iter_mut().enumerate() {
-            let _ = if rgb & (1 << bit) != 0 {
-                pin.set_low()
-            } else {
-                pin.set_high()
-            };
+            let _ = if rgb & (1 << bit) != 0 { pin.set_low() } else { pin.set_high() };
         }
     }
 }

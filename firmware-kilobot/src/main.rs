@@ -135,11 +135,7 @@ fn main() -> ! {
         calib_spin_until: 0,
         run_requested: false,
     };
-    probe::boot(
-        rt.data.uid,
-        core::mem::size_of::<Robot>() as u16,
-        core::mem::size_of::<Runtime>() as u16,
-    );
+    probe::boot(rt.data.uid, core::mem::size_of::<Robot>() as u16, core::mem::size_of::<Runtime>() as u16);
     // SAFETY: the timers and the receiver the interrupts drive are set up above and their statics are initialised at compile time, so the interrupts may run from here on.
     unsafe { avr_device::interrupt::enable() };
     loop {
@@ -170,13 +166,9 @@ fn ports_on() {
     // SAFETY: the main loop is the only code that touches these port, CPU and watchdog registers (the interrupts use Timer0, Timer1, the comparator and the ADC); `steal` only names them.
     let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
     // SAFETY: a raw DDRD value made of its datasheet bit fields; the register accepts every such value.
-    dp.PORTD
-        .ddrd()
-        .modify(|r, w| unsafe { w.bits(r.bits() | (1 << 2)) });
+    dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(r.bits() | (1 << 2)) });
     // SAFETY: a raw PORTD value made of its datasheet bit fields; the register accepts every such value.
-    dp.PORTD
-        .portd()
-        .modify(|r, w| unsafe { w.bits(r.bits() | (1 << 2)) });
+    dp.PORTD.portd().modify(|r, w| unsafe { w.bits(r.bits() | (1 << 2)) });
 }
 
 /// Nothing left to do: interrupts off, loop (LED red if it was shown).
@@ -225,13 +217,7 @@ impl Runtime {
             }
             State::Charging => {
                 // SAFETY: a read of the PIND input register, which has no side effect; `steal` only names it.
-                let charging = unsafe { avr_device::atmega328p::Peripherals::steal() }
-                    .PORTD
-                    .pind()
-                    .read()
-                    .bits()
-                    & 1
-                    == 0;
+                let charging = unsafe { avr_device::atmega328p::Peripherals::steal() }.PORTD.pind().read().bits() & 1 == 0;
                 let lit = charging && now & 7 == 0 && self.clock.counts() & 0xFF < 8;
                 self.led.set(if lit { 1 } else { 0 }, 0, 0);
             }
@@ -299,10 +285,7 @@ impl Runtime {
         if !frame.is_system() {
             if self.state == State::Running && self.started {
                 let robot = &mut *self.robot;
-                let distance = distance::DistanceTables {
-                    eeprom: &self.eeprom,
-                }
-                .estimate_mm(raw.amplitudes);
+                let distance = distance::DistanceTables { eeprom: &self.eeprom }.estimate_mm(raw.amplitudes);
                 let now = self.clock.ticks();
                 robot.on_frame(&raw.bytes, distance, (), now);
                 probe::received(&raw.bytes, distance, raw.amplitudes);
@@ -380,10 +363,7 @@ impl Runtime {
                 }
             }
             Calib::Straight { left, right } => {
-                if self.calib_motion != CalibMotion::Straight
-                    || m.straight_left != left
-                    || m.straight_right != right
-                {
+                if self.calib_motion != CalibMotion::Straight || m.straight_left != left || m.straight_right != right {
                     self.calib_applied = None;
                     self.calib_motion = CalibMotion::Straight;
                     m.straight_left = left;
@@ -407,8 +387,7 @@ impl Runtime {
         let now = self.clock.counts();
         if self.calib_applied != Some(self.calib_motion) {
             self.calib_applied = Some(self.calib_motion);
-            self.motors
-                .set_raw(if l > 0 { 255 } else { 0 }, if r > 0 { 255 } else { 0 });
+            self.motors.set_raw(if l > 0 { 255 } else { 0 }, if r > 0 { 255 } else { 0 });
             self.calib_spin_until = now.wrapping_add(118);
         } else if now.wrapping_sub(self.calib_spin_until) < 0x8000_0000 {
             self.motors.set_raw(l, r);
@@ -450,12 +429,10 @@ impl Runtime {
         // SAFETY: a raw WDTCSR value made of its datasheet bit fields; the register accepts every such value.
         dp.WDT.wdtcsr().write(|w| unsafe { w.bits(0x18) });
         // SAFETY: a raw WDTCSR value made of its datasheet bit fields; the register accepts every such value.
-        dp.WDT
-            .wdtcsr()
-            .write(|w| unsafe { w.bits(0x40 | 0x20 | 0x01) });
+        dp.WDT.wdtcsr().write(|w| unsafe { w.bits(0x40 | 0x20 | 0x01) });
         // SAFETY: a raw SMCR value made of its datasheet bit fields; the register accepts every such value.
         dp.CPU.smcr().write(|w| unsafe { w.bits(0b0000_0101) }); // power-down, SE
-                                                                 // SAFETY: `sei; sleep` enables interrupts and sleeps in one step, so the wake-up interrupt cannot slip in before the sleep; no memory is touched.
+        // SAFETY: `sei; sleep` enables interrupts and sleeps in one step, so the wake-up interrupt cannot slip in before the sleep; no memory is touched.
         unsafe {
             core::arch::asm!("sei", "sleep", options(nomem, nostack));
         }
@@ -499,3 +476,4 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
 
 #[allow(dead_code)]
 const _FRAME_LEN_IS_12: () = assert!(FRAME_LEN == 12);
+

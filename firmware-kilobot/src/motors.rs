@@ -66,8 +66,7 @@ pub struct Motors {
 impl Motors {
     pub fn new(regs: TC2) -> Motors {
         // SAFETY: a raw TCCR2A value made of its datasheet bit fields; the register accepts every such value.
-        regs.tccr2a()
-            .write(|w| unsafe { w.bits(COM2A1 | COM2B1 | WGM20) });
+        regs.tccr2a().write(|w| unsafe { w.bits(COM2A1 | COM2B1 | WGM20) });
         // SAFETY: a raw TCCR2B value made of its datasheet bit fields; the register accepts every such value.
         regs.tccr2b().write(|w| unsafe { w.bits(CS21) });
         let mut m = Motors {
@@ -91,21 +90,9 @@ impl Motors {
         let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
         avr_device::interrupt::free(|_| {
             // SAFETY: a raw DDRB value made of its datasheet bit fields; the register accepts every such value.
-            dp.PORTB.ddrb().modify(|r, w| unsafe {
-                w.bits(if on {
-                    r.bits() | (1 << 3)
-                } else {
-                    r.bits() & !(1 << 3)
-                })
-            });
+            dp.PORTB.ddrb().modify(|r, w| unsafe { w.bits(if on { r.bits() | (1 << 3) } else { r.bits() & !(1 << 3) }) });
             // SAFETY: a raw DDRD value made of its datasheet bit fields; the register accepts every such value.
-            dp.PORTD.ddrd().modify(|r, w| unsafe {
-                w.bits(if on {
-                    r.bits() | (1 << 3)
-                } else {
-                    r.bits() & !(1 << 3)
-                })
-            });
+            dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(if on { r.bits() | (1 << 3) } else { r.bits() & !(1 << 3) }) });
         });
     }
 

@@ -41,11 +41,7 @@ pub struct Mailbox {
 
 /// The mailbox, at a fixed symbol the harness looks up in the ELF.
 #[no_mangle]
-pub static mut TRACE_MAILBOX: Mailbox = Mailbox {
-    state: 0,
-    len: 0,
-    bytes: [0; MAILBOX_BYTES],
-};
+pub static mut TRACE_MAILBOX: Mailbox = Mailbox { state: 0, len: 0, bytes: [0; MAILBOX_BYTES] };
 
 #[avr_device::entry]
 fn main() -> ! {
@@ -80,12 +76,7 @@ fn main() -> ! {
 
 /// Applies one record; returns the answer's state and length (written into `answer`).
 #[inline(never)]
-fn handle(
-    robot: &mut Robot,
-    started: &mut bool,
-    record: &[u8],
-    answer: &mut [u8; MAILBOX_BYTES],
-) -> (u8, usize) {
+fn handle(robot: &mut Robot, started: &mut bool, record: &[u8], answer: &mut [u8; MAILBOX_BYTES]) -> (u8, usize) {
     if record.first() == Some(&b'Q') {
         let Ok(header) = TraceHeader::decode(record) else {
             return refuse(answer, reject::HEADER);
@@ -118,5 +109,4 @@ fn refuse(answer: &mut [u8; MAILBOX_BYTES], why: u8) -> (u8, usize) {
     (state::REJECTED, 1)
 }
 
-const _OUTPUT_FITS: () =
-    assert!(TraceOutput::LEN <= MAILBOX_BYTES && TraceInput::MAX_LEN <= MAILBOX_BYTES);
+const _OUTPUT_FITS: () = assert!(TraceOutput::LEN <= MAILBOX_BYTES && TraceInput::MAX_LEN <= MAILBOX_BYTES);

@@ -33,13 +33,7 @@ impl ArkModel {
     /// Robots get their first fix at a random moment within the first period.
     pub fn new(n: usize, arena: Arena, period_us: u64, rng: &mut RobotRng) -> ArkModel {
         let next_us = (0..n).map(|_| rng.next_u64() % period_us).collect();
-        ArkModel {
-            period_us,
-            next_us,
-            grid: PositionGrid::new(arena),
-            due: Vec::with_capacity(n),
-            frames: Vec::with_capacity(n / SLOTS + 1),
-        }
+        ArkModel { period_us, next_us, grid: PositionGrid::new(arena), due: Vec::with_capacity(n), frames: Vec::with_capacity(n / SLOTS + 1) }
     }
 
     /// The fix period, microseconds.
@@ -111,18 +105,10 @@ mod tests {
             for f in &fixes {
                 // 60 s: floor(60 s / period) or one more.
                 let expect = 60_000_000 / period;
-                assert!(
-                    f.len() as u64 == expect || f.len() as u64 == expect + 1,
-                    "{} fixes, period {period}",
-                    f.len()
-                );
+                assert!(f.len() as u64 == expect || f.len() as u64 == expect + 1, "{} fixes, period {period}", f.len());
                 for w in f.windows(2) {
                     // Gaps are the period rounded to whole steps.
-                    assert!(
-                        w[1] - w[0] + step > period && w[1] - w[0] < period + step,
-                        "gap {}",
-                        w[1] - w[0]
-                    );
+                    assert!(w[1] - w[0] + step > period && w[1] - w[0] < period + step, "gap {}", w[1] - w[0]);
                 }
             }
         }

@@ -13,13 +13,7 @@ use crate::sim::simulate;
 
 /// Runs the benchmark and prints its figures.
 pub fn run(runs: u32, duration: u32, jobs: usize, only: &[String]) -> anyhow::Result<()> {
-    let jobs = if jobs == 0 {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    } else {
-        jobs
-    };
+    let jobs = if jobs == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { jobs };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
     let mut grid_core_s = 0.0;
     println!("host-sim bench: {runs} runs x {duration} s per scenario, {jobs} threads, 21 configurations x 13 G x 51 tau");

@@ -133,10 +133,7 @@ impl Channel {
             Contention::Argos => {
                 for &i in pending {
                     let i = i as usize;
-                    let n = pending
-                        .iter()
-                        .filter(|&&j| j as usize != i && in_range(i, j as usize))
-                        .count();
+                    let n = pending.iter().filter(|&&j| j as usize != i && in_range(i, j as usize)).count();
                     // Success with probability 1 / (n + 1).
                     let ok = n == 0 || (rngs[i].next_u32() as u64 * (n as u64 + 1)) >> 32 == 0;
                     if ok {
@@ -152,11 +149,7 @@ impl Channel {
                     self.order.push(i);
                 }
                 let start = &self.start;
-                self.order.sort_by(|&a, &b| {
-                    start[a as usize]
-                        .total_cmp(&start[b as usize])
-                        .then(a.cmp(&b))
-                });
+                self.order.sort_by(|&a, &b| start[a as usize].total_cmp(&start[b as usize]).then(a.cmp(&b)));
                 for oi in 0..self.order.len() {
                     let i = self.order[oi] as usize;
                     let t = self.start[i];
@@ -201,11 +194,7 @@ impl Channel {
                         continue;
                     }
                 }
-                self.deliveries.push(Delivery {
-                    from: s as u32,
-                    to: r as u32,
-                    distance_mm: 0,
-                });
+                self.deliveries.push(Delivery { from: s as u32, to: r as u32, distance_mm: 0 });
             }
         }
         // Drops, distance noise and the per-receiver cap, in delivery order, with the
@@ -231,10 +220,7 @@ impl Channel {
                 mm += model.distance_noise_mm * gaussian(rng);
             }
             self.received_this_step[r] = self.received_this_step[r].saturating_add(1);
-            self.deliveries[kept] = Delivery {
-                distance_mm: mm.round().clamp(0.0, 255.0) as u8,
-                ..d
-            };
+            self.deliveries[kept] = Delivery { distance_mm: mm.round().clamp(0.0, 255.0) as u8, ..d };
             kept += 1;
         }
         self.deliveries.truncate(kept);

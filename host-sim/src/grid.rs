@@ -102,9 +102,7 @@ mod tests {
     fn finds_every_pair_within_one_cell() {
         let mut s = 12345u64;
         let mut r = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let (x, y): (Vec<f64>, Vec<f64>) = (0..300).map(|_| (r(), r())).unzip();

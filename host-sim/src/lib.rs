@@ -6,15 +6,15 @@
 
 pub mod ark;
 pub mod bank;
-pub mod bench;
 pub mod channel;
 pub mod experiment;
 pub mod figures;
 pub mod grid;
 pub mod metrics;
-pub mod runfile;
 pub mod seeds;
 pub mod sim;
-pub mod sweep;
 pub mod trace;
 pub mod world;
+pub mod bench;
+pub mod runfile;
+pub mod sweep;

@@ -12,11 +12,7 @@ use host_sim::experiment::ExperimentFile;
 use host_sim::sweep::{sweep, SweepOptions};
 
 #[derive(Parser)]
-#[command(
-    name = "host-sim",
-    version,
-    about = "Anonymous quorum sensing on simulated Kilobots: the paper's experiment grid"
-)]
+#[command(name = "host-sim", version, about = "Anonymous quorum sensing on simulated Kilobots: the paper's experiment grid")]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -104,26 +100,17 @@ fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
         trace: c.trace.clone(),
     };
     let r = sweep(&exp, &opts)?;
-    let robot_s: f64 = exp.scenarios.iter().map(|s| s.shape.n as f64).sum::<f64>()
-        * exp.file.runs as f64
-        * exp.file.duration_s as f64;
+    let robot_s: f64 = exp.scenarios.iter().map(|s| s.shape.n as f64).sum::<f64>() * exp.file.runs as f64 * exp.file.duration_s as f64;
     eprintln!(
         "{} runs simulated, {} reused, simulation {:.1} s, merge and outputs {:.1} s{}",
         r.simulated,
         r.reused,
         r.simulate_s,
         r.merge_s,
-        if r.complete {
-            String::new()
-        } else {
-            " (incomplete: run again with --resume)".into()
-        }
+        if r.complete { String::new() } else { " (incomplete: run again with --resume)".into() }
     );
     if r.complete && r.reused == 0 {
-        eprintln!(
-            "{:.0} simulated robot-seconds per wall-second",
-            robot_s / r.simulate_s.max(1e-9)
-        );
+        eprintln!("{:.0} simulated robot-seconds per wall-second", robot_s / r.simulate_s.max(1e-9));
     }
     if r.complete {
         eprintln!("outputs in {}", c.out.display());
@@ -135,26 +122,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         None => {
-            let common = Common {
-                out: "results".into(),
-                jobs: 0,
-                resume: true,
-                quiet: false,
-                no_figures: false,
-                trace: Vec::new(),
-                stop_after: None,
-            };
-            ExperimentFile::paper(&[])
-                .map_err(anyhow::Error::from)
-                .and_then(|f| run_sweep(f, &common))
+            let common = Common { out: "results".into(), jobs: 0, resume: true, quiet: false, no_figures: false, trace: Vec::new(), stop_after: None };
+            ExperimentFile::paper(&[]).map_err(anyhow::Error::from).and_then(|f| run_sweep(f, &common))
         }
-        Some(Command::Reproduce {
-            runs,
-            scenarios,
-            duration,
-            seed,
-            common,
-        }) => ExperimentFile::paper(&scenarios)
+        Some(Command::Reproduce { runs, scenarios, duration, seed, common }) => ExperimentFile::paper(&scenarios)
             .map_err(anyhow::Error::from)
             .and_then(|mut f| {
                 f.runs = runs;
@@ -164,17 +135,9 @@ fn main() -> ExitCode {
             }),
         Some(Command::Run { config, common }) => std::fs::read_to_string(&config)
             .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))
-            .and_then(|t| {
-                ExperimentFile::from_toml(&t)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))
-            })
+            .and_then(|t| ExperimentFile::from_toml(&t).map_err(|e| anyhow::anyhow!("{}: {e}", config.display())))
             .and_then(|f| run_sweep(f, &common)),
-        Some(Command::Bench {
-            runs,
-            duration,
-            jobs,
-            scenarios,
-        }) => host_sim::bench::run(runs, duration, jobs, &scenarios),
+        Some(Command::Bench { runs, duration, jobs, scenarios }) => host_sim::bench::run(runs, duration, jobs, &scenarios),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

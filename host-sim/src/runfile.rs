@@ -33,24 +33,14 @@ pub fn encode(r: &RunResult) -> Vec<u8> {
     b.extend_from_slice(MAGIC);
     b.extend_from_slice(&(r.scenario.len() as u32).to_le_bytes());
     b.extend_from_slice(r.scenario.as_bytes());
-    for v in [
-        r.run_index,
-        r.n as u32,
-        r.n_configs,
-        r.n_g,
-        r.n_tau,
-        r.duration_s,
-        narrow as u32,
-    ] {
+    for v in [r.run_index, r.n as u32, r.n_configs, r.n_g, r.n_tau, r.duration_s, narrow as u32] {
         b.extend_from_slice(&v.to_le_bytes());
     }
     b.extend_from_slice(&(r.quorum_counts.len() as u64).to_le_bytes());
     if narrow {
         b.extend(r.quorum_counts.iter().map(|&c| c as u8));
     } else {
-        r.quorum_counts
-            .iter()
-            .for_each(|c| b.extend_from_slice(&c.to_le_bytes()));
+        r.quorum_counts.iter().for_each(|c| b.extend_from_slice(&c.to_le_bytes()));
     }
     let put32 = |b: &mut Vec<u8>, v: &[u32]| {
         b.extend_from_slice(&(v.len() as u64).to_le_bytes());
@@ -58,9 +48,7 @@ pub fn encode(r: &RunResult) -> Vec<u8> {
     };
     put32(&mut b, &r.latency_s);
     b.extend_from_slice(&(r.diversity_sum.len() as u64).to_le_bytes());
-    r.diversity_sum
-        .iter()
-        .for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
+    r.diversity_sum.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
     put32(&mut b, &r.episodes_closed);
     put32(&mut b, &r.episodes_censored);
     let h = fnv(&b);
@@ -94,14 +82,10 @@ impl<'a> Reader<'a> {
         Ok(a)
     }
     fn u32(&mut self) -> Result<u32, DecodeError> {
-        Ok(u32::from_le_bytes(
-            self.take(4)?.try_into().unwrap_or([0; 4]),
-        ))
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap_or([0; 4])))
     }
     fn u64(&mut self) -> Result<u64, DecodeError> {
-        Ok(u64::from_le_bytes(
-            self.take(8)?.try_into().unwrap_or([0; 8]),
-        ))
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap_or([0; 8])))
     }
     fn len(&mut self, width: usize) -> Result<usize, DecodeError> {
         let n = self.u64()?;
@@ -112,11 +96,7 @@ impl<'a> Reader<'a> {
     }
     fn vec32(&mut self) -> Result<Vec<u32>, DecodeError> {
         let n = self.len(4)?;
-        Ok(self
-            .take(n * 4)?
-            .chunks_exact(4)
-            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect())
+        Ok(self.take(n * 4)?.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
     }
 }
 
@@ -131,26 +111,14 @@ pub fn decode(bytes: &[u8]) -> Result<RunResult, DecodeError> {
     }
     let mut r = Reader { b: &body[8..] };
     let name_len = r.u32()? as usize;
-    let scenario = String::from_utf8(r.take(name_len)?.to_vec())
-        .map_err(|_| DecodeError("scenario name is not UTF-8"))?;
-    let (run_index, n, n_configs, n_g, n_tau, duration_s, narrow) = (
-        r.u32()?,
-        r.u32()?,
-        r.u32()?,
-        r.u32()?,
-        r.u32()?,
-        r.u32()?,
-        r.u32()?,
-    );
+    let scenario = String::from_utf8(r.take(name_len)?.to_vec()).map_err(|_| DecodeError("scenario name is not UTF-8"))?;
+    let (run_index, n, n_configs, n_g, n_tau, duration_s, narrow) = (r.u32()?, r.u32()?, r.u32()?, r.u32()?, r.u32()?, r.u32()?, r.u32()?);
     let q = if narrow == 1 {
         let len = r.len(1)?;
         r.take(len)?.iter().map(|&c| c as u16).collect()
     } else {
         let len = r.len(2)?;
-        r.take(len * 2)?
-            .chunks_exact(2)
-            .map(|c| u16::from_le_bytes([c[0], c[1]]))
-            .collect()
+        r.take(len * 2)?.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect()
     };
     let latency_s = r.vec32()?;
     let dn = r.len(8)?;

@@ -12,8 +12,8 @@
 //! Everything is in index order and every random draw comes from a named stream
 //! ([`crate::seeds`]), so a run is a pure function of (experiment, scenario, run index).
 
-use qs_core::behaviour::Behaviour;
 use qs_core::params::{Arena, MotorCalibration, RobotParams, WalkParams};
+use qs_core::behaviour::Behaviour;
 use qs_core::{QuorumRule, RobotRng, Threshold, TICKS_PER_SECOND};
 use rand_core::Rng;
 
@@ -24,8 +24,8 @@ use crate::experiment::{Experiment, Scenario};
 use crate::metrics::{RunAccumulator, RunResult};
 use crate::seeds::{name_hash, stream_seed, Purpose, RunSeeds};
 use crate::trace::TraceRecorder;
-use crate::world::{Drive, World};
 use qs_core::trace::{TraceHeader, TraceInput};
+use crate::world::{Drive, World};
 
 /// Why a run could not be simulated.
 #[derive(Debug)]
@@ -96,11 +96,7 @@ fn permutation(n: usize, rng: &mut RobotRng) -> Vec<u16> {
 }
 
 /// Simulates run `run` of `scenario`.
-pub fn simulate(
-    exp: &Experiment,
-    scenario: &Scenario,
-    run: u32,
-) -> Result<(RunResult, RunStats), SimError> {
+pub fn simulate(exp: &Experiment, scenario: &Scenario, run: u32) -> Result<(RunResult, RunStats), SimError> {
     let mut no_traces = TraceRecorder::default();
     simulate_traced(exp, scenario, run, &mut no_traces)
 }
@@ -133,29 +129,15 @@ fn simulate_cap<const CAP: usize>(
     let tracing = !rec.is_empty();
     let f = &exp.file;
     let n = sc.shape.n as usize;
-    let seeds = RunSeeds {
-        master: f.seed,
-        scenario: name_hash(&sc.shape.scenario),
-        run,
-    };
+    let seeds = RunSeeds { master: f.seed, scenario: name_hash(&sc.shape.scenario), run };
     let sps = f.steps_per_second as u64;
     let dt = 1.0 / sps as f64;
 
-    let mut world = World::place(
-        n,
-        sc.width_m,
-        sc.height_m,
-        f.placement_margin_m,
-        exp.motion,
-        &mut seeds.rng(0, Purpose::Placement as u64),
-    )
-    .map_err(SimError::Placement)?;
+    let mut world = World::place(n, sc.width_m, sc.height_m, f.placement_margin_m, exp.motion, &mut seeds.rng(0, Purpose::Placement as u64))
+        .map_err(SimError::Placement)?;
     let ranks = permutation(n, &mut seeds.rng(0, Purpose::Ranks as u64));
     let g_percents = &sc.shape.g_percents;
-    let g_index_of: Vec<u8> = ranks
-        .iter()
-        .map(|&r| g_index_of_rank(r, n as u16, g_percents))
-        .collect();
+    let g_index_of: Vec<u8> = ranks.iter().map(|&r| g_index_of_rank(r, n as u16, g_percents)).collect();
     // The commitment bit on the air (and the robot's own LED) follows the first G; the
     // observations use the ranks for every G (see crate::bank).
     let reference_committed = |i: usize| g_index_of[i] == 0;
@@ -172,8 +154,7 @@ fn simulate_cap<const CAP: usize>(
     let mut robots = Vec::with_capacity(n);
     for i in 0..n {
         let rng_for = |family: usize| seeds.rng(i as u32, Purpose::Protocol as u64 + family as u64);
-        let bank = Bank::<CAP>::new(&sc.protocols, rng_for, &g_index_of, i, 0)
-            .map_err(SimError::Protocols)?;
+        let bank = Bank::<CAP>::new(&sc.protocols, rng_for, &g_index_of, i, 0).map_err(SimError::Protocols)?;
         let params = RobotParams {
             uid: i as u16,
             committed: reference_committed(i),
@@ -191,39 +172,16 @@ fn simulate_cap<const CAP: usize>(
             tx_period_ticks: f.tx_period_ticks,
         };
         let params = params.validate().map_err(SimError::Params)?;
-        let seed = stream_seed(
-            seeds.master,
-            seeds.scenario,
-            run,
-            i as u32,
-            Purpose::Behaviour as u64,
-        );
-        let robot: Behaviour<Bank<CAP>, u16> =
-            Behaviour::new(params, bank, seed).map_err(SimError::Params)?;
+        let seed = stream_seed(seeds.master, seeds.scenario, run, i as u32, Purpose::Behaviour as u64);
+        let robot: Behaviour<Bank<CAP>, u16> = Behaviour::new(params, bank, seed).map_err(SimError::Params)?;
         if tracing {
-            rec.header(
-                i,
-                &TraceHeader {
-                    params,
-                    seed,
-                    start: 0,
-                },
-            );
+            rec.header(i, &TraceHeader { params, seed, start: 0 });
         }
         robots.push(robot);
     }
-    let mut actuator_rngs: Vec<RobotRng> = (0..n)
-        .map(|i| seeds.rng(i as u32, Purpose::Actuators as u64))
-        .collect();
-    let mut channel_rngs: Vec<RobotRng> = (0..n)
-        .map(|i| seeds.rng(i as u32, Purpose::Channel as u64))
-        .collect();
-    let mut ark = ArkModel::new(
-        n,
-        arena,
-        fix_period_us(n, f.ark_min_period_s, f.ark_slot_s),
-        &mut seeds.rng(0, Purpose::Ark as u64),
-    );
+    let mut actuator_rngs: Vec<RobotRng> = (0..n).map(|i| seeds.rng(i as u32, Purpose::Actuators as u64)).collect();
+    let mut channel_rngs: Vec<RobotRng> = (0..n).map(|i| seeds.rng(i as u32, Purpose::Channel as u64)).collect();
+    let mut ark = ArkModel::new(n, arena, fix_period_us(n, f.ark_min_period_s, f.ark_slot_s), &mut seeds.rng(0, Purpose::Ark as u64));
     let mut channel = Channel::new(exp.channel, n);
 
     let mut acc = RunAccumulator::new(&sc.shape, run);
@@ -261,14 +219,7 @@ fn simulate_cap<const CAP: usize>(
             for &id in &ids[..*len as usize] {
                 robots[id as usize].on_frame(frame.bytes(), 0, u16::MAX, now);
                 if tracing {
-                    rec.input(
-                        id as usize,
-                        TraceInput::Frame {
-                            now,
-                            distance_mm: 0,
-                            bytes: *frame.bytes(),
-                        },
-                    );
+                    rec.input(id as usize, TraceInput::Frame { now, distance_mm: 0, bytes: *frame.bytes() });
                 }
                 stats.fixes += 1;
             }
@@ -282,33 +233,14 @@ fn simulate_cap<const CAP: usize>(
         }
         if !pending.is_empty() {
             world.rebuild_grid();
-            channel.step(
-                world.grid(),
-                &world.x,
-                &world.y,
-                &pending,
-                dt,
-                &mut channel_rngs,
-            );
+            channel.step(world.grid(), &world.x, &world.y, &pending, dt, &mut channel_rngs);
             for &s in &channel.sent {
                 frames[s as usize] = *robots[s as usize].message().bytes();
             }
             for d in &channel.deliveries {
-                robots[d.to as usize].on_frame(
-                    &frames[d.from as usize],
-                    d.distance_mm,
-                    d.from as u16,
-                    now,
-                );
+                robots[d.to as usize].on_frame(&frames[d.from as usize], d.distance_mm, d.from as u16, now);
                 if tracing {
-                    rec.input(
-                        d.to as usize,
-                        TraceInput::Frame {
-                            now,
-                            distance_mm: d.distance_mm,
-                            bytes: frames[d.from as usize],
-                        },
-                    );
+                    rec.input(d.to as usize, TraceInput::Frame { now, distance_mm: d.distance_mm, bytes: frames[d.from as usize] });
                 }
             }
             stats.frames_sent += channel.sent.len() as u64;

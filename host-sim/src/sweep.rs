@@ -72,9 +72,7 @@ struct SeedDerivation {
 
 /// Path of one run's file.
 pub fn run_path(out: &Path, scenario: &str, run: u32) -> PathBuf {
-    out.join("runs")
-        .join(scenario)
-        .join(format!("run-{run:05}.qsrun"))
+    out.join("runs").join(scenario).join(format!("run-{run:05}.qsrun"))
 }
 
 fn manifest(file: &ExperimentFile) -> Result<String> {
@@ -90,11 +88,7 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
     if manifest_path.exists() {
         let old = std::fs::read_to_string(&manifest_path)?;
         if old != text {
-            bail!(
-                "{} holds a different experiment ({}); choose another --out",
-                out.display(),
-                manifest_path.display()
-            );
+            bail!("{} holds a different experiment ({}); choose another --out", out.display(), manifest_path.display());
         }
         if !opts.resume {
             bail!("{} already holds this experiment; pass --resume to continue it or choose another --out", out.display());
@@ -115,13 +109,7 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
             tasks.push((si, run));
         }
     }
-    let jobs = if opts.jobs == 0 {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    } else {
-        opts.jobs
-    };
+    let jobs = if opts.jobs == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { opts.jobs };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
     // A finished run is one whose file reads back intact.
     let done: Vec<bool> = pool.install(|| {
@@ -133,28 +121,14 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
             })
             .collect()
     });
-    let todo: Vec<(usize, u32)> = tasks
-        .iter()
-        .zip(&done)
-        .filter(|(_, &d)| !d)
-        .map(|(t, _)| *t)
-        .collect();
-    let mut report = SweepReport {
-        reused: tasks.len() - todo.len(),
-        ..Default::default()
-    };
+    let todo: Vec<(usize, u32)> = tasks.iter().zip(&done).filter(|(_, &d)| !d).map(|(t, _)| *t).collect();
+    let mut report = SweepReport { reused: tasks.len() - todo.len(), ..Default::default() };
 
-    let bar = if opts.progress {
-        ProgressBar::new(todo.len() as u64)
-    } else {
-        ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden())
-    };
+    let bar = if opts.progress { ProgressBar::new(todo.len() as u64) } else { ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden()) };
     bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:40}] {pos}/{len} runs  ETA {eta_precise}  {msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} runs  ETA {eta_precise}  {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
     );
     let started = AtomicUsize::new(0);
     let t0 = Instant::now();
@@ -168,21 +142,15 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
                 }
                 let sc = &exp.scenarios[si];
                 let mut traces = TraceRecorder::new(sc.shape.n as usize, &opts.trace);
-                let (result, stats) = simulate_traced(exp, sc, run, &mut traces)
-                    .with_context(|| format!("{} run {run}", sc.shape.scenario))?;
+                let (result, stats) =
+                    simulate_traced(exp, sc, run, &mut traces).with_context(|| format!("{} run {run}", sc.shape.scenario))?;
                 if !traces.is_empty() {
                     // Before the run file: a finished run always has its traces.
-                    let dir = out
-                        .join("traces")
-                        .join(&sc.shape.scenario)
-                        .join(format!("run-{run:05}"));
-                    traces
-                        .write(&dir)
-                        .with_context(|| format!("writing traces into {}", dir.display()))?;
+                    let dir = out.join("traces").join(&sc.shape.scenario).join(format!("run-{run:05}"));
+                    traces.write(&dir).with_context(|| format!("writing traces into {}", dir.display()))?;
                 }
                 let path = run_path(out, &sc.shape.scenario, run);
-                runfile::write_atomic(&path, &runfile::encode(&result))
-                    .with_context(|| format!("writing {}", path.display()))?;
+                runfile::write_atomic(&path, &runfile::encode(&result)).with_context(|| format!("writing {}", path.display()))?;
                 bar.inc(1);
                 Ok(Some(stats))
             })
@@ -216,13 +184,7 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
                  purposes: placement 1, ranks 2, behaviour 3, actuators 4, channel 5, ARK 6, \
                  protocol timeout family f 1000 + f",
     };
-    crate::metrics::manifest::write(
-        out,
-        &tables,
-        &exp.file,
-        &seeds,
-        report.simulate_s + report.merge_s,
-    )?;
+    crate::metrics::manifest::write(out, &tables, &exp.file, &seeds, report.simulate_s + report.merge_s)?;
     report.complete = true;
     Ok(report)
 }
@@ -235,8 +197,7 @@ pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
         for run in 0..exp.file.runs {
             let path = run_path(out, &sc.shape.scenario, run);
             let r = runfile::read(&path)?;
-            agg.add_run(&r)
-                .with_context(|| format!("merging {}", path.display()))?;
+            agg.add_run(&r).with_context(|| format!("merging {}", path.display()))?;
         }
         all.extend(agg.tables());
     }

@@ -102,11 +102,7 @@ pub struct PlacementError {
 
 impl core::fmt::Display for PlacementError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(
-            f,
-            "could place only {} of {} robots without overlap",
-            self.placed, self.robots
-        )
+        write!(f, "could place only {} of {} robots without overlap", self.placed, self.robots)
     }
 }
 
@@ -137,19 +133,13 @@ impl World {
             pushes: 0,
         };
         if wx < 0.0 || wy < 0.0 {
-            return Err(PlacementError {
-                robots: n,
-                placed: 0,
-            });
+            return Err(PlacementError { robots: n, placed: 0 });
         }
         let mut attempts = 0u32;
         while world.x.len() < n {
             attempts += 1;
             if attempts > 1_000_000 {
-                return Err(PlacementError {
-                    robots: n,
-                    placed: world.x.len(),
-                });
+                return Err(PlacementError { robots: n, placed: world.x.len() });
             }
             let px = lo + unit_f64(rng) * wx;
             let py = lo + unit_f64(rng) * wy;
@@ -167,21 +157,13 @@ impl World {
     }
 
     /// A world with robots at given poses (tests, custom set-ups).
-    pub fn from_poses(
-        width: f64,
-        height: f64,
-        poses: &[(f64, f64, f64)],
-        motion: MotionModel,
-    ) -> World {
+    pub fn from_poses(width: f64, height: f64, poses: &[(f64, f64, f64)], motion: MotionModel) -> World {
         World {
             width,
             height,
             x: poses.iter().map(|p| p.0).collect(),
             y: poses.iter().map(|p| p.1).collect(),
-            heading: poses
-                .iter()
-                .map(|p| p.2.rem_euclid(core::f64::consts::TAU))
-                .collect(),
+            heading: poses.iter().map(|p| p.2.rem_euclid(core::f64::consts::TAU)).collect(),
             motion,
             grid: Grid::new(width, height, 0.1, poses.len()),
             driven_m: 0.0,
@@ -252,11 +234,7 @@ impl World {
                     }
                     let d = d2.sqrt();
                     // Coincident centres: separate along x, lower index to the left.
-                    let (ux, uy) = if d > 1e-12 {
-                        (dx / d, dy / d)
-                    } else {
-                        (1.0, 0.0)
-                    };
+                    let (ux, uy) = if d > 1e-12 { (dx / d, dy / d) } else { (1.0, 0.0) };
                     let push = 0.5 * (ROBOT_DIAMETER - d);
                     self.x[i] -= ux * push;
                     self.y[i] -= uy * push;
@@ -274,11 +252,7 @@ impl World {
     }
 
     fn clamp_to_walls(&mut self) {
-        let (lo, hx, hy) = (
-            ROBOT_RADIUS,
-            self.width - ROBOT_RADIUS,
-            self.height - ROBOT_RADIUS,
-        );
+        let (lo, hx, hy) = (ROBOT_RADIUS, self.width - ROBOT_RADIUS, self.height - ROBOT_RADIUS);
         for i in 0..self.len() {
             self.x[i] = self.x[i].clamp(lo, hx);
             self.y[i] = self.y[i].clamp(lo, hy);

@@ -6,26 +6,14 @@ use common_support::{assert_same_tree, small_experiment};
 use host_sim::sweep::{run_path, sweep, SweepOptions};
 
 fn opts(out: &std::path::Path, resume: bool, stop_after: Option<usize>) -> SweepOptions {
-    SweepOptions {
-        out: out.into(),
-        jobs: 2,
-        resume,
-        progress: false,
-        stop_after,
-        skip_figures: true,
-        trace: Vec::new(),
-    }
+    SweepOptions { out: out.into(), jobs: 2, resume, progress: false, stop_after, skip_figures: true, trace: Vec::new() }
 }
 
 #[test]
 fn interrupted_and_resumed_equals_uninterrupted() {
     let exp = small_experiment(3, 30).resolve().unwrap();
     let (whole, parts) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    assert!(
-        sweep(&exp, &opts(whole.path(), false, None))
-            .unwrap()
-            .complete
-    );
+    assert!(sweep(&exp, &opts(whole.path(), false, None)).unwrap().complete);
 
     let first = sweep(&exp, &opts(parts.path(), false, Some(2))).unwrap();
     assert!(!first.complete);
@@ -51,11 +39,7 @@ fn interrupted_and_resumed_equals_uninterrupted() {
 fn resume_refuses_another_experiment() {
     let exp = small_experiment(1, 10).resolve().unwrap();
     let dir = tempfile::tempdir().unwrap();
-    assert!(
-        sweep(&exp, &opts(dir.path(), false, None))
-            .unwrap()
-            .complete
-    );
+    assert!(sweep(&exp, &opts(dir.path(), false, None)).unwrap().complete);
     let mut other = small_experiment(1, 10);
     other.seed = 7;
     let e = sweep(&other.resolve().unwrap(), &opts(dir.path(), true, None)).unwrap_err();

@@ -36,15 +36,8 @@ fn traces_leave_the_run_unchanged_and_replay() {
                 TraceInput::Frame { .. } => frames += 1,
                 // The simulator only sends when the robot's own schedule says so.
                 TraceInput::Transmitted { now } | TraceInput::ChannelBusy { now } => {
-                    assert!(
-                        robot.transmit_due(now),
-                        "robot {id}: attempt at {now} while not due"
-                    );
-                    if matches!(input, TraceInput::Transmitted { .. }) {
-                        sent += 1
-                    } else {
-                        busy += 1
-                    }
+                    assert!(robot.transmit_due(now), "robot {id}: attempt at {now} while not due");
+                    if matches!(input, TraceInput::Transmitted { .. }) { sent += 1 } else { busy += 1 }
                 }
             }
             apply(&mut robot, &input, ());
@@ -54,15 +47,8 @@ fn traces_leave_the_run_unchanged_and_replay() {
         // 60 s at 31 ticks a second; at most one send per 16 ticks (fewer where neighbours
         // contend); fixes and messages received.
         assert_eq!(ticks, 60 * 31);
-        assert!(
-            (40..=117).contains(&sent),
-            "robot {id}: {sent} sends ({busy} busy)"
-        );
-        assert!(
-            robot.counters().ark_applied >= 59,
-            "robot {id}: {} fixes",
-            robot.counters().ark_applied
-        );
+        assert!((40..=117).contains(&sent), "robot {id}: {sent} sends ({busy} busy)");
+        assert!(robot.counters().ark_applied >= 59, "robot {id}: {} fixes", robot.counters().ark_applied);
         assert!(robot.counters().quorum > 0 && frames > robot.counters().ark_applied as u32);
         assert!(moving > ticks / 2, "robot {id} hardly moved in the replay");
     }

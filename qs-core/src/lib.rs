@@ -35,8 +35,7 @@ pub use timeout::{TimeBase, TimeoutMean, TICKS_PER_SECOND};
 
 pub use ark::{ArkCommand, ArkError, ArkMessage, PositionFix, PositionGrid};
 pub use behaviour::{
-    Behaviour, DropReason, FrameCounters, FrameOutcome, LedColour, MotorOutput, QuorumSink,
-    SingleSensor,
+    Behaviour, DropReason, FrameCounters, FrameOutcome, LedColour, MotorOutput, QuorumSink, SingleSensor,
 };
 pub use params::{Arena, MotorCalibration, ParamError, RobotParams, WalkParams};
 pub use transmit::TransmitSchedule;

@@ -14,8 +14,8 @@
 //! to order retries within a tick. Elapsed times are wrapping differences, so the schedule is
 //! right across the u32 tick wrap and wherever the tick counter starts.
 
-use crate::digest::{Digest, StateDigest};
 use rand_core::Rng;
+use crate::digest::{Digest, StateDigest};
 
 /// kilolib's period: 16 kilo-ticks (~0.52 s).
 pub const KILOLIB_PERIOD_TICKS: u8 = 16;
@@ -37,13 +37,7 @@ impl TransmitSchedule {
     /// (a period of 0 is taken as 1).
     pub const fn new(period: u8, start: u32) -> TransmitSchedule {
         let period = if period == 0 { 1 } else { period };
-        TransmitSchedule {
-            period,
-            last: start,
-            wait: period,
-            sent: 0,
-            busy: 0,
-        }
+        TransmitSchedule { period, last: start, wait: period, sent: 0, busy: 0 }
     }
 
     /// Whether an attempt is due at tick `now`.
@@ -85,13 +79,7 @@ impl TransmitSchedule {
 
 impl StateDigest for TransmitSchedule {
     fn digest(&self, d: &mut Digest) {
-        let TransmitSchedule {
-            period,
-            last,
-            wait,
-            sent,
-            busy,
-        } = self;
+        let TransmitSchedule { period, last, wait, sent, busy } = self;
         d.put(period).put(last).put(wait).put(sent).put(busy);
     }
 }

@@ -34,9 +34,9 @@
 
 use rand_core::Rng;
 
-use crate::digest::{Digest, StateDigest};
 use crate::params::RobotParams;
 use crate::timeout::TICKS_PER_SECOND;
+use crate::digest::{Digest, StateDigest};
 
 /// Heading sectors in a full turn.
 pub const SECTORS: u8 = 15;
@@ -244,12 +244,7 @@ impl RandomWaypoint {
         let w = params.walk;
         let a = params.arena;
         let give_up_q16 = (TICKS_PER_SECOND * w.give_up_percent as u32 * 65_536)
-            / (100
-                * if w.straight_speed_mm_s == 0 {
-                    1
-                } else {
-                    w.straight_speed_mm_s as u32
-                });
+            / (100 * if w.straight_speed_mm_s == 0 { 1 } else { w.straight_speed_mm_s as u32 });
         let margin = w.wall_margin_mm;
         let k = WalkConstants {
             x_lo: min(margin, a.width_mm),
@@ -481,13 +476,7 @@ impl StateDigest for WalkConstants {
             escape_limit,
             give_up_q16,
         } = self;
-        d.put(x_lo)
-            .put(x_hi)
-            .put(y_lo)
-            .put(y_hi)
-            .put(arrival_mm)
-            .put(push_mm)
-            .put(clear_mm);
+        d.put(x_lo).put(x_hi).put(y_lo).put(y_hi).put(arrival_mm).put(push_mm).put(clear_mm);
         d.put(fix_timeout).put(escape_limit).put(give_up_q16);
     }
 }
@@ -507,17 +496,8 @@ impl StateDigest for RandomWaypoint {
             state,
             motion,
         } = self;
-        d.put(k)
-            .put(pose)
-            .put(last_fix)
-            .put(waypoint)
-            .put(leg_start)
-            .put(give_up_ticks);
-        d.put(best_mm)
-            .put(peak_mm)
-            .put(escape_start)
-            .put(state)
-            .put(motion);
+        d.put(k).put(pose).put(last_fix).put(waypoint).put(leg_start).put(give_up_ticks);
+        d.put(best_mm).put(peak_mm).put(escape_start).put(state).put(motion);
     }
 }
 
@@ -576,10 +556,7 @@ mod tests {
         for dx in -300i32..=300 {
             for dy in (-300i32..=300).step_by(7) {
                 let exact = ((dx * dx + dy * dy) as f64).sqrt();
-                assert!(
-                    (distance_mm(dx, dy) as f64 - exact).abs() <= 0.5,
-                    "{dx},{dy}"
-                );
+                assert!((distance_mm(dx, dy) as f64 - exact).abs() <= 0.5, "{dx},{dy}");
             }
         }
         assert_eq!(distance_mm(4000, -4000), 5657);

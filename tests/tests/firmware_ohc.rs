@@ -24,10 +24,7 @@ fn boot_jumps_to_the_bootloader() {
         let end = kb.inject_frame_now(&ohc(BOOT, [0; 9]));
         kb.run_until(end + 50_000);
         if let Some(at) = kb.pc_reached(0x7000) {
-            assert!(
-                at > end - waveform::FRAME_CYCLES / 10 && at < end + 50_000,
-                "jumped at {at}, frame ended {end}"
-            );
+            assert!(at > end - waveform::FRAME_CYCLES / 10 && at < end + 50_000, "jumped at {at}, frame ended {end}");
         }
         tries += 1;
     }
@@ -137,25 +134,14 @@ fn sleep_wakeup_voltage_and_run_states() {
         t += 48_000;
     }
     kb.run_until(slept_at + 7 * 8_000_000);
-    assert_eq!(
-        probe(&kb).state,
-        state::SLEEPING,
-        "woke before the watchdog"
-    );
+    assert_eq!(probe(&kb).state, state::SLEEPING, "woke before the watchdog");
     kb.run_until(slept_at + 9 * 8_000_000);
-    assert_eq!(
-        probe(&kb).state,
-        state::IDLE,
-        "WAKEUP not heard after the watchdog wake"
-    );
+    assert_eq!(probe(&kb).state, state::IDLE, "WAKEUP not heard after the watchdog wake");
 }
 
 #[test]
 fn calib_messages_drive_the_motors_and_save_to_eeprom() {
-    let mut kb = boot(
-        &default_elf(),
-        &EepromImage::calibrated(5).motors(70, 70, 70, 70),
-    );
+    let mut kb = boot(&default_elf(), &EepromImage::calibrated(5).motors(70, 70, 70, 70));
     // CALIB_UID (mode 1) = 0x0123, then CALIB_STRAIGHT (mode 4) 90 / 95, then CALIB_SAVE.
     let end = kb.inject_frame_now(&ohc(CALIB, [1, 0x23, 0x01, 0, 0, 0, 0, 0, 0]));
     kb.run_until(end + 30_000);

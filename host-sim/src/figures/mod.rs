@@ -89,12 +89,8 @@ impl Spacing {
 /// Colour index of a configuration within its scenario: AN 0, AN_t 1, AN_t^k 2 + rank of k among the scenario's ks.
 /// The distinct k of a scenario's AN_t^k configurations, ascending (k1, k2, k3).
 fn tk_ks(meta: &ScenarioMeta) -> Vec<u16> {
-    let mut ks: Vec<u16> = meta
-        .configs
-        .iter()
-        .filter(|c| c.protocol == ProtocolName::AnTk)
-        .map(|c| c.k)
-        .collect();
+    let mut ks: Vec<u16> =
+        meta.configs.iter().filter(|c| c.protocol == ProtocolName::AnTk).map(|c| c.k).collect();
     ks.sort_unstable();
     ks.dedup();
     ks
@@ -105,11 +101,7 @@ fn colour_index(meta: &ScenarioMeta, config: ConfigId) -> usize {
         ProtocolName::An => 0,
         ProtocolName::AnT => 1,
         ProtocolName::AnTk => {
-            2 + tk_ks(meta)
-                .iter()
-                .position(|&k| k == config.k)
-                .unwrap_or(0)
-                .min(2)
+            2 + tk_ks(meta).iter().position(|&k| k == config.k).unwrap_or(0).min(2)
         }
     }
 }
