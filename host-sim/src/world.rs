@@ -176,6 +176,8 @@ impl core::fmt::Display for PlacementError {
     }
 }
 
+impl std::error::Error for PlacementError {}
+
 impl World {
     /// `n` robots placed uniformly at random without overlapping bodies, headings uniform.
     /// `margin` keeps reference points that far from the arena's edges in addition to the body

@@ -11,10 +11,12 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod abi;
 pub mod ark;
 pub mod behaviour;
 pub mod buffer;
 pub mod crc;
+pub mod digest;
 pub mod frame;
 pub mod params;
 pub mod protocol;

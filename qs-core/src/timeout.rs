@@ -12,6 +12,7 @@
 
 use fixed::types::{U16F16, U24F8};
 use rand_core::Rng;
+use crate::digest::{Digest, StateDigest};
 
 /// Kilo-ticks per second, as kilolib's `TICKS_PER_SEC` and the authors' simulations count.
 pub const TICKS_PER_SECOND: u32 = 31;
@@ -34,9 +35,20 @@ impl TimeBase {
         ((1u32 << self.bits) - 1) as u16
     }
 
-    /// The unit clock for a kilo-tick count: wraps with the tick counter.
+    /// The unit clock for a kilo-tick count. It wraps at 2^(32 - shift), not at 2^32: compare
+    /// two readings with [`TimeBase::units_between`].
     pub const fn units(self, ticks: u32) -> u32 {
         ticks >> self.shift
+    }
+
+    /// Whole units elapsed from kilo-tick `from` to kilo-tick `to`, counting a `to` behind
+    /// `from` as a wrap of the u32 tick counter. The unit clock wraps at 2^(32 - shift), so the
+    /// difference is taken modulo that: across the wrap the step stays small, not the
+    /// near-2^32 jump a plain wrapping subtraction of unit readings gives for `shift > 0`.
+    pub const fn units_between(self, from: u32, to: u32) -> u32 {
+        // A valid base has shift <= 15; clamp so that no input can overflow the shift.
+        let shift = if self.shift > 31 { 31 } else { self.shift };
+        (to >> shift).wrapping_sub(from >> shift) & (u32::MAX >> shift)
     }
 
     /// Whether the fields are in range.
@@ -113,6 +125,20 @@ pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &
         max as u16
     } else {
         units as u16
+    }
+}
+
+impl StateDigest for TimeBase {
+    fn digest(&self, d: &mut Digest) {
+        let TimeBase { bits, shift } = *self;
+        d.put(&bits).put(&shift);
+    }
+}
+
+/// The mean's Q24.8 bits, as a u32.
+impl StateDigest for TimeoutMean {
+    fn digest(&self, d: &mut Digest) {
+        d.put(&self.0.to_bits());
     }
 }
 

@@ -22,6 +22,7 @@
 //! loop pass, host-sim once per control step, as the authors' ARGoS runs did.
 
 use rand_core::Rng;
+use crate::digest::{Digest, StateDigest};
 
 use crate::params::TxTiming;
 
@@ -127,11 +128,17 @@ impl TransmitSchedule {
     }
 }
 
+impl StateDigest for TransmitSchedule {
+    fn digest(&self, d: &mut Digest) {
+        let TransmitSchedule { timing, prepared, period, last, wait, sent, busy } = self;
+        d.put(timing).put(prepared).put(period).put(last).put(wait).put(sent).put(busy);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::RobotRng;
-    use rand_core::SeedableRng;
 
     #[test]
     fn every_sixteenth_tick() {
