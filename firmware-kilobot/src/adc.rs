@@ -3,12 +3,6 @@
 
 use avr_device::atmega328p::ADC;
 
-const ADEN: u8 = 1 << 7;
-const ADSC: u8 = 1 << 6;
-const ADATE: u8 = 1 << 5;
-const ADIF: u8 = 1 << 4;
-const ADPS_8: u8 = 0b011;
-const ADTS_COMPARATOR: u8 = 0b001;
 
 /// ADC channels the Kilobot wires.
 pub mod channel {
@@ -18,15 +12,20 @@ pub mod channel {
 }
 
 fn regs() -> ADC {
-    unsafe { avr_device::atmega328p::Peripherals::steal() }.ADC
+    // SAFETY: the ADC serves only the receiver (its interrupts and, with the receiver idle and
+    // interrupts off, the battery reading); no two users are active at once.
+    unsafe { ADC::steal() }
 }
 
 /// Arms a conversion of `ch` on the next comparator edge (kilolib `adc_trigger_*_gain`).
+#[inline(always)]
 pub fn trigger_on_comparator(ch: u8) {
     let adc = regs();
+    // SAFETY: `ch` is one of `channel`'s, reference AREF (REFS = 0).
     adc.admux().write(|w| unsafe { w.bits(ch) });
-    adc.adcsra().write(|w| unsafe { w.bits(ADEN | ADATE | ADPS_8) });
-    adc.adcsrb().write(|w| unsafe { w.bits(ADTS_COMPARATOR) });
+    adc.adcsra().write(|w| w.aden().set_bit().adate().set_bit().adps().prescaler_8());
+    // Trigger source 1: the analog comparator.
+    adc.adcsrb().write(|w| w.adts().val_0x01());
 }
 
 /// The amplitude the comparator edge triggered, waited for as kilolib does.
@@ -36,11 +35,12 @@ pub fn trigger_on_comparator(ch: u8) {
 /// interrupt instead of waiting (a wait here would make the interrupt miss the next pulse).
 /// On a Kilobot the edge has always started the conversion; simavr does not model the
 /// comparator trigger (see the README), so this is the path the simulator takes.
+#[inline(always)]
 pub fn read_triggered() -> Option<u16> {
     let adc = regs();
-    let status = adc.adcsra().read().bits();
-    if status & (ADSC | ADIF) == 0 {
-        adc.adcsra().write(|w| unsafe { w.bits(status | ADSC) });
+    let status = adc.adcsra().read();
+    if status.adsc().bit_is_clear() && status.adif().bit_is_clear() {
+        adc.adcsra().modify(|_, w| w.adsc().set_bit());
         return None;
     }
     Some(finish())
@@ -48,12 +48,12 @@ pub fn read_triggered() -> Option<u16> {
 
 /// Waits for the conversion in progress and returns it, clearing ADIF (write one) so the next
 /// read can tell whether a trigger came.
+#[inline(always)]
 pub fn finish() -> u16 {
     let adc = regs();
-    while adc.adcsra().read().bits() & ADSC != 0 {}
+    while adc.adcsra().read().adsc().bit_is_set() {}
     let value = adc.adc().read().bits();
-    let status = adc.adcsra().read().bits();
-    adc.adcsra().write(|w| unsafe { w.bits(status | ADIF) });
+    adc.adcsra().modify(|_, w| w.adif().set_bit());
     value
 }
 
@@ -61,9 +61,10 @@ pub fn finish() -> u16 {
 /// high-gain channel. Call with the receiver idle and interrupts off.
 pub fn read_once(ch: u8) -> u16 {
     let adc = regs();
+    // SAFETY: `ch` is one of `channel`'s, reference AREF.
     adc.admux().write(|w| unsafe { w.bits(ch) });
-    adc.adcsra().write(|w| unsafe { w.bits(ADEN | ADPS_8 | ADSC) });
-    while adc.adcsra().read().bits() & ADSC != 0 {}
+    adc.adcsra().write(|w| w.aden().set_bit().adps().prescaler_8().adsc().set_bit());
+    while adc.adcsra().read().adsc().bit_is_set() {}
     let value = adc.adc().read().bits();
     trigger_on_comparator(channel::HIGH_GAIN);
     value
@@ -72,11 +73,11 @@ pub fn read_once(ch: u8) -> u16 {
 /// Powers the ADC down (sleep).
 pub fn off() {
     let adc = regs();
-    adc.adcsra().modify(|r, w| unsafe { w.bits(r.bits() & !ADEN) });
+    adc.adcsra().modify(|_, w| w.aden().clear_bit());
 }
 
 /// Powers the ADC up again.
 pub fn on() {
     let adc = regs();
-    adc.adcsra().modify(|r, w| unsafe { w.bits(r.bits() | ADEN) });
+    adc.adcsra().modify(|_, w| w.aden().set_bit());
 }

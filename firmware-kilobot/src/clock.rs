@@ -5,8 +5,7 @@
 //! for the next tick (kilolib's back-off), which the interrupt restores to 255.
 
 use avr_device::atmega328p::TC0;
-use avr_device::interrupt::{self, Mutex};
-use core::cell::Cell;
+use avr_device::interrupt;
 
 const CS02: u8 = 1 << 2;
 const CS00: u8 = 1 << 0;
@@ -14,7 +13,13 @@ const OCIE0A: u8 = 1 << 1;
 /// Compare value of a normal tick.
 const TICK_COMPARE: u8 = 255;
 
-static TICKS: Mutex<Cell<u32>> = Mutex::new(Cell::new(0));
+/// Kilo-ticks since boot; written only by the tick interrupt.
+static mut TICKS: u32 = 0;
+
+fn ticks_now() -> u32 {
+    // SAFETY: called with interrupts off, so the tick interrupt cannot write TICKS meanwhile.
+    unsafe { core::ptr::addr_of!(TICKS).read_volatile() }
+}
 
 pub struct Clock {
     regs: TC0,
@@ -31,13 +36,13 @@ impl Clock {
 
     /// Kilo-ticks since boot.
     pub fn ticks(&self) -> u32 {
-        interrupt::free(|cs| TICKS.borrow(cs).get())
+        interrupt::free(|_| ticks_now())
     }
 
     /// Timer counts (128 us) since boot, for sub-tick timing such as the motor spin-up.
     pub fn counts(&self) -> u32 {
-        interrupt::free(|cs| {
-            let ticks = TICKS.borrow(cs).get();
+        interrupt::free(|_| {
+            let ticks = ticks_now();
             (ticks << 8) | u32::from(self.regs.tcnt0().read().bits())
         })
     }
@@ -59,23 +64,18 @@ impl Clock {
     pub fn pause(&self, paused: bool) {
         self.regs.timsk0().write(|w| unsafe { w.bits(if paused { 0 } else { OCIE0A }) });
     }
-
-    /// Stops the tick interrupt (before jumping to the bootloader, as kilolib does).
-    pub fn stop(&self) {
-        self.regs.timsk0().write(|w| unsafe { w.bits(0) });
-        self.regs.tcnt0().write(|w| unsafe { w.bits(0) });
-    }
 }
 
 #[avr_device::interrupt(atmega328p)]
 fn TIMER0_COMPA() {
-    // Only count: the protocol and the transmit attempt run in the main loop.
-    let regs = unsafe { avr_device::atmega328p::Peripherals::steal() }.TC0;
-    regs.ocr0a().write(|w| unsafe { w.bits(TICK_COMPARE) });
-    interrupt::free(|cs| {
-        let t = TICKS.borrow(cs);
-        t.set(t.get().wrapping_add(1));
-    });
+    // Only count, and briefly: this handler can delay a comparator edge (see ir_rx).
+    // SAFETY: TC0's compare register belongs to the clock; interrupts do not nest, so this is
+    // the only access to TICKS while it runs (the main loop reads it with interrupts off).
+    unsafe {
+        avr_device::atmega328p::Peripherals::steal().TC0.ocr0a().write(|w| w.bits(TICK_COMPARE));
+        let t = core::ptr::addr_of_mut!(TICKS);
+        t.write_volatile(t.read_volatile().wrapping_add(1));
+    }
 }
 
 /// Busy-wait delays, cycle-counted at 8 MHz (embedded-hal `DelayNs`).

@@ -5,7 +5,8 @@
 //! high > 700, blend linearly between, add 33 mm (the body). Each estimate is
 //! `(amp - b) * 10 / slope` mm with slope = 2 (t[i] - t[i-1]) per cm and
 //! b = t[i] - (t[i] - t[i-1]) i, computed here exactly in i32 and truncated toward zero, as
-//! kilolib's casts do. Results are clamped to 0..=255 (kilolib's u8 would wrap).
+//! kilolib's casts do (its `int` is 16 bits; i32 keeps extreme tables from
+//! wrapping). Results are clamped to 0..=255 (kilolib's u8 would wrap).
 
 use crate::eeprom::{addr, Eeprom};
 
@@ -65,8 +66,35 @@ fn interpolate(table: &Table, amp: u16, beyond: Option<i32>) -> i32 {
         return 5 * index as i32;
     }
     let b = t_index - step * index as i32;
-    let d = (i32::from(amp) - b) * 10 / (2 * step);
-    clamp_u8(d)
+    quotient_u8((i32::from(amp) - b) * 10, 2 * step)
+}
+
+/// `clamp_u8(n / d)` (quotient truncated toward zero), `d` != 0, |d| < 2^30.
+///
+/// A quotient of opposite signs is at most 0 and clamps to 0, so only magnitudes are divided,
+/// by [`divide`]: the i32 division it replaces linked 1.4 KB of library code.
+fn quotient_u8(n: i32, d: i32) -> i32 {
+    if (n < 0) != (d < 0) {
+        return 0;
+    }
+    clamp_u8(divide(n.unsigned_abs(), d.unsigned_abs()) as i32)
+}
+
+/// floor(n / d) for 0 < `d` < 2^30 by shift and subtract: 32 steps, one quotient bit each.
+fn divide(n: u32, d: u32) -> u32 {
+    let mut quotient = n;
+    let mut remainder: u32 = 0;
+    let mut step: u8 = 0;
+    while step < 32 {
+        remainder = (remainder << 1) | (quotient >> 31);
+        quotient <<= 1;
+        if remainder >= d {
+            remainder -= d;
+            quotient |= 1;
+        }
+        step += 1;
+    }
+    quotient
 }
 
 fn clamp_u8(v: i32) -> i32 {
@@ -90,7 +118,8 @@ impl DistanceTables<'_> {
         let d = if dist_low != NO_ESTIMATE {
             if dist_high != NO_ESTIMATE {
                 let h = i32::from(high);
-                BODY_MM + (dist_high * (900 - h) + dist_low * (h - 700)) / 200
+                // Both terms are >= 0 here (distances 0..=255, 700 < h < 900).
+                BODY_MM + divide((dist_high * (900 - h) + dist_low * (h - 700)) as u32, 200) as i32
             } else {
                 BODY_MM + dist_low
             }

@@ -18,6 +18,7 @@ mod eeprom;
 mod ir_rx;
 mod ir_tx;
 mod led;
+mod mem;
 mod motors;
 mod ohc;
 mod params;
@@ -76,6 +77,7 @@ struct Runtime {
     eeprom: Eeprom,
     data: RobotData,
     tx: IrTransmitter,
+    rx: ir_rx::IrReceiver,
     motors: Motors,
     led: Led,
     robot: &'static mut Robot,
@@ -113,8 +115,9 @@ fn main() -> ! {
     }
     let clock = Clock::new(dp.TC0);
     let motors = Motors::new(dp.TC2);
-    ir_rx::init();
+    let rx = ir_rx::IrReceiver::new(dp.TC1, dp.AC);
     let mut rt = Runtime {
+        rx,
         clock,
         eeprom,
         tx: IrTransmitter::new(data.tx_mask),
@@ -175,7 +178,7 @@ fn jump_to(address: u16) -> ! {
 impl Runtime {
     #[inline(never)]
     fn step(&mut self) {
-        if let Some(raw) = ir_rx::take() {
+        if let Some(raw) = self.rx.take() {
             self.on_frame(raw);
         }
         if self.run_requested {
@@ -185,7 +188,7 @@ impl Runtime {
         let now = self.clock.ticks();
         let new_tick = now != self.last_tick;
         self.last_tick = now;
-        probe::state(self.state as u8, now);
+        probe::state(self.state as u8, now, &self.rx.errors());
         match self.state {
             State::Running => self.run(now, new_tick),
             State::Idle => {
@@ -219,7 +222,7 @@ impl Runtime {
         let robot = &mut *self.robot;
         if new_tick {
             robot.on_tick(now);
-            if robot.transmit_due(now) && !ir_rx::busy() {
+            if robot.transmit_due(now) && !self.rx.busy() {
                 let frame: Frame = robot.message();
                 match self.tx.send(frame.bytes()) {
                     Ok(()) => {
@@ -283,10 +286,8 @@ impl Runtime {
             self.motors.off();
         }
         match msg {
-            System::Boot => {
-                self.clock.stop();
-                jump_to(0x7000);
-            }
+            // Entered from the receive interrupt already (`ir_rx`), whatever the main loop does.
+            System::Boot => {}
             System::Reset => jump_to(0),
             System::Sleep => self.state = State::Sleeping,
             System::Wakeup => self.state = State::Idle,
@@ -382,7 +383,7 @@ impl Runtime {
     /// kilolib's BATTERY state: colour by the battery reading (ADC6).
     #[inline(never)]
     fn show_battery(&mut self) {
-        if ir_rx::busy() {
+        if self.rx.busy() {
             return;
         }
         let v = avr_device::interrupt::free(|_| adc::read_once(adc::channel::BATTERY));
@@ -404,7 +405,7 @@ impl Runtime {
     fn sleep(&mut self) {
         let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
         avr_device::interrupt::disable();
-        ir_rx::enable(false);
+        self.rx.enable(false);
         adc::off();
         ports_off();
         self.motors.off();
@@ -418,16 +419,16 @@ impl Runtime {
         }
         dp.CPU.smcr().write(|w| unsafe { w.bits(0) });
         self.clock.pause(false);
-        ir_rx::clear_busy();
+        self.rx.clear_busy();
         ports_on();
         adc::on();
         let mut delay = Delay;
         delay.delay_us(300);
-        ir_rx::enable(true);
+        self.rx.enable(true);
         self.led = Led::new();
         self.led.set(3, 3, 3);
         delay.delay_ms(10);
-        if ir_rx::busy() {
+        if self.rx.busy() {
             self.led.set(3, 0, 0);
             delay.delay_ms(100);
         }

@@ -25,6 +25,10 @@ pub struct Probe {
     /// size_of the behaviour and of the whole runtime state (on main's stack), bytes.
     pub robot_size: u16,
     pub runtime_size: u16,
+    /// The receiver's other loss counters (`ir_rx::RxErrors`): framing, timeouts, collisions.
+    pub framing: u16,
+    pub timeouts: u16,
+    pub collisions: u16,
 }
 
 #[no_mangle]
@@ -45,6 +49,9 @@ pub static mut FW_PROBE: Probe = Probe {
     last_frame: [0; FRAME_LEN],
     robot_size: 0,
     runtime_size: 0,
+    framing: 0,
+    timeouts: 0,
+    collisions: 0,
 };
 
 fn probe() -> *mut Probe {
@@ -62,9 +69,13 @@ pub fn boot(uid: u16, robot_size: u16, runtime_size: u16) {
     }
 }
 
-pub fn state(state: u8, ticks: u32) {
+pub fn state(state: u8, ticks: u32, errors: &crate::ir_rx::RxErrors) {
     unsafe {
-        core::ptr::addr_of_mut!((*probe()).overruns).write_volatile(crate::ir_rx::overruns());
+        let p = probe();
+        core::ptr::addr_of_mut!((*p).overruns).write_volatile(errors.overruns);
+        core::ptr::addr_of_mut!((*p).framing).write_volatile(errors.framing);
+        core::ptr::addr_of_mut!((*p).timeouts).write_volatile(errors.timeouts);
+        core::ptr::addr_of_mut!((*p).collisions).write_volatile(errors.collisions);
         core::ptr::addr_of_mut!((*probe()).state).write_volatile(state);
         core::ptr::addr_of_mut!((*probe()).ticks).write_volatile(ticks);
     }

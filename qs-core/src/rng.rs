@@ -19,6 +19,7 @@ pub struct RobotRng {
 }
 
 /// One step of PCG32 (rand_core's seed expansion).
+#[inline(never)]
 const fn pcg32(state: &mut u64) -> u32 {
     const MUL: u64 = 6_364_136_223_846_793_005;
     const INC: u64 = 11_634_580_027_462_260_723;
@@ -31,13 +32,18 @@ const fn pcg32(state: &mut u64) -> u32 {
 
 impl RobotRng {
     /// The generator for `seed`, as `SeedableRng::seed_from_u64` makes it (usable in `const`).
+    ///
+    /// A loop over one `pcg32` call rather than four inlined ones: on the ATmega328P each copy
+    /// of the 64-bit step costs about 350 bytes of flash.
     pub const fn seed_from_u64(seed: u64) -> RobotRng {
         let mut state = seed;
-        let x = pcg32(&mut state);
-        let y = pcg32(&mut state);
-        let z = pcg32(&mut state);
-        let w = pcg32(&mut state);
-        RobotRng::from_words([x, y, z, w])
+        let mut words = [0u32; 4];
+        let mut i = 0;
+        while i < 4 {
+            words[i] = pcg32(&mut state);
+            i += 1;
+        }
+        RobotRng::from_words(words)
     }
 
     /// From four state words; all-zero (a fixed point of xorshift) takes a preset state.

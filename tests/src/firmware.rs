@@ -81,6 +81,11 @@ pub struct Probe {
     pub last_frame: [u8; 12],
     pub robot_size: u16,
     pub runtime_size: u16,
+    /// Receiver losses other than overruns: edges off every slot, missing start pulses,
+    /// pulses inside the leading byte.
+    pub framing: u16,
+    pub timeouts: u16,
+    pub collisions: u16,
 }
 
 /// State numbers of the firmware (`State` in main.rs).
@@ -115,6 +120,9 @@ pub fn probe(kb: &Kilobot) -> Probe {
         last_frame,
         robot_size: u16_at(36),
         runtime_size: u16_at(38),
+        framing: u16_at(40),
+        timeouts: u16_at(42),
+        collisions: u16_at(44),
     }
 }
 
