@@ -3,7 +3,6 @@
 
 use avr_device::atmega328p::ADC;
 
-
 /// ADC channels the Kilobot wires.
 pub mod channel {
     pub const HIGH_GAIN: u8 = 0;

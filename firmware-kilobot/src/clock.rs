@@ -72,7 +72,7 @@ fn TIMER0_COMPA() {
     // SAFETY: TC0's compare register belongs to the clock; interrupts do not nest, so this is
     // the only access to TICKS while it runs (the main loop reads it with interrupts off).
     unsafe {
-        avr_device::atmega328p::Peripherals::steal().TC0.ocr0a().write(|w| w.bits(TICK_COMPARE));
+        TC0::steal().ocr0a().write(|w| w.set(TICK_COMPARE));
         let t = core::ptr::addr_of_mut!(TICKS);
         t.write_volatile(t.read_volatile().wrapping_add(1));
     }

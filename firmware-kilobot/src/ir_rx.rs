@@ -89,9 +89,16 @@ enum Pending {
     LowGain,
 }
 
-static mut DECODER: Decoder =
-    Decoder { at_start: true, index: LEADING, value: 0, pending: Pending::Nothing, crc: CRC_INIT, write: 0 };
-const EMPTY: RawFrame = RawFrame { bytes: [0; FRAME_LEN], amplitudes: Amplitudes { high_gain: 0, low_gain: 0 } };
+static mut DECODER: Decoder = Decoder {
+    at_start: true,
+    index: LEADING,
+    value: 0,
+    pending: Pending::Nothing,
+    crc: CRC_INIT,
+    write: 0,
+};
+const EMPTY: RawFrame =
+    RawFrame { bytes: [0; FRAME_LEN], amplitudes: Amplitudes { high_gain: 0, low_gain: 0 } };
 static mut SLOTS: [RawFrame; 2] = [EMPTY; 2];
 static mut ERRORS: RxErrors = RxErrors { framing: 0, timeouts: 0, collisions: 0, overruns: 0 };
 /// Flags shared by the interrupt and the main loop, each one byte (so a load or a store is
@@ -254,13 +261,17 @@ fn count(field: *mut u16) {
 #[inline(always)]
 fn collect_pending(d: &mut Decoder, slot: &mut RawFrame) {
     if d.pending != Pending::Nothing {
-        let v = adc::finish();
-        if d.pending == Pending::HighGain {
-            slot.amplitudes.high_gain = v;
-        } else {
-            slot.amplitudes.low_gain = v;
-        }
+        store_amplitude(slot, d.pending, adc::finish());
         d.pending = Pending::Nothing;
+    }
+}
+
+#[inline(always)]
+fn store_amplitude(slot: &mut RawFrame, which: Pending, v: u16) {
+    if which == Pending::HighGain {
+        slot.amplitudes.high_gain = v;
+    } else {
+        slot.amplitudes.low_gain = v;
     }
 }
 
@@ -294,86 +305,94 @@ fn ANALOG_COMP() {
         let slot = &mut *core::ptr::addr_of_mut!(SLOTS[usize::from(d.write & 1)]);
         (d, slot)
     };
-    if d.at_start {
-        // A byte's start pulse: its slots count from here.
-        tc1.tcnt1().reset();
-        tc1.tccr1b().write(|w| w.cs1().direct());
-        d.at_start = false;
-        d.value = 0;
+    // The loss counter of a failed frame; every other path returns.
+    // SAFETY: ERRORS belongs to the receive interrupts.
+    let lost: *mut u16 = 'lost: {
+        let at_start = d.at_start;
+        if at_start {
+            // A byte's start pulse: its slots count from here.
+            tc1.tcnt1().reset();
+            tc1.tccr1b().write(|w| w.cs1().direct());
+        } else {
+            if t <= HALF_BIT || t >= PAST_STOP {
+                break 'lost unsafe { core::ptr::addr_of_mut!(ERRORS.framing) };
+            }
+            if t < bit_from(8) {
+                d.value |= bit_mask(t);
+                return;
+            }
+        }
+        // A start or a stop pulse: no other edge comes for at least 280 cycles.
         collect_pending(d, slot);
         if d.index == LEADING {
-            set_busy(true);
+            // Amplitudes: high gain on the leading start pulse, low gain on its stop pulse.
+            let (wanted, next) = if at_start {
+                (Pending::HighGain, adc::channel::LOW_GAIN)
+            } else {
+                (Pending::LowGain, adc::channel::HIGH_GAIN)
+            };
             match adc::read_triggered() {
-                Some(v) => slot.amplitudes.high_gain = v,
-                None => d.pending = Pending::HighGain,
+                Some(v) => store_amplitude(slot, wanted, v),
+                None => d.pending = wanted,
             }
-            adc::trigger_on_comparator(adc::channel::LOW_GAIN);
+            adc::trigger_on_comparator(next);
         }
-        return;
-    }
-    if t <= HALF_BIT || t >= PAST_STOP {
-        // SAFETY: ERRORS and the decoder belong to the receive interrupts.
-        unsafe {
-            count(core::ptr::addr_of_mut!(ERRORS.framing));
-            reset();
-        }
-        return;
-    }
-    if t < bit_from(8) {
-        d.value |= bit_mask(t);
-        return;
-    }
-    // The stop pulse.
-    d.at_start = true;
-    collect_pending(d, slot);
-    let value = d.value;
-    if d.index == LEADING {
-        match adc::read_triggered() {
-            Some(v) => slot.amplitudes.low_gain = v,
-            None => d.pending = Pending::LowGain,
-        }
-        adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
-        if value != 0 {
-            // A pulse between the two leading pulses: another sender's frame overlaps.
-            // SAFETY: as above.
-            unsafe {
-                count(core::ptr::addr_of_mut!(ERRORS.collisions));
-                reset();
+        if at_start {
+            d.at_start = false;
+            d.value = 0;
+            if d.index == LEADING {
+                set_busy(true);
             }
-        } else {
+            return;
+        }
+        // The stop pulse.
+        d.at_start = true;
+        let value = d.value;
+        if d.index == LEADING {
+            if value != 0 {
+                // A pulse between the two leading pulses: another sender's frame overlaps.
+                break 'lost unsafe { core::ptr::addr_of_mut!(ERRORS.collisions) };
+            }
             d.index = 0;
             d.crc = CRC_INIT;
+            return;
         }
-        return;
-    }
-    let i = d.index;
-    if let Some(b) = slot.bytes.get_mut(usize::from(i)) {
-        *b = value;
-    }
-    if i < 10 {
-        d.crc = crc16_update(d.crc, value);
-    }
-    d.index = i.wrapping_add(1);
-    if usize::from(d.index) < FRAME_LEN {
-        return;
-    }
-    // The frame is complete.
-    timer_off();
-    d.index = LEADING;
-    set_busy(false);
-    let crc = d.crc;
-    if slot.bytes[10] == crc as u8 && slot.bytes[11] == (crc >> 8) as u8 && slot.bytes[9] == BOOT {
-        enter_bootloader();
-    }
-    if full() {
-        // SAFETY: as above.
-        unsafe { count(core::ptr::addr_of_mut!(ERRORS.overruns)) };
-    } else {
-        // SAFETY: `full` is clear, so the main loop reads neither `ready` nor a slot.
-        unsafe { core::ptr::addr_of_mut!(FLAGS.ready).write_volatile(d.write) };
-        d.write ^= 1;
-        compiler_fence(Ordering::Release);
-        set_full(true);
+        let i = d.index;
+        if let Some(b) = slot.bytes.get_mut(usize::from(i)) {
+            *b = value;
+        }
+        if i < 10 {
+            d.crc = crc16_update(d.crc, value);
+        }
+        d.index = i.wrapping_add(1);
+        if usize::from(d.index) < FRAME_LEN {
+            return;
+        }
+        // The frame is complete.
+        timer_off();
+        d.index = LEADING;
+        set_busy(false);
+        let crc = d.crc;
+        if slot.bytes[10] == crc as u8
+            && slot.bytes[11] == (crc >> 8) as u8
+            && slot.bytes[9] == BOOT
+        {
+            enter_bootloader();
+        }
+        if !full() {
+            // SAFETY: `full` is clear, so the main loop reads neither `ready` nor a slot.
+            unsafe { core::ptr::addr_of_mut!(FLAGS.ready).write_volatile(d.write) };
+            d.write ^= 1;
+            compiler_fence(Ordering::Release);
+            set_full(true);
+            return;
+        }
+        unsafe { core::ptr::addr_of_mut!(ERRORS.overruns) }
+    };
+    count(lost);
+    if lost != unsafe { core::ptr::addr_of_mut!(ERRORS.overruns) } {
+        // SAFETY: a receive interrupt.
+        unsafe { reset() };
     }
 }
 

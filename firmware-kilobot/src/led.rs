@@ -2,62 +2,23 @@
 //! `set_color`): R = PD5 (bit 0) / PD4 (bit 1), G = PC3 / PC2, B = PC5 / PC4.
 //!
 //! PORT stays 0; a pin is "on" when it is an output (driving low), "off" when it is an input.
+//! A colour is one write of each DDR's LED bits (kept as masks rather than six pin objects,
+//! which cost 300 bytes of flash for the same two register writes).
 
-use core::convert::Infallible;
-use embedded_hal::digital::{ErrorType, OutputPin};
+use avr_device::atmega328p::{PORTC, PORTD};
 
-/// The port a pin is on.
-#[derive(Clone, Copy)]
-enum Port {
-    C,
-    D,
-}
+/// DDRD's and DDRC's LED bits.
+const DDRD_LED: u8 = (1 << 5) | (1 << 4);
+const DDRC_LED: u8 = (1 << 3) | (1 << 2) | (1 << 5) | (1 << 4);
 
-/// One LED pin, open-drain style: `set_low` sinks current (LED segment on), `set_high` releases.
-pub struct LedPin {
-    port: Port,
-    bit: u8,
-}
-
-impl LedPin {
-    fn ddr_modify(&self, on: bool) {
-        let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
-        let m = 1u8 << self.bit;
-        avr_device::interrupt::free(|_| match self.port {
-            Port::C => dp.PORTC.ddrc().modify(|r, w| unsafe { w.bits(if on { r.bits() | m } else { r.bits() & !m }) }),
-            Port::D => dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(if on { r.bits() | m } else { r.bits() & !m }) }),
-        });
-    }
-}
-
-impl ErrorType for LedPin {
-    type Error = Infallible;
-}
-
-impl OutputPin for LedPin {
-    fn set_low(&mut self) -> Result<(), Infallible> {
-        self.ddr_modify(true);
-        Ok(())
-    }
-    fn set_high(&mut self) -> Result<(), Infallible> {
-        self.ddr_modify(false);
-        Ok(())
-    }
-}
-
-/// The six LED pins, in kilolib's bit order (r0, r1, g0, g1, b0, b1).
+/// The LED, and the colour it shows (kilolib's 6-bit rgb, 0xFF before the first).
 pub struct Led {
-    pins: [LedPin; 6],
     shown: u8,
 }
 
 impl Led {
     pub fn new() -> Led {
-        let p = |port, bit| LedPin { port, bit };
-        let mut led = Led {
-            pins: [p(Port::D, 5), p(Port::D, 4), p(Port::C, 3), p(Port::C, 2), p(Port::C, 5), p(Port::C, 4)],
-            shown: 0xFF,
-        };
+        let mut led = Led { shown: 0xFF };
         led.set(0, 0, 0);
         led
     }
@@ -69,10 +30,15 @@ impl Led {
             return;
         }
         self.shown = rgb;
-        let mut bit = 0u8;
-        for pin in self.pins.iter_mut() {
-            let _ = if rgb & (1 << bit) != 0 { pin.set_low() } else { pin.set_high() };
-            bit += 1;
-        }
+        let bit = |n: u8, pin: u8| if rgb & (1 << n) != 0 { 1u8 << pin } else { 0 };
+        let d = bit(0, 5) | bit(1, 4);
+        let c = bit(2, 3) | bit(3, 2) | bit(4, 5) | bit(5, 4);
+        // SAFETY: only the LED bits of DDRC / DDRD change; the read-modify-write runs with
+        // interrupts off (the receive interrupt releases the motor pins of DDRD on BOOT).
+        let (portc, portd) = unsafe { (PORTC::steal(), PORTD::steal()) };
+        avr_device::interrupt::free(|_| {
+            portd.ddrd().modify(|r, w| unsafe { w.bits((r.bits() & !DDRD_LED) | d) });
+            portc.ddrc().modify(|r, w| unsafe { w.bits((r.bits() & !DDRC_LED) | c) });
+        });
     }
 }

@@ -26,6 +26,7 @@ mod probe;
 #[cfg(feature = "trace-replay")]
 mod trace_replay;
 
+use avr_device::atmega328p::{PORTB, PORTC, PORTD};
 use clock::{Clock, Delay};
 use eeprom::{Eeprom, RobotData};
 use embedded_hal::delay::DelayNs;
@@ -134,7 +135,11 @@ fn main() -> ! {
         calib_spin_until: 0,
         run_requested: false,
     };
-    probe::boot(rt.data.uid, core::mem::size_of::<Robot>() as u16, core::mem::size_of::<Runtime>() as u16);
+    probe::boot(
+        rt.data.uid,
+        core::mem::size_of::<Robot>() as u16,
+        core::mem::size_of::<Runtime>() as u16,
+    );
     unsafe { avr_device::interrupt::enable() };
     loop {
         rt.step();
@@ -143,20 +148,22 @@ fn main() -> ! {
 
 /// kilolib `ports_off`.
 fn ports_off() {
-    let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
-    dp.PORTB.ddrb().write(|w| unsafe { w.bits(0) });
-    dp.PORTC.ddrc().write(|w| unsafe { w.bits(0) });
-    dp.PORTD.ddrd().write(|w| unsafe { w.bits(0) });
-    dp.PORTB.portb().write(|w| unsafe { w.bits(0) });
-    dp.PORTC.portc().write(|w| unsafe { w.bits(0) });
-    dp.PORTD.portd().write(|w| unsafe { w.bits(0) });
+    // SAFETY: at boot and before sleep, with interrupts off: every pin becomes an input.
+    let (b, c, d) = unsafe { (PORTB::steal(), PORTC::steal(), PORTD::steal()) };
+    b.ddrb().reset();
+    c.ddrc().reset();
+    d.ddrd().reset();
+    b.portb().reset();
+    c.portc().reset();
+    d.portd().reset();
 }
 
 /// kilolib `ports_on`: PD2 high (the regulators).
 fn ports_on() {
-    let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
-    dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(r.bits() | (1 << 2)) });
-    dp.PORTD.portd().modify(|r, w| unsafe { w.bits(r.bits() | (1 << 2)) });
+    // SAFETY: at boot and after sleep, with interrupts off; only PD2 changes.
+    let d = unsafe { PORTD::steal() };
+    d.ddrd().modify(|_, w| w.pd2().set_bit());
+    d.portd().modify(|_, w| w.pd2().set_bit());
 }
 
 /// Nothing left to do: interrupts off, loop (LED red if it was shown).
@@ -203,7 +210,12 @@ impl Runtime {
                 }
             }
             State::Charging => {
-                let charging = unsafe { avr_device::atmega328p::Peripherals::steal() }.PORTD.pind().read().bits() & 1 == 0;
+                // SAFETY: a read of the charger's status input PD0.
+                let charging = unsafe { avr_device::atmega328p::PORTD::steal() }
+                    .pind()
+                    .read()
+                    .pd0()
+                    .bit_is_clear();
                 let lit = charging && now & 7 == 0 && self.clock.counts() & 0xFF < 8;
                 self.led.set(if lit { 1 } else { 0 }, 0, 0);
             }
@@ -252,7 +264,7 @@ impl Runtime {
         if !self.started {
             let p = params::for_robot(self.data.uid, self.data.motors);
             let seed = u64::from(p.uid) ^ 0x4b69_6c6f_626f_7400; // "Kilobot"
-            // Started at this tick: the sink's clock and the first broadcast count from here.
+                                                                 // Started at this tick: the sink's clock and the first broadcast count from here.
             if self.robot.restart(p, seed, self.clock.ticks()).is_err() {
                 self.state = State::Error;
                 return;
@@ -272,7 +284,8 @@ impl Runtime {
             if self.state == State::Running {
                 if self.started {
                     let robot = &mut *self.robot;
-                    let distance = distance::DistanceTables { eeprom: &self.eeprom }.estimate_mm(raw.amplitudes);
+                    let distance = distance::DistanceTables { eeprom: &self.eeprom }
+                        .estimate_mm(raw.amplitudes);
                     let now = self.clock.ticks();
                     robot.on_frame(&raw.bytes, distance, (), now);
                     probe::received(&raw.bytes, distance, raw.amplitudes);
@@ -349,7 +362,10 @@ impl Runtime {
                 }
             }
             Calib::Straight { left, right } => {
-                if self.calib_motion != CalibMotion::Straight || m.straight_left != left || m.straight_right != right {
+                if self.calib_motion != CalibMotion::Straight
+                    || m.straight_left != left
+                    || m.straight_right != right
+                {
                     self.calib_applied = None;
                     self.calib_motion = CalibMotion::Straight;
                     m.straight_left = left;
@@ -403,7 +419,9 @@ impl Runtime {
     /// unless a message is on the air on waking (a WAKEUP then moves the state on).
     #[inline(never)]
     fn sleep(&mut self) {
-        let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
+        // SAFETY: with interrupts off the watchdog and the sleep control are this function's.
+        let (wdt, cpu) =
+            unsafe { (avr_device::atmega328p::WDT::steal(), avr_device::atmega328p::CPU::steal()) };
         avr_device::interrupt::disable();
         self.rx.enable(false);
         adc::off();
@@ -411,13 +429,16 @@ impl Runtime {
         self.motors.off();
         self.clock.pause(true);
         // Watchdog interrupt after 8 s (WDP3 | WDP0), timed change sequence.
-        dp.WDT.wdtcsr().write(|w| unsafe { w.bits(0x18) });
-        dp.WDT.wdtcsr().write(|w| unsafe { w.bits(0x40 | 0x20 | 0x01) });
-        dp.CPU.smcr().write(|w| unsafe { w.bits(0b0000_0101) }); // power-down, SE
+        wdt.wdtcsr().write(|w| w.wdce().set_bit().wde().set_bit());
+        wdt.wdtcsr().write(|w| w.wdie().set_bit().wdph().set_bit().wdpl().cycles_4k_1024k());
+        cpu.smcr().write(|w| w.sm().pdown().se().set_bit());
+        // SAFETY: `sei` then `sleep` (the instruction after `sei` runs before any interrupt,
+        // so a wake-up cannot slip in between). Not `nomem`: interrupts that run here write
+        // memory the compiler must reload afterwards.
         unsafe {
-            core::arch::asm!("sei", "sleep", options(nomem, nostack));
+            core::arch::asm!("sei", "sleep", options(nostack));
         }
-        dp.CPU.smcr().write(|w| unsafe { w.bits(0) });
+        cpu.smcr().reset();
         self.clock.pause(false);
         self.rx.clear_busy();
         ports_on();
@@ -439,7 +460,9 @@ impl Runtime {
 #[avr_device::interrupt(atmega328p)]
 fn WDT() {
     // Wake-up only: turn the watchdog off again.
-    let wdt = unsafe { avr_device::atmega328p::Peripherals::steal() }.WDT;
+    // SAFETY: the main loop is asleep (this interrupt only wakes it), so nothing else
+    // touches the watchdog.
+    let wdt = unsafe { avr_device::atmega328p::WDT::steal() };
     wdt.wdtcsr().write(|w| unsafe { w.bits(0x18) });
     wdt.wdtcsr().write(|w| unsafe { w.bits(0) });
 }
@@ -453,4 +476,3 @@ fn panic(_: &core::panic::PanicInfo) -> ! {
 
 #[allow(dead_code)]
 const _FRAME_LEN_IS_12: () = assert!(FRAME_LEN == 12);
-

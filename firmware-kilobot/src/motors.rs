@@ -5,7 +5,7 @@
 //! drives 255 on the motors it runs for 15 ms (117 timer counts of 128 us), then its duties.
 //! The wait does not block the main loop.
 
-use avr_device::atmega328p::TC2;
+use avr_device::atmega328p::{PORTB, PORTD, TC2};
 use core::convert::Infallible;
 use embedded_hal::pwm::{ErrorType, SetDutyCycle};
 use qs_core::behaviour::{MotorOutput, SPIN_UP_MS};
@@ -41,7 +41,8 @@ impl SetDutyCycle for MotorChannel {
     }
     fn set_duty_cycle(&mut self, duty: u16) -> Result<(), Infallible> {
         let duty = if duty > 255 { 255 } else { duty as u8 };
-        let tc2 = unsafe { avr_device::atmega328p::Peripherals::steal() }.TC2;
+        // SAFETY: each channel writes only its own compare register of Timer2.
+        let tc2 = unsafe { TC2::steal() };
         match self.side {
             Side::Left => tc2.ocr2a().write(|w| unsafe { w.bits(duty) }),
             Side::Right => tc2.ocr2b().write(|w| unsafe { w.bits(duty) }),
@@ -81,10 +82,11 @@ impl Motors {
     }
 
     fn pins_output(on: bool) {
-        let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
+        // SAFETY: only the motor bits (PB3, PD3) change, read-modify-write with interrupts off.
+        let (portb, portd) = unsafe { (PORTB::steal(), PORTD::steal()) };
         avr_device::interrupt::free(|_| {
-            dp.PORTB.ddrb().modify(|r, w| unsafe { w.bits(if on { r.bits() | (1 << 3) } else { r.bits() & !(1 << 3) }) });
-            dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(if on { r.bits() | (1 << 3) } else { r.bits() & !(1 << 3) }) });
+            portb.ddrb().modify(|_, w| w.pb3().bit(on));
+            portd.ddrd().modify(|_, w| w.pd3().bit(on));
         });
     }
 

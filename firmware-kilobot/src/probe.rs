@@ -1,5 +1,6 @@
 //! A small record in SRAM for tests and debugging (read by simavr-kilobot through the ELF
-//! symbol `FW_PROBE`): state, tick, counters and the last frame handed to the behaviour.
+//! symbol `FW_PROBE`): state, tick, counters and, with the feature `probe-frames`, the last
+//! frame handed to the behaviour with its distance and amplitudes (zero without it).
 
 use crate::distance::Amplitudes;
 use qs_core::frame::FRAME_LEN;
@@ -101,8 +102,14 @@ pub fn system(msg_type: u8) {
     unsafe { core::ptr::addr_of_mut!((*probe()).last_system).write_volatile(msg_type) }
 }
 
+/// A frame reached the behaviour. Its bytes, distance and amplitudes are kept only with the
+/// feature `probe-frames`: the behaviour itself never reads the distance, so without the
+/// capture the compiler drops the distance estimate (about 1 KB of flash) from the image.
 pub fn received(bytes: &[u8; FRAME_LEN], distance: u8, a: Amplitudes) {
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).received) });
+    #[cfg(not(feature = "probe-frames"))]
+    let _ = (bytes, distance, a);
+    #[cfg(feature = "probe-frames")]
     unsafe {
         let p = probe();
         core::ptr::addr_of_mut!((*p).last_distance).write_volatile(distance);

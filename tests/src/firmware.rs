@@ -28,7 +28,9 @@ pub fn build(name: &str, env: &[(&str, &str)]) -> PathBuf {
     } else {
         root.join("target/kilobot-variants").join(name)
     };
-    let status = build_command(&out, name != "default", env).status().expect("run scripts/build-firmware.sh");
+    let status = build_command(&out, name != "default", env)
+        .status()
+        .expect("run scripts/build-firmware.sh");
     assert!(status.success(), "firmware build {name} failed");
     let elf = out.join("firmware-kilobot.elf");
     built.push((name.to_string(), elf.clone()));
@@ -53,6 +55,13 @@ pub fn build_command(out: &Path, variant: bool, env: &[(&str, &str)]) -> Command
 /// The documented build.
 pub fn default_elf() -> PathBuf {
     build("default", &[])
+}
+
+/// The documented parameters with the feature `probe-frames`: `FW_PROBE` also keeps the last
+/// received frame, its amplitudes and distance (the default image drops the distance, which
+/// the behaviour never reads).
+pub fn probe_frames_elf() -> PathBuf {
+    build("probe-frames", &[("FIRMWARE_FEATURES", "probe-frames")])
 }
 
 /// A calibrated robot booted to its idle loop (200 ms).

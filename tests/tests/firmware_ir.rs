@@ -1,7 +1,9 @@
 //! IR between two simulated ATmega328Ps: robot A's IR LED waveform drives robot B's
 //! comparator; B's behaviour gets the same message with a sane distance. Plus carrier sense.
 
-use integration_tests::firmware::{boot, default_elf, probe, start_running, TICK_CYCLES};
+use integration_tests::firmware::{
+    boot, default_elf, probe, probe_frames_elf, start_running, TICK_CYCLES,
+};
 use qs_core::frame::QuorumMessage;
 use simavr_kilobot::eeprom::TYPICAL_HIGH_GAIN;
 use simavr_kilobot::waveform::{self, decode};
@@ -28,7 +30,7 @@ fn kilolib_distance_high_only(high: u16, table: &[u16; 14]) -> f64 {
 
 #[test]
 fn loopback_a_frame_sent_by_one_robot_reaches_the_others_behaviour() {
-    let elf = default_elf();
+    let elf = probe_frames_elf();
     let mut a = boot(&elf, &EepromImage::calibrated(1));
     let mut b = boot(&elf, &EepromImage::calibrated(2));
     // B's receiver sees A at this amplitude (ADC0 high gain, ADC1 low gain, mV = reading).
@@ -81,13 +83,17 @@ fn carrier_sense_aborts_the_send_when_the_channel_is_busy() {
     let p = probe(&kb);
     assert!(p.busy >= 1, "no busy channel seen: {p:?}");
     // The aborted attempt left just its leading pulse: one 9-cycle pulse, then nothing.
-    let after: Vec<_> = kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > first + 100_000).collect();
+    let after: Vec<_> =
+        kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > first + 100_000).collect();
     assert!(!after.is_empty(), "the attempt did not start");
     assert!(after.len() <= 2 * p.busy as usize, "more than leading pulses: {after:?}");
     assert_eq!(after[1].cycle - after[0].cycle, 9);
     // The retry comes within the next tick and goes out whole.
     kb.run_until(next + 3 * TICK_CYCLES);
-    let frames = decode(&kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > next + 8_000).collect::<Vec<_>>()).unwrap();
+    let frames = decode(
+        &kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > next + 8_000).collect::<Vec<_>>(),
+    )
+    .unwrap();
     assert_eq!(frames.len(), 1, "retry after back-off");
     assert!(frames[0].start < next + 2 * TICK_CYCLES + 8_000);
     assert_eq!(probe(&kb).sent, 2);
@@ -110,7 +116,8 @@ fn carrier_sense_window_is_533_to_2405_cycles_after_the_first_pulse() {
     let t = first_send(uid);
     // The same run again, with the comparator high for 12 cycles at `offset` after the first
     // pulse: busy only inside the polling window (ACO follows AIN0 one cycle later).
-    for (offset, busy) in [(480u64, false), (530, true), (1500, true), (2390, true), (2440, false)] {
+    for (offset, busy) in [(480u64, false), (530, true), (1500, true), (2390, true), (2440, false)]
+    {
         let mut kb = boot(&default_elf(), &EepromImage::calibrated(uid));
         assert!(start_running(&mut kb));
         kb.drive_comparator(t + offset, true);
@@ -148,7 +155,9 @@ fn kilolib_estimate(high: i32, low: i32, th: &[u16; 14], tl: &[u16; 14]) -> i32 
     let dist_low = if high > 700 { one(low, tl, 255, Some(90)) } else { 255 };
     if dist_low != 255 {
         if dist_high != 255 {
-            33 + ((dist_high as f64 * (900.0 - high as f64) + dist_low as f64 * (high as f64 - 700.0)) / 200.0) as i32
+            33 + ((dist_high as f64 * (900.0 - high as f64)
+                + dist_low as f64 * (high as f64 - 700.0))
+                / 200.0) as i32
         } else {
             33 + dist_low
         }
@@ -160,11 +169,23 @@ fn kilolib_estimate(high: i32, low: i32, th: &[u16; 14], tl: &[u16; 14]) -> i32 
 #[test]
 fn distance_estimates_match_kilolib_over_both_gains() {
     use simavr_kilobot::eeprom::TYPICAL_LOW_GAIN;
-    let mut kb = boot(&default_elf(), &EepromImage::calibrated(12));
+    let mut kb = boot(&probe_frames_elf(), &EepromImage::calibrated(12));
     assert!(start_running(&mut kb));
     let frame = *QuorumMessage { committed: true }.encode().bytes();
     // High gain only (< 700), blended (700..900), low gain only (>= 900), beyond the low table.
-    let cases = [(1010, 300), (850, 300), (555, 100), (181, 50), (690, 200), (720, 640), (800, 500), (899, 455), (900, 455), (1000, 600), (1010, 100)];
+    let cases = [
+        (1010, 300),
+        (850, 300),
+        (555, 100),
+        (181, 50),
+        (690, 200),
+        (720, 640),
+        (800, 500),
+        (899, 455),
+        (900, 455),
+        (1000, 600),
+        (1010, 100),
+    ];
     for (high, low) in cases {
         kb.set_adc_mv(0, high);
         kb.set_adc_mv(1, low);

@@ -1,6 +1,8 @@
 //! Overhead-controller system messages on the real ELF, and frames that must be dropped.
 
-use integration_tests::firmware::{boot, default_elf, probe, start_running, state, TICK_CYCLES};
+use integration_tests::firmware::{
+    boot, default_elf, probe, probe_frames_elf, start_running, state, TICK_CYCLES,
+};
 use simavr_kilobot::waveform::{self, ohc};
 use simavr_kilobot::EepromImage;
 
@@ -23,7 +25,10 @@ fn boot_jumps_to_the_bootloader() {
         let end = kb.inject_frame_now(&ohc(BOOT, [0; 9]));
         kb.run_until(end + 50_000);
         if let Some(at) = kb.pc_reached(0x7000) {
-            assert!(at > end - waveform::FRAME_CYCLES / 10 && at < end + 50_000, "jumped at {at}, frame ended {end}");
+            assert!(
+                at > end - waveform::FRAME_CYCLES / 10 && at < end + 50_000,
+                "jumped at {at}, frame ended {end}"
+            );
         }
         tries += 1;
     }
@@ -63,7 +68,7 @@ fn reset_restarts_the_firmware() {
 
 #[test]
 fn corrupted_frames_are_dropped() {
-    let mut kb = boot(&default_elf(), &EepromImage::calibrated(3));
+    let mut kb = boot(&probe_frames_elf(), &EepromImage::calibrated(3));
     // RUN with one data bit flipped: CRC mismatch, dropped, the robot stays idle.
     let mut bad = ohc(RUN, [0; 9]);
     bad[4] ^= 0x10;
