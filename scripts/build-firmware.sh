@@ -28,11 +28,15 @@ mkdir -p "$out"
 cp "$target_dir/avr-none/release/firmware-kilobot.elf" "$out/firmware-kilobot.elf"
 avr-objcopy -O ihex -R .eeprom "$out/firmware-kilobot.elf" "$out/firmware-kilobot.hex"
 avr-size --format=avr --mcu=atmega328p "$out/firmware-kilobot.elf"
-avr-size -A "$out/firmware-kilobot.elf" | awk '
+# The image must end at or below 0x6000 (memory-budget's Budget::KILOBOT_FLASH, a test holds the
+# two equal): kilolib's BOOT jumps to word 0x7000, which lands at byte 0x6000 and slides through
+# erased flash into the bootloader; code of ours there would trap a kilolib program uploaded later.
+flash_limit=24576
+avr-size -A "$out/firmware-kilobot.elf" | awk -v limit="$flash_limit" '
   $1 == ".text" { text = $2 } $1 == ".data" { data = $2 } $1 == ".bss" { bss = $2 }
   END {
     flash = text + data
-    printf "flash (.text + .data): %d bytes of 28672; static RAM (.data + .bss): %d bytes\n", flash, data + bss
-    if (flash >= 28672) { print "error: flash image reaches the bootloader at 0x7000"; exit 1 }
+    printf "flash (.text + .data): %d bytes of %d; static RAM (.data + .bss): %d bytes\n", flash, limit, data + bss
+    if (flash > limit) { print "error: flash image ends past 0x6000, where kilolib'"'"'s BOOT lands"; exit 1 }
   }'
 echo "wrote $out/firmware-kilobot.elf and $out/firmware-kilobot.hex"

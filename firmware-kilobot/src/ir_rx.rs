@@ -25,7 +25,7 @@ use crate::distance::Amplitudes;
 use avr_device::atmega328p::{PORTB, PORTD, TC0, TC1, TC2};
 use avr_device::interrupt;
 use core::sync::atomic::{compiler_fence, Ordering};
-use qs_core::crc::{crc16_update, CRC_INIT};
+use qs_core::crc::CRC_INIT;
 use qs_core::frame::FRAME_LEN;
 
 const RX_BIT_CYCLES: u16 = 269;
@@ -36,8 +36,6 @@ const fn bit_from(k: u16) -> u16 {
 }
 /// Past the stop bit's window.
 const PAST_STOP: u16 = bit_from(9);
-/// `index` while the leading byte is being received.
-const LEADING: u8 = 0xFF;
 /// kilolib's BOOT message type.
 const BOOT: u8 = 0x80;
 /// The bootloader's byte address.
@@ -65,19 +63,25 @@ pub struct RxErrors {
     pub overruns: u16,
 }
 
-/// Decoder state, touched only by the two receive interrupts (which cannot nest).
+/// Decoder state, touched only by the receive interrupts (which cannot nest). The
+/// comparator interrupt's assembly reads and writes it by byte offset: keep the layout.
 #[repr(C)]
-struct Decoder {
-    /// The next edge is a byte's start pulse.
-    at_start: bool,
-    /// Frame bytes done, or [`LEADING`].
-    index: u8,
+pub struct Decoder {
+    /// +0: 1 when the next edge is a byte's start pulse.
+    at_start: u8,
+    /// +1: 1 while the leading byte is being received.
+    leading: u8,
+    /// +2: data bits of the byte so far.
     value: u8,
-    /// A software-started amplitude conversion to collect at the next edge.
-    pending: Pending,
-    /// CRC of the frame bytes so far (bytes 0..10).
+    /// +3: frame bytes still to come (12 to 1).
+    remaining: u8,
+    /// +4: data-space address where the next frame byte goes.
+    cursor: u16,
+    /// +6: CRC of the frame bytes so far (bytes 0..10).
     crc: u16,
-    /// The slot being filled (0 or 1).
+    /// +8: a software-started amplitude conversion to collect later.
+    pending: Pending,
+    /// +9: the slot being filled (0 or 1).
     write: u8,
 }
 
@@ -89,12 +93,15 @@ enum Pending {
     LowGain,
 }
 
-static mut DECODER: Decoder = Decoder {
-    at_start: true,
-    index: LEADING,
+#[no_mangle]
+static mut RX_DECODER: Decoder = Decoder {
+    at_start: 1,
+    leading: 1,
     value: 0,
-    pending: Pending::Nothing,
+    remaining: 0,
+    cursor: 0,
     crc: CRC_INIT,
+    pending: Pending::Nothing,
     write: 0,
 };
 const EMPTY: RawFrame =
@@ -213,40 +220,12 @@ fn timer_off() {
 unsafe fn reset() {
     timer_off();
     // SAFETY: the caller guarantees exclusive access.
-    let d = unsafe { &mut *core::ptr::addr_of_mut!(DECODER) };
-    d.at_start = true;
-    d.index = LEADING;
+    let d = unsafe { &mut *core::ptr::addr_of_mut!(RX_DECODER) };
+    d.at_start = 1;
+    d.leading = 1;
     d.pending = Pending::Nothing;
     set_busy(false);
     adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
-}
-
-/// 1 << k for the data bit k whose window holds `t` (t from `HALF_BIT` to `bit_from(8)`).
-#[inline(always)]
-fn bit_mask(t: u16) -> u8 {
-    if t < bit_from(4) {
-        if t < bit_from(2) {
-            if t < bit_from(1) {
-                0x01
-            } else {
-                0x02
-            }
-        } else if t < bit_from(3) {
-            0x04
-        } else {
-            0x08
-        }
-    } else if t < bit_from(6) {
-        if t < bit_from(5) {
-            0x10
-        } else {
-            0x20
-        }
-    } else if t < bit_from(7) {
-        0x40
-    } else {
-        0x80
-    }
 }
 
 /// Bumps a loss counter.
@@ -257,7 +236,8 @@ fn count(field: *mut u16) {
 }
 
 /// Collects a software-started amplitude conversion (only where the ADC trigger is missing:
-/// simavr). It was started at the previous edge, 2420 or 286 cycles ago, so it is finished.
+/// simavr), started at the leading start pulse (collected 2420 cycles later, at its stop
+/// pulse) or at the leading stop pulse (collected when the frame is complete).
 #[inline(always)]
 fn collect_pending(d: &mut Decoder, slot: &mut RawFrame) {
     if d.pending != Pending::Nothing {
@@ -294,83 +274,268 @@ fn enter_bootloader() -> ! {
     }
 }
 
-#[avr_device::interrupt(atmega328p)]
-fn ANALOG_COMP() {
-    let tc1 = tc1();
-    let t = tc1.tcnt1().read().bits();
-    // SAFETY: the receive interrupts are the decoder's and the filling slot's only users, and
-    // do not nest; `write` is 0 or 1.
+/// Why the comparator interrupt's assembly calls [`rx_slow`].
+mod slow {
+    pub const LEADING_START: u8 = 0;
+    pub const FRAMING: u8 = 1;
+    pub const LEADING_STOP: u8 = 2;
+    pub const COMPLETE: u8 = 3;
+}
+
+// The comparator interrupt. Most edges are a data bit, a byte's start pulse or its stop pulse;
+// those are handled here, saving four registers. The rest (a frame's two leading pulses, its
+// last stop pulse, a framing error: at least 280 cycles before the next edge of the frame)
+// go to `rx_slow` with the other call-clobbered registers saved.
+//
+// Timer1 is read first; a start pulse restarts it at once. Bit windows: t <= 134 or t >= 2555
+// is a framing error, 2286..2555 the stop bit, else data bit k for 134 + 269 k <= t < 134 +
+// 269 (k + 1), found by three comparisons. At a stop pulse the byte goes to `cursor` and,
+// for bytes 0..10, into the CRC-16/MCRF4XX (qs_core::crc::crc16_update, by hand:
+// d = b ^ lo, d ^= d << 4; lo = hi ^ (d >> 4) ^ (d << 3); hi = d ^ (d >> 5)).
+core::arch::global_asm!(
+    ".section .text.rx_comparator,\"ax\",@progbits",
+    ".global __vector_23",
+    ".type __vector_23, @function",
+    "__vector_23:",
+    "push r24",
+    "in r24, 0x3F",
+    "push r24",
+    "push r25",
+    "lds r24, 0x84", // TCNT1L (latches TCNT1H)
+    "lds r25, 0x85",
+    "push r30",
+    "push r31",
+    "lds r30, {d}+0", // at_start
+    "tst r30",
+    "breq 1f",
+    // A start pulse: Timer1 from zero (high byte first), clk/1.
+    "ldi r30, 0",
+    "sts 0x85, r30",
+    "sts 0x84, r30",
+    "sts {d}+0, r30",
+    "sts {d}+2, r30",
+    "ldi r30, 1",
+    "sts 0x81, r30", // TCCR1B
+    "lds r30, {d}+1", // leading
+    "tst r30",
+    "brne 14f",
+    "rjmp 9f",
+    "14:",
+    "ldi r24, {leading_start}",
+    "rjmp 8f",
+    "1:",
+    // t <= 134: framing error.
+    "ldi r30, hi8(135)",
+    "cpi r24, lo8(135)",
+    "cpc r25, r30",
+    "brsh 12f",
+    "rjmp 7f", // (a conditional branch does not reach)
+    "12:",
+    "ldi r30, hi8(2286)",
+    "cpi r24, lo8(2286)",
+    "cpc r25, r30",
+    "brlo 13f",
+    "rjmp 2f",
+    "13:",
+    // A data bit: its mask into r31.
+    "ldi r30, hi8(1210)",
+    "cpi r24, lo8(1210)",
+    "cpc r25, r30",
+    "brsh 4f",
+    "ldi r30, hi8(672)",
+    "cpi r24, lo8(672)",
+    "cpc r25, r30",
+    "brsh 3f",
+    "ldi r31, 0x01",
+    "ldi r30, hi8(403)",
+    "cpi r24, lo8(403)",
+    "cpc r25, r30",
+    "brlo 6f",
+    "ldi r31, 0x02",
+    "rjmp 6f",
+    "3:",
+    "ldi r31, 0x04",
+    "ldi r30, hi8(941)",
+    "cpi r24, lo8(941)",
+    "cpc r25, r30",
+    "brlo 6f",
+    "ldi r31, 0x08",
+    "rjmp 6f",
+    "4:",
+    "ldi r30, hi8(1748)",
+    "cpi r24, lo8(1748)",
+    "cpc r25, r30",
+    "brsh 5f",
+    "ldi r31, 0x10",
+    "ldi r30, hi8(1479)",
+    "cpi r24, lo8(1479)",
+    "cpc r25, r30",
+    "brlo 6f",
+    "ldi r31, 0x20",
+    "rjmp 6f",
+    "5:",
+    "ldi r31, 0x40",
+    "ldi r30, hi8(2017)",
+    "cpi r24, lo8(2017)",
+    "cpc r25, r30",
+    "brlo 6f",
+    "ldi r31, 0x80",
+    "6:",
+    "lds r30, {d}+2",
+    "or r30, r31",
+    "sts {d}+2, r30",
+    "rjmp 9f",
+    "2:",
+    // t >= 2555: framing error; else the stop pulse.
+    "ldi r30, hi8(2555)",
+    "cpi r24, lo8(2555)",
+    "cpc r25, r30",
+    "brsh 7f",
+    "ldi r30, 1",
+    "sts {d}+0, r30", // at_start: the next edge starts a byte
+    "lds r30, {d}+1",
+    "tst r30",
+    "breq 10f",
+    "ldi r24, {leading_stop}",
+    "rjmp 8f",
+    "10:",
+    "lds r24, {d}+2", // the byte, to cursor
+    "lds r30, {d}+4",
+    "lds r31, {d}+5",
+    "st Z+, r24",
+    "sts {d}+4, r30",
+    "sts {d}+5, r31",
+    "lds r30, {d}+3", // remaining
+    "cpi r30, 3",
+    "brlo 11f", // the two CRC bytes are not part of the CRC
+    "lds r30, {d}+6",
+    "eor r24, r30", // d = b ^ lo
+    "mov r25, r24",
+    "swap r25",
+    "andi r25, 0xF0",
+    "eor r24, r25", // d ^= d << 4
+    "lds r30, {d}+7",
+    "mov r25, r24",
+    "swap r25",
+    "andi r25, 0x0F",
+    "eor r30, r25", // hi ^ (d >> 4)
+    "mov r25, r24",
+    "lsl r25",
+    "lsl r25",
+    "lsl r25",
+    "eor r30, r25", // ^ (d << 3)
+    "sts {d}+6, r30",
+    "mov r25, r24",
+    "swap r25",
+    "lsr r25",
+    "andi r25, 0x07",
+    "eor r25, r24", // d ^ (d >> 5)
+    "sts {d}+7, r25",
+    "11:",
+    "lds r30, {d}+3",
+    "dec r30",
+    "sts {d}+3, r30",
+    "brne 9f",
+    "ldi r24, {complete}",
+    "rjmp 8f",
+    "7:",
+    "ldi r24, {framing}",
+    "8:",
+    // The rest in Rust: save what a call may clobber (r24, r25, r30, r31 are saved already).
+    "push r0",
+    "push r1",
+    "push r18",
+    "push r19",
+    "push r20",
+    "push r21",
+    "push r22",
+    "push r23",
+    "push r26",
+    "push r27",
+    "clr r1",
+    "call {slow}",
+    "pop r27",
+    "pop r26",
+    "pop r23",
+    "pop r22",
+    "pop r21",
+    "pop r20",
+    "pop r19",
+    "pop r18",
+    "pop r1",
+    "pop r0",
+    "9:",
+    "pop r31",
+    "pop r30",
+    "pop r25",
+    "pop r24",
+    "out 0x3F, r24",
+    "pop r24",
+    "reti",
+    ".size __vector_23, . - __vector_23",
+    d = sym RX_DECODER,
+    slow = sym rx_slow,
+    leading_start = const slow::LEADING_START,
+    leading_stop = const slow::LEADING_STOP,
+    complete = const slow::COMPLETE,
+    framing = const slow::FRAMING,
+);
+
+// The literal windows above are these.
+const _: () = assert!(HALF_BIT + 1 == 135 && bit_from(8) == 2286 && PAST_STOP == 2555);
+const _: () = assert!(bit_from(1) == 403 && bit_from(2) == 672 && bit_from(3) == 941);
+const _: () = assert!(bit_from(4) == 1210 && bit_from(5) == 1479 && bit_from(6) == 1748);
+const _: () = assert!(bit_from(7) == 2017);
+// The decoder offsets the assembly uses.
+const _: () = assert!(core::mem::offset_of!(Decoder, remaining) == 3);
+const _: () = assert!(core::mem::offset_of!(Decoder, cursor) == 4);
+const _: () = assert!(core::mem::offset_of!(Decoder, crc) == 6);
+
+/// The comparator interrupt's uncommon edges, called from its assembly with interrupts off.
+#[no_mangle]
+extern "C" fn rx_slow(reason: u8) {
+    // SAFETY: only called from the comparator interrupt: the decoder, the filling slot and
+    // ERRORS are its alone; `write` is 0 or 1.
     let (d, slot) = unsafe {
-        let d = &mut *core::ptr::addr_of_mut!(DECODER);
+        let d = &mut *core::ptr::addr_of_mut!(RX_DECODER);
         let slot = &mut *core::ptr::addr_of_mut!(SLOTS[usize::from(d.write & 1)]);
         (d, slot)
     };
-    // The loss counter of a failed frame; every other path returns.
-    // SAFETY: ERRORS belongs to the receive interrupts.
     let lost: *mut u16 = 'lost: {
-        let at_start = d.at_start;
-        if at_start {
-            // A byte's start pulse: its slots count from here.
-            tc1.tcnt1().reset();
-            tc1.tccr1b().write(|w| w.cs1().direct());
-        } else {
-            if t <= HALF_BIT || t >= PAST_STOP {
-                break 'lost unsafe { core::ptr::addr_of_mut!(ERRORS.framing) };
-            }
-            if t < bit_from(8) {
-                d.value |= bit_mask(t);
+        match reason {
+            slow::LEADING_START => {
+                set_busy(true);
+                match adc::read_triggered() {
+                    Some(v) => slot.amplitudes.high_gain = v,
+                    None => d.pending = Pending::HighGain,
+                }
+                adc::trigger_on_comparator(adc::channel::LOW_GAIN);
                 return;
             }
-        }
-        // A start or a stop pulse: no other edge comes for at least 280 cycles.
-        collect_pending(d, slot);
-        if d.index == LEADING {
-            // Amplitudes: high gain on the leading start pulse, low gain on its stop pulse.
-            let (wanted, next) = if at_start {
-                (Pending::HighGain, adc::channel::LOW_GAIN)
-            } else {
-                (Pending::LowGain, adc::channel::HIGH_GAIN)
-            };
-            match adc::read_triggered() {
-                Some(v) => store_amplitude(slot, wanted, v),
-                None => d.pending = wanted,
+            slow::LEADING_STOP => {
+                collect_pending(d, slot);
+                match adc::read_triggered() {
+                    Some(v) => slot.amplitudes.low_gain = v,
+                    None => d.pending = Pending::LowGain,
+                }
+                adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
+                if d.value != 0 {
+                    // A pulse between the two leading pulses: another sender's frame overlaps.
+                    break 'lost unsafe { core::ptr::addr_of_mut!(ERRORS.collisions) };
+                }
+                d.leading = 0;
+                d.remaining = FRAME_LEN as u8;
+                d.cursor = slot.bytes.as_mut_ptr() as u16;
+                d.crc = CRC_INIT;
+                return;
             }
-            adc::trigger_on_comparator(next);
-        }
-        if at_start {
-            d.at_start = false;
-            d.value = 0;
-            if d.index == LEADING {
-                set_busy(true);
-            }
-            return;
-        }
-        // The stop pulse.
-        d.at_start = true;
-        let value = d.value;
-        if d.index == LEADING {
-            if value != 0 {
-                // A pulse between the two leading pulses: another sender's frame overlaps.
-                break 'lost unsafe { core::ptr::addr_of_mut!(ERRORS.collisions) };
-            }
-            d.index = 0;
-            d.crc = CRC_INIT;
-            return;
-        }
-        let i = d.index;
-        if let Some(b) = slot.bytes.get_mut(usize::from(i)) {
-            *b = value;
-        }
-        if i < 10 {
-            d.crc = crc16_update(d.crc, value);
-        }
-        d.index = i.wrapping_add(1);
-        if usize::from(d.index) < FRAME_LEN {
-            return;
+            slow::COMPLETE => {}
+            _ => break 'lost unsafe { core::ptr::addr_of_mut!(ERRORS.framing) },
         }
         // The frame is complete.
+        collect_pending(d, slot);
         timer_off();
-        d.index = LEADING;
+        d.leading = 1;
         set_busy(false);
         let crc = d.crc;
         if slot.bytes[10] == crc as u8
@@ -387,13 +552,13 @@ fn ANALOG_COMP() {
             set_full(true);
             return;
         }
-        unsafe { core::ptr::addr_of_mut!(ERRORS.overruns) }
+        // Dropped, the decoder is ready for the next frame already.
+        count(unsafe { core::ptr::addr_of_mut!(ERRORS.overruns) });
+        return;
     };
     count(lost);
-    if lost != unsafe { core::ptr::addr_of_mut!(ERRORS.overruns) } {
-        // SAFETY: a receive interrupt.
-        unsafe { reset() };
-    }
+    // SAFETY: a receive interrupt.
+    unsafe { reset() };
 }
 
 #[avr_device::interrupt(atmega328p)]

@@ -9,24 +9,27 @@ use serde::Serialize;
 pub struct Budget {
     /// Static RAM plus peak stack, in bytes: the Kilobot's user RAM is taken as 1 KiB.
     pub ram_bytes: u64,
-    /// Application flash, in bytes: the bootloader sits at 0x7000.
+    /// Application flash, in bytes: the image must end at or below this byte address.
     pub flash_bytes: u64,
 }
 
 impl Budget {
     /// 1 KiB of user RAM.
     pub const KILOBOT_RAM: u64 = 1024;
-    /// 0x7000 bytes of application flash.
-    pub const KILOBOT_FLASH: u64 = 0x7000;
+    /// 0x6000 (24,576) bytes of application flash, although the bootloader only starts at
+    /// 0x7000: kilolib's BOOT calls word address 0x7000, which the 14-bit program counter
+    /// wraps to byte 0x6000, and from there runs through erased flash (0xFFFF executes as a
+    /// skip) into the bootloader. An image of ours reaching past 0x6000 would leave code
+    /// there, so a kilolib program uploaded after it could no longer be re-flashed.
+    /// (KiloGUI's own cap, 220 pages of 128 B = 28,160 B, is looser.) `scripts/build-firmware.sh`
+    /// uses the same limit, and a test holds the two equal.
+    pub const KILOBOT_FLASH: u64 = 0x6000;
 
     /// Every limit the figures exceed; empty when the budget holds.
     pub fn check(&self, usage: &Usage) -> Vec<Breach> {
         let mut breaches = Vec::new();
         if usage.flash > self.flash_bytes {
-            breaches.push(Breach::Flash {
-                used: usage.flash,
-                budget: self.flash_bytes,
-            });
+            breaches.push(Breach::Flash { used: usage.flash, budget: self.flash_bytes });
         }
         let ram = usage.ram();
         if ram > self.ram_bytes {
@@ -43,10 +46,7 @@ impl Budget {
 
 impl Default for Budget {
     fn default() -> Budget {
-        Budget {
-            ram_bytes: Budget::KILOBOT_RAM,
-            flash_bytes: Budget::KILOBOT_FLASH,
-        }
+        Budget { ram_bytes: Budget::KILOBOT_RAM, flash_bytes: Budget::KILOBOT_FLASH }
     }
 }
 
@@ -70,16 +70,8 @@ impl Usage {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(tag = "limit", rename_all = "snake_case")]
 pub enum Breach {
-    Flash {
-        used: u64,
-        budget: u64,
-    },
-    Ram {
-        static_ram: u64,
-        peak_stack: Option<u64>,
-        used: u64,
-        budget: u64,
-    },
+    Flash { used: u64, budget: u64 },
+    Ram { static_ram: u64, peak_stack: Option<u64>, used: u64, budget: u64 },
 }
 
 impl fmt::Display for Breach {
@@ -109,17 +101,10 @@ mod tests {
     #[test]
     fn names_each_limit_that_breaks() {
         let budget = Budget::default();
-        let fits = Usage {
-            flash: 0x7000,
-            static_ram: 600,
-            peak_stack: Some(424),
-        };
+        let fits = Usage { flash: 0x6000, static_ram: 600, peak_stack: Some(424) };
         assert!(budget.check(&fits).is_empty());
 
-        let one_byte_over = Usage {
-            peak_stack: Some(425),
-            ..fits
-        };
+        let one_byte_over = Usage { peak_stack: Some(425), ..fits };
         let breaches = budget.check(&one_byte_over);
         assert_eq!(breaches.len(), 1);
         assert_eq!(
@@ -127,20 +112,10 @@ mod tests {
             "RAM: static 600 + peak stack 425 = 1025 bytes, budget 1024 (1 over)"
         );
 
-        let both = Usage {
-            flash: 0x7001,
-            static_ram: 1100,
-            peak_stack: None,
-        };
+        let both = Usage { flash: 0x6001, static_ram: 1100, peak_stack: None };
         let breaches = budget.check(&both);
         assert_eq!(breaches.len(), 2);
-        assert!(matches!(
-            breaches[0],
-            Breach::Flash {
-                used: 0x7001,
-                budget: 0x7000
-            }
-        ));
+        assert!(matches!(breaches[0], Breach::Flash { used: 0x6001, budget: 0x6000 }));
         assert!(breaches[1].to_string().contains("static 1100 bytes alone"));
     }
 }

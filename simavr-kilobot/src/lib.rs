@@ -109,6 +109,21 @@ pub struct Kilobot {
     min_sp: u16,
     pc_watch: Vec<(u32, Option<u64>)>,
     stop_at_watch: bool,
+    /// Addresses whose every execution is recorded (timing measurements), and the hits.
+    pc_trace: Vec<u32>,
+    pc_hits: Vec<PcHit>,
+    /// Spans with the I flag clear, when recorded: (first cycle, cycle it was set again,
+    /// program counter at the start).
+    record_irq_off: bool,
+    irq_off_since: Option<(u64, u32)>,
+    irq_off_spans: Vec<(u64, u64, u32)>,
+}
+
+/// One execution of a traced address: the cycle its instruction starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PcHit {
+    pub address: u32,
+    pub cycle: u64,
 }
 
 impl Kilobot {
@@ -137,7 +152,11 @@ impl Kilobot {
             (*avr).set_log(0);
 
             let mut bytes = eeprom.bytes().to_vec();
-            let mut desc = ffi::avr_eeprom_desc_t { ee: bytes.as_mut_ptr(), offset: 0, size: bytes.len() as u32 };
+            let mut desc = ffi::avr_eeprom_desc_t {
+                ee: bytes.as_mut_ptr(),
+                offset: 0,
+                size: bytes.len() as u32,
+            };
             ffi::avr_ioctl(avr, IOCTL_EEPROM_SET, &mut desc as *mut _ as *mut std::ffi::c_void);
 
             let ain0 = ffi::avr_io_getirq(avr, IOCTL_ACOMP_GETIRQ, ffi::ACOMP_IRQ_AIN0 as i32);
@@ -157,6 +176,11 @@ impl Kilobot {
                 min_sp: u16::MAX,
                 pc_watch: Vec::new(),
                 stop_at_watch: true,
+                pc_trace: Vec::new(),
+                pc_hits: Vec::new(),
+                record_irq_off: false,
+                irq_off_since: None,
+                irq_off_spans: Vec::new(),
             };
             for pin in [0u8, 1, 2, 3, 6, 7] {
                 kb.watch('B', pin, false);
@@ -183,7 +207,11 @@ impl Kilobot {
             last: if direction { Some(false) } else { None },
             log: &mut *self.log,
         });
-        ffi::avr_irq_register_notify(irq, Some(on_pin), &mut *w as *mut Watch as *mut std::ffi::c_void);
+        ffi::avr_irq_register_notify(
+            irq,
+            Some(on_pin),
+            &mut *w as *mut Watch as *mut std::ffi::c_void,
+        );
         self._watches.push(w);
     }
 
@@ -246,6 +274,20 @@ impl Kilobot {
             }
             let pc = (*self.avr).pc;
             let cycle = (*self.avr).cycle;
+            if !self.pc_trace.is_empty() && self.pc_trace.contains(&pc) {
+                self.pc_hits.push(PcHit { address: pc, cycle });
+            }
+            if self.record_irq_off {
+                let off = (*self.avr).sreg[7] == 0;
+                match (off, self.irq_off_since) {
+                    (true, None) => self.irq_off_since = Some((cycle, pc)),
+                    (false, Some((from, at))) => {
+                        self.irq_off_spans.push((from, cycle, at));
+                        self.irq_off_since = None;
+                    }
+                    _ => {}
+                }
+            }
             let mut hit = false;
             for w in self.pc_watch.iter_mut() {
                 if w.0 == pc && w.1.is_none() {
@@ -277,6 +319,51 @@ impl Kilobot {
         }
     }
 
+    /// Records every later execution of the instruction at `byte_address` (runs go on).
+    pub fn trace_pc(&mut self, byte_address: u32) {
+        self.pc_trace.push(byte_address);
+    }
+
+    /// The traced executions so far, in order.
+    pub fn pc_hits(&self) -> &[PcHit] {
+        &self.pc_hits
+    }
+
+    /// Forgets the traced executions so far.
+    pub fn clear_pc_hits(&mut self) {
+        self.pc_hits.clear();
+    }
+
+    /// Starts recording the spans in which interrupts are disabled (the I flag clear), as seen
+    /// between instructions: interrupt handlers and the main loop's critical sections.
+    pub fn record_interrupts_off(&mut self) {
+        self.record_irq_off = true;
+    }
+
+    /// The recorded spans with interrupts off: (first cycle, cycle they were on again, program
+    /// counter where they went off).
+    pub fn interrupts_off_spans(&self) -> &[(u64, u64, u32)] {
+        &self.irq_off_spans
+    }
+
+    /// One 16-bit word of program flash at a byte address.
+    pub fn flash_word(&self, byte_address: u32) -> u16 {
+        unsafe {
+            let f = (*self.avr).flash;
+            let a = byte_address as usize;
+            u16::from(*f.add(a)) | (u16::from(*f.add(a + 1)) << 8)
+        }
+    }
+
+    /// A function symbol's byte address and size in flash.
+    pub fn function(&self, name: &str) -> Result<(u32, u64), Error> {
+        self.symbols
+            .iter()
+            .find(|(n, a, _)| n == name && *a < 0x80_0000)
+            .map(|&(_, a, s)| (a, s))
+            .ok_or_else(|| Error::SymbolMissing(name.to_string()))
+    }
+
     /// Every pin / LED-DDR change so far.
     pub fn edges(&self) -> &[PinEdge] {
         &self.log
@@ -289,7 +376,8 @@ impl Kilobot {
 
     /// Sets the comparator's AIN0 high or low at `cycle` (not before the present).
     pub fn drive_comparator(&mut self, cycle: u64, high: bool) {
-        let pos = self.ain_queue.iter().position(|&(c, _)| c > cycle).unwrap_or(self.ain_queue.len());
+        let pos =
+            self.ain_queue.iter().position(|&(c, _)| c > cycle).unwrap_or(self.ain_queue.len());
         self.ain_queue.insert(pos, (cycle, high));
     }
 
@@ -311,7 +399,11 @@ impl Kilobot {
     /// Sets an ADC input (channel 0..=7) in millivolts (= the reading, with AREF 1023 mV).
     pub fn set_adc_mv(&mut self, channel: u8, mv: u32) {
         unsafe {
-            let irq = ffi::avr_io_getirq(self.avr, IOCTL_ADC_GETIRQ, ffi::ADC_IRQ_ADC0 as i32 + channel as i32);
+            let irq = ffi::avr_io_getirq(
+                self.avr,
+                IOCTL_ADC_GETIRQ,
+                ffi::ADC_IRQ_ADC0 as i32 + channel as i32,
+            );
             let _ = self.adc;
             ffi::avr_raise_irq(irq, mv);
         }
@@ -340,15 +432,27 @@ impl Kilobot {
     /// outside the SRAM: a harness bug, not a firmware one.
     pub fn write_data(&mut self, address: u16, bytes: &[u8]) {
         let end = address as usize + bytes.len();
-        assert!(address >= SRAM_START && end <= SRAM_END, "write_data {address:#x}..{end:#x} outside SRAM");
+        assert!(
+            address >= SRAM_START && end <= SRAM_END,
+            "write_data {address:#x}..{end:#x} outside SRAM"
+        );
         unsafe {
-            std::ptr::copy_nonoverlapping(bytes.as_ptr(), (*self.avr).data.add(address as usize), bytes.len());
+            std::ptr::copy_nonoverlapping(
+                bytes.as_ptr(),
+                (*self.avr).data.add(address as usize),
+                bytes.len(),
+            );
         }
     }
 
     /// Runs until the data byte at `address` satisfies `done`, at most `max_cycles` more
     /// cycles. Returns the byte, or `None` when the budget ran out or the core stopped.
-    pub fn run_until_byte(&mut self, address: u16, max_cycles: u64, done: impl Fn(u8) -> bool) -> Option<u8> {
+    pub fn run_until_byte(
+        &mut self,
+        address: u16,
+        max_cycles: u64,
+        done: impl Fn(u8) -> bool,
+    ) -> Option<u8> {
         let end = self.cycle() + max_cycles;
         loop {
             let b = self.data_byte(address);
@@ -381,7 +485,11 @@ impl Kilobot {
         unsafe {
             let mut bytes = vec![0u8; 1024];
             let mut desc = eeprom_get_desc(&mut bytes);
-            ffi::avr_ioctl(self.avr, ioctl(b'e', b'e', b'g', b'p'), &mut desc as *mut _ as *mut std::ffi::c_void);
+            ffi::avr_ioctl(
+                self.avr,
+                ioctl(b'e', b'e', b'g', b'p'),
+                &mut desc as *mut _ as *mut std::ffi::c_void,
+            );
             std::slice::from_raw_parts(desc.ee, 1024).to_vec()
         }
     }
@@ -430,8 +538,10 @@ impl Kilobot {
         let ddrd = self.data_byte(0x2A);
         let com2a = (tccr2a >> 6) & 0b11;
         let com2b = (tccr2a >> 4) & 0b11;
-        let left = (phase_correct && com2a == 0b10 && ddrb & (1 << 3) != 0).then(|| self.data_byte(0xB3));
-        let right = (phase_correct && com2b == 0b10 && ddrd & (1 << 3) != 0).then(|| self.data_byte(0xB4));
+        let left =
+            (phase_correct && com2a == 0b10 && ddrb & (1 << 3) != 0).then(|| self.data_byte(0xB3));
+        let right =
+            (phase_correct && com2b == 0b10 && ddrd & (1 << 3) != 0).then(|| self.data_byte(0xB4));
         (left, right)
     }
 }
@@ -452,7 +562,8 @@ impl Drop for Kilobot {
 fn read_symbols(elf: &Path) -> Result<Vec<(String, u32, u64)>, Error> {
     use object::{Object, ObjectSymbol};
     let data = std::fs::read(elf).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
-    let file = object::File::parse(&*data).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
+    let file =
+        object::File::parse(&*data).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
     Ok(file
         .symbols()
         .filter_map(|s| s.name().ok().map(|n| (n.to_string(), s.address() as u32, s.size())))
