@@ -29,7 +29,10 @@ impl Budget {
     pub fn check(&self, usage: &Usage) -> Vec<Breach> {
         let mut breaches = Vec::new();
         if usage.flash > self.flash_bytes {
-            breaches.push(Breach::Flash { used: usage.flash, budget: self.flash_bytes });
+            breaches.push(Breach::Flash {
+                used: usage.flash,
+                budget: self.flash_bytes,
+            });
         }
         let ram = usage.ram();
         if ram > self.ram_bytes {
@@ -46,7 +49,10 @@ impl Budget {
 
 impl Default for Budget {
     fn default() -> Budget {
-        Budget { ram_bytes: Budget::KILOBOT_RAM, flash_bytes: Budget::KILOBOT_FLASH }
+        Budget {
+            ram_bytes: Budget::KILOBOT_RAM,
+            flash_bytes: Budget::KILOBOT_FLASH,
+        }
     }
 }
 
@@ -70,8 +76,16 @@ impl Usage {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(tag = "limit", rename_all = "snake_case")]
 pub enum Breach {
-    Flash { used: u64, budget: u64 },
-    Ram { static_ram: u64, peak_stack: Option<u64>, used: u64, budget: u64 },
+    Flash {
+        used: u64,
+        budget: u64,
+    },
+    Ram {
+        static_ram: u64,
+        peak_stack: Option<u64>,
+        used: u64,
+        budget: u64,
+    },
 }
 
 impl fmt::Display for Breach {
@@ -101,10 +115,17 @@ mod tests {
     #[test]
     fn names_each_limit_that_breaks() {
         let budget = Budget::default();
-        let fits = Usage { flash: 0x6000, static_ram: 600, peak_stack: Some(424) };
+        let fits = Usage {
+            flash: 0x6000,
+            static_ram: 600,
+            peak_stack: Some(424),
+        };
         assert!(budget.check(&fits).is_empty());
 
-        let one_byte_over = Usage { peak_stack: Some(425), ..fits };
+        let one_byte_over = Usage {
+            peak_stack: Some(425),
+            ..fits
+        };
         let breaches = budget.check(&one_byte_over);
         assert_eq!(breaches.len(), 1);
         assert_eq!(
@@ -112,10 +133,20 @@ mod tests {
             "RAM: static 600 + peak stack 425 = 1025 bytes, budget 1024 (1 over)"
         );
 
-        let both = Usage { flash: 0x6001, static_ram: 1100, peak_stack: None };
+        let both = Usage {
+            flash: 0x6001,
+            static_ram: 1100,
+            peak_stack: None,
+        };
         let breaches = budget.check(&both);
         assert_eq!(breaches.len(), 2);
-        assert!(matches!(breaches[0], Breach::Flash { used: 0x6001, budget: 0x6000 }));
+        assert!(matches!(
+            breaches[0],
+            Breach::Flash {
+                used: 0x6001,
+                budget: 0x6000
+            }
+        ));
         assert!(breaches[1].to_string().contains("static 1100 bytes alone"));
     }
 }

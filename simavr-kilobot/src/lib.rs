@@ -152,11 +152,7 @@ impl Kilobot {
             (*avr).set_log(0);
 
             let mut bytes = eeprom.bytes().to_vec();
-            let mut desc = ffi::avr_eeprom_desc_t {
-                ee: bytes.as_mut_ptr(),
-                offset: 0,
-                size: bytes.len() as u32,
-            };
+            let mut desc = ffi::avr_eeprom_desc_t { ee: bytes.as_mut_ptr(), offset: 0, size: bytes.len() as u32 };
             ffi::avr_ioctl(avr, IOCTL_EEPROM_SET, &mut desc as *mut _ as *mut std::ffi::c_void);
 
             let ain0 = ffi::avr_io_getirq(avr, IOCTL_ACOMP_GETIRQ, ffi::ACOMP_IRQ_AIN0 as i32);
@@ -207,11 +203,7 @@ impl Kilobot {
             last: if direction { Some(false) } else { None },
             log: &mut *self.log,
         });
-        ffi::avr_irq_register_notify(
-            irq,
-            Some(on_pin),
-            &mut *w as *mut Watch as *mut std::ffi::c_void,
-        );
+        ffi::avr_irq_register_notify(irq, Some(on_pin), &mut *w as *mut Watch as *mut std::ffi::c_void);
         self._watches.push(w);
     }
 
@@ -376,8 +368,7 @@ impl Kilobot {
 
     /// Sets the comparator's AIN0 high or low at `cycle` (not before the present).
     pub fn drive_comparator(&mut self, cycle: u64, high: bool) {
-        let pos =
-            self.ain_queue.iter().position(|&(c, _)| c > cycle).unwrap_or(self.ain_queue.len());
+        let pos = self.ain_queue.iter().position(|&(c, _)| c > cycle).unwrap_or(self.ain_queue.len());
         self.ain_queue.insert(pos, (cycle, high));
     }
 
@@ -399,11 +390,7 @@ impl Kilobot {
     /// Sets an ADC input (channel 0..=7) in millivolts (= the reading, with AREF 1023 mV).
     pub fn set_adc_mv(&mut self, channel: u8, mv: u32) {
         unsafe {
-            let irq = ffi::avr_io_getirq(
-                self.avr,
-                IOCTL_ADC_GETIRQ,
-                ffi::ADC_IRQ_ADC0 as i32 + channel as i32,
-            );
+            let irq = ffi::avr_io_getirq(self.avr, IOCTL_ADC_GETIRQ, ffi::ADC_IRQ_ADC0 as i32 + channel as i32);
             let _ = self.adc;
             ffi::avr_raise_irq(irq, mv);
         }
@@ -432,27 +419,15 @@ impl Kilobot {
     /// outside the SRAM: a harness bug, not a firmware one.
     pub fn write_data(&mut self, address: u16, bytes: &[u8]) {
         let end = address as usize + bytes.len();
-        assert!(
-            address >= SRAM_START && end <= SRAM_END,
-            "write_data {address:#x}..{end:#x} outside SRAM"
-        );
+        assert!(address >= SRAM_START && end <= SRAM_END, "write_data {address:#x}..{end:#x} outside SRAM");
         unsafe {
-            std::ptr::copy_nonoverlapping(
-                bytes.as_ptr(),
-                (*self.avr).data.add(address as usize),
-                bytes.len(),
-            );
+            std::ptr::copy_nonoverlapping(bytes.as_ptr(), (*self.avr).data.add(address as usize), bytes.len());
         }
     }
 
     /// Runs until the data byte at `address` satisfies `done`, at most `max_cycles` more
     /// cycles. Returns the byte, or `None` when the budget ran out or the core stopped.
-    pub fn run_until_byte(
-        &mut self,
-        address: u16,
-        max_cycles: u64,
-        done: impl Fn(u8) -> bool,
-    ) -> Option<u8> {
+    pub fn run_until_byte(&mut self, address: u16, max_cycles: u64, done: impl Fn(u8) -> bool) -> Option<u8> {
         let end = self.cycle() + max_cycles;
         loop {
             let b = self.data_byte(address);
@@ -485,11 +460,7 @@ impl Kilobot {
         unsafe {
             let mut bytes = vec![0u8; 1024];
             let mut desc = eeprom_get_desc(&mut bytes);
-            ffi::avr_ioctl(
-                self.avr,
-                ioctl(b'e', b'e', b'g', b'p'),
-                &mut desc as *mut _ as *mut std::ffi::c_void,
-            );
+            ffi::avr_ioctl(self.avr, ioctl(b'e', b'e', b'g', b'p'), &mut desc as *mut _ as *mut std::ffi::c_void);
             std::slice::from_raw_parts(desc.ee, 1024).to_vec()
         }
     }
@@ -509,11 +480,7 @@ impl Kilobot {
         let ddrc = self.data_byte(0x27);
         let ddrd = self.data_byte(0x2A);
         let bit = |v: u8, b: u8| (v >> b) & 1;
-        (
-            bit(ddrd, 5) | (bit(ddrd, 4) << 1),
-            bit(ddrc, 3) | (bit(ddrc, 2) << 1),
-            bit(ddrc, 5) | (bit(ddrc, 4) << 1),
-        )
+        (bit(ddrd, 5) | (bit(ddrd, 4) << 1), bit(ddrc, 3) | (bit(ddrc, 2) << 1), bit(ddrc, 5) | (bit(ddrc, 4) << 1))
     }
 
     /// Timer2 compare registers (left, right duty).
@@ -538,10 +505,8 @@ impl Kilobot {
         let ddrd = self.data_byte(0x2A);
         let com2a = (tccr2a >> 6) & 0b11;
         let com2b = (tccr2a >> 4) & 0b11;
-        let left =
-            (phase_correct && com2a == 0b10 && ddrb & (1 << 3) != 0).then(|| self.data_byte(0xB3));
-        let right =
-            (phase_correct && com2b == 0b10 && ddrd & (1 << 3) != 0).then(|| self.data_byte(0xB4));
+        let left = (phase_correct && com2a == 0b10 && ddrb & (1 << 3) != 0).then(|| self.data_byte(0xB3));
+        let right = (phase_correct && com2b == 0b10 && ddrd & (1 << 3) != 0).then(|| self.data_byte(0xB4));
         (left, right)
     }
 }
@@ -562,12 +527,8 @@ impl Drop for Kilobot {
 fn read_symbols(elf: &Path) -> Result<Vec<(String, u32, u64)>, Error> {
     use object::{Object, ObjectSymbol};
     let data = std::fs::read(elf).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
-    let file =
-        object::File::parse(&*data).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
-    Ok(file
-        .symbols()
-        .filter_map(|s| s.name().ok().map(|n| (n.to_string(), s.address() as u32, s.size())))
-        .collect())
+    let file = object::File::parse(&*data).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
+    Ok(file.symbols().filter_map(|s| s.name().ok().map(|n| (n.to_string(), s.address() as u32, s.size()))).collect())
 }
 
 /// All symbol names of an ELF (for checks such as "no panic path is linked").

@@ -28,9 +28,7 @@ pub fn build(name: &str, env: &[(&str, &str)]) -> PathBuf {
     } else {
         root.join("target/kilobot-variants").join(name)
     };
-    let status = build_command(&out, name != "default", env)
-        .status()
-        .expect("run scripts/build-firmware.sh");
+    let status = build_command(&out, name != "default", env).status().expect("run scripts/build-firmware.sh");
     assert!(status.success(), "firmware build {name} failed");
     let elf = out.join("firmware-kilobot.elf");
     built.push((name.to_string(), elf.clone()));

@@ -77,16 +77,11 @@ pub fn serviced(a: &RxAddresses, hits: &[PcHit], edges: &[u64]) -> Vec<Option<Ed
     edges
         .iter()
         .map(|&edge| {
-            let read =
-                hits[from..].iter().position(|h| h.address == a.tcnt1_read && h.cycle >= edge)?;
+            let read = hits[from..].iter().position(|h| h.address == a.tcnt1_read && h.cycle >= edge)?;
             let read_i = from + read;
             let ret = hits[read_i..].iter().find(|h| a.comparator_returns.contains(&h.address))?;
             from = read_i + 1;
-            Some(EdgeService {
-                edge,
-                to_read: hits[read_i].cycle - edge,
-                handled: ret.cycle + 4 - edge,
-            })
+            Some(EdgeService { edge, to_read: hits[read_i].cycle - edge, handled: ret.cycle + 4 - edge })
         })
         .collect()
 }

@@ -11,21 +11,14 @@ use simavr_kilobot::EepromImage;
 /// Symbols of core's panic machinery. With `panic = "abort"` a reachable panic still links
 /// `core::panicking::*` (or `unwrap_failed`, `panic_bounds_check`...) and the handler
 /// (`rust_begin_unwind`); LTO drops them only when no code path can reach them.
-const PANIC_MARKERS: [&str; 6] = [
-    "panicking",
-    "panic_fmt",
-    "rust_begin_unwind",
-    "unwrap_failed",
-    "panic_bounds_check",
-    "expect_failed",
-];
+const PANIC_MARKERS: [&str; 6] =
+    ["panicking", "panic_fmt", "rust_begin_unwind", "unwrap_failed", "panic_bounds_check", "expect_failed"];
 
 #[test]
 fn no_panic_path_is_linked() {
     let names = simavr_kilobot::symbol_names(&default_elf()).unwrap();
     assert!(names.len() > 50, "the ELF keeps its symbol table");
-    let panics: Vec<_> =
-        names.iter().filter(|n| PANIC_MARKERS.iter().any(|m| n.contains(m))).collect();
+    let panics: Vec<_> = names.iter().filter(|n| PANIC_MARKERS.iter().any(|m| n.contains(m))).collect();
     assert!(panics.is_empty(), "panic paths linked into the firmware: {panics:?}");
 }
 
@@ -73,23 +66,13 @@ fn build_time_parameters_reach_the_firmware() {
     // AN with B_M = 10, committed: a different behaviour size and the commitment bit set.
     let elf = build(
         "an-b10-committed",
-        &[
-            ("QS_PROTOCOL", "an"),
-            ("QS_BUFFER", "10"),
-            ("QS_COMMITTED", "1"),
-            ("QS_TX_PERIOD_TICKS", "8"),
-        ],
+        &[("QS_PROTOCOL", "an"), ("QS_BUFFER", "10"), ("QS_COMMITTED", "1"), ("QS_TX_PERIOD_TICKS", "8")],
     );
     let default = probe(&boot(&default_elf(), &EepromImage::calibrated(1)));
     let mut kb = boot(&elf, &EepromImage::calibrated(1));
     assert!(start_running(&mut kb));
     let p = probe(&kb);
-    assert!(
-        p.robot_size < default.robot_size,
-        "B_M 10 vs 20: {} vs {}",
-        p.robot_size,
-        default.robot_size
-    );
+    assert!(p.robot_size < default.robot_size, "B_M 10 vs 20: {} vs {}", p.robot_size, default.robot_size);
     kb.run_cycles(30 * TICK_CYCLES);
     let frames = decode(&kb.pin_edges('B', 0)).unwrap();
     assert!(frames.len() >= 3);
@@ -102,8 +85,7 @@ fn build_time_parameters_reach_the_firmware() {
 fn rejected_parameters_fail_the_build_with_the_reason() {
     // k must be below B_M: RobotParams::validate runs at compile time.
     let out = repo_root().join("target/kilobot-variants/rejected");
-    let result =
-        build_command(&out, true, &[("QS_K", "25"), ("QS_BUFFER", "20")]).output().unwrap();
+    let result = build_command(&out, true, &[("QS_K", "25"), ("QS_BUFFER", "20")]).output().unwrap();
     assert!(!result.status.success(), "k = 25 >= B_M = 20 built");
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(stderr.contains("RobotParams::validate"), "{stderr}");

@@ -1,9 +1,7 @@
 //! IR between two simulated ATmega328Ps: robot A's IR LED waveform drives robot B's
 //! comparator; B's behaviour gets the same message with a sane distance. Plus carrier sense.
 
-use integration_tests::firmware::{
-    boot, default_elf, probe, probe_frames_elf, start_running, TICK_CYCLES,
-};
+use integration_tests::firmware::{boot, default_elf, probe, probe_frames_elf, start_running, TICK_CYCLES};
 use qs_core::frame::QuorumMessage;
 use simavr_kilobot::eeprom::TYPICAL_HIGH_GAIN;
 use simavr_kilobot::waveform::{self, decode};
@@ -83,17 +81,14 @@ fn carrier_sense_aborts_the_send_when_the_channel_is_busy() {
     let p = probe(&kb);
     assert!(p.busy >= 1, "no busy channel seen: {p:?}");
     // The aborted attempt left just its leading pulse: one 9-cycle pulse, then nothing.
-    let after: Vec<_> =
-        kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > first + 100_000).collect();
+    let after: Vec<_> = kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > first + 100_000).collect();
     assert!(!after.is_empty(), "the attempt did not start");
     assert!(after.len() <= 2 * p.busy as usize, "more than leading pulses: {after:?}");
     assert_eq!(after[1].cycle - after[0].cycle, 9);
     // The retry comes within the next tick and goes out whole.
     kb.run_until(next + 3 * TICK_CYCLES);
-    let frames = decode(
-        &kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > next + 8_000).collect::<Vec<_>>(),
-    )
-    .unwrap();
+    let frames =
+        decode(&kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > next + 8_000).collect::<Vec<_>>()).unwrap();
     assert_eq!(frames.len(), 1, "retry after back-off");
     assert!(frames[0].start < next + 2 * TICK_CYCLES + 8_000);
     assert_eq!(probe(&kb).sent, 2);
@@ -116,8 +111,7 @@ fn carrier_sense_window_is_533_to_2405_cycles_after_the_first_pulse() {
     let t = first_send(uid);
     // The same run again, with the comparator high for 12 cycles at `offset` after the first
     // pulse: busy only inside the polling window (ACO follows AIN0 one cycle later).
-    for (offset, busy) in [(480u64, false), (530, true), (1500, true), (2390, true), (2440, false)]
-    {
+    for (offset, busy) in [(480u64, false), (530, true), (1500, true), (2390, true), (2440, false)] {
         let mut kb = boot(&default_elf(), &EepromImage::calibrated(uid));
         assert!(start_running(&mut kb));
         kb.drive_comparator(t + offset, true);
@@ -155,9 +149,7 @@ fn kilolib_estimate(high: i32, low: i32, th: &[u16; 14], tl: &[u16; 14]) -> i32 
     let dist_low = if high > 700 { one(low, tl, 255, Some(90)) } else { 255 };
     if dist_low != 255 {
         if dist_high != 255 {
-            33 + ((dist_high as f64 * (900.0 - high as f64)
-                + dist_low as f64 * (high as f64 - 700.0))
-                / 200.0) as i32
+            33 + ((dist_high as f64 * (900.0 - high as f64) + dist_low as f64 * (high as f64 - 700.0)) / 200.0) as i32
         } else {
             33 + dist_low
         }

@@ -1,8 +1,6 @@
 //! Overhead-controller system messages on the real ELF, and frames that must be dropped.
 
-use integration_tests::firmware::{
-    boot, default_elf, probe, probe_frames_elf, start_running, state, TICK_CYCLES,
-};
+use integration_tests::firmware::{boot, default_elf, probe, probe_frames_elf, start_running, state, TICK_CYCLES};
 use simavr_kilobot::waveform::{self, ohc};
 use simavr_kilobot::EepromImage;
 
@@ -25,10 +23,7 @@ fn boot_jumps_to_the_bootloader() {
         let end = kb.inject_frame_now(&ohc(BOOT, [0; 9]));
         kb.run_until(end + 50_000);
         if let Some(at) = kb.pc_reached(0x7000) {
-            assert!(
-                at > end - waveform::FRAME_CYCLES / 10 && at < end + 50_000,
-                "jumped at {at}, frame ended {end}"
-            );
+            assert!(at > end - waveform::FRAME_CYCLES / 10 && at < end + 50_000, "jumped at {at}, frame ended {end}");
         }
         tries += 1;
     }

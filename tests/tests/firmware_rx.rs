@@ -74,16 +74,10 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
                 skipped += 1;
                 continue;
             }
-            let tick = kb
-                .pc_hits()
-                .iter()
-                .find(|h| h.address == a.tick_entry && h.cycle + 10 >= next_tick);
+            let tick = kb.pc_hits().iter().find(|h| h.address == a.tick_entry && h.cycle + 10 >= next_tick);
             let offset = tick.map(|t| (start + rise) as i64 - t.cycle as i64).unwrap_or(i64::MAX);
-            for (i, s) in serviced(&a, kb.pc_hits(), &edges(&frame, start)).into_iter().enumerate()
-            {
-                let s = s.unwrap_or_else(|| {
-                    panic!("edge {i} of the frame (k = {k}, o = {o}) not serviced")
-                });
+            for (i, s) in serviced(&a, kb.pc_hits(), &edges(&frame, start)).into_iter().enumerate() {
+                let s = s.unwrap_or_else(|| panic!("edge {i} of the frame (k = {k}, o = {o}) not serviced"));
                 worst_read = worst_read.max(s.to_read);
                 let e = &mut per_edge[i];
                 e.0 = e.0.max(s.to_read);
@@ -124,9 +118,7 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
         1 => "leading stop pulse",
         i if i == last => "last stop pulse",
         i if (rises[i] - waveform::FIRST_BYTE) % waveform::BYTE_PERIOD == 0 => "byte start pulses",
-        i if (rises[i] - waveform::FIRST_BYTE) % waveform::BYTE_PERIOD
-            == 9 * waveform::SLOT_CYCLES =>
-        {
+        i if (rises[i] - waveform::FIRST_BYTE) % waveform::BYTE_PERIOD == 9 * waveform::SLOT_CYCLES => {
             "byte stop pulses"
         }
         _ => "data bits",
@@ -147,19 +139,11 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
     for (k, read, handled, alone) in &by_kind {
         println!("  | {k} | {read} | {handled} | {alone} |");
     }
-    let in_frame = per_edge
-        .iter()
-        .enumerate()
-        .filter(|&(i, _)| i != 0 && i != 1 && i != last)
-        .map(|(_, e)| e.1)
-        .max()
-        .unwrap();
+    let in_frame =
+        per_edge.iter().enumerate().filter(|&(i, _)| i != 0 && i != 1 && i != last).map(|(_, e)| e.1).max().unwrap();
     let slow = [0, 1, last].iter().map(|&i| per_edge[i].1).max().unwrap();
     assert!(measured > rises.len() * 6, "too few frames measured: {measured}");
-    assert!(
-        in_frame <= SERVICE_LIMIT,
-        "a data bit, byte start or stop pulse took {in_frame} cycles"
-    );
+    assert!(in_frame <= SERVICE_LIMIT, "a data bit, byte start or stop pulse took {in_frame} cycles");
     // Target not met there yet (see firmware-kilobot/README.md): held to what is measured.
     assert!(slow <= SLOW_PATH_LIMIT, "a leading pulse or the last stop pulse took {slow} cycles");
     assert_eq!(worst_handled, in_frame.max(slow));

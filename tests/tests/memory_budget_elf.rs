@@ -17,7 +17,11 @@ fn avr_gcc(dir: &Path, name: &str, source: &str) -> PathBuf {
         .arg(&c)
         .output()
         .expect("avr-gcc must be installed (scripts/setup.sh)");
-    assert!(out.status.success(), "avr-gcc failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "avr-gcc failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     elf
 }
 
@@ -35,7 +39,12 @@ fn avr_size(elf: &Path) -> (u64, u64) {
             .lines()
             .find(|l| l.starts_with(label))
             .unwrap_or_else(|| panic!("{label} in {text}"));
-        line[label.len()..].split_whitespace().next().unwrap().parse().unwrap()
+        line[label.len()..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
     };
     (bytes_after("Program:"), bytes_after("Data:"))
 }
@@ -61,10 +70,21 @@ fn sections_and_totals_match_avr_size() {
     let memory = ElfMemory::parse(&std::fs::read(&elf).unwrap()).unwrap();
 
     let (program, data) = avr_size(&elf);
-    assert_eq!(memory.sections.flash(), program, "flash vs avr-size Program");
-    assert_eq!(memory.sections.static_ram(), data, "static RAM vs avr-size Data");
+    assert_eq!(
+        memory.sections.flash(),
+        program,
+        "flash vs avr-size Program"
+    );
+    assert_eq!(
+        memory.sections.static_ram(),
+        data,
+        "static RAM vs avr-size Data"
+    );
 
-    assert_eq!(memory.sections.data, 20, ".data holds the ten initialised u16");
+    assert_eq!(
+        memory.sections.data, 20,
+        ".data holds the ten initialised u16"
+    );
     assert_eq!(memory.sections.noinit, 33);
     // .bss holds big_array and QUORUM_SENSOR (plus nothing else in this program).
     assert_eq!(memory.sections.bss, 200 + 103);
@@ -77,8 +97,11 @@ fn largest_ram_symbols_come_first_with_data_space_addresses() {
     let elf = avr_gcc(dir.path(), "known", KNOWN_STATICS);
     let memory = ElfMemory::parse(&std::fs::read(&elf).unwrap()).unwrap();
 
-    let names: Vec<(&str, u64, &str)> =
-        memory.ram_symbols.iter().map(|s| (s.name.as_str(), s.size, s.section.as_str())).collect();
+    let names: Vec<(&str, u64, &str)> = memory
+        .ram_symbols
+        .iter()
+        .map(|s| (s.name.as_str(), s.size, s.section.as_str()))
+        .collect();
     assert_eq!(
         &names[..4],
         &[
@@ -89,7 +112,12 @@ fn largest_ram_symbols_come_first_with_data_space_addresses() {
         ]
     );
     for sym in &memory.ram_symbols {
-        assert!((0x100..=0x8FF).contains(&sym.address), "{} at 0x{:X}", sym.name, sym.address);
+        assert!(
+            (0x100..=0x8FF).contains(&sym.address),
+            "{} at 0x{:X}",
+            sym.name,
+            sym.address
+        );
     }
     // .data is laid out first, at the bottom of SRAM.
     assert_eq!(memory.ram_symbols[3].address, 0x100);
@@ -99,8 +127,14 @@ fn largest_ram_symbols_come_first_with_data_space_addresses() {
 fn protocol_buffer_is_compared_with_the_paper_figure() {
     let dir = tempfile::tempdir().unwrap();
     let elf = avr_gcc(dir.path(), "known", KNOWN_STATICS);
-    let shape = BufferShape { capacity: 99, timeout_bits: 7 };
-    let options = Options { buffer: Some(("SENSOR".into(), shape)), ..Options::default() };
+    let shape = BufferShape {
+        capacity: 99,
+        timeout_bits: 7,
+    };
+    let options = Options {
+        buffer: Some(("SENSOR".into(), shape)),
+        ..Options::default()
+    };
     let report = Report::build(&elf, &options, None).unwrap();
     let buffer = report.protocol_buffer.as_ref().unwrap();
     assert_eq!(buffer.symbol, "QUORUM_SENSOR");
@@ -109,7 +143,10 @@ fn protocol_buffer_is_compared_with_the_paper_figure() {
     assert_eq!(buffer.paper_bytes, 99);
     assert_eq!(buffer.overhead_bytes, 4);
 
-    let options = Options { buffer: Some(("BEHAVIOUR".into(), shape)), ..Options::default() };
+    let options = Options {
+        buffer: Some(("BEHAVIOUR".into(), shape)),
+        ..Options::default()
+    };
     assert!(
         matches!(Report::build(&elf, &options, None), Err(Error::BufferSymbolMissing(p)) if p == "BEHAVIOUR")
     );
@@ -122,21 +159,37 @@ fn breaks_name_the_limit() {
     let (program, data) = avr_size(&elf);
 
     // Exactly at the limits: holds.
-    let exact =
-        Options { budget: Budget { ram_bytes: data, flash_bytes: program }, ..Options::default() };
+    let exact = Options {
+        budget: Budget {
+            ram_bytes: data,
+            flash_bytes: program,
+        },
+        ..Options::default()
+    };
     assert!(Report::build(&elf, &exact, None).unwrap().holds());
 
     // One byte below each: both named.
     let tight = Options {
-        budget: Budget { ram_bytes: data - 1, flash_bytes: program - 1 },
+        budget: Budget {
+            ram_bytes: data - 1,
+            flash_bytes: program - 1,
+        },
         ..Options::default()
     };
     let report = Report::build(&elf, &tight, None).unwrap();
     assert_eq!(
         report.breaches,
         vec![
-            Breach::Flash { used: program, budget: program - 1 },
-            Breach::Ram { static_ram: data, peak_stack: None, used: data, budget: data - 1 },
+            Breach::Flash {
+                used: program,
+                budget: program - 1
+            },
+            Breach::Ram {
+                static_ram: data,
+                peak_stack: None,
+                used: data,
+                budget: data - 1
+            },
         ]
     );
     assert!(report.table().contains("BUDGET BROKEN: flash"));
@@ -149,7 +202,10 @@ fn breaks_name_the_limit() {
     );
     assert_eq!(stack.bytes, 40);
     let fits_static_only = Options {
-        budget: Budget { ram_bytes: data + 39, flash_bytes: program },
+        budget: Budget {
+            ram_bytes: data + 39,
+            flash_bytes: program,
+        },
         ..Options::default()
     };
     let report = Report::build(&elf, &fits_static_only, Some(stack)).unwrap();
@@ -184,8 +240,16 @@ int main(void) { ram_hog[5] = pgm_read_byte(&table[ram_hog[4]]); return 0; }
     assert_eq!(
         report.breaches,
         vec![
-            Breach::Flash { used: program, budget: 24_576 },
-            Breach::Ram { static_ram: data, peak_stack: None, used: data, budget: 1024 },
+            Breach::Flash {
+                used: program,
+                budget: 24_576
+            },
+            Breach::Ram {
+                static_ram: data,
+                peak_stack: None,
+                used: data,
+                budget: 1024
+            },
         ]
     );
 }
@@ -195,19 +259,29 @@ fn a_non_avr_image_is_refused() {
     let me = std::env::current_exe().unwrap();
     let image = std::fs::read(me).unwrap();
     assert!(matches!(ElfMemory::parse(&image), Err(Error::Elf(_))));
-    assert!(matches!(ElfMemory::parse(b"not an ELF"), Err(Error::Elf(_))));
+    assert!(matches!(
+        ElfMemory::parse(b"not an ELF"),
+        Err(Error::Elf(_))
+    ));
 }
 
 /// Address and size of a symbol as avr-nm reports it.
 fn avr_nm(elf: &Path, name: &str) -> (u32, u32) {
-    let out = Command::new("avr-nm").arg("-S").arg(elf).output().expect("avr-nm (binutils-avr)");
+    let out = Command::new("avr-nm")
+        .arg("-S")
+        .arg(elf)
+        .output()
+        .expect("avr-nm (binutils-avr)");
     let text = String::from_utf8(out.stdout).unwrap();
     let line = text
         .lines()
         .find(|l| l.ends_with(&format!(" {name}")))
         .unwrap_or_else(|| panic!("{name}: {text}"));
     let f: Vec<&str> = line.split_whitespace().collect();
-    (u32::from_str_radix(f[0], 16).unwrap(), u32::from_str_radix(f[1], 16).unwrap())
+    (
+        u32::from_str_radix(f[0], 16).unwrap(),
+        u32::from_str_radix(f[1], 16).unwrap(),
+    )
 }
 
 #[test]
@@ -219,10 +293,14 @@ fn code_addresses_are_named_including_libgcc_routines() {
     for name in ["main", "__udivmodqi4"] {
         let (address, size) = avr_nm(&elf, name);
         for pc in [address, address + size / 2, address + size - 2] {
-            let i = functions.index_of(pc).unwrap_or_else(|| panic!("{name} at 0x{pc:X}"));
+            let i = functions
+                .index_of(pc)
+                .unwrap_or_else(|| panic!("{name} at 0x{pc:X}"));
             assert_eq!(functions.name(i), name);
         }
-        let after = functions.index_of(address + size).map(|i| functions.name(i).to_owned());
+        let after = functions
+            .index_of(address + size)
+            .map(|i| functions.name(i).to_owned());
         assert_ne!(after.as_deref(), Some(name));
     }
 }
