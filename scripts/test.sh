@@ -11,7 +11,7 @@ RUSTFLAGS="-C target-cpu=atmega328p" cargo +nightly build -p qs-core --release \
 echo "== firmware for the Kilobot: target/kilobot/firmware-kilobot.{elf,hex}"
 scripts/build-firmware.sh
 
-echo "== memory budget of that build (static RAM + peak stack in simavr <= 1024 B, flash < 0x7000)"
+echo "== memory budget of that build (static RAM + peak stack in simavr <= 1024 B, flash <= 0x6000)"
 cargo run --release -q -p memory-budget -- target/kilobot/firmware-kilobot.elf --buffer-capacity 20 --symbols 5
 
 echo "== host tests, firmware tests in simavr, memory budget, firmware/host equivalence"

@@ -27,35 +27,6 @@ pub fn trigger_on_comparator(ch: u8) {
     adc.adcsrb().write(|w| w.adts().val_0x01());
 }
 
-/// The amplitude the comparator edge triggered, waited for as kilolib does.
-///
-/// If no conversion was triggered (none running nor finished since the last read), one is
-/// started here and `None` returned: the caller collects it with [`finish`] at its next
-/// interrupt instead of waiting (a wait here would make the interrupt miss the next pulse).
-/// On a Kilobot the edge has always started the conversion; simavr does not model the
-/// comparator trigger (see the README), so this is the path the simulator takes.
-#[inline(always)]
-pub fn read_triggered() -> Option<u16> {
-    let adc = regs();
-    let status = adc.adcsra().read();
-    if status.adsc().bit_is_clear() && status.adif().bit_is_clear() {
-        adc.adcsra().modify(|_, w| w.adsc().set_bit());
-        return None;
-    }
-    Some(finish())
-}
-
-/// Waits for the conversion in progress and returns it, clearing ADIF (write one) so the next
-/// read can tell whether a trigger came.
-#[inline(always)]
-pub fn finish() -> u16 {
-    let adc = regs();
-    while adc.adcsra().read().adsc().bit_is_set() {}
-    let value = adc.adc().read().bits();
-    adc.adcsra().modify(|_, w| w.adif().set_bit());
-    value
-}
-
 /// One conversion of `ch` started by software, then the comparator trigger re-armed on the
 /// high-gain channel. Call with the receiver idle and interrupts off.
 pub fn read_once(ch: u8) -> u16 {

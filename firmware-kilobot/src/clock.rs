@@ -7,13 +7,10 @@
 use avr_device::atmega328p::TC0;
 use avr_device::interrupt;
 
-const CS02: u8 = 1 << 2;
-const CS00: u8 = 1 << 0;
-const OCIE0A: u8 = 1 << 1;
 /// Compare value of a normal tick.
 const TICK_COMPARE: u8 = 255;
 
-/// Kilo-ticks since boot; written only by the tick interrupt.
+/// Kilo-ticks since boot, little-endian; written only by the tick interrupt.
 static mut TICKS: u32 = 0;
 
 fn ticks_now() -> u32 {
@@ -27,10 +24,10 @@ pub struct Clock {
 
 impl Clock {
     pub fn new(regs: TC0) -> Clock {
-        regs.tccr0a().write(|w| unsafe { w.bits(0) });
-        regs.tccr0b().write(|w| unsafe { w.bits(CS02 | CS00) });
-        regs.ocr0a().write(|w| unsafe { w.bits(TICK_COMPARE) });
-        regs.timsk0().write(|w| unsafe { w.bits(OCIE0A) });
+        regs.tccr0a().reset();
+        regs.tccr0b().write(|w| w.cs0().prescale_1024());
+        regs.ocr0a().write(|w| w.set(TICK_COMPARE));
+        regs.timsk0().write(|w| w.ocie0a().set_bit());
         Clock { regs }
     }
 
@@ -54,7 +51,7 @@ impl Clock {
         interrupt::free(|_| {
             let now = self.regs.tcnt0().read().bits();
             let compare = if counts > now { counts } else { now.saturating_add(1) };
-            self.regs.ocr0a().write(|w| unsafe { w.bits(compare) });
+            self.regs.ocr0a().write(|w| w.set(compare));
         });
     }
 
@@ -62,21 +59,48 @@ impl Clock {
     /// with its interrupt off only the watchdog can wake the MCU (simavr does not stop the
     /// timers in power-down, so without this it would wake at the next tick).
     pub fn pause(&self, paused: bool) {
-        self.regs.timsk0().write(|w| unsafe { w.bits(if paused { 0 } else { OCIE0A }) });
+        self.regs.timsk0().write(|w| w.ocie0a().bit(!paused));
     }
 }
 
-#[avr_device::interrupt(atmega328p)]
-fn TIMER0_COMPA() {
-    // Only count, and briefly: this handler can delay a comparator edge (see ir_rx).
-    // SAFETY: TC0's compare register belongs to the clock; interrupts do not nest, so this is
-    // the only access to TICKS while it runs (the main loop reads it with interrupts off).
-    unsafe {
-        TC0::steal().ocr0a().write(|w| w.set(TICK_COMPARE));
-        let t = core::ptr::addr_of_mut!(TICKS);
-        t.write_volatile(t.read_volatile().wrapping_add(1));
-    }
-}
+// The tick interrupt (TIMER0_COMPA, `__vector_14`): restore the compare value (a back-off may
+// have lowered it) and count. In assembly, one register saved and the count's carry rippling
+// only as far as it goes: this handler can delay a comparator edge (see ir_rx), 30 cycles
+// here against 52 as compiled Rust. OCR0A is I/O 0x27.
+core::arch::global_asm!(
+    ".section .text.tick_interrupt,\"ax\",@progbits",
+    ".global __vector_14",
+    ".type __vector_14, @function",
+    "__vector_14:",
+    "push r24",
+    "in r24, 0x3F",
+    "push r24",
+    "ldi r24, {compare}",
+    "out 0x27, r24",
+    "lds r24, {t}+0",
+    "subi r24, 0xFF", // + 1
+    "sts {t}+0, r24",
+    "brne 1f",
+    "lds r24, {t}+1",
+    "subi r24, 0xFF",
+    "sts {t}+1, r24",
+    "brne 1f",
+    "lds r24, {t}+2",
+    "subi r24, 0xFF",
+    "sts {t}+2, r24",
+    "brne 1f",
+    "lds r24, {t}+3",
+    "subi r24, 0xFF",
+    "sts {t}+3, r24",
+    "1:",
+    "pop r24",
+    "out 0x3F, r24",
+    "pop r24",
+    "reti",
+    ".size __vector_14, . - __vector_14",
+    t = sym TICKS,
+    compare = const TICK_COMPARE,
+);
 
 /// Busy-wait delays, cycle-counted at 8 MHz (embedded-hal `DelayNs`).
 pub struct Delay;
@@ -88,6 +112,7 @@ impl Delay {
         if half_us == 0 {
             return;
         }
+        // SAFETY: a register-only countdown loop; touches no memory and no stack.
         unsafe {
             core::arch::asm!(
                 "1:",

@@ -98,13 +98,7 @@ fn divide(n: u32, d: u32) -> u32 {
 }
 
 fn clamp_u8(v: i32) -> i32 {
-    if v < 0 {
-        0
-    } else if v > 255 {
-        255
-    } else {
-        v
-    }
+    v.clamp(0, 255)
 }
 
 impl DistanceTables<'_> {

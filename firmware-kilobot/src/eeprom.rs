@@ -21,9 +21,7 @@ pub const TX_MASK_ALLOWED: u8 = 0b1100_0111;
 /// The fallback when the stored mask is blank or names another pin.
 pub const TX_MASK_DEFAULT: u8 = 0b0000_0001;
 
-const EERE: u8 = 1 << 0;
 const EEPE: u8 = 1 << 1;
-const EEMPE: u8 = 1 << 2;
 
 /// Byte access to the EEPROM through its registers.
 pub struct Eeprom {
@@ -41,8 +39,8 @@ impl Eeprom {
 
     pub fn read(&self, address: u16) -> u8 {
         self.wait_ready();
-        self.regs.eear().write(|w| unsafe { w.bits(address) });
-        self.regs.eecr().write(|w| unsafe { w.bits(EERE) });
+        self.regs.eear().write(|w| w.set(address));
+        self.regs.eecr().write(|w| w.eere().set_bit());
         self.regs.eedr().read().bits()
     }
 
@@ -57,12 +55,12 @@ impl Eeprom {
             return;
         }
         self.wait_ready();
-        self.regs.eear().write(|w| unsafe { w.bits(address) });
-        self.regs.eedr().write(|w| unsafe { w.bits(value) });
+        self.regs.eear().write(|w| w.set(address));
+        self.regs.eedr().write(|w| w.set(value));
         // EEPE must follow EEMPE within four cycles: no interrupt in between.
         avr_device::interrupt::free(|_| {
-            self.regs.eecr().write(|w| unsafe { w.bits(EEMPE) });
-            self.regs.eecr().write(|w| unsafe { w.bits(EEMPE | EEPE) });
+            self.regs.eecr().write(|w| w.eempe().set_bit());
+            self.regs.eecr().write(|w| w.eempe().set_bit().eepe().set_bit());
         });
     }
 }

@@ -6,23 +6,29 @@
 //! 269 (k + 1) (k = 0..=7) and the stop bit from 134 + 269 * 8 to 134 + 269 * 9. An edge
 //! outside that resets the receiver (a framing error); so does Timer1 reaching 11 bit periods
 //! (no next start pulse: a timeout). The leading byte must decode as 0x00, else it is a
-//! collision. The ADC reads the high gain on the leading start pulse and the low gain on its
-//! stop pulse.
+//! collision.
 //!
-//! Why the interrupt looks as it does: a data bit's pulses come 270 cycles apart, so the
-//! handler of one edge must be over well before the next one, even when Timer0's interrupt
-//! delays it. It calls nothing (so it saves only the registers it uses), finds a bit by a
-//! compare chain on the 16-bit timer value, and writes each byte straight into one of two
-//! frame slots instead of copying the frame at the end. It also runs the frame's CRC one byte
-//! per stop pulse, so that a BOOT message with a good CRC enters the bootloader from the
-//! interrupt, whatever the main loop is doing (kilolib does the same).
+//! Amplitudes: the comparator edge itself starts each conversion (auto-trigger). The high gain
+//! is converted on the leading start pulse and read on the leading stop pulse; the low gain is
+//! converted on the leading stop pulse and read on byte 0's start pulse. Each read comes while
+//! the next conversion, just triggered, is still running, so the data register still holds the
+//! wanted one and nothing waits. simavr does not model the trigger: where an edge finds no
+//! conversion running, the handler starts one itself (on a Kilobot that branch is never taken).
+//!
+//! Why the interrupt is in assembly: a data bit's pulses come 270 cycles apart, so the handler
+//! of one edge must be over well before the next, even when the tick interrupt delays it. The
+//! handler calls nothing and saves four registers; it finds a bit by three comparisons on the
+//! timer value, writes each byte straight into one of two frame slots (no copy at the end),
+//! and runs the frame's CRC one byte per stop pulse, so that a BOOT message with a good CRC
+//! enters the bootloader from the interrupt, whatever the main loop is doing (as kilolib does).
+//! The edge timings measured in simavr are in the README.
 //!
 //! Mailbox: the slot `ready` is the main loop's while `full` is set; the interrupt fills the
 //! other one. A frame completed while `full` is still set is dropped and counted.
 
 use crate::adc;
 use crate::distance::Amplitudes;
-use avr_device::atmega328p::{PORTB, PORTD, TC0, TC1, TC2};
+use avr_device::atmega328p::{PORTB, PORTD, TC0, TC2};
 use avr_device::interrupt;
 use core::sync::atomic::{compiler_fence, Ordering};
 use qs_core::crc::CRC_INIT;
@@ -63,10 +69,10 @@ pub struct RxErrors {
     pub overruns: u16,
 }
 
-/// Decoder state, touched only by the receive interrupts (which cannot nest). The
-/// comparator interrupt's assembly reads and writes it by byte offset: keep the layout.
+/// Decoder state, touched only by the receive interrupts (which cannot nest). Their assembly
+/// reads and writes it by byte offset: keep the layout (checked below).
 #[repr(C)]
-pub struct Decoder {
+struct Decoder {
     /// +0: 1 when the next edge is a byte's start pulse.
     at_start: u8,
     /// +1: 1 while the leading byte is being received.
@@ -75,47 +81,30 @@ pub struct Decoder {
     value: u8,
     /// +3: frame bytes still to come (12 to 1).
     remaining: u8,
-    /// +4: data-space address where the next frame byte goes.
+    /// +4: data-space address of the next frame byte, in slot `write`.
     cursor: u16,
     /// +6: CRC of the frame bytes so far (bytes 0..10).
     crc: u16,
-    /// +8: a software-started amplitude conversion to collect later.
-    pending: Pending,
-    /// +9: the slot being filled (0 or 1).
+    /// +8: the slot being filled (0 or 1).
     write: u8,
 }
 
-#[derive(Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-enum Pending {
-    Nothing,
-    HighGain,
-    LowGain,
-}
-
-#[no_mangle]
-static mut RX_DECODER: Decoder = Decoder {
-    at_start: 1,
-    leading: 1,
-    value: 0,
-    remaining: 0,
-    cursor: 0,
-    crc: CRC_INIT,
-    pending: Pending::Nothing,
-    write: 0,
-};
+static mut RX_DECODER: Decoder =
+    Decoder { at_start: 1, leading: 1, value: 0, remaining: 0, cursor: 0, crc: CRC_INIT, write: 0 };
 const EMPTY: RawFrame =
     RawFrame { bytes: [0; FRAME_LEN], amplitudes: Amplitudes { high_gain: 0, low_gain: 0 } };
 static mut SLOTS: [RawFrame; 2] = [EMPTY; 2];
 static mut ERRORS: RxErrors = RxErrors { framing: 0, timeouts: 0, collisions: 0, overruns: 0 };
-/// Flags shared by the interrupt and the main loop, each one byte (so a load or a store is
-/// atomic on the AVR without the interrupt-disabling sequence `Atomic*` compiles to).
+
+/// Flags shared by the interrupt and the main loop, each one byte (a load or a store is atomic
+/// on the AVR, without the interrupt-disabling sequence `Atomic*` compiles to).
 #[repr(C)]
 struct Flags {
-    /// The mailbox slot `ready` holds a frame for the main loop.
+    /// +0: the mailbox slot `ready` holds a frame for the main loop.
     full: bool,
+    /// +1
     ready: u8,
-    /// A frame is being received (carrier present): the main loop does not transmit then.
+    /// +2: a frame is being received (carrier present): the main loop does not transmit then.
     busy: bool,
 }
 static mut FLAGS: Flags = Flags { full: false, ready: 1, busy: false };
@@ -151,8 +140,13 @@ impl IrReceiver {
         tc1.timsk1().write(|w| w.ocie1a().set_bit());
         ac.acsr().write(|w| w.acie().set_bit().acis().on_rising_edge());
         ac.didr1().write(|w| w.ain0d().set_bit().ain1d().set_bit());
+        // The high-gain channel for the comparator-triggered conversions (kilolib's setup).
+        adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
         // SAFETY: interrupts are not enabled yet, so nothing else touches the decoder.
-        unsafe { reset() };
+        unsafe {
+            let d = &mut *core::ptr::addr_of_mut!(RX_DECODER);
+            d.cursor = core::ptr::addr_of!(SLOTS) as u16;
+        }
         IrReceiver { _tc1: tc1, ac }
     }
 
@@ -199,69 +193,15 @@ impl IrReceiver {
     }
 }
 
-/// Timer1, from the receive interrupts and `reset`.
-fn tc1() -> TC1 {
-    // SAFETY: Timer1 is the receiver's; its interrupts and `reset` do not run concurrently.
-    unsafe { TC1::steal() }
-}
-
-#[inline(always)]
-fn timer_off() {
-    let tc1 = tc1();
-    tc1.tccr1b().reset();
-    tc1.tcnt1().reset();
-}
-
-/// Back to waiting for a frame's first pulse.
-///
-/// # Safety
-/// Only from the receive interrupts, or before interrupts are enabled.
-#[inline(always)]
-unsafe fn reset() {
-    timer_off();
-    // SAFETY: the caller guarantees exclusive access.
-    let d = unsafe { &mut *core::ptr::addr_of_mut!(RX_DECODER) };
-    d.at_start = 1;
-    d.leading = 1;
-    d.pending = Pending::Nothing;
-    set_busy(false);
-    adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
-}
-
-/// Bumps a loss counter.
-#[inline(always)]
-fn count(field: *mut u16) {
-    // SAFETY: `field` points into ERRORS, written only by the (non-nesting) receive interrupts.
-    unsafe { field.write_volatile(field.read_volatile().wrapping_add(1)) }
-}
-
-/// Collects a software-started amplitude conversion (only where the ADC trigger is missing:
-/// simavr), started at the leading start pulse (collected 2420 cycles later, at its stop
-/// pulse) or at the leading stop pulse (collected when the frame is complete).
-#[inline(always)]
-fn collect_pending(d: &mut Decoder, slot: &mut RawFrame) {
-    if d.pending != Pending::Nothing {
-        store_amplitude(slot, d.pending, adc::finish());
-        d.pending = Pending::Nothing;
-    }
-}
-
-#[inline(always)]
-fn store_amplitude(slot: &mut RawFrame, which: Pending, v: u16) {
-    if which == Pending::HighGain {
-        slot.amplitudes.high_gain = v;
-    } else {
-        slot.amplitudes.low_gain = v;
-    }
-}
-
-/// kilolib's BOOT: motors and the tick interrupt off, then the bootloader, from the interrupt.
-#[inline(always)]
-fn enter_bootloader() -> ! {
+/// kilolib's BOOT: motors and the tick interrupt off, then the bootloader. Jumped to by the
+/// comparator interrupt (interrupts off, r1 cleared) when a BOOT frame's CRC is good.
+#[no_mangle]
+extern "C" fn rx_enter_bootloader() -> ! {
     // SAFETY: interrupts are off (an interrupt handler) and the main loop never runs again:
-    // nothing else uses these timers from here. The bootloader sets the machine up afresh and
-    // never returns; Z holds its word address.
+    // nothing else uses these timers and pins from here. The bootloader sets the machine up
+    // afresh and never returns; Z holds its word address.
     unsafe {
+        // (see SAFETY above)
         let (tc0, tc2) = (TC0::steal(), TC2::steal());
         tc2.ocr2a().reset();
         tc2.ocr2b().reset();
@@ -274,26 +214,20 @@ fn enter_bootloader() -> ! {
     }
 }
 
-/// Why the comparator interrupt's assembly calls [`rx_slow`].
-mod slow {
-    pub const LEADING_START: u8 = 0;
-    pub const FRAMING: u8 = 1;
-    pub const LEADING_STOP: u8 = 2;
-    pub const COMPLETE: u8 = 3;
-}
-
-// The comparator interrupt. Most edges are a data bit, a byte's start pulse or its stop pulse;
-// those are handled here, saving four registers. The rest (a frame's two leading pulses, its
-// last stop pulse, a framing error: at least 280 cycles before the next edge of the frame)
-// go to `rx_slow` with the other call-clobbered registers saved.
+// The two receive interrupts. Register use: r24, r25, r30, r31 and SREG, saved on entry.
 //
-// Timer1 is read first; a start pulse restarts it at once. Bit windows: t <= 134 or t >= 2555
-// is a framing error, 2286..2555 the stop bit, else data bit k for 134 + 269 k <= t < 134 +
-// 269 (k + 1), found by three comparisons. At a stop pulse the byte goes to `cursor` and,
-// for bytes 0..10, into the CRC-16/MCRF4XX (qs_core::crc::crc16_update, by hand:
-// d = b ^ lo, d ^= d << 4; lo = hi ^ (d >> 4) ^ (d << 3); hi = d ^ (d >> 5)).
+// Comparator (`__vector_23`): Timer1 is read first; a start pulse restarts it at once.
+// Windows: t <= 134 or t >= 2555 is a framing error, 2286..2555 the stop bit, else data bit
+// k for 134 + 269 k <= t < 134 + 269 (k + 1), found by three comparisons. At a stop pulse the
+// byte goes to `cursor` and, for bytes 0..10, into the CRC-16/MCRF4XX (qs_core::crc, written
+// out: d = b ^ lo, d ^= d << 4; lo = hi ^ (d >> 4) ^ (d << 3); hi = d ^ (d >> 5)).
+//
+// Timer1 compare A (`__vector_11`): no next start pulse within 11 bit periods.
+//
+// Data-space addresses: TCCR1B 0x81, TCNT1 0x84/0x85, ADCL/ADCH 0x78/0x79, ADCSRA 0x7A
+// (ADSC = bit 6), ADMUX 0x7C (channel 0 high gain, 1 low gain).
 core::arch::global_asm!(
-    ".section .text.rx_comparator,\"ax\",@progbits",
+    ".section .text.rx_interrupts,\"ax\",@progbits",
     ".global __vector_23",
     ".type __vector_23, @function",
     "__vector_23:",
@@ -307,36 +241,22 @@ core::arch::global_asm!(
     "push r31",
     "lds r30, {d}+0", // at_start
     "tst r30",
-    "breq 1f",
-    // A start pulse: Timer1 from zero (high byte first), clk/1.
-    "ldi r30, 0",
-    "sts 0x85, r30",
-    "sts 0x84, r30",
-    "sts {d}+0, r30",
-    "sts {d}+2, r30",
-    "ldi r30, 1",
-    "sts 0x81, r30", // TCCR1B
-    "lds r30, {d}+1", // leading
-    "tst r30",
-    "brne 14f",
-    "rjmp 9f",
-    "14:",
-    "ldi r24, {leading_start}",
-    "rjmp 8f",
-    "1:",
+    "breq 60f",
+    "rjmp .Lstart", // (a conditional branch does not reach)
+    "60:",
     // t <= 134: framing error.
     "ldi r30, hi8(135)",
     "cpi r24, lo8(135)",
     "cpc r25, r30",
-    "brsh 12f",
-    "rjmp 7f", // (a conditional branch does not reach)
-    "12:",
+    "brsh 61f",
+    "rjmp .Lframing", // (a conditional branch does not reach)
+    "61:",
     "ldi r30, hi8(2286)",
     "cpi r24, lo8(2286)",
     "cpc r25, r30",
-    "brlo 13f",
-    "rjmp 2f",
-    "13:",
+    "brlo 62f",
+    "rjmp .Lstop_window", // (a conditional branch does not reach)
+    "62:",
     // A data bit: its mask into r31.
     "ldi r30, hi8(1210)",
     "cpi r24, lo8(1210)",
@@ -384,23 +304,58 @@ core::arch::global_asm!(
     "lds r30, {d}+2",
     "or r30, r31",
     "sts {d}+2, r30",
-    "rjmp 9f",
-    "2:",
-    // t >= 2555: framing error; else the stop pulse.
+    "rjmp .Lexit",
+    // A start pulse: Timer1 from zero (high byte first), clk/1.
+    ".Lstart:",
+    "ldi r30, 0",
+    "sts 0x85, r30",
+    "sts 0x84, r30",
+    "sts {d}+0, r30", // at_start = 0
+    "sts {d}+2, r30", // value = 0
+    "ldi r30, 1",
+    "sts 0x81, r30",
+    "lds r30, {d}+1",
+    "tst r30",
+    "breq 63f",
+    "rjmp .Lleading_start", // (a conditional branch does not reach)
+    "63:",
+    // Byte 0's start pulse: the low gain converted at the leading stop pulse.
+    "lds r30, {d}+3",
+    "cpi r30, 12",
+    "breq 64f",
+    "rjmp .Lexit", // (a conditional branch does not reach)
+    "64:",
+    "lds r30, {d}+4",
+    "lds r31, {d}+5",
+    "lds r24, 0x78",
+    "std Z+14, r24",
+    "lds r24, 0x79",
+    "std Z+15, r24",
+    "rjmp .Lexit",
+    ".Lleading_start:",
+    "ldi r30, 1",
+    "sts {f}+2, r30", // busy
+    "rcall .Lconvert",
+    "ldi r30, 1", // the next conversion: low gain
+    "sts 0x7C, r30",
+    "rjmp .Lexit",
+    // Framing error or stop pulse.
+    ".Lstop_window:",
     "ldi r30, hi8(2555)",
     "cpi r24, lo8(2555)",
     "cpc r25, r30",
-    "brsh 7f",
+    "brlo 65f",
+    "rjmp .Lframing", // (a conditional branch does not reach)
+    "65:",
     "ldi r30, 1",
     "sts {d}+0, r30", // at_start: the next edge starts a byte
+    "lds r24, {d}+2", // the byte
     "lds r30, {d}+1",
     "tst r30",
-    "breq 10f",
-    "ldi r24, {leading_stop}",
-    "rjmp 8f",
-    "10:",
-    "lds r24, {d}+2", // the byte, to cursor
-    "lds r30, {d}+4",
+    "breq 66f",
+    "rjmp .Lleading_stop", // (a conditional branch does not reach)
+    "66:",
+    "lds r30, {d}+4", // to cursor
     "lds r31, {d}+5",
     "st Z+, r24",
     "sts {d}+4, r30",
@@ -435,36 +390,99 @@ core::arch::global_asm!(
     "lds r30, {d}+3",
     "dec r30",
     "sts {d}+3, r30",
-    "brne 9f",
-    "ldi r24, {complete}",
-    "rjmp 8f",
-    "7:",
-    "ldi r24, {framing}",
-    "8:",
-    // The rest in Rust: save what a call may clobber (r24, r25, r30, r31 are saved already).
-    "push r0",
-    "push r1",
-    "push r18",
-    "push r19",
-    "push r20",
-    "push r21",
-    "push r22",
-    "push r23",
-    "push r26",
-    "push r27",
+    "brne 67f",
+    "rjmp .Lcomplete", // (a conditional branch does not reach)
+    "67:",
+    "rjmp .Lexit",
+    ".Lleading_stop:",
+    "tst r24",
+    "breq 68f",
+    "rjmp .Lcollision", // (a conditional branch does not reach)
+    "68:", // a pulse between the leading pulses: another frame overlaps
+    // The high gain converted at the leading start pulse.
+    "lds r30, {d}+4",
+    "lds r31, {d}+5",
+    "lds r24, 0x78",
+    "std Z+12, r24",
+    "lds r24, 0x79",
+    "std Z+13, r24",
+    "rcall .Lconvert",
+    "ldi r30, 0", // later conversions: high gain (kilolib's)
+    "sts 0x7C, r30",
+    "sts {d}+1, r30", // leading = 0
+    "ldi r30, 12",
+    "sts {d}+3, r30", // remaining
+    "ldi r30, 0xFF",
+    "sts {d}+6, r30", // crc = 0xFFFF
+    "sts {d}+7, r30",
+    "rjmp .Lexit",
+    // The frame is complete: BOOT, or the mailbox (`.Lreset` then stops Timer1).
+    ".Lcomplete:",
+    "lds r30, {d}+4", // cursor - 3: the type byte, then the CRC
+    "lds r31, {d}+5",
+    "sbiw r30, 3",
+    "ld r24, Z",
+    "cpi r24, {boot}",
+    "brne 12f",
+    "ldd r24, Z+1",
+    "lds r25, {d}+6",
+    "cp r24, r25",
+    "brne 12f",
+    "ldd r24, Z+2",
+    "lds r25, {d}+7",
+    "cp r24, r25",
+    "brne 12f",
     "clr r1",
-    "call {slow}",
-    "pop r27",
-    "pop r26",
-    "pop r23",
-    "pop r22",
-    "pop r21",
-    "pop r20",
-    "pop r19",
-    "pop r18",
-    "pop r1",
-    "pop r0",
-    "9:",
+    "jmp {boot_entry}",
+    "12:",
+    "lds r24, {f}+0", // full
+    "tst r24",
+    "breq 69f",
+    "rjmp .Loverrun", // (a conditional branch does not reach)
+    "69:",
+    "lds r24, {d}+8", // ready = write, write ^= 1, full = 1
+    "sts {f}+1, r24",
+    "ldi r25, 1",
+    "eor r24, r25",
+    "sts {d}+8, r24",
+    "sts {f}+0, r25",
+    "rjmp .Lreset",
+    ".Loverrun:",
+    "ldi r30, lo8({e}+6)",
+    "ldi r31, hi8({e}+6)",
+    "rjmp .Lcount",
+    ".Lcollision:",
+    "ldi r30, lo8({e}+4)",
+    "ldi r31, hi8({e}+4)",
+    "rjmp .Lcount",
+    ".Lframing:",
+    "ldi r30, lo8({e}+0)",
+    "ldi r31, hi8({e}+0)",
+    ".Lcount:",
+    "ld r24, Z",
+    "ldd r25, Z+1",
+    "adiw r24, 1",
+    "st Z, r24",
+    "std Z+1, r25",
+    // Back to waiting for a frame: Timer1 off, high gain, cursor at the filling slot.
+    ".Lreset:",
+    "ldi r24, 0",
+    "sts 0x81, r24",
+    "sts 0x85, r24",
+    "sts 0x84, r24",
+    "sts 0x7C, r24",
+    "sts {f}+2, r24", // busy = 0
+    "ldi r24, 1",
+    "sts {d}+0, r24",
+    "sts {d}+1, r24",
+    "ldi r30, lo8({slots})",
+    "ldi r31, hi8({slots})",
+    "lds r24, {d}+8",
+    "sbrc r24, 0",
+    "adiw r30, 16",
+    "sts {d}+4, r30",
+    "sts {d}+5, r31",
+    ".Lexit:",
     "pop r31",
     "pop r30",
     "pop r25",
@@ -472,101 +490,48 @@ core::arch::global_asm!(
     "out 0x3F, r24",
     "pop r24",
     "reti",
+    // No conversion running (simavr: the comparator does not trigger one): start it.
+    ".Lconvert:",
+    "lds r30, 0x7A",
+    "sbrc r30, 6",
+    "ret",
+    "ori r30, 0x40",
+    "sts 0x7A, r30",
+    "ret",
     ".size __vector_23, . - __vector_23",
+    "",
+    ".global __vector_11",
+    ".type __vector_11, @function",
+    "__vector_11:",
+    "push r24",
+    "in r24, 0x3F",
+    "push r24",
+    "push r25",
+    "push r30",
+    "push r31",
+    "ldi r30, lo8({e}+2)",
+    "ldi r31, hi8({e}+2)",
+    "rjmp .Lcount",
+    ".size __vector_11, . - __vector_11",
     d = sym RX_DECODER,
-    slow = sym rx_slow,
-    leading_start = const slow::LEADING_START,
-    leading_stop = const slow::LEADING_STOP,
-    complete = const slow::COMPLETE,
-    framing = const slow::FRAMING,
+    f = sym FLAGS,
+    e = sym ERRORS,
+    slots = sym SLOTS,
+    boot_entry = sym rx_enter_bootloader,
+    boot = const BOOT,
 );
 
 // The literal windows above are these.
 const _: () = assert!(HALF_BIT + 1 == 135 && bit_from(8) == 2286 && PAST_STOP == 2555);
 const _: () = assert!(bit_from(1) == 403 && bit_from(2) == 672 && bit_from(3) == 941);
 const _: () = assert!(bit_from(4) == 1210 && bit_from(5) == 1479 && bit_from(6) == 1748);
-const _: () = assert!(bit_from(7) == 2017);
-// The decoder offsets the assembly uses.
+const _: () = assert!(bit_from(7) == 2017 && FRAME_LEN == 12);
+// The offsets the assembly uses.
 const _: () = assert!(core::mem::offset_of!(Decoder, remaining) == 3);
 const _: () = assert!(core::mem::offset_of!(Decoder, cursor) == 4);
 const _: () = assert!(core::mem::offset_of!(Decoder, crc) == 6);
-
-/// The comparator interrupt's uncommon edges, called from its assembly with interrupts off.
-#[no_mangle]
-extern "C" fn rx_slow(reason: u8) {
-    // SAFETY: only called from the comparator interrupt: the decoder, the filling slot and
-    // ERRORS are its alone; `write` is 0 or 1.
-    let (d, slot) = unsafe {
-        let d = &mut *core::ptr::addr_of_mut!(RX_DECODER);
-        let slot = &mut *core::ptr::addr_of_mut!(SLOTS[usize::from(d.write & 1)]);
-        (d, slot)
-    };
-    let lost: *mut u16 = 'lost: {
-        match reason {
-            slow::LEADING_START => {
-                set_busy(true);
-                match adc::read_triggered() {
-                    Some(v) => slot.amplitudes.high_gain = v,
-                    None => d.pending = Pending::HighGain,
-                }
-                adc::trigger_on_comparator(adc::channel::LOW_GAIN);
-                return;
-            }
-            slow::LEADING_STOP => {
-                collect_pending(d, slot);
-                match adc::read_triggered() {
-                    Some(v) => slot.amplitudes.low_gain = v,
-                    None => d.pending = Pending::LowGain,
-                }
-                adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
-                if d.value != 0 {
-                    // A pulse between the two leading pulses: another sender's frame overlaps.
-                    break 'lost unsafe { core::ptr::addr_of_mut!(ERRORS.collisions) };
-                }
-                d.leading = 0;
-                d.remaining = FRAME_LEN as u8;
-                d.cursor = slot.bytes.as_mut_ptr() as u16;
-                d.crc = CRC_INIT;
-                return;
-            }
-            slow::COMPLETE => {}
-            _ => break 'lost unsafe { core::ptr::addr_of_mut!(ERRORS.framing) },
-        }
-        // The frame is complete.
-        collect_pending(d, slot);
-        timer_off();
-        d.leading = 1;
-        set_busy(false);
-        let crc = d.crc;
-        if slot.bytes[10] == crc as u8
-            && slot.bytes[11] == (crc >> 8) as u8
-            && slot.bytes[9] == BOOT
-        {
-            enter_bootloader();
-        }
-        if !full() {
-            // SAFETY: `full` is clear, so the main loop reads neither `ready` nor a slot.
-            unsafe { core::ptr::addr_of_mut!(FLAGS.ready).write_volatile(d.write) };
-            d.write ^= 1;
-            compiler_fence(Ordering::Release);
-            set_full(true);
-            return;
-        }
-        // Dropped, the decoder is ready for the next frame already.
-        count(unsafe { core::ptr::addr_of_mut!(ERRORS.overruns) });
-        return;
-    };
-    count(lost);
-    // SAFETY: a receive interrupt.
-    unsafe { reset() };
-}
-
-#[avr_device::interrupt(atmega328p)]
-fn TIMER1_COMPA() {
-    // No next start pulse within 11 bit periods: give up on this frame.
-    // SAFETY: ERRORS and the decoder belong to the receive interrupts.
-    unsafe {
-        count(core::ptr::addr_of_mut!(ERRORS.timeouts));
-        reset();
-    }
-}
+const _: () = assert!(core::mem::offset_of!(Decoder, write) == 8);
+const _: () = assert!(core::mem::offset_of!(Flags, busy) == 2);
+const _: () = assert!(core::mem::offset_of!(RxErrors, overruns) == 6);
+const _: () = assert!(core::mem::offset_of!(RawFrame, amplitudes) == 12);
+const _: () = assert!(core::mem::size_of::<RawFrame>() == 16 && adc::channel::LOW_GAIN == 1);

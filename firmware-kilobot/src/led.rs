@@ -37,6 +37,7 @@ impl Led {
         // interrupts off (the receive interrupt releases the motor pins of DDRD on BOOT).
         let (portc, portd) = unsafe { (PORTC::steal(), PORTD::steal()) };
         avr_device::interrupt::free(|_| {
+            // SAFETY (both): any value is a valid DDR; only the LED bits change.
             portd.ddrd().modify(|r, w| unsafe { w.bits((r.bits() & !DDRD_LED) | d) });
             portc.ddrc().modify(|r, w| unsafe { w.bits((r.bits() & !DDRC_LED) | c) });
         });

@@ -10,10 +10,6 @@ use core::convert::Infallible;
 use embedded_hal::pwm::{ErrorType, SetDutyCycle};
 use qs_core::behaviour::{MotorOutput, SPIN_UP_MS};
 
-const COM2A1: u8 = 1 << 7;
-const COM2B1: u8 = 1 << 5;
-const WGM20: u8 = 1 << 0;
-const CS21: u8 = 1 << 1;
 /// SPIN_UP_MS in Timer0 counts (128 us), rounded up.
 const SPIN_UP_COUNTS: u32 = (SPIN_UP_MS as u32 * 1000).div_ceil(128);
 
@@ -44,8 +40,8 @@ impl SetDutyCycle for MotorChannel {
         // SAFETY: each channel writes only its own compare register of Timer2.
         let tc2 = unsafe { TC2::steal() };
         match self.side {
-            Side::Left => tc2.ocr2a().write(|w| unsafe { w.bits(duty) }),
-            Side::Right => tc2.ocr2b().write(|w| unsafe { w.bits(duty) }),
+            Side::Left => tc2.ocr2a().write(|w| w.set(duty)),
+            Side::Right => tc2.ocr2b().write(|w| w.set(duty)),
         };
         Ok(())
     }
@@ -63,8 +59,9 @@ pub struct Motors {
 
 impl Motors {
     pub fn new(regs: TC2) -> Motors {
-        regs.tccr2a().write(|w| unsafe { w.bits(COM2A1 | COM2B1 | WGM20) });
-        regs.tccr2b().write(|w| unsafe { w.bits(CS21) });
+        // Phase-correct PWM, non-inverting on both outputs, clk/8.
+        regs.tccr2a().write(|w| w.com2a().match_clear().com2b().match_clear().wgm2().pwm_phase());
+        regs.tccr2b().write(|w| w.cs2().prescale_8());
         let mut m = Motors {
             left: MotorChannel { side: Side::Left },
             right: MotorChannel { side: Side::Right },

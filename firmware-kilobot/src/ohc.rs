@@ -22,7 +22,10 @@ pub enum Calib {
     Uid(u16),
     TurnLeft(u8),
     TurnRight(u8),
-    Straight { left: u8, right: u8 },
+    Straight {
+        left: u8,
+        right: u8,
+    },
 }
 
 /// A system message.

@@ -101,7 +101,12 @@ fn main() -> ! {
 
 /// Applies one record; returns the answer's state and length (written into `answer`).
 #[inline(never)]
-fn handle(robot: &mut Robot, started: &mut bool, record: &[u8], answer: &mut [u8; MAILBOX_BYTES]) -> (u8, usize) {
+fn handle(
+    robot: &mut Robot,
+    started: &mut bool,
+    record: &[u8],
+    answer: &mut [u8; MAILBOX_BYTES],
+) -> (u8, usize) {
     if record.first() == Some(&b'Q') {
         let Ok(header) = TraceHeader::decode(record) else {
             return refuse(answer, reject::HEADER);
@@ -134,4 +139,5 @@ fn refuse(answer: &mut [u8; MAILBOX_BYTES], why: u8) -> (u8, usize) {
     (state::REJECTED, 1)
 }
 
-const _OUTPUT_FITS: () = assert!(TraceOutput::LEN <= MAILBOX_BYTES && TraceInput::MAX_LEN <= MAILBOX_BYTES);
+const _OUTPUT_FITS: () =
+    assert!(TraceOutput::LEN <= MAILBOX_BYTES && TraceInput::MAX_LEN <= MAILBOX_BYTES);

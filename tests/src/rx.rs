@@ -1,7 +1,7 @@
 //! Measuring the firmware's IR receiver in simavr: when each comparator edge is serviced, and
 //! what became of each injected frame.
 
-use simavr_kilobot::waveform::{self, frame_pulses};
+use simavr_kilobot::waveform::frame_pulses;
 use simavr_kilobot::{Kilobot, PcHit};
 
 use crate::firmware::{probe, Probe};
@@ -123,9 +123,10 @@ pub fn fate(before: &Probe, after: &Probe) -> Fate {
     }
 }
 
-/// Whether the robot's IR LED (PB0) was active during `from..to`, or within a carrier-sense
-/// window before it (the transmitter runs with interrupts off from its first pulse; an aborted
-/// attempt leaves only that pulse, so the 2,412 cycles after each pulse count as well).
+/// Whether the robot's transmitter ran during `from..to`. It keeps interrupts off from its
+/// first pulse to the end of its last slot, 270 cycles after the last pulse (300 counted
+/// here); an attempt aborted by carrier sense leaves only its first pulse, with interrupts
+/// off for up to 2,412 cycles after it.
 pub fn overlaps_own_transmission(kb: &Kilobot, from: u64, to: u64) -> bool {
     let rises: Vec<u64> = kb.pin_edges('B', 0).iter().filter(|e| e.high).map(|e| e.cycle).collect();
     // Group pulses into attempts (gaps above 10,000 cycles split them).
@@ -136,7 +137,7 @@ pub fn overlaps_own_transmission(kb: &Kilobot, from: u64, to: u64) -> bool {
         while j + 1 < rises.len() && rises[j + 1] - rises[j] <= 10_000 {
             j += 1;
         }
-        let end = (rises[j] + waveform::PULSE_CYCLES).max(start + 2_412);
+        let end = (rises[j] + 300).max(start + 2_412);
         if start < to && end > from {
             return true;
         }

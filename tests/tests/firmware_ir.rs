@@ -4,7 +4,7 @@
 use integration_tests::firmware::{boot, default_elf, probe, probe_frames_elf, start_running, TICK_CYCLES};
 use qs_core::frame::QuorumMessage;
 use simavr_kilobot::eeprom::TYPICAL_HIGH_GAIN;
-use simavr_kilobot::waveform::{self, decode};
+use simavr_kilobot::waveform::decode;
 use simavr_kilobot::{run_linked, EepromImage};
 
 /// kilolib's estimate_distance for a high-gain reading below 700 (high-gain table only),

@@ -158,3 +158,30 @@ fn calib_messages_drive_the_motors_and_save_to_eeprom() {
     assert_eq!((ee[0x0C], ee[0x14]), (90, 95), "straight duties");
     assert_eq!((ee[0x05], ee[0x09]), (70, 70), "turn duties unchanged");
 }
+
+#[test]
+fn boot_reaches_the_bootloader_from_the_receive_interrupt_when_the_main_loop_hangs() {
+    // This build's main loop spins forever once RUN has started the behaviour.
+    let elf = integration_tests::firmware::build("stuck-after-run", &[("FIRMWARE_FEATURES", "stuck-after-run")]);
+    let mut kb = boot(&elf, &EepromImage::calibrated(6));
+    let end = kb.inject_frame_now(&ohc(RUN, [0; 9]));
+    kb.run_until(end + 10 * TICK_CYCLES);
+    // Stuck: the loop no longer updates the probe (still idle) and never transmits.
+    assert_eq!(probe(&kb).state, state::IDLE);
+    assert!(kb.pin_edges('B', 0).is_empty());
+    assert!(kb.interrupts_enabled());
+    kb.watch_pc(0x7000);
+    // A BOOT with a broken CRC is not taken.
+    let mut bad = ohc(BOOT, [0; 9]);
+    bad[11] ^= 0x40;
+    let end = kb.inject_frame_now(&bad);
+    kb.run_until(end + 2 * TICK_CYCLES);
+    assert!(kb.pc_reached(0x7000).is_none(), "jumped on a BOOT with a bad CRC");
+    // The intact one is, at the end of its frame.
+    let end = kb.inject_frame_now(&ohc(BOOT, [0; 9]));
+    kb.run_until(end + 2 * TICK_CYCLES);
+    let at = kb.pc_reached(0x7000).expect("no jump to 0x7000 with the main loop stuck");
+    assert!(at >= end - 100 && at < end + 2_000, "jumped at {at}, frame ended {end}");
+    assert!(!kb.interrupts_enabled());
+    assert_eq!(kb.data_byte(0x6E), 0, "TIMSK0");
+}

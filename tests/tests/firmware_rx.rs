@@ -1,17 +1,14 @@
 //! The IR receiver of the real ELF in simavr, under the worst timing a running robot gives it:
 //! how fast every comparator edge is serviced, and how many kilolib-timed frames are lost.
 
-use integration_tests::firmware::{boot, default_elf, start_running, TICK_CYCLES};
+use integration_tests::firmware::{boot, default_elf, probe, start_running, TICK_CYCLES};
 use integration_tests::rx::{edges, overlaps_own_transmission, serviced, RxAddresses};
+use qs_core::ark::{ArkCommand, ArkMessage, PositionFix};
 use simavr_kilobot::waveform::{self, frame_pulses};
 use simavr_kilobot::EepromImage;
 
-/// Every data bit, byte start and byte stop pulse must be serviced, from the edge to the end of
-/// its handler, within this (issue 12's target for every edge).
+/// Every edge must be serviced, from the edge to the end of its handler, within this.
 const SERVICE_LIMIT: u64 = 200;
-/// The frame's two leading pulses and its last stop pulse, which still run Rust code (the ADC,
-/// the mailbox and the BOOT check): 294 cycles measured, so 300.
-const SLOW_PATH_LIMIT: u64 = 300;
 
 /// A small deterministic generator for phases and gaps (xorshift64).
 struct Phases(u64);
@@ -110,8 +107,7 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
     );
     println!("  edge to TCNT1 read: worst {worst_read} cycles; edge to end of handler: worst {worst_handled} cycles (edge {}, {} cycles after the tick interrupt began)", worst_at.0, worst_at.1);
     println!("  tick interrupt: {tick_len} cycles; longest interrupt-free section of the main loop: {longest_main_off} cycles");
-    // By kind of edge: the frame's two leading pulses and its last stop pulse go through the
-    // interrupt's slow path (each is followed by at least 286 cycles without an edge).
+    // By kind of edge.
     let last = rises.len() - 1;
     let kind = |i: usize| match i {
         0 => "leading start pulse",
@@ -139,14 +135,8 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
     for (k, read, handled, alone) in &by_kind {
         println!("  | {k} | {read} | {handled} | {alone} |");
     }
-    let in_frame =
-        per_edge.iter().enumerate().filter(|&(i, _)| i != 0 && i != 1 && i != last).map(|(_, e)| e.1).max().unwrap();
-    let slow = [0, 1, last].iter().map(|&i| per_edge[i].1).max().unwrap();
     assert!(measured > rises.len() * 6, "too few frames measured: {measured}");
-    assert!(in_frame <= SERVICE_LIMIT, "a data bit, byte start or stop pulse took {in_frame} cycles");
-    // Target not met there yet (see firmware-kilobot/README.md): held to what is measured.
-    assert!(slow <= SLOW_PATH_LIMIT, "a leading pulse or the last stop pulse took {slow} cycles");
-    assert_eq!(worst_handled, in_frame.max(slow));
+    assert!(worst_handled <= SERVICE_LIMIT, "an edge took {worst_handled} cycles");
 }
 
 /// Entry to end of `reti` of the tick interrupt, the longest seen.
@@ -161,4 +151,104 @@ fn tick_handler_length(kb: &simavr_kilobot::Kilobot, a: &RxAddresses) -> u64 {
         }
     }
     longest
+}
+
+/// Counters of the receiver's own loss causes (the interrupt's), as a tuple.
+fn receiver_losses(p: &integration_tests::firmware::Probe) -> [u16; 4] {
+    [p.framing, p.timeouts, p.collisions, p.overruns]
+}
+
+const LOSS_NAMES: [&str; 4] = ["framing error", "timeout", "collision", "mailbox overrun"];
+
+#[test]
+fn no_clean_frame_is_lost_among_10000_at_random_phases_while_the_robot_runs() {
+    const FRAMES: usize = 10_000;
+    let mut kb = boot(&default_elf(), &EepromImage::calibrated(22));
+    assert!(start_running(&mut kb));
+    let a = RxAddresses::locate(&kb);
+    a.trace(&mut kb);
+    let mut rng = Phases(0x9E37_79B9_7F4A_7C15);
+    let mut start = kb.cycle() + 50_000;
+    let mut clean = 0usize;
+    let mut overlapped = 0usize;
+    // Per frame: receiver loss cause (index into LOSS_NAMES), or None when it was delivered.
+    let mut fates: Vec<(u64, Option<usize>)> = Vec::with_capacity(FRAMES);
+    let mut worst_handled = 0u64;
+    let mut motors_ran = false;
+    let mut previous = probe(&kb);
+    for i in 0..FRAMES {
+        // All-ones data every other frame, random data otherwise; a user type, valid CRC. Every
+        // 25th is an ARK position fix for this robot instead, so that it walks.
+        let frame = if i % 25 == 0 {
+            let fix = PositionFix { x_cell: 2 + rng.below(8) as u8, y_cell: 2 + rng.below(8) as u8, sector: 0 };
+            let mut m = ArkMessage::new();
+            m.push(22, ArkCommand::Position(fix)).unwrap();
+            *m.frame().bytes()
+        } else {
+            let data: [u8; 9] = if i % 2 == 0 { [0xFF; 9] } else { std::array::from_fn(|_| rng.next() as u8) };
+            waveform::frame(data, 0x01)
+        };
+        kb.clear_pc_hits();
+        kb.inject_frame(&frame, start);
+        // Start-to-start 40k..340k cycles (the issue's measurement).
+        let next = start + 40_000 + rng.below(300_001);
+        kb.run_until(next - 100);
+        let (l, r) = kb.motor_duties();
+        motors_ran |= l > 0 || r > 0;
+        let now = probe(&kb);
+        let (before, after) = (receiver_losses(&previous), receiver_losses(&now));
+        let cause = (0..4).find(|&c| after[c] > before[c]);
+        fates.push((start, cause));
+        if !overlaps_own_transmission(&kb, start, start + waveform::FRAME_CYCLES) {
+            for s in serviced(&a, kb.pc_hits(), &edges(&frame, start)).into_iter().flatten() {
+                worst_handled = worst_handled.max(s.handled);
+            }
+        }
+        previous = now;
+        start = next;
+    }
+    // Let the main loop hand the last frames to the behaviour.
+    kb.run_cycles(2 * TICK_CYCLES);
+    let end = probe(&kb);
+    let mut lost_clean = [0usize; 4];
+    let mut lost_overlapped = [0usize; 4];
+    let mut delivered = 0usize;
+    for &(s, cause) in &fates {
+        let own = overlaps_own_transmission(&kb, s, s + waveform::FRAME_CYCLES);
+        if own {
+            overlapped += 1;
+        } else {
+            clean += 1;
+        }
+        match cause {
+            Some(c) if own => lost_overlapped[c] += 1,
+            Some(c) => lost_clean[c] += 1,
+            None => delivered += 1,
+        }
+    }
+    // Every delivered frame reached the behaviour or failed its CRC in the main loop.
+    let received = usize::from(end.received);
+    let bad_crc = usize::from(end.dropped);
+    assert_eq!(received + bad_crc, delivered, "delivered frames unaccounted for: {end:?}");
+    // CRC drops are counted against the clean frames (the test cannot tell which frame failed).
+    let clean_lost = lost_clean.iter().sum::<usize>() + bad_crc;
+    println!(
+        "{FRAMES} frames (half all-ones data), start to start 40k..340k cycles: {clean} clean, {overlapped} overlapping the robot's own transmission (sent {})",
+        end.sent
+    );
+    println!("  clean frames lost: {clean_lost} ({:.3} %)", 100.0 * clean_lost as f64 / clean as f64);
+    for c in 0..4 {
+        println!("    {}: {}", LOSS_NAMES[c], lost_clean[c]);
+    }
+    println!("    CRC failure in the main loop: {bad_crc}");
+    println!("  overlapping frames lost: {}", lost_overlapped.iter().sum::<usize>());
+    for c in 0..4 {
+        println!("    {}: {}", LOSS_NAMES[c], lost_overlapped[c]);
+    }
+    println!("  worst edge service in the clean frames (edge to end of handler): {worst_handled} cycles");
+    assert!(motors_ran, "the robot did not walk");
+    assert!(end.sent > 100, "the robot hardly transmitted: {}", end.sent);
+    assert!(overlapped > 0 && clean > 9_000);
+    assert!(clean_lost * 1000 <= clean, "{clean_lost} of {clean} clean frames lost");
+    assert!(worst_handled <= SERVICE_LIMIT, "an edge of a clean frame took {worst_handled} cycles");
 }
