@@ -123,11 +123,20 @@ pub fn fate(before: &Probe, after: &Probe) -> Fate {
     }
 }
 
+/// What of the robot's own transmitter ran during an interval.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OwnTransmission {
+    /// A whole frame of its own.
+    Frame,
+    /// An attempt that carrier sense aborted (its leading pulse only).
+    Aborted,
+}
+
 /// Whether the robot's transmitter ran during `from..to`. It keeps interrupts off from its
 /// first pulse to the end of its last slot, 270 cycles after the last pulse (300 counted
 /// here); an attempt aborted by carrier sense leaves only its first pulse, with interrupts
 /// off for up to 2,412 cycles after it.
-pub fn overlaps_own_transmission(kb: &Kilobot, from: u64, to: u64) -> bool {
+pub fn own_transmission(kb: &Kilobot, from: u64, to: u64) -> Option<OwnTransmission> {
     let rises: Vec<u64> = kb.pin_edges('B', 0).iter().filter(|e| e.high).map(|e| e.cycle).collect();
     // Group pulses into attempts (gaps above 10,000 cycles split them).
     let mut i = 0;
@@ -139,11 +148,16 @@ pub fn overlaps_own_transmission(kb: &Kilobot, from: u64, to: u64) -> bool {
         }
         let end = (rises[j] + 300).max(start + 2_412);
         if start < to && end > from {
-            return true;
+            return Some(if j > i { OwnTransmission::Frame } else { OwnTransmission::Aborted });
         }
         i = j + 1;
     }
-    false
+    None
+}
+
+/// Whether the robot's transmitter ran during `from..to` (see [`own_transmission`]).
+pub fn overlaps_own_transmission(kb: &Kilobot, from: u64, to: u64) -> bool {
+    own_transmission(kb, from, to).is_some()
 }
 
 /// Reads the probe (re-exported for the tests using this module).

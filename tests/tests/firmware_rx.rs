@@ -2,7 +2,9 @@
 //! how fast every comparator edge is serviced, and how many kilolib-timed frames are lost.
 
 use integration_tests::firmware::{boot, default_elf, probe, start_running, TICK_CYCLES};
-use integration_tests::rx::{edges, overlaps_own_transmission, serviced, RxAddresses};
+use integration_tests::rx::{
+    edges, overlaps_own_transmission, own_transmission, serviced, OwnTransmission, RxAddresses,
+};
 use qs_core::ark::{ArkCommand, ArkMessage, PositionFix};
 use simavr_kilobot::waveform::{self, frame_pulses};
 use simavr_kilobot::EepromImage;
@@ -213,10 +215,13 @@ fn no_clean_frame_is_lost_among_10000_at_random_phases_while_the_robot_runs() {
     let mut lost_clean = [0usize; 4];
     let mut lost_overlapped = [0usize; 4];
     let mut delivered = 0usize;
+    let mut over_aborted = 0usize;
     for &(s, cause) in &fates {
-        let own = overlaps_own_transmission(&kb, s, s + waveform::FRAME_CYCLES);
+        let own_tx = own_transmission(&kb, s, s + waveform::FRAME_CYCLES);
+        let own = own_tx.is_some();
         if own {
             overlapped += 1;
+            over_aborted += usize::from(own_tx == Some(OwnTransmission::Aborted));
         } else {
             clean += 1;
         }
@@ -241,6 +246,11 @@ fn no_clean_frame_is_lost_among_10000_at_random_phases_while_the_robot_runs() {
         println!("    {}: {}", LOSS_NAMES[c], lost_clean[c]);
     }
     println!("    CRC failure in the main loop: {bad_crc}");
+    println!(
+        "  overlapping: {over_aborted} only an attempt aborted by carrier sense ({} aborts in all), {} a whole frame of its own",
+        end.busy,
+        overlapped - over_aborted
+    );
     println!("  overlapping frames lost: {}", lost_overlapped.iter().sum::<usize>());
     for c in 0..4 {
         println!("    {}: {}", LOSS_NAMES[c], lost_overlapped[c]);
