@@ -10,7 +10,8 @@ use crate::led::Led;
 use crate::motors::Motors;
 use crate::ohc::System;
 use crate::{distance, jump_to, params, probe, Robot};
-use qs_core::frame::Frame;
+use qs_core::behaviour::{DropReason, FrameOutcome};
+use qs_core::frame::{message_type, Frame};
 
 /// kilolib's states (SETUP is folded into the first RUN).
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -147,19 +148,25 @@ impl Runtime {
 
     #[inline(never)]
     fn on_frame(&mut self, raw: ir_rx::RawFrame) {
+        // A robot's frame while running goes straight to the behaviour, which checks its CRC
+        // (checking it here as well cost 490 cycles a frame).
+        if raw.bytes[9] < message_type::SYSTEM_FIRST && self.state == State::Running && self.started
+        {
+            let robot = &mut *self.robot;
+            let distance =
+                distance::DistanceTables { eeprom: &self.eeprom }.estimate_mm(raw.amplitudes);
+            let now = self.clock.ticks();
+            match robot.on_frame(&raw.bytes, distance, (), now) {
+                FrameOutcome::Dropped(DropReason::BadCrc) => probe::dropped(),
+                _ => probe::received(&raw.bytes, distance, raw.amplitudes),
+            }
+            return;
+        }
         let Ok(frame) = Frame::parse(&raw.bytes) else {
             probe::dropped();
             return;
         };
         if !frame.is_system() {
-            if self.state == State::Running && self.started {
-                let robot = &mut *self.robot;
-                let distance =
-                    distance::DistanceTables { eeprom: &self.eeprom }.estimate_mm(raw.amplitudes);
-                let now = self.clock.ticks();
-                robot.on_frame(&raw.bytes, distance, (), now);
-                probe::received(&raw.bytes, distance, raw.amplitudes);
-            }
             return;
         }
         let msg = System::parse(frame.msg_type(), &frame.data());

@@ -9,8 +9,8 @@ cd "$root"
 cargo build --release -q -p memory-budget
 bin="${CARGO_TARGET_DIR:-$root/target}/release/memory-budget"
 variants="$root/target/kilobot-variants"
-echo "| protocol | N | B_M | flash (B) | static RAM (B) | peak stack (B) | static + stack (B) | main + largest interrupt (B) | budget | ROBOT static (B) | paper buffer (B) |"
-echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+echo "| protocol | N | B_M | flash (B) | static RAM (B) | peak stack (B) | static + stack (B) | main + largest interrupt (B) | budget | ROBOT static (B) | paper buffer (B) | cycles per reception |"
+echo "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 for protocol in an ant antk; do
   for robots in 25 100; do
     out="$variants/memory-budget-$protocol-n$robots"
@@ -35,7 +35,7 @@ verdict = "holds" if not r["breaches"] else "broken"
 b = r["protocol_buffer"]
 print(f"| {protocol} | {robots} | {robots - 1} | {u['flash']} | {u['static_ram']} | {u['peak_stack']} | "
       f"{u['static_ram'] + u['peak_stack']} | {u['static_ram'] + s['main_bytes'] + s['handler_bytes']} | {verdict} | "
-      f"{b['bytes']} | {b['paper_bytes']} |")
+      f"{b['bytes']} | {b['paper_bytes']} | {r['cycles_per_reception']} |")
 PY
   done
 done

@@ -6,7 +6,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use memory_budget::{measure_peak_stack, Budget, BufferShape, Options, Report, Scenario};
+use memory_budget::{
+    measure_cycles_per_reception, measure_peak_stack, Budget, BufferShape, Options, Report,
+    Scenario,
+};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -46,6 +49,9 @@ struct Cli {
     /// Skip the simavr run: the RAM check then covers static RAM only.
     #[arg(long)]
     no_stack: bool,
+    /// Quorum frames to time the main loop's reception with in simavr (0: none).
+    #[arg(long, default_value_t = 1000)]
+    reception_frames: u32,
 }
 
 /// Without B_M, the scenario fills the largest buffer qs-core allows.
@@ -85,13 +91,22 @@ fn main() -> ExitCode {
             }
         }
     };
-    let report = match Report::build(&cli.elf, &options, stack) {
+    let mut report = match Report::build(&cli.elf, &options, stack) {
         Ok(report) => report,
         Err(e) => {
             eprintln!("memory-budget: {e}");
             return ExitCode::from(2);
         }
     };
+    if cli.reception_frames > 0 && !cli.no_stack {
+        match measure_cycles_per_reception(&cli.elf, 7, cli.reception_frames, 0x5EED) {
+            Ok(r) => report = report.with_reception(r),
+            Err(e) => {
+                eprintln!("memory-budget: {e}");
+                return ExitCode::from(2);
+            }
+        }
+    }
     if cli.json {
         match serde_json::to_string_pretty(&report) {
             Ok(json) => println!("{json}"),

@@ -9,6 +9,7 @@ use crate::budget::{Breach, Budget, Usage};
 use crate::buffer::{BufferReport, BufferShape};
 use crate::elf::{ElfMemory, RamSymbol, SectionSizes};
 use crate::error::Error;
+use crate::reception::{ReceptionCycles, TARGET_CYCLES};
 use crate::stack::StackReport;
 
 /// What to look at besides the sections.
@@ -51,6 +52,11 @@ pub struct Report {
     largest_symbols: usize,
     pub protocol_buffer: Option<BufferReport>,
     pub peak_stack: Option<StackReport>,
+    /// The main loop's worst cycles for one received quorum frame, when measured (see
+    /// [`crate::reception`]).
+    pub cycles_per_reception: Option<u64>,
+    /// That measurement in full.
+    pub reception: Option<ReceptionCycles>,
     /// Every limit that does not hold; the budget holds when empty.
     pub breaches: Vec<Breach>,
 }
@@ -104,8 +110,17 @@ impl Report {
             largest_symbols: options.largest_symbols,
             protocol_buffer,
             peak_stack: stack,
+            cycles_per_reception: None,
+            reception: None,
             breaches: options.budget.check(&usage),
         })
+    }
+
+    /// Adds a reception-cycles measurement.
+    pub fn with_reception(mut self, reception: ReceptionCycles) -> Report {
+        self.cycles_per_reception = Some(reception.worst);
+        self.reception = Some(reception);
+        self
     }
 
     /// Whether every limit holds.
@@ -186,6 +201,13 @@ impl Report {
             }
         }
         let _ = writeln!(out, "  {:<34} {:>6} B", "RAM budget", self.budget.ram_bytes);
+        if let Some(r) = &self.reception {
+            let _ = writeln!(
+                out,
+                "  {:<34} {:>6}     (worst of {} quorum frames, mean {}; target {})",
+                "cycles per reception", r.worst, r.frames, r.mean, TARGET_CYCLES
+            );
+        }
         if let Some(b) = &self.protocol_buffer {
             let _ = writeln!(
                 out,

@@ -356,6 +356,11 @@ impl Kilobot {
             .ok_or_else(|| Error::SymbolMissing(name.to_string()))
     }
 
+    /// The first function symbol whose (mangled) name contains `part`: byte address and size.
+    pub fn function_containing(&self, part: &str) -> Option<(u32, u64)> {
+        self.symbols.iter().find(|(n, a, s)| n.contains(part) && *a < 0x80_0000 && *s > 0).map(|&(_, a, s)| (a, s))
+    }
+
     /// Every pin / LED-DDR change so far.
     pub fn edges(&self) -> &[PinEdge] {
         &self.log

@@ -155,3 +155,13 @@ fn the_buffer_static_costs_one_word_per_entry() {
         }
     }
 }
+
+#[test]
+fn cycles_per_reception_are_measured_on_the_default_image() {
+    let elf = integration_tests::firmware::default_elf();
+    let r = memory_budget::measure_cycles_per_reception(&elf, 7, 100, 0x5EED).expect("measured");
+    assert!(r.frames >= 90, "{r:?}");
+    assert!(r.mean > 1_000 && r.mean <= r.worst, "{r:?}");
+    // Measured 9,520 for the default build (target 3,500, not met: see firmware-kilobot/README.md).
+    assert!(r.worst < 12_000, "{r:?}");
+}
