@@ -100,7 +100,11 @@ unsafe extern "C" fn no_sleep(_avr: *mut ffi::avr_t, _how_long: ffi::avr_cycle_c
 pub struct Kilobot {
     avr: *mut ffi::avr_t,
     symbols: Vec<(String, u32, u64)>,
+    // Boxed: simavr's pin callbacks hold raw pointers to the log and to each watch, which must
+    // not move when the Kilobot or the vector does.
+    #[allow(clippy::box_collection)]
     log: Box<Vec<PinEdge>>,
+    #[allow(clippy::vec_box)]
     _watches: Vec<Box<Watch>>,
     ain0: *mut ffi::avr_irq_t,
     adc: *mut ffi::avr_irq_t,

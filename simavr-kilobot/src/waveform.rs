@@ -100,7 +100,7 @@ fn decode_one(start: u64, rises: &[u64]) -> Result<DecodedFrame, DecodeError> {
         let rel = offset - FIRST_BYTE;
         let n = (rel / BYTE_PERIOD) as usize;
         let within = rel % BYTE_PERIOD;
-        if n >= 12 || within % SLOT_CYCLES != 0 || within / SLOT_CYCLES >= 10 {
+        if n >= 12 || !within.is_multiple_of(SLOT_CYCLES) || within / SLOT_CYCLES >= 10 {
             return Err(DecodeError::OffSlot { offset });
         }
         slots[n][(within / SLOT_CYCLES) as usize] = true;

@@ -9,6 +9,7 @@ use simavr_kilobot::{run_linked, EepromImage};
 
 /// kilolib's estimate_distance for a high-gain reading below 700 (high-gain table only),
 /// in floating point as kilolib computes it.
+#[allow(clippy::needless_range_loop)] // kilolib's loop, as written there
 fn kilolib_distance_high_only(high: u16, table: &[u16; 14]) -> f64 {
     let mut index = 13;
     if high > table[0] {
@@ -125,6 +126,7 @@ fn carrier_sense_window_is_533_to_2405_cycles_after_the_first_pulse() {
 }
 
 /// kilolib's estimate_distance, in double precision as kilolib runs it.
+#[allow(clippy::needless_range_loop)] // kilolib's loops, as written there
 fn kilolib_estimate(high: i32, low: i32, th: &[u16; 14], tl: &[u16; 14]) -> i32 {
     let one = |amp: i32, t: &[u16; 14], index_default: usize, beyond: Option<i32>| -> i32 {
         if amp > t[0] as i32 {

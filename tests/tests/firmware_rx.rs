@@ -115,7 +115,7 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
         0 => "leading start pulse",
         1 => "leading stop pulse",
         i if i == last => "last stop pulse",
-        i if (rises[i] - waveform::FIRST_BYTE) % waveform::BYTE_PERIOD == 0 => "byte start pulses",
+        i if (rises[i] - waveform::FIRST_BYTE).is_multiple_of(waveform::BYTE_PERIOD) => "byte start pulses",
         i if (rises[i] - waveform::FIRST_BYTE) % waveform::BYTE_PERIOD == 9 * waveform::SLOT_CYCLES => {
             "byte stop pulses"
         }
