@@ -93,7 +93,9 @@ static mut RX_DECODER: Decoder =
     Decoder { at_start: 1, leading: 1, value: 0, remaining: 0, cursor: 0, crc: CRC_INIT, write: 0 };
 const EMPTY: RawFrame =
     RawFrame { bytes: [0; FRAME_LEN], amplitudes: Amplitudes { high_gain: 0, low_gain: 0 } };
-static mut SLOTS: [RawFrame; 2] = [EMPTY; 2];
+/// The two frame slots (named for the simavr tests, which read what the decoder wrote).
+#[no_mangle]
+static mut RX_SLOTS: [RawFrame; 2] = [EMPTY; 2];
 static mut ERRORS: RxErrors = RxErrors { framing: 0, timeouts: 0, collisions: 0, overruns: 0 };
 
 /// Flags shared by the interrupt and the main loop, each one byte (a load or a store is atomic
@@ -145,7 +147,7 @@ impl IrReceiver {
         // SAFETY: interrupts are not enabled yet, so nothing else touches the decoder.
         unsafe {
             let d = &mut *core::ptr::addr_of_mut!(RX_DECODER);
-            d.cursor = core::ptr::addr_of!(SLOTS) as u16;
+            d.cursor = core::ptr::addr_of!(RX_SLOTS) as u16;
         }
         IrReceiver { _tc1: tc1, ac }
     }
@@ -179,7 +181,7 @@ impl IrReceiver {
         // SAFETY: while `full` is set the interrupt writes neither `ready` nor that slot.
         let frame = unsafe {
             let slot = usize::from(core::ptr::addr_of!(FLAGS.ready).read_volatile() & 1);
-            core::ptr::addr_of!(SLOTS[slot]).read_volatile()
+            core::ptr::addr_of!(RX_SLOTS[slot]).read_volatile()
         };
         compiler_fence(Ordering::Release);
         set_full(false);
@@ -516,7 +518,7 @@ core::arch::global_asm!(
     d = sym RX_DECODER,
     f = sym FLAGS,
     e = sym ERRORS,
-    slots = sym SLOTS,
+    slots = sym RX_SLOTS,
     boot_entry = sym rx_enter_bootloader,
     boot = const BOOT,
 );
