@@ -19,11 +19,11 @@ fn var<T: std::str::FromStr>(name: &str, default: &str) -> T {
 
 fn main() {
     println!("cargo:rerun-if-changed=build.rs");
-    let protocol: String = var("QS_PROTOCOL", "an-tk");
+    let protocol: String = var("QS_PROTOCOL", "an-t");
     let tm_seconds: u16 = var("QS_TM_SECONDS", "60");
     let k: u8 = var("QS_K", "2");
     let mask_above_k: u8 = var("QS_MASK_WHEN_ABOVE_K", "0");
-    let buffer: u8 = var("QS_BUFFER", "20");
+    let buffer: u8 = var("QS_BUFFER", "24");
     let bits: u8 = var("QS_TIMEOUT_BITS", "8");
     let shift: u8 = var("QS_TICK_SHIFT", "5");
     let tau: u8 = var("QS_TAU_PERCENT", "50");
@@ -31,8 +31,11 @@ fn main() {
     let own_state: u8 = var("QS_COUNT_OWN_STATE", "0");
     let committed: u8 = var("QS_COMMITTED", "0");
     let uid: u16 = var("QS_UID", "0");
-    let arena_mm: u16 = var("QS_ARENA_MM", "1000");
+    let arena_mm: u16 = var("QS_ARENA_MM", "600");
     let tx_period: u8 = var("QS_TX_PERIOD_TICKS", "16");
+    // The walk and broadcast timing: "authors" (their controller, the default) or "paper" (the
+    // paper's text with kilolib's transmit schedule).
+    let walk: String = var("QS_WALK", "authors");
 
     // The names are qs-core's (`qs_core::abi`), spelled as in host-sim's TOML.
     let protocol_expr = match qs_core::abi::parse_protocol_name(&protocol.to_ascii_lowercase()) {
@@ -63,6 +66,16 @@ fn main() {
     writeln!(out, "pub const DEFAULT_UID: u16 = {uid};").unwrap();
     writeln!(out, "pub const ARENA_MM: u16 = {arena_mm};").unwrap();
     writeln!(out, "pub const TX_PERIOD_TICKS: u8 = {tx_period};").unwrap();
+    let (walk_expr, timing_expr) = match walk.to_ascii_lowercase().as_str() {
+        "authors" => ("WalkParams::AUTHORS", "TxTiming::Authors"),
+        "paper" => ("WalkParams::PAPER", "TxTiming::Kilolib"),
+        other => {
+            eprintln!("error: QS_WALK={other:?}: expected authors or paper");
+            std::process::exit(1);
+        }
+    };
+    writeln!(out, "pub const WALK: WalkParams = {walk_expr};").unwrap();
+    writeln!(out, "pub const TX_TIMING: TxTiming = {timing_expr};").unwrap();
     let path = std::path::Path::new(&env::var("OUT_DIR").unwrap()).join("params.rs");
     std::fs::write(path, out).unwrap();
 }

@@ -5,16 +5,18 @@
 //! for the next tick (kilolib's back-off), which the interrupt restores to 255.
 
 use avr_device::atmega328p::TC0;
-use avr_device::interrupt::{self, Mutex};
-use core::cell::Cell;
+use avr_device::interrupt;
 
-const CS02: u8 = 1 << 2;
-const CS00: u8 = 1 << 0;
-const OCIE0A: u8 = 1 << 1;
 /// Compare value of a normal tick.
 const TICK_COMPARE: u8 = 255;
 
-static TICKS: Mutex<Cell<u32>> = Mutex::new(Cell::new(0));
+/// Kilo-ticks since boot, little-endian; written only by the tick interrupt.
+static mut TICKS: u32 = 0;
+
+fn ticks_now() -> u32 {
+    // SAFETY: called with interrupts off, so the tick interrupt cannot write TICKS meanwhile.
+    unsafe { core::ptr::addr_of!(TICKS).read_volatile() }
+}
 
 pub struct Clock {
     regs: TC0,
@@ -22,26 +24,22 @@ pub struct Clock {
 
 impl Clock {
     pub fn new(regs: TC0) -> Clock {
-        // SAFETY: a raw TCCR0A value made of its datasheet bit fields; the register accepts every such value.
-        regs.tccr0a().write(|w| unsafe { w.bits(0) });
-        // SAFETY: a raw TCCR0B value made of its datasheet bit fields; the register accepts every such value.
-        regs.tccr0b().write(|w| unsafe { w.bits(CS02 | CS00) });
-        // SAFETY: a raw OCR0A value made of its datasheet bit fields; the register accepts every such value.
-        regs.ocr0a().write(|w| unsafe { w.bits(TICK_COMPARE) });
-        // SAFETY: a raw TIMSK0 value made of its datasheet bit fields; the register accepts every such value.
-        regs.timsk0().write(|w| unsafe { w.bits(OCIE0A) });
+        regs.tccr0a().reset();
+        regs.tccr0b().write(|w| w.cs0().prescale_1024());
+        regs.ocr0a().write(|w| w.set(TICK_COMPARE));
+        regs.timsk0().write(|w| w.ocie0a().set_bit());
         Clock { regs }
     }
 
     /// Kilo-ticks since boot.
     pub fn ticks(&self) -> u32 {
-        interrupt::free(|cs| TICKS.borrow(cs).get())
+        interrupt::free(|_| ticks_now())
     }
 
     /// Timer counts (128 us) since boot, for sub-tick timing such as the motor spin-up.
     pub fn counts(&self) -> u32 {
-        interrupt::free(|cs| {
-            let ticks = TICKS.borrow(cs).get();
+        interrupt::free(|_| {
+            let ticks = ticks_now();
             (ticks << 8) | u32::from(self.regs.tcnt0().read().bits())
         })
     }
@@ -53,8 +51,7 @@ impl Clock {
         interrupt::free(|_| {
             let now = self.regs.tcnt0().read().bits();
             let compare = if counts > now { counts } else { now.saturating_add(1) };
-            // SAFETY: a raw OCR0A value made of its datasheet bit fields; the register accepts every such value.
-            self.regs.ocr0a().write(|w| unsafe { w.bits(compare) });
+            self.regs.ocr0a().write(|w| w.set(compare));
         });
     }
 
@@ -62,31 +59,48 @@ impl Clock {
     /// with its interrupt off only the watchdog can wake the MCU (simavr does not stop the
     /// timers in power-down, so without this it would wake at the next tick).
     pub fn pause(&self, paused: bool) {
-        // SAFETY: a raw TIMSK0 value made of its datasheet bit fields; the register accepts every such value.
-        self.regs.timsk0().write(|w| unsafe { w.bits(if paused { 0 } else { OCIE0A }) });
-    }
-
-    /// Stops the tick interrupt (before jumping to the bootloader, as kilolib does).
-    pub fn stop(&self) {
-        // SAFETY: a raw TIMSK0 value made of its datasheet bit fields; the register accepts every such value.
-        self.regs.timsk0().write(|w| unsafe { w.bits(0) });
-        // SAFETY: a raw TCNT0 value made of its datasheet bit fields; the register accepts every such value.
-        self.regs.tcnt0().write(|w| unsafe { w.bits(0) });
+        self.regs.timsk0().write(|w| w.ocie0a().bit(!paused));
     }
 }
 
-#[avr_device::interrupt(atmega328p)]
-fn TIMER0_COMPA() {
-    // Only count: the protocol and the transmit attempt run in the main loop.
-    // SAFETY: in the tick interrupt, where nothing else can touch Timer0; `steal` only names its registers.
-    let regs = unsafe { avr_device::atmega328p::Peripherals::steal() }.TC0;
-    // SAFETY: a raw OCR0A value made of its datasheet bit fields; the register accepts every such value.
-    regs.ocr0a().write(|w| unsafe { w.bits(TICK_COMPARE) });
-    interrupt::free(|cs| {
-        let t = TICKS.borrow(cs);
-        t.set(t.get().wrapping_add(1));
-    });
-}
+// The tick interrupt (TIMER0_COMPA, `__vector_14`): restore the compare value (a back-off may
+// have lowered it) and count. In assembly, one register saved and the count's carry rippling
+// only as far as it goes: this handler can delay a comparator edge (see ir_rx), 30 cycles
+// here against 52 as compiled Rust. OCR0A is I/O 0x27.
+core::arch::global_asm!(
+    ".section .text.tick_interrupt,\"ax\",@progbits",
+    ".global __vector_14",
+    ".type __vector_14, @function",
+    "__vector_14:",
+    "push r24",
+    "in r24, 0x3F",
+    "push r24",
+    "ldi r24, {compare}",
+    "out 0x27, r24",
+    "lds r24, {t}+0",
+    "subi r24, 0xFF", // + 1
+    "sts {t}+0, r24",
+    "brne 1f",
+    "lds r24, {t}+1",
+    "subi r24, 0xFF",
+    "sts {t}+1, r24",
+    "brne 1f",
+    "lds r24, {t}+2",
+    "subi r24, 0xFF",
+    "sts {t}+2, r24",
+    "brne 1f",
+    "lds r24, {t}+3",
+    "subi r24, 0xFF",
+    "sts {t}+3, r24",
+    "1:",
+    "pop r24",
+    "out 0x3F, r24",
+    "pop r24",
+    "reti",
+    ".size __vector_14, . - __vector_14",
+    t = sym TICKS,
+    compare = const TICK_COMPARE,
+);
 
 /// Busy-wait delays, cycle-counted at 8 MHz (embedded-hal `DelayNs`).
 pub struct Delay;
@@ -98,7 +112,7 @@ impl Delay {
         if half_us == 0 {
             return;
         }
-        // SAFETY: a register-only countdown loop (`nomem, nostack`): it touches nothing but its own counter register.
+        // SAFETY: a register-only countdown loop; touches no memory and no stack.
         unsafe {
             core::arch::asm!(
                 "1:",

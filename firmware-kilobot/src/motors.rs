@@ -5,15 +5,11 @@
 //! drives 255 on the motors it runs for 15 ms (117 timer counts of 128 us), then its duties.
 //! The wait does not block the main loop.
 
-use avr_device::atmega328p::TC2;
+use avr_device::atmega328p::{PORTB, PORTD, TC2};
 use core::convert::Infallible;
 use embedded_hal::pwm::{ErrorType, SetDutyCycle};
 use qs_core::behaviour::{MotorOutput, SPIN_UP_MS};
 
-const COM2A1: u8 = 1 << 7;
-const COM2B1: u8 = 1 << 5;
-const WGM20: u8 = 1 << 0;
-const CS21: u8 = 1 << 1;
 /// SPIN_UP_MS in Timer0 counts (128 us), rounded up.
 const SPIN_UP_COUNTS: u32 = (SPIN_UP_MS as u32 * 1000).div_ceil(128);
 
@@ -41,13 +37,11 @@ impl SetDutyCycle for MotorChannel {
     }
     fn set_duty_cycle(&mut self, duty: u16) -> Result<(), Infallible> {
         let duty = if duty > 255 { 255 } else { duty as u8 };
-        // SAFETY: Timer2 is driven only by this module, from the main loop; `steal` only names its registers.
-        let tc2 = unsafe { avr_device::atmega328p::Peripherals::steal() }.TC2;
+        // SAFETY: each channel writes only its own compare register of Timer2.
+        let tc2 = unsafe { TC2::steal() };
         match self.side {
-            // SAFETY: a raw OCR2A value made of its datasheet bit fields; the register accepts every such value.
-            Side::Left => tc2.ocr2a().write(|w| unsafe { w.bits(duty) }),
-            // SAFETY: a raw OCR2B value made of its datasheet bit fields; the register accepts every such value.
-            Side::Right => tc2.ocr2b().write(|w| unsafe { w.bits(duty) }),
+            Side::Left => tc2.ocr2a().write(|w| w.set(duty)),
+            Side::Right => tc2.ocr2b().write(|w| w.set(duty)),
         };
         Ok(())
     }
@@ -65,10 +59,9 @@ pub struct Motors {
 
 impl Motors {
     pub fn new(regs: TC2) -> Motors {
-        // SAFETY: a raw TCCR2A value made of its datasheet bit fields; the register accepts every such value.
-        regs.tccr2a().write(|w| unsafe { w.bits(COM2A1 | COM2B1 | WGM20) });
-        // SAFETY: a raw TCCR2B value made of its datasheet bit fields; the register accepts every such value.
-        regs.tccr2b().write(|w| unsafe { w.bits(CS21) });
+        // Phase-correct PWM, non-inverting on both outputs, clk/8.
+        regs.tccr2a().write(|w| w.com2a().match_clear().com2b().match_clear().wgm2().pwm_phase());
+        regs.tccr2b().write(|w| w.cs2().prescale_8());
         let mut m = Motors {
             left: MotorChannel { side: Side::Left },
             right: MotorChannel { side: Side::Right },
@@ -86,13 +79,11 @@ impl Motors {
     }
 
     fn pins_output(on: bool) {
-        // SAFETY: port registers shared with other pins are changed only read-modify-write inside `interrupt::free`; `steal` only names them.
-        let dp = unsafe { avr_device::atmega328p::Peripherals::steal() };
+        // SAFETY: only the motor bits (PB3, PD3) change, read-modify-write with interrupts off.
+        let (portb, portd) = unsafe { (PORTB::steal(), PORTD::steal()) };
         avr_device::interrupt::free(|_| {
-            // SAFETY: a raw DDRB value made of its datasheet bit fields; the register accepts every such value.
-            dp.PORTB.ddrb().modify(|r, w| unsafe { w.bits(if on { r.bits() | (1 << 3) } else { r.bits() & !(1 << 3) }) });
-            // SAFETY: a raw DDRD value made of its datasheet bit fields; the register accepts every such value.
-            dp.PORTD.ddrd().modify(|r, w| unsafe { w.bits(if on { r.bits() | (1 << 3) } else { r.bits() & !(1 << 3) }) });
+            portb.ddrb().modify(|_, w| w.pb3().bit(on));
+            portd.ddrd().modify(|_, w| w.pd3().bit(on));
         });
     }
 

@@ -31,9 +31,9 @@ pub const PARAMS: RobotParams = match (RobotParams {
     threshold: THRESHOLD,
     rule: QuorumRule { min_messages: MIN_MESSAGES, count_own_state: COUNT_OWN_STATE },
     motors: MotorCalibration::TYPICAL,
-    walk: WalkParams::PAPER,
+    walk: WALK,
     tx_period_ticks: TX_PERIOD_TICKS,
-    tx_timing: TxTiming::Kilolib,
+    tx_timing: TX_TIMING,
 })
 .validate()
 {

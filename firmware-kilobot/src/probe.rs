@@ -1,5 +1,6 @@
 //! A small record in SRAM for tests and debugging (read by simavr-kilobot through the ELF
-//! symbol `FW_PROBE`): state, tick, counters and the last frame handed to the behaviour.
+//! symbol `FW_PROBE`): state, tick, counters and, with the feature `probe-frames`, the last
+//! frame handed to the behaviour with its distance and amplitudes (zero without it).
 
 use crate::distance::Amplitudes;
 use qs_core::abi::Probe;
@@ -13,8 +14,9 @@ fn probe() -> *mut Probe {
     core::ptr::addr_of_mut!(FW_PROBE)
 }
 
+// SAFETY (all below): the probe is written only from the main loop and read only by the
+// simulator; volatile writes keep the stores in place.
 pub fn boot(uid: u16, robot_size: u16, runtime_size: u16) {
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe {
         core::ptr::addr_of_mut!((*probe()).robot_size).write_volatile(robot_size);
         core::ptr::addr_of_mut!((*probe()).runtime_size).write_volatile(runtime_size);
@@ -23,44 +25,46 @@ pub fn boot(uid: u16, robot_size: u16, runtime_size: u16) {
     }
 }
 
-pub fn state(state: u8, ticks: u32) {
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
+pub fn state(state: u8, ticks: u32, errors: &crate::ir_rx::RxErrors) {
     unsafe {
-        core::ptr::addr_of_mut!((*probe()).overruns).write_volatile(crate::ir_rx::overruns());
+        let p = probe();
+        core::ptr::addr_of_mut!((*p).overruns).write_volatile(errors.overruns);
+        core::ptr::addr_of_mut!((*p).framing).write_volatile(errors.framing);
+        core::ptr::addr_of_mut!((*p).timeouts).write_volatile(errors.timeouts);
+        core::ptr::addr_of_mut!((*p).collisions).write_volatile(errors.collisions);
         core::ptr::addr_of_mut!((*probe()).state).write_volatile(state);
         core::ptr::addr_of_mut!((*probe()).ticks).write_volatile(ticks);
     }
 }
 
 fn bump(field: *mut u16) {
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe { field.write_volatile(field.read_volatile().saturating_add(1)) }
 }
 
 pub fn sent() {
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).sent) });
 }
 
 pub fn busy() {
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).busy) });
 }
 
 pub fn dropped() {
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).dropped) });
 }
 
 pub fn system(msg_type: u8) {
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe { core::ptr::addr_of_mut!((*probe()).last_system).write_volatile(msg_type) }
 }
 
+/// A frame reached the behaviour. Its bytes, distance and amplitudes are kept only with the
+/// feature `probe-frames`: the behaviour itself never reads the distance, so without the
+/// capture the compiler drops the distance estimate (about 1 KB of flash) from the image.
 pub fn received(bytes: &[u8; FRAME_LEN], distance: u8, a: Amplitudes) {
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).received) });
-    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
+    #[cfg(not(feature = "probe-frames"))]
+    let _ = (bytes, distance, a);
+    #[cfg(feature = "probe-frames")]
     unsafe {
         let p = probe();
         core::ptr::addr_of_mut!((*p).last_distance).write_volatile(distance);

@@ -9,15 +9,21 @@ use serde::Serialize;
 pub struct Budget {
     /// Static RAM plus peak stack, in bytes: the Kilobot's user RAM is taken as 1 KiB.
     pub ram_bytes: u64,
-    /// Application flash, in bytes: the bootloader sits at 0x7000.
+    /// Application flash, in bytes: the image must end at or below this byte address.
     pub flash_bytes: u64,
 }
 
 impl Budget {
     /// 1 KiB of user RAM.
     pub const KILOBOT_RAM: u64 = 1024;
-    /// 0x7000 bytes of application flash.
-    pub const KILOBOT_FLASH: u64 = 0x7000;
+    /// 0x6000 (24,576) bytes of application flash, although the bootloader only starts at
+    /// 0x7000: kilolib's BOOT calls word address 0x7000, which the 14-bit program counter
+    /// wraps to byte 0x6000, and from there runs through erased flash (0xFFFF executes as a
+    /// skip) into the bootloader. An image of ours reaching past 0x6000 would leave code
+    /// there, so a kilolib program uploaded after it could no longer be re-flashed.
+    /// (KiloGUI's own cap, 220 pages of 128 B = 28,160 B, is looser.) `scripts/build-firmware.sh`
+    /// uses the same limit, and a test holds the two equal.
+    pub const KILOBOT_FLASH: u64 = 0x6000;
 
     /// Every limit the figures exceed; empty when the budget holds.
     pub fn check(&self, usage: &Usage) -> Vec<Breach> {
@@ -110,7 +116,7 @@ mod tests {
     fn names_each_limit_that_breaks() {
         let budget = Budget::default();
         let fits = Usage {
-            flash: 0x7000,
+            flash: 0x6000,
             static_ram: 600,
             peak_stack: Some(424),
         };
@@ -128,7 +134,7 @@ mod tests {
         );
 
         let both = Usage {
-            flash: 0x7001,
+            flash: 0x6001,
             static_ram: 1100,
             peak_stack: None,
         };
@@ -137,8 +143,8 @@ mod tests {
         assert!(matches!(
             breaches[0],
             Breach::Flash {
-                used: 0x7001,
-                budget: 0x7000
+                used: 0x6001,
+                budget: 0x6000
             }
         ));
         assert!(breaches[1].to_string().contains("static 1100 bytes alone"));

@@ -51,6 +51,15 @@ pub struct Probe {
     pub robot_size: u16,
     /// size_of the whole runtime state (on main's stack), bytes.
     pub runtime_size: u16,
+    /// Receiver losses: edges off every bit slot (framing errors).
+    pub framing: u16,
+    /// Receiver losses: frames that stopped before their last byte.
+    pub timeouts: u16,
+    /// Receiver losses: pulses inside the leading byte (collisions).
+    pub collisions: u16,
+    /// Zero: pads the record to a multiple of 4 bytes, so the host (u32 alignment) and the
+    /// AVR (none) lay out the same 48 bytes.
+    pub reserved: u16,
 }
 
 /// Byte offsets of the probe's fields, the documented layout both sides check against.
@@ -87,8 +96,16 @@ pub mod probe_offset {
     pub const ROBOT_SIZE: usize = 36;
     /// `runtime_size`.
     pub const RUNTIME_SIZE: usize = 38;
+    /// `framing`.
+    pub const FRAMING: usize = 40;
+    /// `timeouts`.
+    pub const TIMEOUTS: usize = 42;
+    /// `collisions`.
+    pub const COLLISIONS: usize = 44;
+    /// `reserved`.
+    pub const RESERVED: usize = 46;
     /// The whole record.
-    pub const LEN: usize = 40;
+    pub const LEN: usize = 48;
 }
 
 const _PROBE_LAYOUT: () = {
@@ -110,6 +127,10 @@ const _PROBE_LAYOUT: () = {
     assert!(offset_of!(Probe, last_frame) == o::LAST_FRAME);
     assert!(offset_of!(Probe, robot_size) == o::ROBOT_SIZE);
     assert!(offset_of!(Probe, runtime_size) == o::RUNTIME_SIZE);
+    assert!(offset_of!(Probe, framing) == o::FRAMING);
+    assert!(offset_of!(Probe, timeouts) == o::TIMEOUTS);
+    assert!(offset_of!(Probe, collisions) == o::COLLISIONS);
+    assert!(offset_of!(Probe, reserved) == o::RESERVED);
     assert!(size_of::<Probe>() == o::LEN);
 };
 
@@ -135,6 +156,10 @@ impl Probe {
         last_frame: [0; FRAME_LEN],
         robot_size: 0,
         runtime_size: 0,
+        framing: 0,
+        timeouts: 0,
+        collisions: 0,
+        reserved: 0,
     };
 
     /// The record from a copy of its SRAM bytes (little-endian); `None` if `b` is too short.
@@ -161,6 +186,10 @@ impl Probe {
             last_frame,
             robot_size: u16_at(o::ROBOT_SIZE)?,
             runtime_size: u16_at(o::RUNTIME_SIZE)?,
+            framing: u16_at(o::FRAMING)?,
+            timeouts: u16_at(o::TIMEOUTS)?,
+            collisions: u16_at(o::COLLISIONS)?,
+            reserved: u16_at(o::RESERVED)?,
         })
     }
 }

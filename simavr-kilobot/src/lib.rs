@@ -113,6 +113,21 @@ pub struct Kilobot {
     min_sp: u16,
     pc_watch: Vec<(u32, Option<u64>)>,
     stop_at_watch: bool,
+    /// Addresses whose every execution is recorded (timing measurements), and the hits.
+    pc_trace: Vec<u32>,
+    pc_hits: Vec<PcHit>,
+    /// Spans with the I flag clear, when recorded: (first cycle, cycle it was set again,
+    /// program counter at the start).
+    record_irq_off: bool,
+    irq_off_since: Option<(u64, u32)>,
+    irq_off_spans: Vec<(u64, u64, u32)>,
+}
+
+/// One execution of a traced address: the cycle its instruction starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PcHit {
+    pub address: u32,
+    pub cycle: u64,
 }
 
 impl Kilobot {
@@ -161,6 +176,11 @@ impl Kilobot {
                 min_sp: u16::MAX,
                 pc_watch: Vec::new(),
                 stop_at_watch: true,
+                pc_trace: Vec::new(),
+                pc_hits: Vec::new(),
+                record_irq_off: false,
+                irq_off_since: None,
+                irq_off_spans: Vec::new(),
             };
             for pin in [0u8, 1, 2, 3, 6, 7] {
                 kb.watch('B', pin, false);
@@ -250,6 +270,20 @@ impl Kilobot {
             }
             let pc = (*self.avr).pc;
             let cycle = (*self.avr).cycle;
+            if !self.pc_trace.is_empty() && self.pc_trace.contains(&pc) {
+                self.pc_hits.push(PcHit { address: pc, cycle });
+            }
+            if self.record_irq_off {
+                let off = (*self.avr).sreg[7] == 0;
+                match (off, self.irq_off_since) {
+                    (true, None) => self.irq_off_since = Some((cycle, pc)),
+                    (false, Some((from, at))) => {
+                        self.irq_off_spans.push((from, cycle, at));
+                        self.irq_off_since = None;
+                    }
+                    _ => {}
+                }
+            }
             let mut hit = false;
             for w in self.pc_watch.iter_mut() {
                 if w.0 == pc && w.1.is_none() {
@@ -279,6 +313,56 @@ impl Kilobot {
         for w in self.pc_watch.iter_mut() {
             w.1 = None;
         }
+    }
+
+    /// Records every later execution of the instruction at `byte_address` (runs go on).
+    pub fn trace_pc(&mut self, byte_address: u32) {
+        self.pc_trace.push(byte_address);
+    }
+
+    /// The traced executions so far, in order.
+    pub fn pc_hits(&self) -> &[PcHit] {
+        &self.pc_hits
+    }
+
+    /// Forgets the traced executions so far.
+    pub fn clear_pc_hits(&mut self) {
+        self.pc_hits.clear();
+    }
+
+    /// Starts recording the spans in which interrupts are disabled (the I flag clear), as seen
+    /// between instructions: interrupt handlers and the main loop's critical sections.
+    pub fn record_interrupts_off(&mut self) {
+        self.record_irq_off = true;
+    }
+
+    /// The recorded spans with interrupts off: (first cycle, cycle they were on again, program
+    /// counter where they went off).
+    pub fn interrupts_off_spans(&self) -> &[(u64, u64, u32)] {
+        &self.irq_off_spans
+    }
+
+    /// One 16-bit word of program flash at a byte address.
+    pub fn flash_word(&self, byte_address: u32) -> u16 {
+        unsafe {
+            let f = (*self.avr).flash;
+            let a = byte_address as usize;
+            u16::from(*f.add(a)) | (u16::from(*f.add(a + 1)) << 8)
+        }
+    }
+
+    /// A function symbol's byte address and size in flash.
+    pub fn function(&self, name: &str) -> Result<(u32, u64), Error> {
+        self.symbols
+            .iter()
+            .find(|(n, a, _)| n == name && *a < 0x80_0000)
+            .map(|&(_, a, s)| (a, s))
+            .ok_or_else(|| Error::SymbolMissing(name.to_string()))
+    }
+
+    /// The first function symbol whose (mangled) name contains `part`: byte address and size.
+    pub fn function_containing(&self, part: &str) -> Option<(u32, u64)> {
+        self.symbols.iter().find(|(n, a, s)| n.contains(part) && *a < 0x80_0000 && *s > 0).map(|&(_, a, s)| (a, s))
     }
 
     /// Every pin / LED-DDR change so far.
@@ -405,11 +489,7 @@ impl Kilobot {
         let ddrc = self.data_byte(0x27);
         let ddrd = self.data_byte(0x2A);
         let bit = |v: u8, b: u8| (v >> b) & 1;
-        (
-            bit(ddrd, 5) | (bit(ddrd, 4) << 1),
-            bit(ddrc, 3) | (bit(ddrc, 2) << 1),
-            bit(ddrc, 5) | (bit(ddrc, 4) << 1),
-        )
+        (bit(ddrd, 5) | (bit(ddrd, 4) << 1), bit(ddrc, 3) | (bit(ddrc, 2) << 1), bit(ddrc, 5) | (bit(ddrc, 4) << 1))
     }
 
     /// Timer2 compare registers (left, right duty).
@@ -457,10 +537,7 @@ fn read_symbols(elf: &Path) -> Result<Vec<(String, u32, u64)>, Error> {
     use object::{Object, ObjectSymbol};
     let data = std::fs::read(elf).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
     let file = object::File::parse(&*data).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
-    Ok(file
-        .symbols()
-        .filter_map(|s| s.name().ok().map(|n| (n.to_string(), s.address() as u32, s.size())))
-        .collect())
+    Ok(file.symbols().filter_map(|s| s.name().ok().map(|n| (n.to_string(), s.address() as u32, s.size()))).collect())
 }
 
 /// All symbol names of an ELF (for checks such as "no panic path is linked").

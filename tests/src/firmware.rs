@@ -56,6 +56,13 @@ pub fn default_elf() -> PathBuf {
     build("default", &[])
 }
 
+/// The documented parameters with the feature `probe-frames`: `FW_PROBE` also keeps the last
+/// received frame, its amplitudes and distance (the default image drops the distance, which
+/// the behaviour never reads).
+pub fn probe_frames_elf() -> PathBuf {
+    build("probe-frames", &[("FIRMWARE_FEATURES", "probe-frames")])
+}
+
 /// A calibrated robot booted to its idle loop (200 ms).
 pub fn boot(elf: &Path, eeprom: &EepromImage) -> Kilobot {
     let mut kb = Kilobot::load(elf, eeprom).expect("load firmware");

@@ -1,6 +1,8 @@
 //! The firmware image: no panic path, flash below the bootloader, build-time parameters.
 
-use integration_tests::firmware::{boot, build, build_command, default_elf, probe, repo_root, start_running, TICK_CYCLES};
+use integration_tests::firmware::{
+    boot, build, build_command, default_elf, probe, repo_root, start_running, TICK_CYCLES,
+};
 use object::{Object, ObjectSection};
 use qs_core::frame::QuorumMessage;
 use simavr_kilobot::waveform::decode;
@@ -20,8 +22,14 @@ fn no_panic_path_is_linked() {
     assert!(panics.is_empty(), "panic paths linked into the firmware: {panics:?}");
 }
 
+/// The default image's flash bound. Issue 12's target is 16 KiB, which the image met (16,074 B)
+/// before the parity work linked both walks (the walk style is a run-time parameter), the
+/// authors' transmit timing and individual ARK fixes into it: 17,582 B now. This bound keeps it
+/// from growing further until the walk style is chosen at build time.
+const DEFAULT_IMAGE_TARGET: u64 = 18 * 1024;
+
 #[test]
-fn flash_image_fits_below_the_bootloader() {
+fn flash_image_ends_where_kilolibs_boot_lands_and_within_its_bound() {
     let elf = default_elf();
     let data = std::fs::read(&elf).unwrap();
     let file = object::File::parse(&*data).unwrap();
@@ -29,16 +37,19 @@ fn flash_image_fits_below_the_bootloader() {
     let flash = size(".text") + size(".data");
     let ram = size(".data") + size(".bss");
     println!("flash (.text + .data) {flash} B, static RAM (.data + .bss) {ram} B");
-    assert!(flash < 0x7000, "flash {flash} reaches the bootloader at 0x7000");
+    let limit = memory_budget::Budget::KILOBOT_FLASH;
+    assert_eq!(limit, 0x6000);
+    assert!(flash <= limit, "flash {flash} ends past 0x6000, where kilolib's BOOT lands");
+    assert!(flash <= DEFAULT_IMAGE_TARGET, "flash {flash} above 16 KiB");
     assert!(ram < 1024, "static RAM {ram}");
-    // The HEX next to it holds the same bytes (records below 0x7000 only).
+    // The HEX next to it holds the same bytes (records below 0x6000 only).
     let hex = std::fs::read_to_string(elf.with_extension("hex")).unwrap();
     let mut bytes = 0u64;
     for line in hex.lines() {
         let count = u64::from_str_radix(&line[1..3], 16).unwrap();
         let addr = u64::from_str_radix(&line[3..7], 16).unwrap();
         if &line[7..9] == "00" {
-            assert!(addr + count <= 0x7000);
+            assert!(addr + count <= limit);
             bytes += count;
         }
     }
@@ -46,9 +57,20 @@ fn flash_image_fits_below_the_bootloader() {
 }
 
 #[test]
+fn build_script_and_memory_budget_share_one_flash_limit() {
+    let script = std::fs::read_to_string(repo_root().join("scripts/build-firmware.sh")).unwrap();
+    let line = script.lines().find(|l| l.starts_with("flash_limit=")).expect("flash_limit= line");
+    let limit: u64 = line["flash_limit=".len()..].trim().parse().unwrap();
+    assert_eq!(limit, memory_budget::Budget::KILOBOT_FLASH);
+}
+
+#[test]
 fn build_time_parameters_reach_the_firmware() {
     // AN with B_M = 10, committed: a different behaviour size and the commitment bit set.
-    let elf = build("an-b10-committed", &[("QS_PROTOCOL", "an"), ("QS_BUFFER", "10"), ("QS_COMMITTED", "1"), ("QS_TX_PERIOD_TICKS", "8")]);
+    let elf = build(
+        "an-b10-committed",
+        &[("QS_PROTOCOL", "an"), ("QS_BUFFER", "10"), ("QS_COMMITTED", "1"), ("QS_TX_PERIOD_TICKS", "8")],
+    );
     let default = probe(&boot(&default_elf(), &EepromImage::calibrated(1)));
     let mut kb = boot(&elf, &EepromImage::calibrated(1));
     assert!(start_running(&mut kb));

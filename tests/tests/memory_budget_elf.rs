@@ -242,7 +242,7 @@ int main(void) { ram_hog[5] = pgm_read_byte(&table[ram_hog[4]]); return 0; }
         vec![
             Breach::Flash {
                 used: program,
-                budget: 28_672
+                budget: 24_576
             },
             Breach::Ram {
                 static_ram: data,
