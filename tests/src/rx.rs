@@ -4,7 +4,8 @@
 use simavr_kilobot::waveform::frame_pulses;
 use simavr_kilobot::{Kilobot, PcHit};
 
-use crate::firmware::{probe, Probe};
+use crate::firmware::probe;
+use qs_core::abi::Probe;
 
 /// `lds Rd, k` (two words: 1001 000d dddd 0000, then k).
 fn is_lds_from(kb: &Kilobot, at: u32, address: u16) -> bool {

@@ -176,7 +176,7 @@ fn tick_wrap_at_every_shift() {
         wrapped.header.start = moved(0);
         for input in &mut wrapped.inputs {
             match input {
-                TraceInput::Tick { now } | TraceInput::Frame { now, .. } | TraceInput::Transmitted { now } | TraceInput::ChannelBusy { now } => *now = moved(*now),
+                TraceInput::Tick { now } | TraceInput::Frame { now, .. } | TraceInput::Transmitted { now } | TraceInput::ChannelBusy { now } | TraceInput::Poll { now } => *now = moved(*now),
             }
         }
         let (host_plain, host_wrapped) = (replay_host(&plain).unwrap(), replay_host(&wrapped).unwrap());

@@ -156,7 +156,7 @@ fn tick_handler_length(kb: &simavr_kilobot::Kilobot, a: &RxAddresses) -> u64 {
 }
 
 /// Counters of the receiver's own loss causes (the interrupt's), as a tuple.
-fn receiver_losses(p: &integration_tests::firmware::Probe) -> [u16; 4] {
+fn receiver_losses(p: &qs_core::abi::Probe) -> [u16; 4] {
     [p.framing, p.timeouts, p.collisions, p.overruns]
 }
 
