@@ -37,8 +37,9 @@ impl Led {
         // interrupts off (the receive interrupt releases the motor pins of DDRD on BOOT).
         let (portc, portd) = unsafe { (PORTC::steal(), PORTD::steal()) };
         avr_device::interrupt::free(|_| {
-            // SAFETY (both): any value is a valid DDR; only the LED bits change.
+            // SAFETY: any value is a valid DDRD; only the LED bits change.
             portd.ddrd().modify(|r, w| unsafe { w.bits((r.bits() & !DDRD_LED) | d) });
+            // SAFETY: any value is a valid DDRC; only the LED bits change.
             portc.ddrc().modify(|r, w| unsafe { w.bits((r.bits() & !DDRC_LED) | c) });
         });
     }

@@ -14,9 +14,8 @@ fn probe() -> *mut Probe {
     core::ptr::addr_of_mut!(FW_PROBE)
 }
 
-// SAFETY (all below): the probe is written only from the main loop and read only by the
-// simulator; volatile writes keep the stores in place.
 pub fn boot(uid: u16, robot_size: u16, runtime_size: u16) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe {
         core::ptr::addr_of_mut!((*probe()).robot_size).write_volatile(robot_size);
         core::ptr::addr_of_mut!((*probe()).runtime_size).write_volatile(runtime_size);
@@ -26,6 +25,7 @@ pub fn boot(uid: u16, robot_size: u16, runtime_size: u16) {
 }
 
 pub fn state(state: u8, ticks: u32, errors: &crate::ir_rx::RxErrors) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe {
         let p = probe();
         core::ptr::addr_of_mut!((*p).overruns).write_volatile(errors.overruns);
@@ -38,22 +38,27 @@ pub fn state(state: u8, ticks: u32, errors: &crate::ir_rx::RxErrors) {
 }
 
 fn bump(field: *mut u16) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe { field.write_volatile(field.read_volatile().saturating_add(1)) }
 }
 
 pub fn sent() {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).sent) });
 }
 
 pub fn busy() {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).busy) });
 }
 
 pub fn dropped() {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).dropped) });
 }
 
 pub fn system(msg_type: u8) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe { core::ptr::addr_of_mut!((*probe()).last_system).write_volatile(msg_type) }
 }
 
@@ -61,10 +66,12 @@ pub fn system(msg_type: u8) {
 /// feature `probe-frames`: the behaviour itself never reads the distance, so without the
 /// capture the compiler drops the distance estimate (about 1 KB of flash) from the image.
 pub fn received(bytes: &[u8; FRAME_LEN], distance: u8, a: Amplitudes) {
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     bump(unsafe { core::ptr::addr_of_mut!((*probe()).received) });
     #[cfg(not(feature = "probe-frames"))]
     let _ = (bytes, distance, a);
     #[cfg(feature = "probe-frames")]
+    // SAFETY: FW_PROBE is written only here, from the main loop, and read only by the simulator between instructions; volatile stores through raw pointers, no reference is formed.
     unsafe {
         let p = probe();
         core::ptr::addr_of_mut!((*p).last_distance).write_volatile(distance);
