@@ -2,38 +2,85 @@
 //!
 //! Times `runs` runs of each paper scenario (all 21 configurations, 13 G, 51 tau, observed
 //! every second, as in the sweep), on `jobs` threads, without writing files, and extrapolates
-//! the grid (3 scenarios x 100 runs x 900 s) from the per-run wall times.
+//! the grid (3 scenarios x 100 runs x 900 s) from the per-run CPU times. `--single` times
+//! one configuration (AN, G = 0.76, tau = 0.70) instead: the cost of a researcher's own small
+//! experiment, which is the world, channel, ARK and behaviour step with one sensor.
+//!
+//! "per core-s" divides by the CPU time of the threads that ran the runs (not their wall
+//! time), so it holds on a machine other jobs are loading; the header line gives the load
+//! average the figures were taken at.
 
 use std::time::Instant;
 
 use rayon::prelude::*;
 
-use crate::experiment::{ExperimentFile, PAPER_SCENARIOS};
+use crate::experiment::{ExperimentFile, ProtocolEntry, PAPER_SCENARIOS};
 use crate::sim::simulate;
 
+/// Which configurations, G and tau each timed run evaluates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Configurations {
+    /// The paper's bank: 21 configurations x 13 G x 51 tau.
+    PaperBank,
+    /// One configuration: AN, G = 0.76, tau = 0.70 (`bench --single`).
+    Single,
+}
+
+/// The experiment timed for `scenario`.
+fn timed_experiment(scenario: &str, runs: u32, duration: u32, what: Configurations) -> anyhow::Result<ExperimentFile> {
+    let mut f = ExperimentFile::paper(&[scenario.to_string()])?;
+    f.runs = runs;
+    f.duration_s = duration;
+    if what == Configurations::Single {
+        f.g_percents = vec![76];
+        f.tau_percents = vec![70];
+        f.scenarios[0].protocols = Some(vec![ProtocolEntry { protocol: "an".into(), t_m_s: 0, k: 0, mask_when_above_k: false }]);
+    }
+    Ok(f)
+}
+
+/// CPU seconds the calling thread has used.
+fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `t` is a valid, writable timespec for the call's duration, and
+    // CLOCK_THREAD_CPUTIME_ID is supported by Linux; on failure `t` is not read.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+/// The 1-minute load average, if /proc/loadavg can be read.
+fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg").ok()?.split_whitespace().next()?.parse().ok()
+}
+
 /// Runs the benchmark and prints its figures.
-pub fn run(runs: u32, duration: u32, jobs: usize, only: &[String]) -> anyhow::Result<()> {
+pub fn run(runs: u32, duration: u32, jobs: usize, only: &[String], what: Configurations) -> anyhow::Result<()> {
     let jobs = if jobs == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { jobs };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
     let mut grid_core_s = 0.0;
-    println!("host-sim bench: {runs} runs x {duration} s per scenario, {jobs} threads, 21 configurations x 13 G x 51 tau");
+    let shape = match what {
+        Configurations::PaperBank => "21 configurations x 13 G x 51 tau",
+        Configurations::Single => "1 configuration (AN, G = 0.76, tau = 0.70)",
+    };
+    let load = load_average().map_or_else(|| "unknown".to_string(), |l| format!("{l:.2}"));
+    println!("host-sim bench: {runs} runs x {duration} s per scenario, {jobs} threads, {shape}, load average {load}");
     for name in PAPER_SCENARIOS {
         if !only.is_empty() && !only.iter().any(|o| o == name) {
             continue;
         }
-        let mut f = ExperimentFile::paper(&[name.to_string()])?;
-        f.runs = runs;
-        f.duration_s = duration;
-        let exp = f.resolve()?;
+        let exp = timed_experiment(name, runs, duration, what)?.resolve()?;
         let sc = &exp.scenarios[0];
         let t0 = Instant::now();
         let per_run: Vec<anyhow::Result<(f64, crate::sim::RunStats)>> = pool.install(|| {
             (0..runs)
                 .into_par_iter()
                 .map(|r| {
-                    let t = Instant::now();
+                    let cpu = thread_cpu_s();
                     let (_, stats) = simulate(&exp, sc, r)?;
-                    Ok((t.elapsed().as_secs_f64(), stats))
+                    Ok((thread_cpu_s() - cpu, stats))
                 })
                 .collect()
         });
@@ -70,6 +117,9 @@ pub fn run(runs: u32, duration: u32, jobs: usize, only: &[String]) -> anyhow::Re
             per_late(late_rx),
             per_late(late_tx)
         );
+    }
+    if what == Configurations::Single {
+        return Ok(());
     }
     println!(
         "full grid (3 x 100 runs x 900 s, all configurations, G, tau): {:.0} core-s, extrapolated wall time on {jobs} threads {:.0} s ({:.1} min), simulation only",

@@ -128,6 +128,10 @@ enum Command {
         /// Scenario to time (default: all three); repeat for several.
         #[arg(long = "scenario")]
         scenarios: Vec<String>,
+        /// Time one configuration per scenario (AN, G = 0.76, tau = 0.70), as a custom
+        /// experiment asking for only that would run, instead of the paper's whole bank.
+        #[arg(long)]
+        single: bool,
     },
     /// Merge the runs that shards wrote into OUT: tables, summary, figures, manifest. Lists the
     /// missing runs and fails, writing nothing, unless every run is there.
@@ -225,7 +229,10 @@ fn main() -> ExitCode {
         Some(Command::Replay { scenario, run, config, out, protocol, t_m, k, g, tau, duration, seed }) => {
             replay(scenario, run, config, &out, ReplayChoice { protocol, t_m_s: t_m, k, g, tau }, duration, seed)
         }
-        Some(Command::Bench { runs, duration, jobs, scenarios }) => host_sim::bench::run(runs, duration, jobs, &scenarios),
+        Some(Command::Bench { runs, duration, jobs, scenarios, single }) => {
+            let what = if single { host_sim::bench::Configurations::Single } else { host_sim::bench::Configurations::PaperBank };
+            host_sim::bench::run(runs, duration, jobs, &scenarios, what)
+        }
         Some(Command::Merge { out, no_figures }) => host_sim::merge::merge_directory(&out, no_figures).map(|r| {
             eprintln!("{} runs merged in {:.1} s, outputs in {}", r.runs, r.merge_s, out.display());
         }),
