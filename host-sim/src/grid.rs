@@ -15,6 +15,8 @@ pub struct Grid {
     start: Vec<u32>,
     items: Vec<u32>,
     cell_of_robot: Vec<u32>,
+    /// Where each robot sits in `items`.
+    slot_of_robot: Vec<u32>,
 }
 
 impl Grid {
@@ -29,6 +31,7 @@ impl Grid {
             start: vec![0; nx * ny + 1],
             items: vec![0; robots],
             cell_of_robot: vec![0; robots],
+            slot_of_robot: vec![0; robots],
         }
     }
 
@@ -46,6 +49,7 @@ impl Grid {
         if self.items.len() != n {
             self.items.resize(n, 0);
             self.cell_of_robot.resize(n, 0);
+            self.slot_of_robot.resize(n, 0);
         }
         self.start.iter_mut().for_each(|s| *s = 0);
         for i in 0..n {
@@ -62,6 +66,7 @@ impl Grid {
             let c = self.cell_of_robot[i] as usize;
             let at = self.start[c] as usize;
             self.items[at] = i as u32;
+            self.slot_of_robot[i] = at as u32;
             self.start[c] += 1;
         }
         // Restore starts: start[c] now holds the end of cell c = start of c + 1.
@@ -84,6 +89,39 @@ impl Grid {
             let b = self.start[gy * self.nx + x1 + 1] as usize;
             self.items[a..b].iter().copied()
         })
+    }
+
+    /// The cell width, metres: neighbours up to this far apart are in adjacent cells.
+    #[inline]
+    pub fn cell(&self) -> f64 {
+        self.cell
+    }
+
+    /// Where robot `i` sits in the item order [`Grid::row_spans`] indexes.
+    #[inline]
+    pub fn slot_of(&self, i: usize) -> usize {
+        self.slot_of_robot[i] as usize
+    }
+
+    /// The robot at position `slot` of the item order.
+    #[inline]
+    pub fn item(&self, slot: usize) -> u32 {
+        self.items[slot]
+    }
+
+    /// The 3 x 3 block around (cx, cy) as up to 3 ranges of item positions, one per row of
+    /// cells, in [`Grid::neighbours`]' order (an absent row is an empty range).
+    #[inline]
+    pub fn row_spans(&self, cx: usize, cy: usize) -> [(usize, usize); 3] {
+        let x0 = cx.saturating_sub(1);
+        let x1 = (cx + 1).min(self.nx - 1);
+        let y0 = cy.saturating_sub(1);
+        let y1 = (cy + 1).min(self.ny - 1);
+        let mut spans = [(0, 0); 3];
+        for (span, gy) in spans.iter_mut().zip(y0..=y1) {
+            *span = (self.start[gy * self.nx + x0] as usize, self.start[gy * self.nx + x1 + 1] as usize);
+        }
+        spans
     }
 
     /// Robots near robot `i` (candidates within one cell width; the caller checks distance).

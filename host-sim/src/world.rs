@@ -151,14 +151,62 @@ pub struct World {
     pub heading: Vec<f64>,
     motion: MotionModel,
     grid: Grid,
-    /// Body centres as of each robot's last move (rigid contacts; saves the sines and
-    /// cosines of every neighbour's body in every contact test).
-    body_x: Vec<f64>,
-    body_y: Vec<f64>,
+    /// Each robot's heading with its cosine and sine, as last computed: a heading changes
+    /// only while the robot turns, so most steps need no trigonometry at all.
+    trig: Vec<HeadingTrig>,
+    /// The last one-motor turn angles with their cosine and sine (left and right; constant
+    /// without actuator noise).
+    turn_trig: [HeadingTrig; 2],
+    /// Rigid contacts: body centres as of each robot's last move, stored in the grid's item
+    /// order, so a contact test reads a row of cells contiguously.
+    grid_body: Vec<[f64; 2]>,
+    /// Rigid contacts: the grid items near the mover found in its first pass (scratch).
+    near: Vec<u32>,
     /// Distance driven straight, summed over robots, metres.
     pub driven_m: f64,
     /// Overlapping pairs pushed apart, summed over passes and steps.
     pub pushes: u64,
+}
+
+/// A heading (or turn angle) with its cosine and sine, computed by `libm` once per value.
+#[derive(Clone, Copy, Debug)]
+struct HeadingTrig {
+    angle: f64,
+    cos: f64,
+    sin: f64,
+}
+
+impl HeadingTrig {
+    /// A cache entry no finite angle hits.
+    const EMPTY: HeadingTrig = HeadingTrig { angle: f64::NAN, cos: f64::NAN, sin: f64::NAN };
+
+    /// `(cos a, sin a)`, recomputed only when `a` is not the cached angle (bit for bit, so the
+    /// result is always exactly `libm`'s).
+    #[inline]
+    fn of(&mut self, a: f64) -> (f64, f64) {
+        if self.angle.to_bits() != a.to_bits() {
+            *self = HeadingTrig { angle: a, cos: libm::cos(a), sin: libm::sin(a) };
+        }
+        (self.cos, self.sin)
+    }
+}
+
+/// Rigid contacts: a mover's first pass remembers the bodies within this much more than a
+/// diameter; later passes test only those while the mover has been put back by less than
+/// [`CONTACT_LIST_SLACK`] in all (no other body can then reach it).
+const CONTACT_LIST_MARGIN: f64 = 0.005;
+/// See [`CONTACT_LIST_MARGIN`]; the difference covers rounding many times over.
+const CONTACT_LIST_SLACK: f64 = 0.004;
+
+/// `h` wrapped into [0, 2 pi): `rem_euclid`'s value, without its `fmod` when `h` is already
+/// in range (`rem_euclid` is the identity there, -0.0 included).
+#[inline]
+fn wrap_heading(h: f64) -> f64 {
+    if (0.0..core::f64::consts::TAU).contains(&h) {
+        h
+    } else {
+        h.rem_euclid(core::f64::consts::TAU)
+    }
 }
 
 /// Placement failed: the robots do not fit.
@@ -199,8 +247,10 @@ impl World {
             heading: Vec::with_capacity(n),
             motion,
             grid: Grid::new(width, height, 0.1, n),
-            body_x: Vec::with_capacity(n),
-            body_y: Vec::with_capacity(n),
+            trig: vec![HeadingTrig::EMPTY; n],
+            turn_trig: [HeadingTrig::EMPTY; 2],
+            grid_body: vec![[0.0; 2]; n],
+            near: Vec::with_capacity(n),
             driven_m: 0.0,
             pushes: 0,
         };
@@ -241,8 +291,10 @@ impl World {
             heading: poses.iter().map(|p| p.2.rem_euclid(core::f64::consts::TAU)).collect(),
             motion,
             grid: Grid::new(width, height, 0.1, poses.len()),
-            body_x: Vec::with_capacity(poses.len()),
-            body_y: Vec::with_capacity(poses.len()),
+            trig: vec![HeadingTrig::EMPTY; poses.len()],
+            turn_trig: [HeadingTrig::EMPTY; 2],
+            grid_body: vec![[0.0; 2]; poses.len()],
+            near: Vec::with_capacity(poses.len()),
             driven_m: 0.0,
             pushes: 0,
         }
@@ -275,36 +327,62 @@ impl World {
         self.body_at(self.x[i], self.y[i], self.heading[i])
     }
 
+    /// [`World::body`] with the heading's cosine and sine from the cache (the same bits).
+    #[inline]
+    fn body_cached(&mut self, i: usize) -> (f64, f64) {
+        let off = self.motion.body_offset;
+        if off == 0.0 {
+            (self.x[i], self.y[i])
+        } else {
+            let (c, s) = self.heading_trig(i);
+            (self.x[i] + off * c, self.y[i] + off * s)
+        }
+    }
+
+    /// `(cos, sin)` of robot `i`'s heading.
+    #[inline]
+    fn heading_trig(&mut self, i: usize) -> (f64, f64) {
+        if self.trig.len() != self.heading.len() {
+            self.trig.resize(self.heading.len(), HeadingTrig::EMPTY);
+        }
+        self.trig[i].of(self.heading[i])
+    }
+
     /// Moves robot `i` for `dt` seconds under `drive`, with its actuator noise stream.
     #[inline]
     fn drive_one(&mut self, i: usize, drive: Drive, dt: f64, rng: &mut RobotRng) {
         let m = self.motion;
-        let jitter = |rng: &mut RobotRng| 1.0 + m.noise * (2.0 * unit_f64(rng) - 1.0);
+        // Without noise and drift every draw would be multiplied by zero (jitter exactly 1,
+        // drift exactly +-0), and the actuator streams feed nothing else: skip them.
+        let noiseless = m.noise == 0.0 && m.drift == 0.0;
+        let draw = |rng: &mut RobotRng| if noiseless { 0.0 } else { 2.0 * unit_f64(rng) - 1.0 };
         match drive {
             Drive::Stop => {}
             Drive::Straight => {
-                let v = m.speed * jitter(rng) * dt;
+                let v = m.speed * (1.0 + m.noise * draw(rng)) * dt;
                 self.driven_m += v;
                 let h = self.heading[i];
-                self.x[i] += v * libm::cos(h);
-                self.y[i] += v * libm::sin(h);
-                let d = m.drift * (2.0 * unit_f64(rng) - 1.0) * dt;
-                self.heading[i] = (h + d).rem_euclid(core::f64::consts::TAU);
+                let (c, s) = self.heading_trig(i);
+                self.x[i] += v * c;
+                self.y[i] += v * s;
+                let d = m.drift * draw(rng) * dt;
+                self.heading[i] = wrap_heading(h + d);
             }
             Drive::TurnLeft | Drive::TurnRight => {
-                let sign = if drive == Drive::TurnLeft { 1.0 } else { -1.0 };
-                let w = sign * m.turn_rate * jitter(rng) * dt;
+                let (sign, side) = if drive == Drive::TurnLeft { (1.0, 0) } else { (-1.0, 1) };
+                let w = sign * m.turn_rate * (1.0 + m.noise * draw(rng)) * dt;
                 let h = self.heading[i];
                 if m.pivot_half_axle > 0.0 {
                     // The stationary leg: to the left of the reference point for a left turn.
                     let a = sign * m.pivot_half_axle;
-                    let (px, py) = (self.x[i] - a * libm::sin(h), self.y[i] + a * libm::cos(h));
+                    let (ch, sh) = self.heading_trig(i);
+                    let (px, py) = (self.x[i] - a * sh, self.y[i] + a * ch);
                     let (rx, ry) = (self.x[i] - px, self.y[i] - py);
-                    let (c, s) = (libm::cos(w), libm::sin(w));
+                    let (c, s) = self.turn_trig[side].of(w);
                     self.x[i] = px + c * rx - s * ry;
                     self.y[i] = py + s * rx + c * ry;
                 }
-                self.heading[i] = (h + w).rem_euclid(core::f64::consts::TAU);
+                self.heading[i] = wrap_heading(h + w);
             }
         }
     }
@@ -321,12 +399,10 @@ impl World {
             }
             ContactModel::Rigid => {
                 self.grid.rebuild(&self.x, &self.y);
-                self.body_x.clear();
-                self.body_y.clear();
+                self.grid_body.resize(self.len(), [0.0; 2]);
                 for i in 0..self.len() {
-                    let (bx, by) = self.body(i);
-                    self.body_x.push(bx);
-                    self.body_y.push(by);
+                    let (bx, by) = self.body_cached(i);
+                    self.grid_body[self.grid.slot_of(i)] = [bx, by];
                 }
                 for i in 0..self.len() {
                     if drives[i] == Drive::Stop {
@@ -334,9 +410,8 @@ impl World {
                     }
                     self.drive_one(i, drives[i], dt, &mut actuator_rngs[i]);
                     self.hold_out(i);
-                    let (bx, by) = self.body(i);
-                    self.body_x[i] = bx;
-                    self.body_y[i] = by;
+                    let (bx, by) = self.body_cached(i);
+                    self.grid_body[self.grid.slot_of(i)] = [bx, by];
                 }
             }
         }
@@ -345,32 +420,59 @@ impl World {
     /// Rigid contacts: puts robot `i` (which just moved) back out of every body it overlaps
     /// and inside the walls, moving only `i`. The grid holds the positions of the step's start;
     /// a robot moves at most a few mm a step, far less than a cell.
+    ///
+    /// The bodies are tested cell by cell of the 3 x 3 block, each cell in index order. The
+    /// first pass notes the items within [`CONTACT_LIST_MARGIN`] of a contact; later passes
+    /// test only those, in the same order, unless the mover has since been put back by
+    /// [`CONTACT_LIST_SLACK`] or more (then they scan the block again). Either way the same
+    /// bodies are found in the same order, so the result is the full scan's bit for bit.
     fn hold_out(&mut self, i: usize) {
         let d2min = ROBOT_DIAMETER * ROBOT_DIAMETER;
+        let reach = ROBOT_DIAMETER + CONTACT_LIST_MARGIN;
+        let reach2 = reach * reach;
         let (cx, cy) = self.grid.cell_of(self.x[i], self.y[i]);
-        for _ in 0..self.motion.collision_passes {
+        let own = self.grid.slot_of(i);
+        let rows = self.grid.row_spans(cx, cy);
+        let mut near = core::mem::take(&mut self.near);
+        near.clear();
+        // How far the body has been put back since the first pass began.
+        let mut shifted = 0.0;
+        for pass in 0..self.motion.collision_passes {
             let mut moved = false;
-            let (mut bx, mut by) = self.body(i);
-            for j in self.grid.neighbours(cx, cy) {
-                let j = j as usize;
-                if j == i {
-                    continue;
-                }
-                let (ox, oy) = (self.body_x[j], self.body_y[j]);
-                let (dx, dy) = (bx - ox, by - oy);
+            let (mut bx, mut by) = self.body_cached(i);
+            let listed = pass > 0 && shifted < CONTACT_LIST_SLACK;
+            // Tests item k; returns its squared distance before any put-back.
+            let mut test = |k: usize, bx: &mut f64, by: &mut f64| -> f64 {
+                let [ox, oy] = self.grid_body[k];
+                let (dx, dy) = (*bx - ox, *by - oy);
                 let d2 = dx * dx + dy * dy;
                 if d2 >= d2min {
-                    continue;
+                    return d2;
                 }
                 let d = d2.sqrt();
                 let (ux, uy) = if d > 1e-12 { (dx / d, dy / d) } else { (1.0, 0.0) };
                 let back = ROBOT_DIAMETER - d;
                 self.x[i] += ux * back;
                 self.y[i] += uy * back;
-                bx += ux * back;
-                by += uy * back;
+                *bx += ux * back;
+                *by += uy * back;
+                shifted += back.abs();
                 moved = true;
                 self.pushes += 1;
+                d2
+            };
+            if listed {
+                for &k in &near {
+                    test(k as usize, &mut bx, &mut by);
+                }
+            } else {
+                for (a, b) in rows.iter().copied() {
+                    for k in a..b {
+                        if k != own && test(k, &mut bx, &mut by) < reach2 && pass == 0 {
+                            near.push(k as u32);
+                        }
+                    }
+                }
             }
             // Walls: keep the body inside.
             let inset = self.motion.wall_inset + ROBOT_RADIUS;
@@ -378,10 +480,12 @@ impl World {
             let ey = by.clamp(inset, self.height - inset) - by;
             self.x[i] += ex;
             self.y[i] += ey;
+            shifted += ex.abs() + ey.abs();
             if !moved {
                 break;
             }
         }
+        self.near = near;
     }
 
     /// Pushes overlapping robots apart (each by half the overlap, along the line of centres)
