@@ -77,6 +77,9 @@ pub struct Channel {
     start: Vec<f64>,
     on_air: Vec<bool>,
     order: Vec<u32>,
+    /// The pending transmitters' positions, packed in `pending` order (ARGoS contention scans
+    /// them once per transmitter: contiguous loads instead of two gathers per pair).
+    pending_xy: Vec<[f64; 2]>,
     received_this_step: Vec<u8>,
     /// Deliveries of the last step, in transmitter order then receiver order.
     pub deliveries: Vec<Delivery>,
@@ -92,6 +95,7 @@ impl Channel {
             start: vec![0.0; robots],
             on_air: vec![false; robots],
             order: Vec::with_capacity(robots),
+            pending_xy: Vec::with_capacity(robots),
             received_this_step: vec![0; robots],
             // Every sender reaching every other robot: the list never reallocates.
             deliveries: Vec::with_capacity(robots * robots.saturating_sub(1).max(1)),
@@ -131,9 +135,21 @@ impl Channel {
         }
         match self.model.contention {
             Contention::Argos => {
-                for &i in pending {
+                self.pending_xy.clear();
+                self.pending_xy.extend(pending.iter().map(|&j| [x[j as usize], y[j as usize]]));
+                for (pi, &i) in pending.iter().enumerate() {
                     let i = i as usize;
-                    let n = pending.iter().filter(|&&j| j as usize != i && in_range(i, j as usize)).count();
+                    // Other pending transmitters within range (`in_range`, same arithmetic).
+                    let (xi, yi) = (x[i], y[i]);
+                    let n = self
+                        .pending_xy
+                        .iter()
+                        .enumerate()
+                        .filter(|&(pj, &[xj, yj])| {
+                            let (dx, dy) = (xi - xj, yi - yj);
+                            pj != pi && dx * dx + dy * dy <= r2
+                        })
+                        .count();
                     // Success with probability 1 / (n + 1).
                     let ok = n == 0 || (rngs[i].next_u32() as u64 * (n as u64 + 1)) >> 32 == 0;
                     if ok {
