@@ -66,3 +66,34 @@ fn the_example_experiment_resolves() {
     assert_eq!(exp.scenarios[0].protocols.len(), 21);
     assert_eq!(exp.scenarios[1].protocols.len(), 4);
 }
+
+/// The figures of a bench line after the timings (receptions, distance driven, calibration),
+/// which depend on the trajectories only.
+fn trajectory_figures(stdout: &str) -> Vec<String> {
+    stdout
+        .lines()
+        .filter(|l| l.trim_start().starts_with("hd25:"))
+        .map(|l| l.split_once("run, ").map_or(l, |(_, rest)| rest).to_string())
+        .collect()
+}
+
+#[test]
+fn bench_single_times_one_configuration_on_the_same_trajectories() {
+    let args = ["bench", "--runs", "1", "--jobs", "1", "--duration", "120", "--scenario", "hd25"];
+    let single = host_sim().args(args).arg("--single").output().unwrap();
+    assert!(single.status.success(), "{}", String::from_utf8_lossy(&single.stderr));
+    let single = String::from_utf8(single.stdout).unwrap();
+    assert!(single.lines().next().unwrap().contains("1 configuration (AN, G = 0.76, tau = 0.70)"), "{single}");
+    assert!(single.contains("robot-s per wall-s (") && single.contains("per core-s)"), "{single}");
+    assert!(!single.contains("full grid"), "{single}");
+
+    let bank = host_sim().args(args).output().unwrap();
+    assert!(bank.status.success());
+    let bank = String::from_utf8(bank.stdout).unwrap();
+    assert!(bank.lines().next().unwrap().contains("21 configurations x 13 G x 51 tau"), "{bank}");
+    // The bank observes the robots and never steers them: one configuration sees the same
+    // world, channel and transmissions.
+    let (s, b) = (trajectory_figures(&single), trajectory_figures(&bank));
+    assert_eq!(s.len(), 2, "{single}");
+    assert_eq!(s, b);
+}
