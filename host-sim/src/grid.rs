@@ -137,6 +137,25 @@ mod tests {
     use super::*;
 
     #[test]
+    fn row_spans_and_slots_walk_the_neighbours_in_their_order() {
+        let mut s = 99u64;
+        let mut r = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 0.55
+        };
+        let (x, y): (Vec<f64>, Vec<f64>) = (0..120).map(|_| (r(), r())).unzip();
+        let mut g = Grid::new(0.55, 0.55, 0.1, 120);
+        g.rebuild(&x, &y);
+        for i in 0..120 {
+            assert_eq!(g.item(g.slot_of(i)), i as u32);
+            let (cx, cy) = g.cell_of(x[i], y[i]);
+            let by_spans: Vec<u32> = g.row_spans(cx, cy).iter().flat_map(|&(a, b)| (a..b).map(|k| g.item(k))).collect();
+            let by_cells: Vec<u32> = g.neighbours(cx, cy).collect();
+            assert_eq!(by_spans, by_cells, "robot {i}");
+        }
+    }
+
+    #[test]
     fn finds_every_pair_within_one_cell() {
         let mut s = 12345u64;
         let mut r = || {
