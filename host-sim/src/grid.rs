@@ -17,6 +17,11 @@ pub struct Grid {
     cell_of_robot: Vec<u32>,
     /// Where each robot sits in `items`.
     slot_of_robot: Vec<u32>,
+    /// The positions of the last rebuild: a rebuild at the same positions (bit for bit) would
+    /// give the same buckets, so it is skipped (the step loop rebuilds for the channel after
+    /// the moves, then the world at the next step's start, with no move between).
+    built_x: Vec<f64>,
+    built_y: Vec<f64>,
 }
 
 impl Grid {
@@ -32,6 +37,8 @@ impl Grid {
             items: vec![0; robots],
             cell_of_robot: vec![0; robots],
             slot_of_robot: vec![0; robots],
+            built_x: Vec::with_capacity(robots),
+            built_y: Vec::with_capacity(robots),
         }
     }
 
@@ -45,6 +52,14 @@ impl Grid {
 
     /// Re-buckets the robots at positions (x, y).
     pub fn rebuild(&mut self, x: &[f64], y: &[f64]) {
+        let same = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits());
+        if same(x, &self.built_x) && same(y, &self.built_y) {
+            return;
+        }
+        self.built_x.clear();
+        self.built_x.extend_from_slice(x);
+        self.built_y.clear();
+        self.built_y.extend_from_slice(y);
         let n = x.len();
         if self.items.len() != n {
             self.items.resize(n, 0);
