@@ -80,6 +80,8 @@ pub struct Channel {
     /// The pending transmitters' positions, packed in `pending` order (ARGoS contention scans
     /// them once per transmitter: contiguous loads instead of two gathers per pair).
     pending_xy: Vec<[f64; 2]>,
+    /// Per pending transmitter, the other pending ones within range (each pair tested once).
+    contenders: Vec<u32>,
     received_this_step: Vec<u8>,
     /// Deliveries of the last step, in transmitter order then receiver order.
     pub deliveries: Vec<Delivery>,
@@ -96,6 +98,7 @@ impl Channel {
             on_air: vec![false; robots],
             order: Vec::with_capacity(robots),
             pending_xy: Vec::with_capacity(robots),
+            contenders: Vec::with_capacity(robots),
             received_this_step: vec![0; robots],
             // Every sender reaching every other robot: the list never reallocates.
             deliveries: Vec::with_capacity(robots * robots.saturating_sub(1).max(1)),
@@ -137,19 +140,26 @@ impl Channel {
             Contention::Argos => {
                 self.pending_xy.clear();
                 self.pending_xy.extend(pending.iter().map(|&j| [x[j as usize], y[j as usize]]));
+                // Other pending transmitters within range (`in_range`'s arithmetic; a pair's
+                // squared distance is the same bits either way round, so each pair is
+                // tested once and counted for both).
+                self.contenders.clear();
+                self.contenders.resize(pending.len(), 0);
+                for pi in 0..pending.len() {
+                    let [xi, yi] = self.pending_xy[pi];
+                    let (head, tail) = self.contenders.split_at_mut(pi + 1);
+                    let mut n = 0;
+                    for (c, &[xj, yj]) in tail.iter_mut().zip(&self.pending_xy[pi + 1..]) {
+                        let (dx, dy) = (xi - xj, yi - yj);
+                        let close = (dx * dx + dy * dy <= r2) as u32;
+                        *c += close;
+                        n += close;
+                    }
+                    head[pi] += n;
+                }
                 for (pi, &i) in pending.iter().enumerate() {
                     let i = i as usize;
-                    // Other pending transmitters within range (`in_range`, same arithmetic).
-                    let (xi, yi) = (x[i], y[i]);
-                    let n = self
-                        .pending_xy
-                        .iter()
-                        .enumerate()
-                        .filter(|&(pj, &[xj, yj])| {
-                            let (dx, dy) = (xi - xj, yi - yj);
-                            pj != pi && dx * dx + dy * dy <= r2
-                        })
-                        .count();
+                    let n = self.contenders[pi];
                     // Success with probability 1 / (n + 1).
                     let ok = n == 0 || (rngs[i].next_u32() as u64 * (n as u64 + 1)) >> 32 == 0;
                     if ok {
