@@ -1,6 +1,7 @@
 //! The simulation loop allocates nothing: a run's allocation count does not grow with its length.
 
 use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use host_sim::experiment::ExperimentFile;
@@ -10,16 +11,31 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Whether this thread's allocations are counted: only the measuring thread's are, so the
+    /// test harness's own threads allocating meanwhile cannot make the counts differ.
+    static COUNTED: Cell<bool> = const { Cell::new(false) };
+}
+
+fn count_one() {
+    if COUNTED.try_with(|c| c.get()).unwrap_or(false) {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count_one();
+        // SAFETY: the caller's layout goes to the system allocator unchanged.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System` with this layout (every allocation goes there).
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count_one();
+        // SAFETY: as for `dealloc`; the caller's new size is passed on unchanged.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -31,9 +47,11 @@ fn allocations_for(scenario: &str, duration_s: u32) -> usize {
     let mut f = ExperimentFile::paper(&[scenario.to_string()]).unwrap();
     f.duration_s = duration_s;
     let exp = f.resolve().unwrap();
+    COUNTED.with(|c| c.set(true));
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     let (result, _) = simulate(&exp, &exp.scenarios[0], 0).unwrap();
     let after = ALLOCATIONS.load(Ordering::SeqCst);
+    COUNTED.with(|c| c.set(false));
     drop(result);
     after - before
 }
