@@ -106,12 +106,6 @@ impl Grid {
         })
     }
 
-    /// The cell width, metres: neighbours up to this far apart are in adjacent cells.
-    #[inline]
-    pub fn cell(&self) -> f64 {
-        self.cell
-    }
-
     /// Where robot `i` sits in the item order [`Grid::row_spans`] indexes.
     #[inline]
     pub fn slot_of(&self, i: usize) -> usize {
