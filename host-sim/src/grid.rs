@@ -15,6 +15,13 @@ pub struct Grid {
     start: Vec<u32>,
     items: Vec<u32>,
     cell_of_robot: Vec<u32>,
+    /// Where each robot sits in `items`.
+    slot_of_robot: Vec<u32>,
+    /// The positions of the last rebuild: a rebuild at the same positions (bit for bit) would
+    /// give the same buckets, so it is skipped (the step loop rebuilds for the channel after
+    /// the moves, then the world at the next step's start, with no move between).
+    built_x: Vec<f64>,
+    built_y: Vec<f64>,
 }
 
 impl Grid {
@@ -29,6 +36,9 @@ impl Grid {
             start: vec![0; nx * ny + 1],
             items: vec![0; robots],
             cell_of_robot: vec![0; robots],
+            slot_of_robot: vec![0; robots],
+            built_x: Vec::with_capacity(robots),
+            built_y: Vec::with_capacity(robots),
         }
     }
 
@@ -42,10 +52,19 @@ impl Grid {
 
     /// Re-buckets the robots at positions (x, y).
     pub fn rebuild(&mut self, x: &[f64], y: &[f64]) {
+        let same = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits());
+        if same(x, &self.built_x) && same(y, &self.built_y) {
+            return;
+        }
+        self.built_x.clear();
+        self.built_x.extend_from_slice(x);
+        self.built_y.clear();
+        self.built_y.extend_from_slice(y);
         let n = x.len();
         if self.items.len() != n {
             self.items.resize(n, 0);
             self.cell_of_robot.resize(n, 0);
+            self.slot_of_robot.resize(n, 0);
         }
         self.start.iter_mut().for_each(|s| *s = 0);
         for i in 0..n {
@@ -62,6 +81,7 @@ impl Grid {
             let c = self.cell_of_robot[i] as usize;
             let at = self.start[c] as usize;
             self.items[at] = i as u32;
+            self.slot_of_robot[i] = at as u32;
             self.start[c] += 1;
         }
         // Restore starts: start[c] now holds the end of cell c = start of c + 1.
@@ -86,6 +106,33 @@ impl Grid {
         })
     }
 
+    /// Where robot `i` sits in the item order [`Grid::row_spans`] indexes.
+    #[inline]
+    pub fn slot_of(&self, i: usize) -> usize {
+        self.slot_of_robot[i] as usize
+    }
+
+    /// The robot at position `slot` of the item order.
+    #[inline]
+    pub fn item(&self, slot: usize) -> u32 {
+        self.items[slot]
+    }
+
+    /// The 3 x 3 block around (cx, cy) as up to 3 ranges of item positions, one per row of
+    /// cells, in [`Grid::neighbours`]' order (an absent row is an empty range).
+    #[inline]
+    pub fn row_spans(&self, cx: usize, cy: usize) -> [(usize, usize); 3] {
+        let x0 = cx.saturating_sub(1);
+        let x1 = (cx + 1).min(self.nx - 1);
+        let y0 = cy.saturating_sub(1);
+        let y1 = (cy + 1).min(self.ny - 1);
+        let mut spans = [(0, 0); 3];
+        for (span, gy) in spans.iter_mut().zip(y0..=y1) {
+            *span = (self.start[gy * self.nx + x0] as usize, self.start[gy * self.nx + x1 + 1] as usize);
+        }
+        spans
+    }
+
     /// Robots near robot `i` (candidates within one cell width; the caller checks distance).
     #[inline]
     pub fn near(&self, i: usize) -> impl Iterator<Item = u32> + '_ {
@@ -97,6 +144,25 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn row_spans_and_slots_walk_the_neighbours_in_their_order() {
+        let mut s = 99u64;
+        let mut r = || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64 * 0.55
+        };
+        let (x, y): (Vec<f64>, Vec<f64>) = (0..120).map(|_| (r(), r())).unzip();
+        let mut g = Grid::new(0.55, 0.55, 0.1, 120);
+        g.rebuild(&x, &y);
+        for i in 0..120 {
+            assert_eq!(g.item(g.slot_of(i)), i as u32);
+            let (cx, cy) = g.cell_of(x[i], y[i]);
+            let by_spans: Vec<u32> = g.row_spans(cx, cy).iter().flat_map(|&(a, b)| (a..b).map(|k| g.item(k))).collect();
+            let by_cells: Vec<u32> = g.neighbours(cx, cy).collect();
+            assert_eq!(by_spans, by_cells, "robot {i}");
+        }
+    }
 
     #[test]
     fn finds_every_pair_within_one_cell() {
