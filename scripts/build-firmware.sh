@@ -32,11 +32,18 @@ avr-size --format=avr --mcu=atmega328p "$out/firmware-kilobot.elf"
 # two equal): kilolib's BOOT jumps to word 0x7000, which lands at byte 0x6000 and slides through
 # erased flash into the bootloader; code of ours there would trap a kilolib program uploaded later.
 flash_limit=24576
-avr-size -A "$out/firmware-kilobot.elf" | awk -v limit="$flash_limit" '
+# The trace-replay test builds (features trace-replay, trace-fault) run only in simavr and are
+# never uploaded: they need only fit below the bootloader at 0x7000.
+limit="$flash_limit"
+where="0x6000, where kilolib's BOOT lands"
+case "${FIRMWARE_FEATURES:-}" in
+  *trace-replay*|*trace-fault*) limit=28672; where="0x7000, the bootloader (a simavr-only test build)" ;;
+esac
+avr-size -A "$out/firmware-kilobot.elf" | awk -v limit="$limit" -v where="$where" '
   $1 == ".text" { text = $2 } $1 == ".data" { data = $2 } $1 == ".bss" { bss = $2 }
   END {
     flash = text + data
     printf "flash (.text + .data): %d bytes of %d; static RAM (.data + .bss): %d bytes\n", flash, limit, data + bss
-    if (flash > limit) { print "error: flash image ends past 0x6000, where kilolib'"'"'s BOOT lands"; exit 1 }
+    if (flash > limit) { print "error: flash image ends past " where; exit 1 }
   }'
 echo "wrote $out/firmware-kilobot.elf and $out/firmware-kilobot.hex"
