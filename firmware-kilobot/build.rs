@@ -33,9 +33,11 @@ fn main() {
     let uid: u16 = var("QS_UID", "0");
     let arena_mm: u16 = var("QS_ARENA_MM", "600");
     let tx_period: u8 = var("QS_TX_PERIOD_TICKS", "16");
-    // The walk and broadcast timing: "authors" (their controller, the default) or "paper" (the
-    // paper's text with kilolib's transmit schedule).
+    // The walk: "authors" (their controller, the default) or "paper" (the paper's text).
     let walk: String = var("QS_WALK", "authors");
+    // When to broadcast: "kilolib" (its schedule, from RUN on; the default) or "authors" (their
+    // talk(): nothing before the first ARK fix, the period counted from each preparation).
+    let tx_timing: String = var("QS_TX_TIMING", "kilolib");
 
     // The names are qs-core's (`qs_core::abi`), spelled as in host-sim's TOML.
     let protocol_expr = match qs_core::abi::parse_protocol_name(&protocol.to_ascii_lowercase()) {
@@ -66,11 +68,19 @@ fn main() {
     writeln!(out, "pub const DEFAULT_UID: u16 = {uid};").unwrap();
     writeln!(out, "pub const ARENA_MM: u16 = {arena_mm};").unwrap();
     writeln!(out, "pub const TX_PERIOD_TICKS: u8 = {tx_period};").unwrap();
-    let (walk_expr, timing_expr) = match walk.to_ascii_lowercase().as_str() {
-        "authors" => ("WalkParams::AUTHORS", "TxTiming::Authors"),
-        "paper" => ("WalkParams::PAPER", "TxTiming::Kilolib"),
+    let walk_expr = match walk.to_ascii_lowercase().as_str() {
+        "authors" => "WalkParams::AUTHORS",
+        "paper" => "WalkParams::PAPER",
         other => {
             eprintln!("error: QS_WALK={other:?}: expected authors or paper");
+            std::process::exit(1);
+        }
+    };
+    let timing_expr = match tx_timing.to_ascii_lowercase().as_str() {
+        "kilolib" => "TxTiming::Kilolib",
+        "authors" => "TxTiming::Authors",
+        other => {
+            eprintln!("error: QS_TX_TIMING={other:?}: expected kilolib or authors");
             std::process::exit(1);
         }
     };
