@@ -41,7 +41,9 @@ fn checksums(dir: &Path) -> BTreeMap<String, String> {
 }
 
 fn render(sums: &BTreeMap<String, String>) -> String {
-    sums.iter().map(|(name, hex)| format!("{hex}  {name}\n")).collect()
+    sums.iter()
+        .map(|(name, hex)| format!("{hex}  {name}\n"))
+        .collect()
 }
 
 #[test]
@@ -53,7 +55,11 @@ fn small_paper_grid_outputs_match_the_committed_checksums() {
     assert_eq!(exp.scenarios.len(), 3);
     for sc in &exp.scenarios {
         assert_eq!(
-            (sc.shape.configs.len(), sc.shape.g_percents.len(), sc.shape.tau_percents.len()),
+            (
+                sc.shape.configs.len(),
+                sc.shape.g_percents.len(),
+                sc.shape.tau_percents.len()
+            ),
             (21, 13, 51),
             "{}: not the paper's whole grid",
             sc.shape.scenario
@@ -82,7 +88,11 @@ fn small_paper_grid_outputs_match_the_committed_checksums() {
         "km_curve.csv",
         "summary.md",
     ] {
-        assert!(got.contains_key(table), "{table} was not written: {:?}", got.keys());
+        assert!(
+            got.contains_key(table),
+            "{table} was not written: {:?}",
+            got.keys()
+        );
     }
     let text = render(&got);
     if std::env::var_os("QS_BLESS_CHECKSUMS").is_some() {
@@ -91,7 +101,10 @@ fn small_paper_grid_outputs_match_the_committed_checksums() {
         return;
     }
     let want = std::fs::read_to_string(list_path()).unwrap_or_else(|e| {
-        panic!("{}: {e}; generate it with QS_BLESS_CHECKSUMS=1 (only for an intended model change)", list_path().display())
+        panic!(
+            "{}: {e}; generate it with QS_BLESS_CHECKSUMS=1 (only for an intended model change)",
+            list_path().display()
+        )
     });
     if text != want {
         // Keep the outputs for a look at what changed.
