@@ -140,6 +140,15 @@ enum Command {
     },
 }
 
+/// ", N stale run files redone" when a sweep found run files of another build or experiment.
+fn stale_note(stale: usize) -> String {
+    if stale == 0 {
+        String::new()
+    } else {
+        format!(" ({stale} of the simulated were stale run files of another build or experiment, redone)")
+    }
+}
+
 fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
     let exp = file.resolve()?;
     let shard = match c.shard {
@@ -159,15 +168,16 @@ fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
     let r = sweep(&exp, &opts)?;
     if let Some(s) = shard {
         let done = r.simulated + r.reused == r.units;
-        eprintln!("shard {s}: {} of its {} runs simulated, {} reused, {:.1} s", r.simulated, r.units, r.reused, r.simulate_s);
+        eprintln!("shard {s}: {} of its {} runs simulated, {} reused{}, {:.1} s", r.simulated, r.units, r.reused, stale_note(r.stale), r.simulate_s);
         eprintln!("{}", if done { format!("shard done; `host-sim merge {}` once every shard is", c.out.display()) } else { "incomplete: run this shard again".into() });
         return Ok(());
     }
     let robot_s: f64 = exp.scenarios.iter().map(|s| s.shape.n as f64).sum::<f64>() * exp.file.runs as f64 * exp.file.duration_s as f64;
     eprintln!(
-        "{} runs simulated, {} reused, simulation {:.1} s, merge and outputs {:.1} s{}",
+        "{} runs simulated, {} reused{}, simulation {:.1} s, merge and outputs {:.1} s{}",
         r.simulated,
         r.reused,
+        stale_note(r.stale),
         r.simulate_s,
         r.merge_s,
         if r.complete { String::new() } else { " (incomplete: run again with --resume)".into() }

@@ -109,6 +109,7 @@ impl std::error::Error for Incomplete {}
 pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
     let mut all = Tables::default();
     let mut missing = Vec::new();
+    let fingerprint = runfile::ModelFingerprint::current(&crate::sweep::experiment_text(&exp.file)?);
     for (si, sc) in exp.scenarios.iter().enumerate() {
         let mut agg = Aggregate::new(&sc.shape);
         for run in 0..exp.file.runs {
@@ -118,8 +119,9 @@ pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
                 Err(e) => Some(Some(e.to_string())),
                 Ok(bytes) => match runfile::decode(&bytes) {
                     Err(e) => Some(Some(e.to_string())),
+                    Ok((f, _)) if f != fingerprint => Some(Some(format!("stale: made by {f}, this is {fingerprint}"))),
                     // Once a run is missing nothing is written; the rest are only checked.
-                    Ok(r) if missing.is_empty() => {
+                    Ok((_, r)) if missing.is_empty() => {
                         agg.add_run(&r)
                             .with_context(|| format!("merging {}", path.display()))?;
                         None

@@ -1,11 +1,16 @@
 //! One finished run on disk: a compact binary file, written atomically.
 //!
-//! Layout (little-endian): magic `QSRUN\0\0\x01`, then the scalar fields of
-//! [`RunResult`], then each array as a u64 length and its elements (`quorum_counts` as one
-//! byte per value when N <= 255; each episode bin as four u32: cell, length, closed, censored),
-//! then an FNV-1a-64 checksum of everything before it. A file
-//! that is truncated, corrupted or of another version reads as an error, and `--resume`
-//! simulates that run again.
+//! Layout (little-endian): magic `QSRUN\0\0\x03`; the [`ModelFingerprint`] (crate version as a
+//! u32 length and UTF-8, the model source hash and the experiment hash as u64); the body's
+//! length as u64; the body compressed with zstd; an FNV-1a-64 checksum of everything before it.
+//! The body holds the scalar fields of [`RunResult`], then each array as a varint length and
+//! its elements as LEB128 varints: `quorum_counts` row by row (one (config, G, tau) over time),
+//! each value as the zigzag difference from the previous second's; `diversity_sum` as zigzag
+//! differences too; each episode bin as (cell difference, length or its difference within a
+//! cell, closed, censored). Most per-second counts repeat the previous second's, so the body
+//! is mostly zero bytes and compresses about 20-fold. A file that is truncated, corrupted or of
+//! another version reads as an error, and `--resume` simulates that run again; one of another
+//! build or experiment reads back with its fingerprint, and is stale ([`ModelFingerprint`]).
 //!
 //! Atomic write: the bytes go to `NAME.tmp`, are synced, and the file is renamed to `NAME`,
 //! so a run file either is complete or does not exist.
@@ -16,8 +21,12 @@ use std::path::Path;
 
 use crate::metrics::{EpisodeBin, RunResult};
 
-/// Version 2: error episodes per (configuration, resilience pair).
-const MAGIC: &[u8; 8] = b"QSRUN\0\0\x02";
+/// Version 3: the fingerprint, and the body delta- and varint-coded and zstd-compressed.
+const MAGIC: &[u8; 8] = b"QSRUN\0\0\x03";
+/// zstd level: the body is mostly zero bytes already, so a fast level loses little.
+const ZSTD_LEVEL: i32 = 3;
+/// A body longer than this is refused before decompressing (the paper's grid needs ~25 MB).
+const MAX_BODY: u64 = 1 << 31;
 
 fn fnv(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -28,35 +37,122 @@ fn fnv(bytes: &[u8]) -> u64 {
     h
 }
 
-/// Encodes a run.
-pub fn encode(r: &RunResult) -> Vec<u8> {
-    let narrow = r.n <= 255 && r.quorum_counts.iter().all(|&c| c <= 255);
-    let mut b = Vec::with_capacity(64 + r.quorum_counts.len() * if narrow { 1 } else { 2 });
-    b.extend_from_slice(MAGIC);
-    b.extend_from_slice(&(r.scenario.len() as u32).to_le_bytes());
-    b.extend_from_slice(r.scenario.as_bytes());
-    for v in [r.run_index, r.n as u32, r.n_configs, r.n_g, r.n_tau, r.duration_s, narrow as u32] {
-        b.extend_from_slice(&v.to_le_bytes());
-    }
-    b.extend_from_slice(&(r.quorum_counts.len() as u64).to_le_bytes());
-    if narrow {
-        b.extend(r.quorum_counts.iter().map(|&c| c as u8));
-    } else {
-        r.quorum_counts.iter().for_each(|c| b.extend_from_slice(&c.to_le_bytes()));
-    }
-    let put32 = |b: &mut Vec<u8>, v: &[u32]| {
-        b.extend_from_slice(&(v.len() as u64).to_le_bytes());
-        v.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
-    };
-    put32(&mut b, &r.latency_s);
-    b.extend_from_slice(&(r.diversity_sum.len() as u64).to_le_bytes());
-    r.diversity_sum.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
-    b.extend_from_slice(&(r.episodes.len() as u64).to_le_bytes());
-    for e in &r.episodes {
-        for v in [e.cell, e.length_s, e.closed, e.censored] {
-            b.extend_from_slice(&v.to_le_bytes());
+/// What made a run file: a file whose fingerprint differs from the current one is stale, so
+/// `--resume` simulates it again and the merge refuses it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ModelFingerprint {
+    /// host-sim's crate version.
+    pub crate_version: String,
+    /// FNV-1a-64 of the sources that can change a result (see `build.rs`).
+    pub source_hash: u64,
+    /// FNV-1a-64 of the experiment, every default filled in (`experiment.toml`'s text).
+    pub experiment_hash: u64,
+}
+
+impl ModelFingerprint {
+    /// This build's fingerprint for the experiment whose `experiment.toml` text is `experiment`.
+    pub fn current(experiment: &str) -> Self {
+        ModelFingerprint {
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            source_hash: u64::from_str_radix(env!("QS_MODEL_SOURCE_HASH"), 16).unwrap_or(0),
+            experiment_hash: fnv(experiment.as_bytes()),
         }
     }
+}
+
+impl core::fmt::Display for ModelFingerprint {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "host-sim {}, model {:016x}, experiment {:016x}",
+            self.crate_version, self.source_hash, self.experiment_hash
+        )
+    }
+}
+
+fn put_varint(b: &mut Vec<u8>, mut v: u64) {
+    while v >= 0x80 {
+        b.push((v as u8) | 0x80);
+        v >>= 7;
+    }
+    b.push(v as u8);
+}
+
+fn zigzag(d: i64) -> u64 {
+    ((d << 1) ^ (d >> 63)) as u64
+}
+
+fn unzigzag(z: u64) -> i64 {
+    ((z >> 1) as i64) ^ -((z & 1) as i64)
+}
+
+/// The uncompressed body.
+fn encode_body(r: &RunResult) -> Vec<u8> {
+    let mut b = Vec::with_capacity(r.quorum_counts.len() + 4 * r.episodes.len() + 1024);
+    put_varint(&mut b, r.scenario.len() as u64);
+    b.extend_from_slice(r.scenario.as_bytes());
+    for v in [
+        r.run_index,
+        r.n as u32,
+        r.n_configs,
+        r.n_g,
+        r.n_tau,
+        r.duration_s,
+    ] {
+        put_varint(&mut b, u64::from(v));
+    }
+    put_varint(&mut b, r.quorum_counts.len() as u64);
+    let row = (r.duration_s as usize).max(1);
+    for counts in r.quorum_counts.chunks(row) {
+        let mut prev = 0i64;
+        for &c in counts {
+            put_varint(&mut b, zigzag(i64::from(c) - prev));
+            prev = i64::from(c);
+        }
+    }
+    put_varint(&mut b, r.latency_s.len() as u64);
+    r.latency_s
+        .iter()
+        .for_each(|&x| put_varint(&mut b, u64::from(x)));
+    put_varint(&mut b, r.diversity_sum.len() as u64);
+    let mut prev = 0u64;
+    for &x in &r.diversity_sum {
+        put_varint(&mut b, zigzag(x.wrapping_sub(prev) as i64));
+        prev = x;
+    }
+    put_varint(&mut b, r.episodes.len() as u64);
+    let (mut cell, mut length) = (0u32, 0u32);
+    for e in &r.episodes {
+        let same_cell = e.cell == cell;
+        put_varint(&mut b, u64::from(e.cell.wrapping_sub(cell)));
+        put_varint(
+            &mut b,
+            u64::from(if same_cell {
+                e.length_s.wrapping_sub(length)
+            } else {
+                e.length_s
+            }),
+        );
+        put_varint(&mut b, u64::from(e.closed));
+        put_varint(&mut b, u64::from(e.censored));
+        (cell, length) = (e.cell, e.length_s);
+    }
+    b
+}
+
+/// Encodes a run made by the build and experiment of `fingerprint`.
+pub fn encode(r: &RunResult, fingerprint: &ModelFingerprint) -> Vec<u8> {
+    let body = encode_body(r);
+    // Compressing a Vec into a Vec cannot fail but on allocation; the plain body is kept then.
+    let packed = zstd::bulk::compress(&body, ZSTD_LEVEL).unwrap_or_default();
+    let mut b = Vec::with_capacity(packed.len() + 64);
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&(fingerprint.crate_version.len() as u32).to_le_bytes());
+    b.extend_from_slice(fingerprint.crate_version.as_bytes());
+    b.extend_from_slice(&fingerprint.source_hash.to_le_bytes());
+    b.extend_from_slice(&fingerprint.experiment_hash.to_le_bytes());
+    b.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    b.extend_from_slice(&packed);
     let h = fnv(&b);
     b.extend_from_slice(&h.to_le_bytes());
     b
@@ -88,65 +184,101 @@ impl<'a> Reader<'a> {
         Ok(a)
     }
     fn u32(&mut self) -> Result<u32, DecodeError> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap_or([0; 4])))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().unwrap_or([0; 4]),
+        ))
     }
     fn u64(&mut self) -> Result<u64, DecodeError> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap_or([0; 8])))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().unwrap_or([0; 8]),
+        ))
     }
-    fn len(&mut self, width: usize) -> Result<usize, DecodeError> {
-        let n = self.u64()?;
-        if n > (self.b.len() / width) as u64 {
+    fn varint(&mut self) -> Result<u64, DecodeError> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let byte = *self.take(1)?.first().unwrap_or(&0);
+            v |= u64::from(byte & 0x7f) << shift;
+            if byte & 0x80 == 0 {
+                return Ok(v);
+            }
+        }
+        Err(DecodeError("varint longer than 64 bits"))
+    }
+    fn varint32(&mut self) -> Result<u32, DecodeError> {
+        u32::try_from(self.varint()?).map_err(|_| DecodeError("value out of range"))
+    }
+    /// An array length: every element takes at least one byte.
+    fn len(&mut self) -> Result<usize, DecodeError> {
+        let n = self.varint()?;
+        if n > self.b.len() as u64 {
             return Err(DecodeError("array longer than the file"));
         }
         Ok(n as usize)
     }
-    fn vec32(&mut self) -> Result<Vec<u32>, DecodeError> {
-        let n = self.len(4)?;
-        Ok(self.take(n * 4)?.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
-    }
 }
 
-/// Decodes a run; never panics on any bytes.
-pub fn decode(bytes: &[u8]) -> Result<RunResult, DecodeError> {
-    if bytes.len() < MAGIC.len() + 8 || &bytes[..8] != MAGIC {
-        return Err(DecodeError("not a run file of this version"));
+fn decode_body(body: &[u8]) -> Result<RunResult, DecodeError> {
+    let mut r = Reader { b: body };
+    let name_len = r.len()?;
+    let scenario = String::from_utf8(r.take(name_len)?.to_vec())
+        .map_err(|_| DecodeError("scenario name is not UTF-8"))?;
+    let (run_index, n, n_configs, n_g, n_tau, duration_s) = (
+        r.varint32()?,
+        r.varint32()?,
+        r.varint32()?,
+        r.varint32()?,
+        r.varint32()?,
+        r.varint32()?,
+    );
+    if n > u32::from(u16::MAX) {
+        return Err(DecodeError("robot count out of range"));
     }
-    let (body, sum) = bytes.split_at(bytes.len() - 8);
-    if fnv(body).to_le_bytes() != sum {
-        return Err(DecodeError("checksum mismatch"));
+    let len = r.len()?;
+    let row = (duration_s as usize).max(1);
+    let mut q = Vec::with_capacity(len);
+    let mut prev = 0i64;
+    for i in 0..len {
+        if i % row == 0 {
+            prev = 0;
+        }
+        let v = prev.wrapping_add(unzigzag(r.varint()?));
+        let c = u16::try_from(v).map_err(|_| DecodeError("quorum count out of range"))?;
+        q.push(c);
+        prev = v;
     }
-    let mut r = Reader { b: &body[8..] };
-    let name_len = r.u32()? as usize;
-    let scenario = String::from_utf8(r.take(name_len)?.to_vec()).map_err(|_| DecodeError("scenario name is not UTF-8"))?;
-    let (run_index, n, n_configs, n_g, n_tau, duration_s, narrow) = (r.u32()?, r.u32()?, r.u32()?, r.u32()?, r.u32()?, r.u32()?, r.u32()?);
-    let q = if narrow == 1 {
-        let len = r.len(1)?;
-        r.take(len)?.iter().map(|&c| c as u16).collect()
-    } else {
-        let len = r.len(2)?;
-        r.take(len * 2)?.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]])).collect()
-    };
-    let latency_s = r.vec32()?;
-    let dn = r.len(8)?;
-    let diversity_sum = r
-        .take(dn * 8)?
-        .chunks_exact(8)
-        .map(|c| u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-        .collect();
-    let en = r.len(16)?;
-    let episodes = r
-        .take(en * 16)?
-        .chunks_exact(16)
-        .map(|c| {
-            let word = |i: usize| u32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
-            EpisodeBin { cell: word(0), length_s: word(4), closed: word(8), censored: word(12) }
-        })
-        .collect();
+    let len = r.len()?;
+    let latency_s = (0..len)
+        .map(|_| r.varint32())
+        .collect::<Result<Vec<_>, _>>()?;
+    let len = r.len()?;
+    let mut diversity_sum = Vec::with_capacity(len);
+    let mut prev = 0u64;
+    for _ in 0..len {
+        prev = prev.wrapping_add(unzigzag(r.varint()?) as u64);
+        diversity_sum.push(prev);
+    }
+    let len = r.len()?;
+    let mut episodes = Vec::with_capacity(len);
+    let (mut cell, mut length) = (0u32, 0u32);
+    for _ in 0..len {
+        let cell_step = r.varint32()?;
+        let length_part = r.varint32()?;
+        let next_cell = cell.wrapping_add(cell_step);
+        let next_length = if cell_step == 0 {
+            length.wrapping_add(length_part)
+        } else {
+            length_part
+        };
+        (cell, length) = (next_cell, next_length);
+        episodes.push(EpisodeBin {
+            cell,
+            length_s: length,
+            closed: r.varint32()?,
+            censored: r.varint32()?,
+        });
+    }
     if !r.b.is_empty() {
         return Err(DecodeError("trailing bytes"));
-    }
-    if n > u16::MAX as u32 {
-        return Err(DecodeError("robot count out of range"));
     }
     Ok(RunResult {
         scenario,
@@ -161,6 +293,40 @@ pub fn decode(bytes: &[u8]) -> Result<RunResult, DecodeError> {
         diversity_sum,
         episodes,
     })
+}
+
+/// Decodes a run and the fingerprint of what made it; never panics on any bytes.
+pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError> {
+    if bytes.len() < MAGIC.len() + 8 || &bytes[..8] != MAGIC {
+        return Err(DecodeError("not a run file of this version"));
+    }
+    let (head, sum) = bytes.split_at(bytes.len() - 8);
+    if fnv(head).to_le_bytes() != sum {
+        return Err(DecodeError("checksum mismatch"));
+    }
+    let mut r = Reader { b: &head[8..] };
+    let version_len = r.u32()? as usize;
+    let crate_version = String::from_utf8(r.take(version_len)?.to_vec())
+        .map_err(|_| DecodeError("crate version is not UTF-8"))?;
+    let (source_hash, experiment_hash) = (r.u64()?, r.u64()?);
+    let body_len = r.u64()?;
+    if body_len > MAX_BODY {
+        return Err(DecodeError("body too long"));
+    }
+    let body = zstd::bulk::decompress(r.b, body_len as usize)
+        .map_err(|_| DecodeError("body does not decompress"))?;
+    if body.len() as u64 != body_len {
+        return Err(DecodeError("body length mismatch"));
+    }
+    let run = decode_body(&body)?;
+    Ok((
+        ModelFingerprint {
+            crate_version,
+            source_hash,
+            experiment_hash,
+        },
+        run,
+    ))
 }
 
 /// Writes `bytes` to `path` atomically (temporary file, sync, rename).
@@ -179,8 +345,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// `path`. Returns whether this call created it. Concurrent shards writing the same
 /// experiment file this way never see a partial file and never overwrite one another.
 pub fn write_once(path: &Path, bytes: &[u8]) -> std::io::Result<bool> {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
     let tmp = path.with_file_name(format!(".{name}.{}.{nanos}.tmp", std::process::id()));
     {
         let mut f = fs::File::create(&tmp)?;
@@ -197,8 +369,8 @@ pub fn write_once(path: &Path, bytes: &[u8]) -> std::io::Result<bool> {
     }
 }
 
-/// Reads a run file.
-pub fn read(path: &Path) -> anyhow::Result<RunResult> {
+/// Reads a run file and the fingerprint of what made it.
+pub fn read(path: &Path) -> anyhow::Result<(ModelFingerprint, RunResult)> {
     let bytes = fs::read(path)?;
     decode(&bytes).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
@@ -220,18 +392,94 @@ mod tests {
             latency_s: vec![3, 1, 2, 3],
             diversity_sum: vec![1, 2, 3, 4, 5, 6],
             episodes: vec![
-                EpisodeBin { cell: 0, length_s: 1, closed: 4, censored: 0 },
-                EpisodeBin { cell: 3, length_s: 2, closed: 0, censored: 1 },
+                EpisodeBin {
+                    cell: 0,
+                    length_s: 1,
+                    closed: 4,
+                    censored: 0,
+                },
+                EpisodeBin {
+                    cell: 3,
+                    length_s: 2,
+                    closed: 0,
+                    censored: 1,
+                },
             ],
         }
     }
 
+    fn fp() -> ModelFingerprint {
+        ModelFingerprint::current("seed = 1\n")
+    }
+
     #[test]
     fn round_trip_narrow_and_wide() {
-        for n in [25, 300] {
+        for n in [25, 300, u16::MAX] {
             let r = sample(n);
-            assert_eq!(decode(&encode(&r)).unwrap(), r);
+            let (f, back) = decode(&encode(&r, &fp())).unwrap();
+            assert_eq!((f, back), (fp(), r));
         }
+    }
+
+    #[test]
+    fn round_trip_extremes() {
+        let mut r = sample(u16::MAX);
+        r.quorum_counts = vec![u16::MAX, 0, u16::MAX, 7, 0, 0, 1, u16::MAX, 2, 0, 0, 0];
+        r.diversity_sum = vec![u64::MAX, 0, 1, u64::MAX - 1, 5, 5];
+        r.latency_s = vec![u32::MAX, 0, 3, 3];
+        r.episodes = vec![
+            EpisodeBin {
+                cell: 0,
+                length_s: 3,
+                closed: u32::MAX,
+                censored: 0,
+            },
+            EpisodeBin {
+                cell: 0,
+                length_s: 9,
+                closed: 1,
+                censored: 2,
+            },
+            EpisodeBin {
+                cell: 5,
+                length_s: 1,
+                closed: 0,
+                censored: 1,
+            },
+            EpisodeBin {
+                cell: u32::MAX,
+                length_s: u32::MAX,
+                closed: 1,
+                censored: 1,
+            },
+        ];
+        assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
+    }
+
+    #[test]
+    fn the_fingerprint_names_the_build_and_the_experiment() {
+        let a = ModelFingerprint::current("seed = 1\n");
+        assert_eq!(a.crate_version, env!("CARGO_PKG_VERSION"));
+        assert_ne!(a.source_hash, 0);
+        assert_ne!(a, ModelFingerprint::current("seed = 2\n"));
+        let other_build = ModelFingerprint {
+            source_hash: a.source_hash ^ 1,
+            ..a.clone()
+        };
+        assert_eq!(
+            decode(&encode(&sample(25), &other_build)).unwrap().0,
+            other_build
+        );
+    }
+
+    #[test]
+    fn the_old_format_is_refused() {
+        let mut b = encode(&sample(25), &fp());
+        b[7] = 2;
+        assert_eq!(
+            decode(&b).unwrap_err(),
+            DecodeError("not a run file of this version")
+        );
     }
 
     #[test]
@@ -247,7 +495,7 @@ mod tests {
 
     #[test]
     fn damage_is_detected() {
-        let b = encode(&sample(25));
+        let b = encode(&sample(25), &fp());
         for cut in [0, 5, 20, b.len() - 1] {
             assert!(decode(&b[..cut]).is_err());
         }

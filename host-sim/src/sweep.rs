@@ -60,6 +60,8 @@ pub struct SweepReport {
     pub simulated: usize,
     /// Runs found finished in the directory (of this call's units).
     pub reused: usize,
+    /// Run files found intact but made by another build or experiment, simulated again.
+    pub stale: usize,
     /// Units this call is responsible for: the whole experiment, or one shard's share.
     pub units: usize,
     /// Whether every run is finished and the outputs were written (never for a shard).
@@ -72,13 +74,24 @@ pub struct SweepReport {
     pub stats: RunStats,
 }
 
+/// What a run's file holds when a sweep starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum RunFileState {
+    /// Intact, of this build and experiment: kept.
+    Finished,
+    /// Intact, of another build or experiment: simulated again.
+    Stale,
+    /// Absent or damaged: simulated.
+    Missing,
+}
+
 /// Path of one run's file.
 pub fn run_path(out: &Path, scenario: &str, run: u32) -> PathBuf {
     out.join("runs").join(scenario).join(format!("run-{run:05}.qsrun"))
 }
 
 /// The experiment as `experiment.toml` holds it.
-fn experiment_text(file: &ExperimentFile) -> Result<String> {
+pub fn experiment_text(file: &ExperimentFile) -> Result<String> {
     toml::to_string(file).context("serialising the experiment")
 }
 
@@ -153,18 +166,29 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
     }
     let jobs = if opts.jobs == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { opts.jobs };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
-    // A finished run is one whose file reads back intact.
-    let done: Vec<bool> = pool.install(|| {
+    // A finished run is one whose file reads back intact and was made by this build and
+    // experiment; an intact file of another is stale.
+    let fingerprint = runfile::ModelFingerprint::current(&experiment_text(&exp.file)?);
+    let found: Vec<RunFileState> = pool.install(|| {
         tasks
             .par_iter()
             .map(|&(si, run)| {
                 let p = run_path(out, &exp.scenarios[si].shape.scenario, run);
-                p.exists() && runfile::read(&p).is_ok()
+                match p.exists().then(|| runfile::read(&p)) {
+                    Some(Ok((f, _))) if f == fingerprint => RunFileState::Finished,
+                    Some(Ok(_)) => RunFileState::Stale,
+                    _ => RunFileState::Missing,
+                }
             })
             .collect()
     });
-    let todo: Vec<(usize, u32)> = tasks.iter().zip(&done).filter(|(_, &d)| !d).map(|(t, _)| *t).collect();
-    let mut report = SweepReport { reused: tasks.len() - todo.len(), units: tasks.len(), ..Default::default() };
+    let todo: Vec<(usize, u32)> = tasks.iter().zip(&found).filter(|(_, &f)| f != RunFileState::Finished).map(|(t, _)| *t).collect();
+    let mut report = SweepReport {
+        reused: tasks.len() - todo.len(),
+        stale: found.iter().filter(|&&f| f == RunFileState::Stale).count(),
+        units: tasks.len(),
+        ..Default::default()
+    };
 
     let bar = if opts.progress { ProgressBar::new(todo.len() as u64) } else { ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden()) };
     bar.set_style(
@@ -192,7 +216,7 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
                     traces.write(&dir).with_context(|| format!("writing traces into {}", dir.display()))?;
                 }
                 let path = run_path(out, &sc.shape.scenario, run);
-                runfile::write_atomic(&path, &runfile::encode(&result)).with_context(|| format!("writing {}", path.display()))?;
+                runfile::write_atomic(&path, &runfile::encode(&result, &fingerprint)).with_context(|| format!("writing {}", path.display()))?;
                 bar.inc(1);
                 Ok(Some(stats))
             })

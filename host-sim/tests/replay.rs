@@ -18,10 +18,11 @@ fn hd25(duration_s: u32) -> host_sim::experiment::Experiment {
 fn check_against_sweep(exp: &host_sim::experiment::Experiment, run: u32, choice: &ReplayChoice) {
     let sc = &exp.scenarios[0];
     let (sweep_run, _) = simulate(exp, sc, run).unwrap();
+    let fp = runfile::ModelFingerprint::current("");
     let (replayed, rec) = record_run(exp, &sc.shape.scenario, run, choice).unwrap();
     assert_eq!(
-        runfile::encode(&sweep_run),
-        runfile::encode(&replayed),
+        runfile::encode(&sweep_run, &fp),
+        runfile::encode(&replayed, &fp),
         "the replay's run differs from the sweep's"
     );
 

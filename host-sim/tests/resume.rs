@@ -1,9 +1,11 @@
-//! An interrupted sweep, resumed, equals an uninterrupted one; damaged run files are redone.
+//! An interrupted sweep, resumed, equals an uninterrupted one; damaged run files are redone, and
+//! so are intact ones of another build or experiment (stale), which the merge also refuses.
 
 mod common_support;
 
 use common_support::{assert_same_tree, small_experiment};
-use host_sim::sweep::{run_path, sweep, SweepOptions};
+use host_sim::runfile::{self, ModelFingerprint};
+use host_sim::sweep::{experiment_text, run_path, sweep, SweepOptions};
 
 fn opts(out: &std::path::Path, resume: bool, stop_after: Option<usize>) -> SweepOptions {
     SweepOptions { out: out.into(), jobs: 2, resume, progress: false, stop_after, skip_figures: true, trace: Vec::new(), shard: None }
@@ -44,4 +46,31 @@ fn resume_refuses_another_experiment() {
     other.seed = 7;
     let e = sweep(&other.resolve().unwrap(), &opts(dir.path(), true, None)).unwrap_err();
     assert!(e.to_string().contains("different experiment"), "{e}");
+}
+
+#[test]
+fn stale_run_files_are_redone_and_counted_and_never_merged() {
+    let exp = small_experiment(2, 20).resolve().unwrap();
+    let (whole, dir) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    assert!(sweep(&exp, &opts(whole.path(), false, None)).unwrap().complete);
+    assert!(sweep(&exp, &opts(dir.path(), false, None)).unwrap().complete);
+    let current = ModelFingerprint::current(&experiment_text(&exp.file).unwrap());
+    // Two intact runs, as another build (model source) and another crate version made them.
+    let builds = [
+        ModelFingerprint { source_hash: current.source_hash ^ 1, ..current.clone() },
+        ModelFingerprint { crate_version: "0.0.0".into(), ..current.clone() },
+    ];
+    for (path, fp) in [run_path(dir.path(), "small25", 1), run_path(dir.path(), "tiny10", 0)].iter().zip(&builds) {
+        let (found, run) = runfile::read(path).unwrap();
+        assert_eq!(found, current);
+        runfile::write_atomic(path, &runfile::encode(&run, fp)).unwrap();
+    }
+    // The merge names a stale run and writes nothing.
+    let e = host_sim::merge::merge(&exp, dir.path()).unwrap_err();
+    assert!(e.to_string().contains("small25 run 1 (damaged: stale: made by host-sim"), "{e}");
+    let again = sweep(&exp, &opts(dir.path(), true, None)).unwrap();
+    assert!(again.complete);
+    assert_eq!((again.stale, again.simulated, again.reused), (2, 2, 2));
+    assert_eq!(runfile::read(&run_path(dir.path(), "tiny10", 0)).unwrap().0, current);
+    assert_same_tree(whole.path(), dir.path());
 }
