@@ -213,7 +213,21 @@ fn replay(scenario: Option<String>, run: u32, config: Option<PathBuf>, out: &std
     Ok(())
 }
 
+/// Large buffers (a run's accumulator, about 45 MB at the paper's grid) are mapped and unmapped
+/// one by one instead of staying in a worker thread's malloc arena after the run: glibc's
+/// adaptive threshold would otherwise keep every thread's last run resident through the merge.
+/// Measured on `reproduce --runs 1` (3 runs, 2 threads): peak RSS 186 MB without, 110 MB with.
+fn return_large_buffers_to_the_system() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets a tuning parameter of glibc's allocator; it is called before any
+    // other thread exists, and 256 KiB is a valid M_MMAP_THRESHOLD (at most 32 MiB).
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 * 1024);
+    }
+}
+
 fn main() -> ExitCode {
+    return_large_buffers_to_the_system();
     let cli = Cli::parse();
     let result = match cli.command {
         None => {

@@ -117,15 +117,17 @@ pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
             let damage = match std::fs::read(&path) {
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => Some(None),
                 Err(e) => Some(Some(e.to_string())),
-                Ok(bytes) => match runfile::decode(&bytes) {
+                Ok(bytes) => match runfile::fingerprint(&bytes) {
                     Err(e) => Some(Some(e.to_string())),
-                    Ok((f, _)) if f != fingerprint => Some(Some(format!("stale: made by {f}, this is {fingerprint}"))),
+                    Ok(f) if f != fingerprint => Some(Some(format!("stale: made by {f}, this is {fingerprint}"))),
                     // Once a run is missing nothing is written; the rest are only checked.
-                    Ok((_, r)) if missing.is_empty() => {
-                        agg.add_run(&r)
-                            .with_context(|| format!("merging {}", path.display()))?;
-                        None
-                    }
+                    Ok(_) if missing.is_empty() => match runfile::decode_adding(&bytes, &mut agg.quorum_sum) {
+                        Err(e) => Some(Some(e.to_string())),
+                        Ok((_, r)) => {
+                            agg.add_run_counted(&r).with_context(|| format!("merging {}", path.display()))?;
+                            None
+                        }
+                    },
                     Ok(_) => None,
                 },
             };

@@ -193,10 +193,62 @@ impl<'a> Reader<'a> {
             self.take(8)?.try_into().unwrap_or([0; 8]),
         ))
     }
+}
+
+/// The compressed body, read a byte at a time through a small buffer, so that a run's
+/// ~14 MB of varints never sit in memory at once.
+struct BodyReader<'a> {
+    zstd: zstd::stream::read::Decoder<'a, &'a [u8]>,
+    buf: Box<[u8]>,
+    pos: usize,
+    end: usize,
+    /// Body bytes not yet read, by the header's length.
+    remaining: u64,
+}
+
+impl<'a> BodyReader<'a> {
+    fn new(packed: &'a [u8], body_len: u64) -> Result<Self, DecodeError> {
+        let zstd = zstd::stream::read::Decoder::with_buffer(packed)
+            .map_err(|_| DecodeError("body does not decompress"))?;
+        Ok(BodyReader {
+            zstd,
+            buf: vec![0; 1 << 16].into_boxed_slice(),
+            pos: 0,
+            end: 0,
+            remaining: body_len,
+        })
+    }
+
+    fn byte(&mut self) -> Result<u8, DecodeError> {
+        if self.pos == self.end {
+            if self.remaining == 0 {
+                return Err(DecodeError("truncated"));
+            }
+            let want = self
+                .buf
+                .len()
+                .min(usize::try_from(self.remaining).unwrap_or(usize::MAX));
+            let got = std::io::Read::read(&mut self.zstd, &mut self.buf[..want])
+                .map_err(|_| DecodeError("body does not decompress"))?;
+            if got == 0 {
+                return Err(DecodeError("body length mismatch"));
+            }
+            (self.pos, self.end) = (0, got);
+            self.remaining -= got as u64;
+        }
+        let b = self.buf[self.pos];
+        self.pos += 1;
+        Ok(b)
+    }
+
+    fn take(&mut self, n: usize) -> Result<Vec<u8>, DecodeError> {
+        (0..n).map(|_| self.byte()).collect()
+    }
+
     fn varint(&mut self) -> Result<u64, DecodeError> {
         let mut v = 0u64;
         for shift in (0..64).step_by(7) {
-            let byte = *self.take(1)?.first().unwrap_or(&0);
+            let byte = self.byte()?;
             v |= u64::from(byte & 0x7f) << shift;
             if byte & 0x80 == 0 {
                 return Ok(v);
@@ -204,23 +256,43 @@ impl<'a> Reader<'a> {
         }
         Err(DecodeError("varint longer than 64 bits"))
     }
+
     fn varint32(&mut self) -> Result<u32, DecodeError> {
         u32::try_from(self.varint()?).map_err(|_| DecodeError("value out of range"))
     }
+
     /// An array length: every element takes at least one byte.
     fn len(&mut self) -> Result<usize, DecodeError> {
         let n = self.varint()?;
-        if n > self.b.len() as u64 {
+        if n > self.remaining + (self.end - self.pos) as u64 {
             return Err(DecodeError("array longer than the file"));
         }
-        Ok(n as usize)
+        usize::try_from(n).map_err(|_| DecodeError("array longer than the file"))
+    }
+
+    /// The body must end exactly here, and the compressed stream with it.
+    fn finish(mut self) -> Result<(), DecodeError> {
+        let mut one = [0u8; 1];
+        let more = std::io::Read::read(&mut self.zstd, &mut one)
+            .map_err(|_| DecodeError("body does not decompress"))?;
+        if self.pos != self.end || self.remaining != 0 || more != 0 {
+            return Err(DecodeError("trailing bytes"));
+        }
+        Ok(())
     }
 }
 
-fn decode_body(body: &[u8]) -> Result<RunResult, DecodeError> {
-    let mut r = Reader { b: body };
+/// Where a run's quorum counts go as they are decoded.
+enum QuorumSink<'s> {
+    /// Into the returned run.
+    Keep,
+    /// Added into these sums (the merge's); the returned run's `quorum_counts` stays empty.
+    Add(&'s mut [u32]),
+}
+
+fn decode_body(mut r: BodyReader<'_>, mut sink: QuorumSink<'_>) -> Result<RunResult, DecodeError> {
     let name_len = r.len()?;
-    let scenario = String::from_utf8(r.take(name_len)?.to_vec())
+    let scenario = String::from_utf8(r.take(name_len)?)
         .map_err(|_| DecodeError("scenario name is not UTF-8"))?;
     let (run_index, n, n_configs, n_g, n_tau, duration_s) = (
         r.varint32()?,
@@ -235,7 +307,14 @@ fn decode_body(body: &[u8]) -> Result<RunResult, DecodeError> {
     }
     let len = r.len()?;
     let row = (duration_s as usize).max(1);
-    let mut q = Vec::with_capacity(len);
+    let mut q = Vec::new();
+    match &sink {
+        QuorumSink::Keep => q.reserve_exact(len),
+        QuorumSink::Add(sums) if sums.len() != len => {
+            return Err(DecodeError("quorum counts do not match the scenario"))
+        }
+        QuorumSink::Add(_) => {}
+    }
     let mut prev = 0i64;
     for i in 0..len {
         if i % row == 0 {
@@ -243,7 +322,10 @@ fn decode_body(body: &[u8]) -> Result<RunResult, DecodeError> {
         }
         let v = prev.wrapping_add(unzigzag(r.varint()?));
         let c = u16::try_from(v).map_err(|_| DecodeError("quorum count out of range"))?;
-        q.push(c);
+        match &mut sink {
+            QuorumSink::Keep => q.push(c),
+            QuorumSink::Add(sums) => sums[i] += u32::from(c),
+        }
         prev = v;
     }
     let len = r.len()?;
@@ -277,9 +359,7 @@ fn decode_body(body: &[u8]) -> Result<RunResult, DecodeError> {
             censored: r.varint32()?,
         });
     }
-    if !r.b.is_empty() {
-        return Err(DecodeError("trailing bytes"));
-    }
+    r.finish()?;
     Ok(RunResult {
         scenario,
         run_index,
@@ -295,8 +375,9 @@ fn decode_body(body: &[u8]) -> Result<RunResult, DecodeError> {
     })
 }
 
-/// Decodes a run and the fingerprint of what made it; never panics on any bytes.
-pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError> {
+/// Checks a file's version and checksum and reads its fingerprint; returns the compressed
+/// body and its length too.
+fn open(bytes: &[u8]) -> Result<(ModelFingerprint, &[u8], u64), DecodeError> {
     if bytes.len() < MAGIC.len() + 8 || &bytes[..8] != MAGIC {
         return Err(DecodeError("not a run file of this version"));
     }
@@ -313,20 +394,41 @@ pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError
     if body_len > MAX_BODY {
         return Err(DecodeError("body too long"));
     }
-    let body = zstd::bulk::decompress(r.b, body_len as usize)
-        .map_err(|_| DecodeError("body does not decompress"))?;
-    if body.len() as u64 != body_len {
-        return Err(DecodeError("body length mismatch"));
-    }
-    let run = decode_body(&body)?;
-    Ok((
-        ModelFingerprint {
-            crate_version,
-            source_hash,
-            experiment_hash,
-        },
-        run,
-    ))
+    let fingerprint = ModelFingerprint {
+        crate_version,
+        source_hash,
+        experiment_hash,
+    };
+    Ok((fingerprint, r.b, body_len))
+}
+
+/// The fingerprint of what made a run file, after checking its version and checksum.
+pub fn fingerprint(bytes: &[u8]) -> Result<ModelFingerprint, DecodeError> {
+    open(bytes).map(|(f, _, _)| f)
+}
+
+/// Decodes a run and the fingerprint of what made it; never panics on any bytes.
+pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError> {
+    let (fingerprint, packed, body_len) = open(bytes)?;
+    let run = decode_body(BodyReader::new(packed, body_len)?, QuorumSink::Keep)?;
+    Ok((fingerprint, run))
+}
+
+/// Decodes a run, adding its quorum counts into `quorum_sum` (same layout, same length, or an
+/// error) instead of keeping them: the returned run's `quorum_counts` is empty. The merge uses
+/// it so that no run's counts are ever held whole. An error after the counts were added (only a
+/// file with a valid checksum but a bad body) leaves `quorum_sum` partly added: the merge then
+/// writes nothing. Never panics on any bytes.
+pub fn decode_adding(
+    bytes: &[u8],
+    quorum_sum: &mut [u32],
+) -> Result<(ModelFingerprint, RunResult), DecodeError> {
+    let (fingerprint, packed, body_len) = open(bytes)?;
+    let run = decode_body(
+        BodyReader::new(packed, body_len)?,
+        QuorumSink::Add(quorum_sum),
+    )?;
+    Ok((fingerprint, run))
 }
 
 /// Writes `bytes` to `path` atomically (temporary file, sync, rename).
@@ -454,6 +556,29 @@ mod tests {
             },
         ];
         assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
+    }
+
+    #[test]
+    fn decode_adding_adds_the_counts_it_does_not_keep() {
+        let r = sample(25);
+        let bytes = encode(&r, &fp());
+        let mut sums: Vec<u32> = (0..12).collect();
+        let (_, back) = decode_adding(&bytes, &mut sums).unwrap();
+        assert!(back.quorum_counts.is_empty());
+        let want: Vec<u32> = (0..12)
+            .zip(&r.quorum_counts)
+            .map(|(i, &c)| i + u32::from(c))
+            .collect();
+        assert_eq!(sums, want);
+        assert_eq!(
+            RunResult {
+                quorum_counts: r.quorum_counts.clone(),
+                ..back
+            },
+            r
+        );
+        let mut short = vec![0u32; 11];
+        assert!(decode_adding(&bytes, &mut short).is_err());
     }
 
     #[test]

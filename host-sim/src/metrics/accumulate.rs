@@ -333,6 +333,35 @@ impl Aggregate {
 
     /// Adds one run; runs must come in strictly ascending run index and match the shape.
     pub fn add_run(&mut self, run: &RunResult) -> Result<(), MetricsError> {
+        if run.quorum_counts.len() != self.quorum_sum.len() {
+            return Err(self.shape_error(run));
+        }
+        self.check(run)?;
+        for (sum, &c) in self.quorum_sum.iter_mut().zip(&run.quorum_counts) {
+            *sum += u32::from(c);
+        }
+        self.add_rest(run);
+        Ok(())
+    }
+
+    /// Adds one run whose quorum counts were already added into [`Aggregate::quorum_sum`] (by
+    /// [`crate::runfile::decode_adding`], so that no run's counts are held whole); `run`'s own
+    /// `quorum_counts` are ignored. The same checks as [`Aggregate::add_run`] otherwise.
+    pub fn add_run_counted(&mut self, run: &RunResult) -> Result<(), MetricsError> {
+        self.check(run)?;
+        self.add_rest(run);
+        Ok(())
+    }
+
+    fn shape_error(&self, run: &RunResult) -> MetricsError {
+        MetricsError::Shape(format!(
+            "run {} of scenario {} does not match the scenario shape of {}",
+            run.run_index, run.scenario, self.shape.scenario
+        ))
+    }
+
+    /// The shape (but the quorum counts' length) and the run order.
+    fn check(&self, run: &RunResult) -> Result<(), MetricsError> {
         let s = &self.shape;
         let same_shape = run.scenario == s.scenario
             && run.n == s.n
@@ -340,7 +369,6 @@ impl Aggregate {
             && run.n_g as usize == s.g_percents.len()
             && run.n_tau as usize == s.tau_percents.len()
             && run.duration_s == s.duration_s
-            && run.quorum_counts.len() == self.quorum_sum.len()
             && run.latency_s.len() * s.duration_s as usize == self.quorum_sum.len()
             && run.diversity_sum.len() == self.diversity_sum.len();
         let stride = s.duration_s as usize + 1;
@@ -350,10 +378,7 @@ impl Aggregate {
                 && (b.cell as usize + 1) * stride <= self.episodes_closed.len()
         });
         if !same_shape || !bins_fit {
-            return Err(MetricsError::Shape(format!(
-                "run {} of scenario {} does not match the scenario shape of {}",
-                run.run_index, run.scenario, s.scenario
-            )));
+            return Err(self.shape_error(run));
         }
         if self
             .run_indices
@@ -366,9 +391,12 @@ impl Aggregate {
                 self.run_indices.last().copied().unwrap_or(0)
             )));
         }
-        for (sum, &c) in self.quorum_sum.iter_mut().zip(&run.quorum_counts) {
-            *sum += u32::from(c);
-        }
+        Ok(())
+    }
+
+    /// Everything of a checked run but its quorum counts.
+    fn add_rest(&mut self, run: &RunResult) {
+        let stride = self.shape.duration_s as usize + 1;
         for (sum, &d) in self.diversity_sum.iter_mut().zip(&run.diversity_sum) {
             *sum += d;
         }
@@ -379,7 +407,6 @@ impl Aggregate {
         }
         self.latency_by_run.push(run.latency_s.clone());
         self.run_indices.push(run.run_index);
-        Ok(())
     }
 
     /// Number of runs merged so far (R).
