@@ -21,4 +21,5 @@ pub mod bench;
 pub mod merge;
 pub mod runfile;
 pub mod shard;
+pub mod scale;
 pub mod sweep;

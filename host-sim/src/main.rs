@@ -129,6 +129,22 @@ enum Command {
         #[arg(long = "scenario")]
         scenarios: Vec<String>,
     },
+    /// Cost of one run against the swarm size at constant density (HD100's), each N in a child
+    /// process: robot-seconds per core-second and peak memory; writes scale.csv and fig_scale.
+    Scale {
+        /// Swarm sizes (comma-separated; at most 1000, the ARK's ids).
+        #[arg(long, value_delimiter = ',', default_values_t = [25u16, 100, 1000])]
+        robots: Vec<u16>,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 120)]
+        duration: u32,
+        /// Directory for scale.csv and fig_scale.png|svg.
+        #[arg(long, default_value = "scale")]
+        out: PathBuf,
+        /// Run only this N in this process and print its figures (the children's side).
+        #[arg(long, hide = true)]
+        one: Option<u16>,
+    },
     /// Merge the runs that shards wrote into OUT: tables, summary, figures, manifest. Lists the
     /// missing runs and fails, writing nothing, unless every run is there.
     Merge {
@@ -250,6 +266,19 @@ fn main() -> ExitCode {
             replay(scenario, run, config, &out, ReplayChoice { protocol, t_m_s: t_m, k, g, tau }, duration, seed)
         }
         Some(Command::Bench { runs, duration, jobs, scenarios }) => host_sim::bench::run(runs, duration, jobs, &scenarios),
+        Some(Command::Scale { robots, duration, out, one }) => match one {
+            Some(n) => host_sim::scale::run_one(n, duration),
+            None => std::env::current_exe()
+                .map_err(anyhow::Error::from)
+                .and_then(|exe| host_sim::scale::run(&exe, &robots, duration, &out))
+                .map(|points| {
+                    println!("| N | robot-s per core-s | CPU s per {duration} s | peak MB |");
+                    println!("| --- | --- | --- | --- |");
+                    for p in points {
+                        println!("| {} | {:.0} | {:.2} | {:.1} |", p.robots, p.robot_s_per_core_s(), p.cpu_s, p.peak_mb);
+                    }
+                }),
+        },
         Some(Command::Merge { out, no_figures }) => host_sim::merge::merge_directory(&out, no_figures).map(|r| {
             eprintln!("{} runs merged in {:.1} s, outputs in {}", r.runs, r.merge_s, out.display());
         }),

@@ -18,7 +18,7 @@ use crate::metrics::tables::ScenarioMeta;
 use crate::metrics::{paper, ConfigId, MetricsError, ProtocolName, Tables};
 
 /// The family name the figures ask plotters for; registered from the embedded font.
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 /// Panel size in pixels (panels widen when there are fewer columns than the minimum width needs).
 const PANEL_W: u32 = 440;
@@ -36,7 +36,7 @@ const PALETTE: [RGBColor; 5] = [
     RGBColor(204, 121, 167),
 ];
 
-fn register_font() -> Result<(), MetricsError> {
+pub(crate) fn register_font() -> Result<(), MetricsError> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT)
