@@ -31,8 +31,10 @@ pub struct RunAccumulator {
     current_t: u32,
     /// [(config * n_g + g) * BINS + bin]: robots per max_percent bin in `current_t`.
     hist: Vec<u16>,
-    /// [((config * n_g + g) * n_tau + tau) * duration + (t - 1)]: robots with b_q = 1.
-    quorum_counts: Vec<u16>,
+    /// [(t - 1) * cells + (config * n_g + g) * n_tau + tau]: robots with b_q = 1, second-major so
+    /// that each second's flush writes one contiguous block; [`RunAccumulator::finish`] turns it
+    /// into [`RunResult::quorum_counts`]' cell-major layout.
+    by_second: Vec<u16>,
     /// [(config * n_g + g) * n_tau + tau]: first second with >= 0.8 N robots at b_q = 1; 0 = not yet.
     first_detect_s: Vec<u32>,
     /// [config * duration + (t - 1)]: distinct senders summed over robots.
@@ -114,7 +116,7 @@ impl RunAccumulator {
             duration,
             current_t: 0,
             hist: vec![0; n_cfg * n_g * BINS],
-            quorum_counts: vec![0; n_cfg * n_g * n_tau * duration],
+            by_second: vec![0; n_cfg * n_g * n_tau * duration],
             first_detect_s: vec![0; n_cfg * n_g * n_tau],
             diversity_sum: vec![0; n_cfg * duration],
             open_since: vec![0; n_cfg * n_pairs * n],
@@ -213,7 +215,9 @@ impl RunAccumulator {
             return;
         }
         let n4 = 4 * self.n;
-        for cell in 0..self.shape.configs.len() * self.n_g {
+        let cells = self.shape.configs.len() * self.n_g;
+        let second = &mut self.by_second[(t as usize - 1) * cells * self.n_tau..][..cells * self.n_tau];
+        for cell in 0..cells {
             let hist = &mut self.hist[cell * BINS..(cell + 1) * BINS];
             // robots_at_least[p] = robots with max_percent >= p.
             let mut robots_at_least = [0u16; 101];
@@ -226,7 +230,7 @@ impl RunAccumulator {
             for (tau_index, &tau) in self.shape.tau_percents.iter().enumerate() {
                 let count = robots_at_least[usize::from(tau.min(100))];
                 let index = cell * self.n_tau + tau_index;
-                self.quorum_counts[index * self.duration + (t as usize - 1)] = count;
+                second[index] = count;
                 if self.first_detect_s[index] == 0 && 5 * usize::from(count) >= n4 {
                     self.first_detect_s[index] = t;
                 }
@@ -237,6 +241,8 @@ impl RunAccumulator {
     /// Closes the last second and the open episodes (right-censored at the end of the run).
     pub fn finish(mut self) -> RunResult {
         self.flush();
+        // The second-major copy is freed here, before the episode list is built.
+        let quorum_counts = cell_major(&std::mem::take(&mut self.by_second), self.duration);
         let end = self.shape.duration_s + 1;
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
@@ -285,7 +291,7 @@ impl RunAccumulator {
             n_g: self.n_g as u32,
             n_tau: self.n_tau as u32,
             duration_s,
-            quorum_counts: self.quorum_counts,
+            quorum_counts,
             latency_s: self
                 .first_detect_s
                 .iter()
@@ -295,6 +301,25 @@ impl RunAccumulator {
             episodes,
         }
     }
+}
+
+/// `by_second` ([second][row], `duration` seconds) as [row][second]: a transpose in square tiles,
+/// so that both sides are walked a cache line at a time.
+fn cell_major(by_second: &[u16], duration: usize) -> Vec<u16> {
+    const TILE: usize = 64;
+    let rows = by_second.len() / duration.max(1);
+    let mut out = vec![0u16; rows * duration];
+    for t0 in (0..duration).step_by(TILE) {
+        for r0 in (0..rows).step_by(TILE) {
+            for t in t0..(t0 + TILE).min(duration) {
+                let from = &by_second[t * rows..][r0..(r0 + TILE).min(rows)];
+                for (i, &c) in from.iter().enumerate() {
+                    out[(r0 + i) * duration + t] = c;
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Sums over runs of one scenario; serialisable so a runner can checkpoint it instead of every run.
