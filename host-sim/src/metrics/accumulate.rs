@@ -46,6 +46,10 @@ pub struct RunAccumulator {
     open_since: Vec<u32>,
     /// [(config * n + robot) * n_g + g]: last (bin | ready << 7) observed; NO_INPUT before the first.
     last_input: Vec<u8>,
+    /// [g * 256 + input]: bit i set iff the pair `pair_start[g] + i` is in error under that input
+    /// (NO_INPUT: none). An input change touches only the pairs whose bit flips; empty when some G
+    /// has more than 64 pairs, and then every pair of that G is checked.
+    error_masks: Vec<u64>,
     /// [(config * pairs.len() + pair) * (duration + 1) + d]: finished episodes lasting d seconds.
     closed_hist: Vec<u32>,
     /// Same layout: episodes still open at the end, observed for d seconds.
@@ -121,6 +125,7 @@ impl RunAccumulator {
             diversity_sum: vec![0; n_cfg * duration],
             open_since: vec![0; n_cfg * n_pairs * n],
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
+            error_masks: error_masks(&pairs, &pair_start),
             pairs,
             pair_start,
             closed_hist: vec![0; n_cfg * n_pairs * (duration + 1)],
@@ -175,10 +180,29 @@ impl RunAccumulator {
         if *last == input {
             return;
         }
-        *last = input;
         // This robot's episode states for the pairs of this G are contiguous: [config][robot][pair].
+        let previous = *last;
+        *last = input;
         let (first, last) = (self.pair_start[g_index], self.pair_start[g_index + 1]);
         let base = (config * self.n + robot) * self.pairs.len();
+        if !self.error_masks.is_empty() {
+            let masks = &self.error_masks[g_index * 256..][..256];
+            let mut flips = masks[usize::from(previous)] ^ masks[usize::from(input)];
+            let stride = self.duration + 1;
+            while flips != 0 {
+                let i = flips.trailing_zeros() as usize;
+                flips &= flips - 1;
+                let open = &mut self.open_since[base + first + i];
+                if *open == 0 {
+                    *open = t;
+                } else {
+                    let cell = config * self.pairs.len() + first + i;
+                    self.closed_hist[cell * stride + (t - *open) as usize] += 1;
+                    *open = 0;
+                }
+            }
+            return;
+        }
         let states = &mut self.open_since[base + first..base + last];
         let stride = self.duration + 1;
         for (i, (open, pair)) in states.iter_mut().zip(&self.pairs[first..last]).enumerate() {
@@ -216,7 +240,8 @@ impl RunAccumulator {
         }
         let n4 = 4 * self.n;
         let cells = self.shape.configs.len() * self.n_g;
-        let second = &mut self.by_second[(t as usize - 1) * cells * self.n_tau..][..cells * self.n_tau];
+        let second =
+            &mut self.by_second[(t as usize - 1) * cells * self.n_tau..][..cells * self.n_tau];
         for cell in 0..cells {
             let hist = &mut self.hist[cell * BINS..(cell + 1) * BINS];
             // robots_at_least[p] = robots with max_percent >= p.
@@ -301,6 +326,32 @@ impl RunAccumulator {
             episodes,
         }
     }
+}
+
+/// [`RunAccumulator::error_masks`]: for each G and each input byte, which of that G's pairs are
+/// in error; empty if some G has more than 64 pairs.
+fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
+    let n_g = pair_start.len().saturating_sub(1);
+    if (0..n_g).any(|g| pair_start[g + 1] - pair_start[g] > 64) {
+        return Vec::new();
+    }
+    let mut masks = vec![0u64; n_g * 256];
+    for g in 0..n_g {
+        for input in 0..256usize {
+            let (bin, ready) = (input & 0x7f, input & 0x80 != 0);
+            if input == usize::from(NO_INPUT) || bin > BIN_NONE {
+                continue;
+            }
+            let max_percent = (bin != BIN_NONE).then_some(bin as u8);
+            for (i, pair) in pairs[pair_start[g]..pair_start[g + 1]].iter().enumerate() {
+                let detects = max_percent.is_some_and(|m| pair.tau_pct <= m);
+                if ready && detects == pair.error_is_detection() {
+                    masks[g * 256 + input] |= 1 << i;
+                }
+            }
+        }
+    }
+    masks
 }
 
 /// `by_second` ([second][row], `duration` seconds) as [row][second]: a transpose in square tiles,
@@ -449,5 +500,48 @@ impl Aggregate {
             agg.add_run(run)?;
         }
         Ok(agg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The per-G error masks give the same episodes as checking every pair of the G.
+    #[test]
+    fn error_masks_change_no_episode() {
+        let shape = ScenarioShape::paper("hd25", 25, 60);
+        let mut fast = RunAccumulator::new(&shape, 0);
+        let mut plain = RunAccumulator::new(&shape, 0);
+        assert!(!fast.error_masks.is_empty());
+        plain.error_masks.clear();
+        // A fixed xorshift stream of inputs that stay put for a while, as buffers do.
+        let mut x: u32 = 0x9e37_79b9;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        };
+        let mut state = vec![(None, false); 25 * shape.configs.len() * shape.g_percents.len()];
+        for t in 1..=60 {
+            for (i, s) in state.iter_mut().enumerate() {
+                if next() % 4 == 0 {
+                    let r = next();
+                    *s = ((r % 7 != 0).then_some((r >> 8) as u8 % 101), r % 5 != 0);
+                }
+                let (robot, cg) = ((i % 25) as u16, i / 25);
+                let (config, g) = (cg / shape.g_percents.len(), cg % shape.g_percents.len());
+                fast.observe_second(t, robot, config, g, s.0, s.1);
+                plain.observe_second(t, robot, config, g, s.0, s.1);
+            }
+        }
+        let (a, b) = (fast.finish(), plain.finish());
+        assert!(
+            a.episodes.len() > 100,
+            "too few episodes to compare: {}",
+            a.episodes.len()
+        );
+        assert_eq!(a, b);
     }
 }
