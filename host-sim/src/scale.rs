@@ -143,6 +143,9 @@ fn draw(out: &Path, points: &[ScalePoint]) -> Result<()> {
     Ok(())
 }
 
+/// A panel's title and the value it draws.
+type Panel = (&'static str, fn(&ScalePoint) -> f64);
+
 fn draw_on<DB: DrawingBackend>(
     area: DrawingArea<DB, plotters::coord::Shift>,
     points: &[ScalePoint],
@@ -158,18 +161,15 @@ where
         .map(|p| f64::from(p.robots))
         .fold(100.0, f64::max)
         * 1.5;
-    let series: [(&str, Box<dyn Fn(&ScalePoint) -> f64>); 2] = [
+    let series: [Panel; 2] = [
         (
             "robot-seconds per core-second",
-            Box::new(|p: &ScalePoint| p.robot_s_per_core_s()),
+            ScalePoint::robot_s_per_core_s,
         ),
-        (
-            "peak memory of the run, MB",
-            Box::new(|p: &ScalePoint| p.peak_mb),
-        ),
+        ("peak memory of the run, MB", |p| p.peak_mb),
     ];
     for (panel, (title, value)) in panels.iter().zip(series.iter()) {
-        let y_max = points.iter().map(|p| value(p)).fold(1.0, f64::max) * 1.15;
+        let y_max = points.iter().map(value).fold(1.0, f64::max) * 1.15;
         let mut chart = ChartBuilder::on(panel)
             .caption(*title, (crate::figures::FONT, 16))
             .margin(12)
