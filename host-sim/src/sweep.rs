@@ -174,9 +174,11 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
             .par_iter()
             .map(|&(si, run)| {
                 let p = run_path(out, &exp.scenarios[si].shape.scenario, run);
-                match p.exists().then(|| runfile::read(&p)) {
-                    Some(Ok((f, _))) if f == fingerprint => RunFileState::Finished,
-                    Some(Ok(_)) => RunFileState::Stale,
+                // The checksum and fingerprint only, without decompressing the body: the merge
+                // decodes every run in full anyway.
+                match std::fs::read(&p).map(|b| runfile::fingerprint(&b)) {
+                    Ok(Ok(f)) if f == fingerprint => RunFileState::Finished,
+                    Ok(Ok(_)) => RunFileState::Stale,
                     _ => RunFileState::Missing,
                 }
             })
