@@ -16,9 +16,9 @@ fn inputs(n: usize, cells: usize, seconds: usize) -> Vec<Option<u8>> {
             x ^= x << 13;
             x ^= x >> 17;
             x ^= x << 5;
-            if x % 3 == 0 {
+            if x.is_multiple_of(3) {
                 let p = m.unwrap_or(60) as i32 + (x >> 8) as i32 % 7 - 3;
-                *m = (x % 50 != 0).then_some(p.clamp(0, 100) as u8);
+                *m = (!x.is_multiple_of(50)).then_some(p.clamp(0, 100) as u8);
             }
         }
         out.extend_from_slice(&v);
