@@ -133,6 +133,22 @@ enum Command {
         #[arg(long)]
         single: bool,
     },
+    /// Cost of one run against the swarm size at constant density (HD100's), each N in a child
+    /// process: robot-seconds per core-second and peak memory; writes scale.csv and fig_scale.
+    Scale {
+        /// Swarm sizes (comma-separated; at most 1000, the ARK's ids).
+        #[arg(long, value_delimiter = ',', default_values_t = [25u16, 100, 1000])]
+        robots: Vec<u16>,
+        /// Simulated seconds per run.
+        #[arg(long, default_value_t = 120)]
+        duration: u32,
+        /// Directory for scale.csv and fig_scale.png|svg.
+        #[arg(long, default_value = "scale")]
+        out: PathBuf,
+        /// Run only this N in this process and print its figures (the children's side).
+        #[arg(long, hide = true)]
+        one: Option<u16>,
+    },
     /// Merge the runs that shards wrote into OUT: tables, summary, figures, manifest. Lists the
     /// missing runs and fails, writing nothing, unless every run is there.
     Merge {
@@ -142,6 +158,15 @@ enum Command {
         #[arg(long)]
         no_figures: bool,
     },
+}
+
+/// ", N stale run files redone" when a sweep found run files of another build or experiment.
+fn stale_note(stale: usize) -> String {
+    if stale == 0 {
+        String::new()
+    } else {
+        format!(" ({stale} of the simulated were stale run files of another build or experiment, redone)")
+    }
 }
 
 fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
@@ -163,15 +188,16 @@ fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
     let r = sweep(&exp, &opts)?;
     if let Some(s) = shard {
         let done = r.simulated + r.reused == r.units;
-        eprintln!("shard {s}: {} of its {} runs simulated, {} reused, {:.1} s", r.simulated, r.units, r.reused, r.simulate_s);
+        eprintln!("shard {s}: {} of its {} runs simulated, {} reused{}, {:.1} s", r.simulated, r.units, r.reused, stale_note(r.stale), r.simulate_s);
         eprintln!("{}", if done { format!("shard done; `host-sim merge {}` once every shard is", c.out.display()) } else { "incomplete: run this shard again".into() });
         return Ok(());
     }
     let robot_s: f64 = exp.scenarios.iter().map(|s| s.shape.n as f64).sum::<f64>() * exp.file.runs as f64 * exp.file.duration_s as f64;
     eprintln!(
-        "{} runs simulated, {} reused, simulation {:.1} s, merge and outputs {:.1} s{}",
+        "{} runs simulated, {} reused{}, simulation {:.1} s, merge and outputs {:.1} s{}",
         r.simulated,
         r.reused,
+        stale_note(r.stale),
         r.simulate_s,
         r.merge_s,
         if r.complete { String::new() } else { " (incomplete: run again with --resume)".into() }
@@ -207,7 +233,21 @@ fn replay(scenario: Option<String>, run: u32, config: Option<PathBuf>, out: &std
     Ok(())
 }
 
+/// Large buffers (a run's accumulator, about 45 MB at the paper's grid) are mapped and unmapped
+/// one by one instead of staying in a worker thread's malloc arena after the run: glibc's
+/// adaptive threshold would otherwise keep every thread's last run resident through the merge.
+/// Measured on `reproduce --runs 1` (3 runs, 2 threads): peak RSS 186 MB without, 110 MB with.
+fn return_large_buffers_to_the_system() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets a tuning parameter of glibc's allocator; it is called before any
+    // other thread exists, and 256 KiB is a valid M_MMAP_THRESHOLD (at most 32 MiB).
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 256 * 1024);
+    }
+}
+
 fn main() -> ExitCode {
+    return_large_buffers_to_the_system();
     let cli = Cli::parse();
     let result = match cli.command {
         None => {
@@ -233,6 +273,19 @@ fn main() -> ExitCode {
             let what = if single { host_sim::bench::Configurations::Single } else { host_sim::bench::Configurations::PaperBank };
             host_sim::bench::run(runs, duration, jobs, &scenarios, what)
         }
+        Some(Command::Scale { robots, duration, out, one }) => match one {
+            Some(n) => host_sim::scale::run_one(n, duration),
+            None => std::env::current_exe()
+                .map_err(anyhow::Error::from)
+                .and_then(|exe| host_sim::scale::run(&exe, &robots, duration, &out))
+                .map(|points| {
+                    println!("| N | robot-s per core-s | CPU s per {duration} s | peak MB |");
+                    println!("| --- | --- | --- | --- |");
+                    for p in points {
+                        println!("| {} | {:.0} | {:.2} | {:.1} |", p.robots, p.robot_s_per_core_s(), p.cpu_s, p.peak_mb);
+                    }
+                }),
+        },
         Some(Command::Merge { out, no_figures }) => host_sim::merge::merge_directory(&out, no_figures).map(|r| {
             eprintln!("{} runs merged in {:.1} s, outputs in {}", r.runs, r.merge_s, out.display());
         }),

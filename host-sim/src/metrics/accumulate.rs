@@ -31,8 +31,10 @@ pub struct RunAccumulator {
     current_t: u32,
     /// [(config * n_g + g) * BINS + bin]: robots per max_percent bin in `current_t`.
     hist: Vec<u16>,
-    /// [((config * n_g + g) * n_tau + tau) * duration + (t - 1)]: robots with b_q = 1.
-    quorum_counts: Vec<u16>,
+    /// [(t - 1) * cells + (config * n_g + g) * n_tau + tau]: robots with b_q = 1, second-major so
+    /// that each second's flush writes one contiguous block; [`RunAccumulator::finish`] turns it
+    /// into [`RunResult::quorum_counts`]' cell-major layout.
+    by_second: Vec<u16>,
     /// [(config * n_g + g) * n_tau + tau]: first second with >= 0.8 N robots at b_q = 1; 0 = not yet.
     first_detect_s: Vec<u32>,
     /// [config * duration + (t - 1)]: distinct senders summed over robots.
@@ -44,6 +46,10 @@ pub struct RunAccumulator {
     open_since: Vec<u32>,
     /// [(config * n + robot) * n_g + g]: last (bin | ready << 7) observed; NO_INPUT before the first.
     last_input: Vec<u8>,
+    /// [g * 256 + input]: bit i set iff the pair `pair_start[g] + i` is in error under that input
+    /// (NO_INPUT: none). An input change touches only the pairs whose bit flips; empty when some G
+    /// has more than 64 pairs, and then every pair of that G is checked.
+    error_masks: Vec<u64>,
     /// [(config * pairs.len() + pair) * (duration + 1) + d]: finished episodes lasting d seconds.
     closed_hist: Vec<u32>,
     /// Same layout: episodes still open at the end, observed for d seconds.
@@ -114,11 +120,12 @@ impl RunAccumulator {
             duration,
             current_t: 0,
             hist: vec![0; n_cfg * n_g * BINS],
-            quorum_counts: vec![0; n_cfg * n_g * n_tau * duration],
+            by_second: vec![0; n_cfg * n_g * n_tau * duration],
             first_detect_s: vec![0; n_cfg * n_g * n_tau],
             diversity_sum: vec![0; n_cfg * duration],
             open_since: vec![0; n_cfg * n_pairs * n],
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
+            error_masks: error_masks(&pairs, &pair_start),
             pairs,
             pair_start,
             closed_hist: vec![0; n_cfg * n_pairs * (duration + 1)],
@@ -173,10 +180,29 @@ impl RunAccumulator {
         if *last == input {
             return;
         }
-        *last = input;
         // This robot's episode states for the pairs of this G are contiguous: [config][robot][pair].
+        let previous = *last;
+        *last = input;
         let (first, last) = (self.pair_start[g_index], self.pair_start[g_index + 1]);
         let base = (config * self.n + robot) * self.pairs.len();
+        if !self.error_masks.is_empty() {
+            let masks = &self.error_masks[g_index * 256..][..256];
+            let mut flips = masks[usize::from(previous)] ^ masks[usize::from(input)];
+            let stride = self.duration + 1;
+            while flips != 0 {
+                let i = flips.trailing_zeros() as usize;
+                flips &= flips - 1;
+                let open = &mut self.open_since[base + first + i];
+                if *open == 0 {
+                    *open = t;
+                } else {
+                    let cell = config * self.pairs.len() + first + i;
+                    self.closed_hist[cell * stride + (t - *open) as usize] += 1;
+                    *open = 0;
+                }
+            }
+            return;
+        }
         let states = &mut self.open_since[base + first..base + last];
         let stride = self.duration + 1;
         for (i, (open, pair)) in states.iter_mut().zip(&self.pairs[first..last]).enumerate() {
@@ -213,7 +239,10 @@ impl RunAccumulator {
             return;
         }
         let n4 = 4 * self.n;
-        for cell in 0..self.shape.configs.len() * self.n_g {
+        let cells = self.shape.configs.len() * self.n_g;
+        let second =
+            &mut self.by_second[(t as usize - 1) * cells * self.n_tau..][..cells * self.n_tau];
+        for cell in 0..cells {
             let hist = &mut self.hist[cell * BINS..(cell + 1) * BINS];
             // robots_at_least[p] = robots with max_percent >= p.
             let mut robots_at_least = [0u16; 101];
@@ -226,7 +255,7 @@ impl RunAccumulator {
             for (tau_index, &tau) in self.shape.tau_percents.iter().enumerate() {
                 let count = robots_at_least[usize::from(tau.min(100))];
                 let index = cell * self.n_tau + tau_index;
-                self.quorum_counts[index * self.duration + (t as usize - 1)] = count;
+                second[index] = count;
                 if self.first_detect_s[index] == 0 && 5 * usize::from(count) >= n4 {
                     self.first_detect_s[index] = t;
                 }
@@ -237,6 +266,8 @@ impl RunAccumulator {
     /// Closes the last second and the open episodes (right-censored at the end of the run).
     pub fn finish(mut self) -> RunResult {
         self.flush();
+        // The second-major copy is freed here, before the episode list is built.
+        let quorum_counts = cell_major(&std::mem::take(&mut self.by_second), self.duration);
         let end = self.shape.duration_s + 1;
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
@@ -285,7 +316,7 @@ impl RunAccumulator {
             n_g: self.n_g as u32,
             n_tau: self.n_tau as u32,
             duration_s,
-            quorum_counts: self.quorum_counts,
+            quorum_counts,
             latency_s: self
                 .first_detect_s
                 .iter()
@@ -295,6 +326,51 @@ impl RunAccumulator {
             episodes,
         }
     }
+}
+
+/// [`RunAccumulator::error_masks`]: for each G and each input byte, which of that G's pairs are
+/// in error; empty if some G has more than 64 pairs.
+fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
+    let n_g = pair_start.len().saturating_sub(1);
+    if (0..n_g).any(|g| pair_start[g + 1] - pair_start[g] > 64) {
+        return Vec::new();
+    }
+    let mut masks = vec![0u64; n_g * 256];
+    for g in 0..n_g {
+        for input in 0..256usize {
+            let (bin, ready) = (input & 0x7f, input & 0x80 != 0);
+            if input == usize::from(NO_INPUT) || bin > BIN_NONE {
+                continue;
+            }
+            let max_percent = (bin != BIN_NONE).then_some(bin as u8);
+            for (i, pair) in pairs[pair_start[g]..pair_start[g + 1]].iter().enumerate() {
+                let detects = max_percent.is_some_and(|m| pair.tau_pct <= m);
+                if ready && detects == pair.error_is_detection() {
+                    masks[g * 256 + input] |= 1 << i;
+                }
+            }
+        }
+    }
+    masks
+}
+
+/// `by_second` ([second][row], `duration` seconds) as [row][second]: a transpose in square tiles,
+/// so that both sides are walked a cache line at a time.
+fn cell_major(by_second: &[u16], duration: usize) -> Vec<u16> {
+    const TILE: usize = 64;
+    let rows = by_second.len() / duration.max(1);
+    let mut out = vec![0u16; rows * duration];
+    for t0 in (0..duration).step_by(TILE) {
+        for r0 in (0..rows).step_by(TILE) {
+            for t in t0..(t0 + TILE).min(duration) {
+                let from = &by_second[t * rows..][r0..(r0 + TILE).min(rows)];
+                for (i, &c) in from.iter().enumerate() {
+                    out[(r0 + i) * duration + t] = c;
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Sums over runs of one scenario; serialisable so a runner can checkpoint it instead of every run.
@@ -333,6 +409,35 @@ impl Aggregate {
 
     /// Adds one run; runs must come in strictly ascending run index and match the shape.
     pub fn add_run(&mut self, run: &RunResult) -> Result<(), MetricsError> {
+        if run.quorum_counts.len() != self.quorum_sum.len() {
+            return Err(self.shape_error(run));
+        }
+        self.check(run)?;
+        for (sum, &c) in self.quorum_sum.iter_mut().zip(&run.quorum_counts) {
+            *sum += u32::from(c);
+        }
+        self.add_rest(run);
+        Ok(())
+    }
+
+    /// Adds one run whose quorum counts were already added into [`Aggregate::quorum_sum`] (by
+    /// [`crate::runfile::decode_adding`], so that no run's counts are held whole); `run`'s own
+    /// `quorum_counts` are ignored. The same checks as [`Aggregate::add_run`] otherwise.
+    pub fn add_run_counted(&mut self, run: &RunResult) -> Result<(), MetricsError> {
+        self.check(run)?;
+        self.add_rest(run);
+        Ok(())
+    }
+
+    fn shape_error(&self, run: &RunResult) -> MetricsError {
+        MetricsError::Shape(format!(
+            "run {} of scenario {} does not match the scenario shape of {}",
+            run.run_index, run.scenario, self.shape.scenario
+        ))
+    }
+
+    /// The shape (but the quorum counts' length) and the run order.
+    fn check(&self, run: &RunResult) -> Result<(), MetricsError> {
         let s = &self.shape;
         let same_shape = run.scenario == s.scenario
             && run.n == s.n
@@ -340,7 +445,6 @@ impl Aggregate {
             && run.n_g as usize == s.g_percents.len()
             && run.n_tau as usize == s.tau_percents.len()
             && run.duration_s == s.duration_s
-            && run.quorum_counts.len() == self.quorum_sum.len()
             && run.latency_s.len() * s.duration_s as usize == self.quorum_sum.len()
             && run.diversity_sum.len() == self.diversity_sum.len();
         let stride = s.duration_s as usize + 1;
@@ -350,10 +454,7 @@ impl Aggregate {
                 && (b.cell as usize + 1) * stride <= self.episodes_closed.len()
         });
         if !same_shape || !bins_fit {
-            return Err(MetricsError::Shape(format!(
-                "run {} of scenario {} does not match the scenario shape of {}",
-                run.run_index, run.scenario, s.scenario
-            )));
+            return Err(self.shape_error(run));
         }
         if self
             .run_indices
@@ -366,9 +467,12 @@ impl Aggregate {
                 self.run_indices.last().copied().unwrap_or(0)
             )));
         }
-        for (sum, &c) in self.quorum_sum.iter_mut().zip(&run.quorum_counts) {
-            *sum += u32::from(c);
-        }
+        Ok(())
+    }
+
+    /// Everything of a checked run but its quorum counts.
+    fn add_rest(&mut self, run: &RunResult) {
+        let stride = self.shape.duration_s as usize + 1;
         for (sum, &d) in self.diversity_sum.iter_mut().zip(&run.diversity_sum) {
             *sum += d;
         }
@@ -379,7 +483,6 @@ impl Aggregate {
         }
         self.latency_by_run.push(run.latency_s.clone());
         self.run_indices.push(run.run_index);
-        Ok(())
     }
 
     /// Number of runs merged so far (R).
@@ -397,5 +500,48 @@ impl Aggregate {
             agg.add_run(run)?;
         }
         Ok(agg)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The per-G error masks give the same episodes as checking every pair of the G.
+    #[test]
+    fn error_masks_change_no_episode() {
+        let shape = ScenarioShape::paper("hd25", 25, 60);
+        let mut fast = RunAccumulator::new(&shape, 0);
+        let mut plain = RunAccumulator::new(&shape, 0);
+        assert!(!fast.error_masks.is_empty());
+        plain.error_masks.clear();
+        // A fixed xorshift stream of inputs that stay put for a while, as buffers do.
+        let mut x: u32 = 0x9e37_79b9;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        };
+        let mut state = vec![(None, false); 25 * shape.configs.len() * shape.g_percents.len()];
+        for t in 1..=60 {
+            for (i, s) in state.iter_mut().enumerate() {
+                if next() % 4 == 0 {
+                    let r = next();
+                    *s = ((r % 7 != 0).then_some((r >> 8) as u8 % 101), r % 5 != 0);
+                }
+                let (robot, cg) = ((i % 25) as u16, i / 25);
+                let (config, g) = (cg / shape.g_percents.len(), cg % shape.g_percents.len());
+                fast.observe_second(t, robot, config, g, s.0, s.1);
+                plain.observe_second(t, robot, config, g, s.0, s.1);
+            }
+        }
+        let (a, b) = (fast.finish(), plain.finish());
+        assert!(
+            a.episodes.len() > 100,
+            "too few episodes to compare: {}",
+            a.episodes.len()
+        );
+        assert_eq!(a, b);
     }
 }
