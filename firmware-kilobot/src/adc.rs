@@ -22,7 +22,8 @@ pub fn trigger_on_comparator(ch: u8) {
     let adc = regs();
     // SAFETY: `ch` is one of `channel`'s, reference AREF (REFS = 0).
     adc.admux().write(|w| unsafe { w.bits(ch) });
-    adc.adcsra().write(|w| w.aden().set_bit().adate().set_bit().adps().prescaler_8());
+    adc.adcsra()
+        .write(|w| w.aden().set_bit().adate().set_bit().adps().prescaler_8());
     // Trigger source 1: the analog comparator.
     adc.adcsrb().write(|w| w.adts().val_0x01());
 }
@@ -33,7 +34,8 @@ pub fn read_once(ch: u8) -> u16 {
     let adc = regs();
     // SAFETY: `ch` is one of `channel`'s, reference AREF.
     adc.admux().write(|w| unsafe { w.bits(ch) });
-    adc.adcsra().write(|w| w.aden().set_bit().adps().prescaler_8().adsc().set_bit());
+    adc.adcsra()
+        .write(|w| w.aden().set_bit().adps().prescaler_8().adsc().set_bit());
     while adc.adcsra().read().adsc().bit_is_set() {}
     let value = adc.adc().read().bits();
     trigger_on_comparator(channel::HIGH_GAIN);

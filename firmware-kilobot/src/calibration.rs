@@ -82,7 +82,8 @@ impl Runtime {
         let now = self.clock.counts();
         if self.calib_applied != Some(self.calib_motion) {
             self.calib_applied = Some(self.calib_motion);
-            self.motors.set_raw(if l > 0 { 255 } else { 0 }, if r > 0 { 255 } else { 0 });
+            self.motors
+                .set_raw(if l > 0 { 255 } else { 0 }, if r > 0 { 255 } else { 0 });
             self.calib_spin_until = now.wrapping_add(118);
         } else if now.wrapping_sub(self.calib_spin_until) < 0x8000_0000 {
             self.motors.set_raw(l, r);

@@ -50,7 +50,11 @@ impl Clock {
     pub fn back_off(&self, counts: u8) {
         interrupt::free(|_| {
             let now = self.regs.tcnt0().read().bits();
-            let compare = if counts > now { counts } else { now.saturating_add(1) };
+            let compare = if counts > now {
+                counts
+            } else {
+                now.saturating_add(1)
+            };
             self.regs.ocr0a().write(|w| w.set(compare));
         });
     }

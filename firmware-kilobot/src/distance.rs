@@ -107,11 +107,24 @@ impl DistanceTables<'_> {
     /// Distance estimate in mm (kilolib `estimate_distance`), 33..=255.
     pub fn estimate_mm(&self, a: Amplitudes) -> u8 {
         let high = a.high_gain;
-        let high_table = Table { eeprom: self.eeprom, base: addr::IR_HIGH_GAIN };
-        let low_table = Table { eeprom: self.eeprom, base: addr::IR_LOW_GAIN };
-        let dist_high = if high < 900 { interpolate(&high_table, high, None) } else { NO_ESTIMATE };
-        let dist_low =
-            if high > 700 { interpolate(&low_table, a.low_gain, Some(90)) } else { NO_ESTIMATE };
+        let high_table = Table {
+            eeprom: self.eeprom,
+            base: addr::IR_HIGH_GAIN,
+        };
+        let low_table = Table {
+            eeprom: self.eeprom,
+            base: addr::IR_LOW_GAIN,
+        };
+        let dist_high = if high < 900 {
+            interpolate(&high_table, high, None)
+        } else {
+            NO_ESTIMATE
+        };
+        let dist_low = if high > 700 {
+            interpolate(&low_table, a.low_gain, Some(90))
+        } else {
+            NO_ESTIMATE
+        };
         let d = if dist_low != NO_ESTIMATE {
             if dist_high != NO_ESTIMATE {
                 let h = i32::from(high);

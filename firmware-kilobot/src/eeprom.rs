@@ -60,7 +60,9 @@ impl Eeprom {
         // EEPE must follow EEMPE within four cycles: no interrupt in between.
         avr_device::interrupt::free(|_| {
             self.regs.eecr().write(|w| w.eempe().set_bit());
-            self.regs.eecr().write(|w| w.eempe().set_bit().eepe().set_bit());
+            self.regs
+                .eecr()
+                .write(|w| w.eempe().set_bit().eepe().set_bit());
         });
     }
 }

@@ -89,14 +89,31 @@ struct Decoder {
     write: u8,
 }
 
-static mut RX_DECODER: Decoder =
-    Decoder { at_start: 1, leading: 1, value: 0, remaining: 0, cursor: 0, crc: CRC_INIT, write: 0 };
-const EMPTY: RawFrame =
-    RawFrame { bytes: [0; FRAME_LEN], amplitudes: Amplitudes { high_gain: 0, low_gain: 0 } };
+static mut RX_DECODER: Decoder = Decoder {
+    at_start: 1,
+    leading: 1,
+    value: 0,
+    remaining: 0,
+    cursor: 0,
+    crc: CRC_INIT,
+    write: 0,
+};
+const EMPTY: RawFrame = RawFrame {
+    bytes: [0; FRAME_LEN],
+    amplitudes: Amplitudes {
+        high_gain: 0,
+        low_gain: 0,
+    },
+};
 /// The two frame slots (named for the simavr tests, which read what the decoder wrote).
 #[no_mangle]
 static mut RX_SLOTS: [RawFrame; 2] = [EMPTY; 2];
-static mut ERRORS: RxErrors = RxErrors { framing: 0, timeouts: 0, collisions: 0, overruns: 0 };
+static mut ERRORS: RxErrors = RxErrors {
+    framing: 0,
+    timeouts: 0,
+    collisions: 0,
+    overruns: 0,
+};
 
 /// Flags shared by the interrupt and the main loop, each one byte (a load or a store is atomic
 /// on the AVR, without the interrupt-disabling sequence `Atomic*` compiles to).
@@ -109,7 +126,11 @@ struct Flags {
     /// +2: a frame is being received (carrier present): the main loop does not transmit then.
     busy: bool,
 }
-static mut FLAGS: Flags = Flags { full: false, ready: 1, busy: false };
+static mut FLAGS: Flags = Flags {
+    full: false,
+    ready: 1,
+    busy: false,
+};
 
 fn full() -> bool {
     // SAFETY: a one-byte volatile read.
@@ -140,7 +161,8 @@ impl IrReceiver {
         tc1.tccr1b().reset();
         tc1.ocr1a().write(|w| w.set(11 * RX_BIT_CYCLES));
         tc1.timsk1().write(|w| w.ocie1a().set_bit());
-        ac.acsr().write(|w| w.acie().set_bit().acis().on_rising_edge());
+        ac.acsr()
+            .write(|w| w.acie().set_bit().acis().on_rising_edge());
         ac.didr1().write(|w| w.ain0d().set_bit().ain1d().set_bit());
         // The high-gain channel for the comparator-triggered conversions (kilolib's setup).
         adc::trigger_on_comparator(adc::channel::HIGH_GAIN);
@@ -156,7 +178,9 @@ impl IrReceiver {
     pub fn enable(&self, on: bool) {
         if on {
             // ACI is cleared by writing one.
-            self.ac.acsr().modify(|_, w| w.acie().set_bit().aci().set_bit());
+            self.ac
+                .acsr()
+                .modify(|_, w| w.acie().set_bit().aci().set_bit());
         } else {
             self.ac.acsr().modify(|_, w| w.acie().clear_bit());
         }

@@ -38,9 +38,13 @@ impl Led {
         let (portc, portd) = unsafe { (PORTC::steal(), PORTD::steal()) };
         avr_device::interrupt::free(|_| {
             // SAFETY: any value is a valid DDRD; only the LED bits change.
-            portd.ddrd().modify(|r, w| unsafe { w.bits((r.bits() & !DDRD_LED) | d) });
+            portd
+                .ddrd()
+                .modify(|r, w| unsafe { w.bits((r.bits() & !DDRD_LED) | d) });
             // SAFETY: any value is a valid DDRC; only the LED bits change.
-            portc.ddrc().modify(|r, w| unsafe { w.bits((r.bits() & !DDRC_LED) | c) });
+            portc
+                .ddrc()
+                .modify(|r, w| unsafe { w.bits((r.bits() & !DDRC_LED) | c) });
         });
     }
 }

@@ -62,7 +62,9 @@ fn main() -> ! {
     avr_device::interrupt::disable();
     // Watchdog off after a reset (kilolib's wdt_init).
     dp.CPU.mcusr().reset();
-    dp.WDT.wdtcsr().write(|w| w.wdce().set_bit().wde().set_bit());
+    dp.WDT
+        .wdtcsr()
+        .write(|w| w.wdce().set_bit().wde().set_bit());
     dp.WDT.wdtcsr().reset();
     power::ports_off();
     power::ports_on();

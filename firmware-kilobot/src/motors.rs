@@ -60,7 +60,14 @@ pub struct Motors {
 impl Motors {
     pub fn new(regs: TC2) -> Motors {
         // Phase-correct PWM, non-inverting on both outputs, clk/8.
-        regs.tccr2a().write(|w| w.com2a().match_clear().com2b().match_clear().wgm2().pwm_phase());
+        regs.tccr2a().write(|w| {
+            w.com2a()
+                .match_clear()
+                .com2b()
+                .match_clear()
+                .wgm2()
+                .pwm_phase()
+        });
         regs.tccr2b().write(|w| w.cs2().prescale_8());
         let mut m = Motors {
             left: MotorChannel { side: Side::Left },

@@ -62,7 +62,10 @@ impl System {
                 1 => System::Calib(Calib::Uid(u16::from(data[1]) | (u16::from(data[2]) << 8))),
                 2 => System::Calib(Calib::TurnLeft(data[3])),
                 3 => System::Calib(Calib::TurnRight(data[4])),
-                4 => System::Calib(Calib::Straight { left: data[5], right: data[6] }),
+                4 => System::Calib(Calib::Straight {
+                    left: data[5],
+                    right: data[6],
+                }),
                 _ => System::Ignored,
             },
             _ => System::Ignored,

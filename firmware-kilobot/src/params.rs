@@ -25,11 +25,20 @@ const THRESHOLD: Threshold = match Threshold::from_percent(TAU_PERCENT) {
 pub const PARAMS: RobotParams = match (RobotParams {
     uid: DEFAULT_UID,
     committed: COMMITTED,
-    arena: Arena { width_mm: ARENA_MM, height_mm: ARENA_MM },
-    protocol: ProtocolConfig { protocol: PROTOCOL, time_base: TIME_BASE },
+    arena: Arena {
+        width_mm: ARENA_MM,
+        height_mm: ARENA_MM,
+    },
+    protocol: ProtocolConfig {
+        protocol: PROTOCOL,
+        time_base: TIME_BASE,
+    },
     buffer_capacity: BUFFER_CAPACITY as u8,
     threshold: THRESHOLD,
-    rule: QuorumRule { min_messages: MIN_MESSAGES, count_own_state: COUNT_OWN_STATE },
+    rule: QuorumRule {
+        min_messages: MIN_MESSAGES,
+        count_own_state: COUNT_OWN_STATE,
+    },
     motors: MotorCalibration::TYPICAL,
     walk: WALK,
     tx_period_ticks: TX_PERIOD_TICKS,

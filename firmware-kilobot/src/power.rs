@@ -52,8 +52,12 @@ impl Runtime {
     #[inline(never)]
     pub(crate) fn sleep(&mut self) {
         // SAFETY: with interrupts off the watchdog and the sleep control are this function's.
-        let (wdt, cpu) =
-            unsafe { (avr_device::atmega328p::WDT::steal(), avr_device::atmega328p::CPU::steal()) };
+        let (wdt, cpu) = unsafe {
+            (
+                avr_device::atmega328p::WDT::steal(),
+                avr_device::atmega328p::CPU::steal(),
+            )
+        };
         avr_device::interrupt::disable();
         self.rx.enable(false);
         adc::off();
@@ -62,7 +66,8 @@ impl Runtime {
         self.clock.pause(true);
         // Watchdog interrupt after 8 s (WDP3 | WDP0), timed change sequence.
         wdt.wdtcsr().write(|w| w.wdce().set_bit().wde().set_bit());
-        wdt.wdtcsr().write(|w| w.wdie().set_bit().wdph().set_bit().wdpl().cycles_4k_1024k());
+        wdt.wdtcsr()
+            .write(|w| w.wdie().set_bit().wdph().set_bit().wdpl().cycles_4k_1024k());
         cpu.smcr().write(|w| w.sm().pdown().se().set_bit());
         // SAFETY: `sei` then `sleep` (the instruction after `sei` runs before any interrupt,
         // so a wake-up cannot slip in between). Not `nomem`: interrupts that run here write

@@ -131,7 +131,7 @@ impl Runtime {
         if !self.started {
             let p = params::for_robot(self.data.uid, self.data.motors);
             let seed = qs_core::abi::robot_seed(p.uid);
-                                                                 // Started at this tick: the sink's clock and the first broadcast count from here.
+            // Started at this tick: the sink's clock and the first broadcast count from here.
             if self.robot.restart(p, seed, self.clock.ticks()).is_err() {
                 self.state = State::Error;
                 return;
@@ -153,8 +153,10 @@ impl Runtime {
         if raw.bytes[9] < message_type::SYSTEM_FIRST && self.state == State::Running && self.started
         {
             let robot = &mut *self.robot;
-            let distance =
-                distance::DistanceTables { eeprom: &self.eeprom }.estimate_mm(raw.amplitudes);
+            let distance = distance::DistanceTables {
+                eeprom: &self.eeprom,
+            }
+            .estimate_mm(raw.amplitudes);
             let now = self.clock.ticks();
             match robot.on_frame(&raw.bytes, distance, (), now) {
                 FrameOutcome::Dropped(DropReason::BadCrc) => probe::dropped(),

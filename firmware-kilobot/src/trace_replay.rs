@@ -41,7 +41,11 @@ pub struct Mailbox {
 
 /// The mailbox, at a fixed symbol the harness looks up in the ELF.
 #[no_mangle]
-pub static mut TRACE_MAILBOX: Mailbox = Mailbox { state: 0, len: 0, bytes: [0; MAILBOX_BYTES] };
+pub static mut TRACE_MAILBOX: Mailbox = Mailbox {
+    state: 0,
+    len: 0,
+    bytes: [0; MAILBOX_BYTES],
+};
 
 #[avr_device::entry]
 fn main() -> ! {

@@ -13,7 +13,10 @@ fuzz_target!(|data: &[u8]| {
         *x = d;
     }
     let uid = u16::from_le_bytes([b[0], b[1]]);
-    let arena = Arena { width_mm: u16::from_le_bytes([b[2], b[3]]), height_mm: u16::from_le_bytes([b[4], b[5]]) };
+    let arena = Arena {
+        width_mm: u16::from_le_bytes([b[2], b[3]]),
+        height_mm: u16::from_le_bytes([b[4], b[5]]),
+    };
     let mut payload = [0u8; DATA_LEN];
     payload.copy_from_slice(&b[6..]);
     let grid = PositionGrid::new(arena);

@@ -7,7 +7,9 @@ use qs_core::crc::crc16;
 use qs_core::frame::{Frame, QuorumMessage, FRAME_LEN};
 
 fuzz_target!(|data: &[u8]| {
-    let Some((&mode, rest)) = data.split_first() else { return };
+    let Some((&mode, rest)) = data.split_first() else {
+        return;
+    };
     let mut bytes = [0u8; FRAME_LEN];
     for (b, &r) in bytes.iter_mut().zip(rest) {
         *b = r;
@@ -23,7 +25,11 @@ fuzz_target!(|data: &[u8]| {
             assert_eq!(Frame::new(frame.data(), frame.msg_type()), frame);
             let _ = frame.is_system();
             if let Ok(m) = QuorumMessage::decode(&frame) {
-                assert_eq!(m.encode(), frame, "a decoded quorum message re-encodes to its frame");
+                assert_eq!(
+                    m.encode(),
+                    frame,
+                    "a decoded quorum message re-encodes to its frame"
+                );
             }
         }
         Err(_) => assert!(mode & 1 == 0, "a frame with its CRC set right was refused"),

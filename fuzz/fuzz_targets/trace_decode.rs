@@ -21,7 +21,14 @@ fn fixed_header() -> TraceHeader {
         uid: 7,
         committed: false,
         arena: Arena::SMALL,
-        protocol: ProtocolConfig { protocol: Protocol::AnTk { mean, k: 3, mask_when_above_k: false }, time_base },
+        protocol: ProtocolConfig {
+            protocol: Protocol::AnTk {
+                mean,
+                k: 3,
+                mask_when_above_k: false,
+            },
+            time_base,
+        },
         buffer_capacity: 24,
         threshold: Threshold::from_percent(60).unwrap(),
         rule: QuorumRule::PAPER,
@@ -29,7 +36,11 @@ fn fixed_header() -> TraceHeader {
         walk: WalkParams::PAPER,
         tx_period_ticks: 16,
     };
-    TraceHeader { params, seed: 0x5eed, start: 0xFFFF_F000 }
+    TraceHeader {
+        params,
+        seed: 0x5eed,
+        start: 0xFFFF_F000,
+    }
 }
 
 fuzz_target!(|data: &[u8]| {
@@ -41,11 +52,17 @@ fuzz_target!(|data: &[u8]| {
         owned = [&fixed_header().encode()[..], data].concat();
         &owned[..]
     };
-    let Ok((mut header, reader)) = TraceReader::open(file) else { return };
+    let Ok((mut header, reader)) = TraceReader::open(file) else {
+        return;
+    };
     // The fuzzer picks any header; the robot here is compiled for B_M = 24.
     header.params.buffer_capacity = 24;
-    let Ok(params) = header.params.validate() else { return };
-    let Ok(mut robot) = Behaviour::<SingleSensor<u16, 24>, ()>::new_single(params, header.seed, header.start) else {
+    let Ok(params) = header.params.validate() else {
+        return;
+    };
+    let Ok(mut robot) =
+        Behaviour::<SingleSensor<u16, 24>, ()>::new_single(params, header.seed, header.start)
+    else {
         return;
     };
     for input in reader.take(MAX_INPUTS) {

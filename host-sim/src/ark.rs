@@ -61,7 +61,14 @@ pub struct ArkModel {
 impl ArkModel {
     /// Phased: robots get their first fix at a random moment within the first period
     /// (one draw each from `rng`). Authors: everyone a period after the start, no draw.
-    pub fn new(n: usize, arena: Arena, period_us: u64, schedule: ArkSchedule, startup: ArkStartup, rng: &mut RobotRng) -> ArkModel {
+    pub fn new(
+        n: usize,
+        arena: Arena,
+        period_us: u64,
+        schedule: ArkSchedule,
+        startup: ArkStartup,
+        rng: &mut RobotRng,
+    ) -> ArkModel {
         let next_us = match schedule {
             ArkSchedule::Phased => (0..n).map(|_| rng.next_u64() % period_us).collect(),
             ArkSchedule::Authors => vec![period_us; n],
@@ -85,7 +92,14 @@ impl ArkModel {
 
     /// Builds the frames for every message due up to `now_us`, from the poses (metres,
     /// radians) and commitments. Robots are served in index order (phased: 3 to a frame).
-    pub fn fixes_due(&mut self, now_us: u64, x: &[f64], y: &[f64], heading: &[f64], committed: &[bool]) {
+    pub fn fixes_due(
+        &mut self,
+        now_us: u64,
+        x: &[f64],
+        y: &[f64],
+        heading: &[f64],
+        committed: &[bool],
+    ) {
         self.frames.clear();
         self.due.clear();
         for (i, next) in self.next_us.iter_mut().enumerate() {
@@ -116,14 +130,22 @@ impl ArkModel {
                         let fix = IndividualFix::quantise(i, x_mm, y_mm, angle);
                         // Ids below 1023 and sectors below 15: cannot fail.
                         if let Ok(frame) = fix.frame() {
-                            self.frames.push((frame, [i, qs_core::ark::EMPTY_ID, qs_core::ark::EMPTY_ID], 1));
+                            self.frames.push((
+                                frame,
+                                [i, qs_core::ark::EMPTY_ID, qs_core::ark::EMPTY_ID],
+                                1,
+                            ));
                         }
                         continue;
                     }
                 };
                 let mut msg = ArkMessage::new();
                 let _ = msg.push(i, command);
-                self.frames.push((msg.frame(), [i, qs_core::ark::EMPTY_ID, qs_core::ark::EMPTY_ID], 1));
+                self.frames.push((
+                    msg.frame(),
+                    [i, qs_core::ark::EMPTY_ID, qs_core::ark::EMPTY_ID],
+                    1,
+                ));
             }
             return;
         }
@@ -170,7 +192,14 @@ mod tests {
         for n in [25usize, 100] {
             let period = fix_period_us(n, 1.0, 0.05 / 3.0);
             let mut rng = RobotRng::seed_from_u64(7);
-            let mut ark = ArkModel::new(n, Arena::LARGE, period, ArkSchedule::Phased, ArkStartup { tau_percent: 50 }, &mut rng);
+            let mut ark = ArkModel::new(
+                n,
+                Arena::LARGE,
+                period,
+                ArkSchedule::Phased,
+                ArkStartup { tau_percent: 50 },
+                &mut rng,
+            );
             let (x, y, h) = (vec![0.5; n], vec![0.5; n], vec![0.0; n]);
             let mut fixes = vec![Vec::new(); n];
             let step = 100_000;
@@ -185,10 +214,18 @@ mod tests {
             for f in &fixes {
                 // 60 s: floor(60 s / period) or one more.
                 let expect = 60_000_000 / period;
-                assert!(f.len() as u64 == expect || f.len() as u64 == expect + 1, "{} fixes, period {period}", f.len());
+                assert!(
+                    f.len() as u64 == expect || f.len() as u64 == expect + 1,
+                    "{} fixes, period {period}",
+                    f.len()
+                );
                 for w in f.windows(2) {
                     // Gaps are the period rounded to whole steps.
-                    assert!(w[1] - w[0] + step > period && w[1] - w[0] < period + step, "gap {}", w[1] - w[0]);
+                    assert!(
+                        w[1] - w[0] + step > period && w[1] - w[0] < period + step,
+                        "gap {}",
+                        w[1] - w[0]
+                    );
                 }
             }
         }

@@ -27,7 +27,10 @@
 //! robot's LED only. Every observation uses the ranks.
 
 use qs_core::behaviour::QuorumSink;
-use qs_core::{Entry, Mask, Protocol, ProtocolConfig, QuorumEstimate, QuorumRule, QuorumSensor, RobotRng, Tally};
+use qs_core::{
+    Entry, Mask, Protocol, ProtocolConfig, QuorumEstimate, QuorumRule, QuorumSensor, RobotRng,
+    Tally,
+};
 
 /// Most G values one experiment can sweep.
 pub const MAX_G: usize = 31;
@@ -82,14 +85,19 @@ impl Tally<u16, SenderTag> for TallyView<'_> {
 pub fn g_index_of_rank(rank: u16, n: u16, g_percents: &[u8]) -> u8 {
     // rank < ceil(g n / 100)  <=>  100 rank < g n  (rank an integer).
     let committed_under = |g: u8| (rank as u32) * 100 < (g as u32) * (n as u32);
-    g_percents.iter().position(|&g| committed_under(g)).unwrap_or(g_percents.len()) as u8
+    g_percents
+        .iter()
+        .position(|&g| committed_under(g))
+        .unwrap_or(g_percents.len()) as u8
 }
-
 
 /// The configuration whose buffer a configuration's buffer equals: AN_t^k maps to AN_t.
 pub fn family_of(config: &ProtocolConfig) -> ProtocolConfig {
     match config.protocol {
-        Protocol::AnTk { mean, .. } => ProtocolConfig { protocol: Protocol::AnT { mean }, time_base: config.time_base },
+        Protocol::AnTk { mean, .. } => ProtocolConfig {
+            protocol: Protocol::AnT { mean },
+            time_base: config.time_base,
+        },
         _ => *config,
     }
 }
@@ -148,15 +156,29 @@ impl<const CAP: usize> Bank<CAP> {
             // The views' masks must be valid for this capacity, as the sensors would check.
             c.validate(CAP.min(255) as u8, 15)?;
         }
-        let tally = SenderTally { by_g_index: [0; MAX_G + 1], per_sender: vec![0; n].into_boxed_slice(), distinct: 0 };
+        let tally = SenderTally {
+            by_g_index: [0; MAX_G + 1],
+            per_sender: vec![0; n].into_boxed_slice(),
+            distinct: 0,
+        };
         let families = fams
             .iter()
             .enumerate()
-            .map(|(f, &c)| Ok(Family { sensor: QuorumSensor::new(c, now)?, rng: rng_for(f), tally: tally.clone() }))
+            .map(|(f, &c)| {
+                Ok(Family {
+                    sensor: QuorumSensor::new(c, now)?,
+                    rng: rng_for(f),
+                    tally: tally.clone(),
+                })
+            })
             .collect::<Result<Vec<_>, qs_core::ConfigError>>()?;
         Ok(Bank {
             families,
-            views: configs.iter().zip(&index).map(|(c, &f)| (f, c.mask())).collect(),
+            views: configs
+                .iter()
+                .zip(&index)
+                .map(|(c, &f)| (f, c.mask()))
+                .collect(),
             g_index_of: g_index_of.into(),
             own_g_index: g_index_of.get(own).copied().unwrap_or(MAX_G as u8),
         })
@@ -175,7 +197,12 @@ impl<const CAP: usize> Bank<CAP> {
     /// Observes configuration `c` for every G: writes b_q's `max_percent` for each G-index into
     /// `max_percent`, and returns (stored, distinct senders among the counted entries).
     #[inline]
-    pub fn observe(&mut self, c: usize, rule: QuorumRule, max_percent: &mut [Option<u8>]) -> (u8, u8) {
+    pub fn observe(
+        &mut self,
+        c: usize,
+        rule: QuorumRule,
+        max_percent: &mut [Option<u8>],
+    ) -> (u8, u8) {
         let (f, mask) = self.views[c];
         let fam = &mut self.families[f as usize];
         let entries = fam.sensor.buffer().entries();
@@ -200,7 +227,11 @@ impl<const CAP: usize> Bank<CAP> {
         let mut committed = 0u8;
         for (j, out) in max_percent.iter_mut().enumerate() {
             committed += by_g[j];
-            let e = QuorumEstimate { stored, counted, committed };
+            let e = QuorumEstimate {
+                stored,
+                counted,
+                committed,
+            };
             *out = e.max_percent(rule, (self.own_g_index as usize) <= j);
         }
         (stored, distinct)
@@ -214,7 +245,9 @@ impl<const CAP: usize> Bank<CAP> {
     /// Configuration `c`'s buffer, lowest remaining timeout first, and how many of its lowest
     /// entries the view masks; empty for an unknown `c`.
     pub fn buffer_of(&self, c: usize) -> (&[Entry<u16, SenderTag>], u8) {
-        let Some(&(f, mask)) = self.views.get(c) else { return (&[], 0) };
+        let Some(&(f, mask)) = self.views.get(c) else {
+            return (&[], 0);
+        };
         let entries = self.families[f as usize].sensor.buffer().entries();
         (entries, mask.masked(entries.len() as u8, CAP as u8))
     }
@@ -224,20 +257,37 @@ impl<const CAP: usize> Bank<CAP> {
     pub fn estimate_under(&self, c: usize, g_index: usize) -> QuorumEstimate {
         let (entries, masked) = self.buffer_of(c);
         let counted = entries.get(masked as usize..).unwrap_or(&[]);
-        let committed = counted.iter().filter(|e| self.g_index_of.get(e.tag as usize).is_some_and(|&g| (g as usize) <= g_index)).count();
-        QuorumEstimate { stored: entries.len() as u8, counted: counted.len() as u8, committed: committed as u8 }
+        let committed = counted
+            .iter()
+            .filter(|e| {
+                self.g_index_of
+                    .get(e.tag as usize)
+                    .is_some_and(|&g| (g as usize) <= g_index)
+            })
+            .count();
+        QuorumEstimate {
+            stored: entries.len() as u8,
+            counted: counted.len() as u8,
+            committed: committed as u8,
+        }
     }
 
     /// The estimate of configuration `c` under the on-air commitment bits.
     pub fn estimate_of(&self, c: usize) -> QuorumEstimate {
-        let Some(&(f, mask)) = self.views.get(c) else { return QuorumEstimate::default() };
+        let Some(&(f, mask)) = self.views.get(c) else {
+            return QuorumEstimate::default();
+        };
         let sensor = &self.families[f as usize].sensor;
         let est = sensor.estimate();
         let entries = sensor.buffer().entries();
         let masked = mask.masked(est.stored, CAP as u8);
         let lowest = entries.get(..masked as usize).unwrap_or(&[]);
         let hidden = lowest.iter().filter(|e| e.committed()).count() as u8;
-        QuorumEstimate { stored: est.stored, counted: est.stored - masked, committed: est.committed - hidden }
+        QuorumEstimate {
+            stored: est.stored,
+            counted: est.stored - masked,
+            committed: est.committed - hidden,
+        }
     }
 }
 
@@ -246,8 +296,12 @@ impl<const CAP: usize> QuorumSink<SenderTag> for Bank<CAP> {
     #[inline]
     fn receive(&mut self, committed: bool, sender: SenderTag, now: u32) {
         for fam in &mut self.families {
-            let mut view = TallyView { tally: &mut fam.tally, g_index_of: &self.g_index_of };
-            fam.sensor.receive(committed, sender, now, &mut fam.rng, &mut view);
+            let mut view = TallyView {
+                tally: &mut fam.tally,
+                g_index_of: &self.g_index_of,
+            };
+            fam.sensor
+                .receive(committed, sender, now, &mut fam.rng, &mut view);
         }
     }
     #[inline]
@@ -272,7 +326,9 @@ mod tests {
         let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
         for n in [25u16, 100] {
             for j in 0..13 {
-                let committed = (0..n).filter(|&r| (g_index_of_rank(r, n, &gs) as usize) <= j).count();
+                let committed = (0..n)
+                    .filter(|&r| (g_index_of_rank(r, n, &gs) as usize) <= j)
+                    .count();
                 let expect = (gs[j] as u32 * n as u32).div_ceil(100);
                 assert_eq!(committed as u32, expect, "n {n} G {}", gs[j]);
             }
@@ -287,23 +343,62 @@ mod tests {
         let m60 = TimeoutMean::from_seconds(60, base).unwrap();
         let m300 = TimeoutMean::from_seconds(300, base).unwrap();
         let configs = [
-            ProtocolConfig { protocol: Protocol::An, time_base: base },
-            ProtocolConfig { protocol: Protocol::AnT { mean: m60 }, time_base: base },
-            ProtocolConfig { protocol: Protocol::AnTk { mean: m60, k: 1, mask_when_above_k: false }, time_base: base },
-            ProtocolConfig { protocol: Protocol::AnTk { mean: m60, k: 10, mask_when_above_k: false }, time_base: base },
-            ProtocolConfig { protocol: Protocol::AnTk { mean: m300, k: 5, mask_when_above_k: false }, time_base: base },
-            ProtocolConfig { protocol: Protocol::AnTk { mean: m300, k: 5, mask_when_above_k: true }, time_base: base },
+            ProtocolConfig {
+                protocol: Protocol::An,
+                time_base: base,
+            },
+            ProtocolConfig {
+                protocol: Protocol::AnT { mean: m60 },
+                time_base: base,
+            },
+            ProtocolConfig {
+                protocol: Protocol::AnTk {
+                    mean: m60,
+                    k: 1,
+                    mask_when_above_k: false,
+                },
+                time_base: base,
+            },
+            ProtocolConfig {
+                protocol: Protocol::AnTk {
+                    mean: m60,
+                    k: 10,
+                    mask_when_above_k: false,
+                },
+                time_base: base,
+            },
+            ProtocolConfig {
+                protocol: Protocol::AnTk {
+                    mean: m300,
+                    k: 5,
+                    mask_when_above_k: false,
+                },
+                time_base: base,
+            },
+            ProtocolConfig {
+                protocol: Protocol::AnTk {
+                    mean: m300,
+                    k: 5,
+                    mask_when_above_k: true,
+                },
+                time_base: base,
+            },
         ];
         let (fams, index) = families(&configs);
         assert_eq!(fams.len(), 3);
         let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
         let n = 25u16;
-        let g_of: Vec<u8> = (0..n).map(|r| g_index_of_rank((r * 7) % n, n, &gs)).collect();
+        let g_of: Vec<u8> = (0..n)
+            .map(|r| g_index_of_rank((r * 7) % n, n, &gs))
+            .collect();
         let seed = |f: usize| RobotRng::seed_from_u64(1000 + f as u64);
         let mut bank = Bank::<24>::new(&configs, seed, &g_of, 3, 0).unwrap();
         assert_eq!(bank.sensors(), 3);
-        let mut alone: Vec<(QuorumSensor<u16, u16, 24>, RobotRng)> =
-            configs.iter().zip(&index).map(|(&c, &f)| (QuorumSensor::new(c, 0).unwrap(), seed(f as usize))).collect();
+        let mut alone: Vec<(QuorumSensor<u16, u16, 24>, RobotRng)> = configs
+            .iter()
+            .zip(&index)
+            .map(|(&c, &f)| (QuorumSensor::new(c, 0).unwrap(), seed(f as usize)))
+            .collect();
         let mut s = 99u64;
         let mut now = 0u32;
         for _ in 0..4000 {
@@ -324,11 +419,26 @@ mod tests {
                 assert_eq!(stored, sensor.buffer().len());
                 let mut seen = [false; 25];
                 counted.iter().for_each(|e| seen[e.tag as usize] = true);
-                assert_eq!(distinct as usize, seen.iter().filter(|&&b| b).count(), "config {c}");
+                assert_eq!(
+                    distinct as usize,
+                    seen.iter().filter(|&&b| b).count(),
+                    "config {c}"
+                );
                 for j in 0..13 {
-                    let committed = counted.iter().filter(|e| g_of[e.tag as usize] as usize <= j).count() as u8;
-                    let e = QuorumEstimate { stored, counted: counted.len() as u8, committed };
-                    assert_eq!(mp[j], e.max_percent(QuorumRule::PAPER, g_of[3] as usize <= j), "config {c} G {j}");
+                    let committed = counted
+                        .iter()
+                        .filter(|e| g_of[e.tag as usize] as usize <= j)
+                        .count() as u8;
+                    let e = QuorumEstimate {
+                        stored,
+                        counted: counted.len() as u8,
+                        committed,
+                    };
+                    assert_eq!(
+                        mp[j],
+                        e.max_percent(QuorumRule::PAPER, g_of[3] as usize <= j),
+                        "config {c} G {j}"
+                    );
                     assert_eq!(bank.estimate_under(c, j), e, "config {c} G {j}");
                 }
             }

@@ -27,21 +27,34 @@ pub enum Configurations {
 }
 
 /// The experiment timed for `scenario`.
-fn timed_experiment(scenario: &str, runs: u32, duration: u32, what: Configurations) -> anyhow::Result<ExperimentFile> {
+fn timed_experiment(
+    scenario: &str,
+    runs: u32,
+    duration: u32,
+    what: Configurations,
+) -> anyhow::Result<ExperimentFile> {
     let mut f = ExperimentFile::paper(&[scenario.to_string()])?;
     f.runs = runs;
     f.duration_s = duration;
     if what == Configurations::Single {
         f.g_percents = vec![76];
         f.tau_percents = vec![70];
-        f.scenarios[0].protocols = Some(vec![ProtocolEntry { protocol: "an".into(), t_m_s: 0, k: 0, mask_when_above_k: false }]);
+        f.scenarios[0].protocols = Some(vec![ProtocolEntry {
+            protocol: "an".into(),
+            t_m_s: 0,
+            k: 0,
+            mask_when_above_k: false,
+        }]);
     }
     Ok(f)
 }
 
 /// CPU seconds the calling thread has used.
 fn thread_cpu_s() -> f64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: `t` is a valid, writable timespec for the call's duration, and
     // CLOCK_THREAD_CPUTIME_ID is supported by Linux; on failure `t` is not read.
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
@@ -53,12 +66,29 @@ fn thread_cpu_s() -> f64 {
 
 /// The 1-minute load average, if /proc/loadavg can be read.
 fn load_average() -> Option<f64> {
-    std::fs::read_to_string("/proc/loadavg").ok()?.split_whitespace().next()?.parse().ok()
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }
 
 /// Runs the benchmark and prints its figures.
-pub fn run(runs: u32, duration: u32, jobs: usize, only: &[String], what: Configurations) -> anyhow::Result<()> {
-    let jobs = if jobs == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { jobs };
+pub fn run(
+    runs: u32,
+    duration: u32,
+    jobs: usize,
+    only: &[String],
+    what: Configurations,
+) -> anyhow::Result<()> {
+    let jobs = if jobs == 0 {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    } else {
+        jobs
+    };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
     let mut grid_core_s = 0.0;
     let shape = match what {
@@ -98,7 +128,13 @@ pub fn run(runs: u32, duration: u32, jobs: usize, only: &[String], what: Configu
             late_tx += st.late_frames_sent;
             late_s += st.late_robot_s;
         }
-        let per_late = |v: u64| if late_s == 0 { f64::NAN } else { v as f64 / late_s as f64 };
+        let per_late = |v: u64| {
+            if late_s == 0 {
+                f64::NAN
+            } else {
+                v as f64 / late_s as f64
+            }
+        };
         let robot_s = sc.shape.n as f64 * duration as f64 * runs as f64;
         let per_run_core = core_s / runs as f64 * (900.0 / duration as f64);
         grid_core_s += per_run_core * 100.0;

@@ -139,7 +139,8 @@ impl Channel {
         match self.model.contention {
             Contention::Argos => {
                 self.pending_xy.clear();
-                self.pending_xy.extend(pending.iter().map(|&j| [x[j as usize], y[j as usize]]));
+                self.pending_xy
+                    .extend(pending.iter().map(|&j| [x[j as usize], y[j as usize]]));
                 // Other pending transmitters within range (`in_range`'s arithmetic; a pair's
                 // squared distance is the same bits either way round, so each pair is
                 // tested once and counted for both).
@@ -175,7 +176,11 @@ impl Channel {
                     self.order.push(i);
                 }
                 let start = &self.start;
-                self.order.sort_by(|&a, &b| start[a as usize].total_cmp(&start[b as usize]).then(a.cmp(&b)));
+                self.order.sort_by(|&a, &b| {
+                    start[a as usize]
+                        .total_cmp(&start[b as usize])
+                        .then(a.cmp(&b))
+                });
                 for oi in 0..self.order.len() {
                     let i = self.order[oi] as usize;
                     let t = self.start[i];
@@ -220,7 +225,11 @@ impl Channel {
                         continue;
                     }
                 }
-                self.deliveries.push(Delivery { from: s as u32, to: r as u32, distance_mm: 0 });
+                self.deliveries.push(Delivery {
+                    from: s as u32,
+                    to: r as u32,
+                    distance_mm: 0,
+                });
             }
         }
         // Drops, distance noise and the per-receiver cap, in delivery order, with the
@@ -246,7 +255,10 @@ impl Channel {
                 mm += model.distance_noise_mm * gaussian(rng);
             }
             self.received_this_step[r] = self.received_this_step[r].saturating_add(1);
-            self.deliveries[kept] = Delivery { distance_mm: mm.round().clamp(0.0, 255.0) as u8, ..d };
+            self.deliveries[kept] = Delivery {
+                distance_mm: mm.round().clamp(0.0, 255.0) as u8,
+                ..d
+            };
             kept += 1;
         }
         self.deliveries.truncate(kept);

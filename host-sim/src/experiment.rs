@@ -223,7 +223,10 @@ impl core::fmt::Display for ConfigFieldError {
 impl std::error::Error for ConfigFieldError {}
 
 fn bad<T>(field: impl Into<String>, problem: impl Into<String>) -> Result<T, ConfigFieldError> {
-    Err(ConfigFieldError { field: field.into(), problem: problem.into() })
+    Err(ConfigFieldError {
+        field: field.into(),
+        problem: problem.into(),
+    })
 }
 
 fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigFieldError> {
@@ -267,13 +270,28 @@ pub const PAPER_SCENARIOS: [&str; 3] = ["hd25", "ld25", "hd100"];
 
 /// The paper's 21 protocol configurations for N robots.
 pub fn paper_protocols(n: u16) -> Vec<ProtocolEntry> {
-    let mut v = vec![ProtocolEntry { protocol: "an".into(), t_m_s: 0, k: 0, mask_when_above_k: false }];
+    let mut v = vec![ProtocolEntry {
+        protocol: "an".into(),
+        t_m_s: 0,
+        k: 0,
+        mask_when_above_k: false,
+    }];
     for &t in &paper::T_M_S {
-        v.push(ProtocolEntry { protocol: "an-t".into(), t_m_s: t, k: 0, mask_when_above_k: false });
+        v.push(ProtocolEntry {
+            protocol: "an-t".into(),
+            t_m_s: t,
+            k: 0,
+            mask_when_above_k: false,
+        });
     }
     for k in paper::ks(n) {
         for &t in &paper::T_M_S {
-            v.push(ProtocolEntry { protocol: "an-tk".into(), t_m_s: t, k, mask_when_above_k: false });
+            v.push(ProtocolEntry {
+                protocol: "an-tk".into(),
+                t_m_s: t,
+                k,
+                mask_when_above_k: false,
+            });
         }
     }
     v
@@ -291,7 +309,12 @@ impl ExperimentFile {
         for n in names {
             match paper_scenario(&n) {
                 Some(s) => file.scenarios.push(s),
-                None => return bad("--scenario", format!("unknown scenario {n:?} (known: hd25, ld25, hd100)")),
+                None => {
+                    return bad(
+                        "--scenario",
+                        format!("unknown scenario {n:?} (known: hd25, ld25, hd100)"),
+                    )
+                }
             }
         }
         Ok(file)
@@ -308,32 +331,63 @@ impl ExperimentFile {
         let model = match f.model.as_str() {
             "authors" => Model::Authors,
             "paper-text" => Model::PaperText,
-            other => return bad("model", format!("{other:?} is neither \"authors\" nor \"paper-text\"")),
+            other => {
+                return bad(
+                    "model",
+                    format!("{other:?} is neither \"authors\" nor \"paper-text\""),
+                )
+            }
         };
         if f.runs == 0 {
             return bad("runs", "must be at least 1");
         }
         if f.duration_s == 0 || f.duration_s > 100_000 {
-            return bad("duration_s", format!("{} must be in 1..=100000", f.duration_s));
+            return bad(
+                "duration_s",
+                format!("{} must be in 1..=100000", f.duration_s),
+            );
         }
         if f.steps_per_second == 0 || f.steps_per_second > 1000 {
-            return bad("steps_per_second", format!("{} must be in 1..=1000", f.steps_per_second));
+            return bad(
+                "steps_per_second",
+                format!("{} must be in 1..=1000", f.steps_per_second),
+            );
         }
         let ascending = |v: &[u8]| v.windows(2).all(|w| w[0] < w[1]);
-        if f.g_percents.is_empty() || f.g_percents.len() > crate::bank::MAX_G || !ascending(&f.g_percents)
+        if f.g_percents.is_empty()
+            || f.g_percents.len() > crate::bank::MAX_G
+            || !ascending(&f.g_percents)
             || f.g_percents.iter().any(|&g| g > 100)
         {
-            return bad("g_percents", format!("needs 1..={} strictly ascending values in 0..=100", crate::bank::MAX_G));
+            return bad(
+                "g_percents",
+                format!(
+                    "needs 1..={} strictly ascending values in 0..=100",
+                    crate::bank::MAX_G
+                ),
+            );
         }
-        if f.tau_percents.is_empty() || !ascending(&f.tau_percents) || f.tau_percents.iter().any(|&t| t > 100) {
+        if f.tau_percents.is_empty()
+            || !ascending(&f.tau_percents)
+            || f.tau_percents.iter().any(|&t| t > 100)
+        {
             return bad("tau_percents", "needs strictly ascending values in 0..=100");
         }
         if f.min_messages == 0 {
             return bad("min_messages", "must be at least 1");
         }
-        let time_base = TimeBase { bits: f.timeout_bits, shift: f.timeout_shift };
+        let time_base = TimeBase {
+            bits: f.timeout_bits,
+            shift: f.timeout_shift,
+        };
         if !time_base.is_valid() {
-            return bad("timeout_bits", format!("B_t = {} must be in 1..=15 and timeout_shift = {} at most 15", f.timeout_bits, f.timeout_shift));
+            return bad(
+                "timeout_bits",
+                format!(
+                    "B_t = {} must be in 1..=15 and timeout_shift = {} at most 15",
+                    f.timeout_bits, f.timeout_shift
+                ),
+            );
         }
         if f.tx_period_ticks == 0 {
             return bad("tx_period_ticks", "must be at least 1");
@@ -342,10 +396,22 @@ impl ExperimentFile {
         let contention = match f.contention.as_str() {
             "argos" => Contention::Argos,
             "csma" => {
-                check_range("frame_ms", f.frame_ms, 0.001, 1000.0 / f.steps_per_second as f64)?;
-                Contention::Csma { frame_s: f.frame_ms / 1000.0 }
+                check_range(
+                    "frame_ms",
+                    f.frame_ms,
+                    0.001,
+                    1000.0 / f.steps_per_second as f64,
+                )?;
+                Contention::Csma {
+                    frame_s: f.frame_ms / 1000.0,
+                }
             }
-            other => return bad("contention", format!("{other:?} is neither \"argos\" nor \"csma\"")),
+            other => {
+                return bad(
+                    "contention",
+                    format!("{other:?} is neither \"argos\" nor \"csma\""),
+                )
+            }
         };
         check_range("drop_probability", f.drop_probability, 0.0, 1.0)?;
         check_range("distance_noise_mm", f.distance_noise_mm, 0.0, 1000.0)?;
@@ -362,8 +428,19 @@ impl ExperimentFile {
         let mut scenarios = Vec::new();
         for (si, s) in f.scenarios.iter().enumerate() {
             let at = |field: &str| format!("scenarios[{si}].{field}");
-            if s.name.is_empty() || !s.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
-                return bad(at("name"), format!("{:?} must be non-empty ASCII letters, digits, - or _", s.name));
+            if s.name.is_empty()
+                || !s
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+            {
+                return bad(
+                    at("name"),
+                    format!(
+                        "{:?} must be non-empty ASCII letters, digits, - or _",
+                        s.name
+                    ),
+                );
             }
             if f.scenarios[..si].iter().any(|o| o.name == s.name) {
                 return bad(at("name"), format!("{:?} appears twice", s.name));
@@ -379,11 +456,23 @@ impl ExperimentFile {
                 return bad(at("buffer_max"), format!("B_M = {buffer_max} is not one of the compiled capacities {SUPPORTED_BUFFER_MAX:?}"));
             }
             if buffer_max < f.min_messages as u16 {
-                return bad(at("buffer_max"), format!("B_M = {buffer_max} is below min_messages = {}", f.min_messages));
+                return bad(
+                    at("buffer_max"),
+                    format!(
+                        "B_M = {buffer_max} is below min_messages = {}",
+                        f.min_messages
+                    ),
+                );
             }
-            let entries = s.protocols.clone().unwrap_or_else(|| paper_protocols(s.robots));
+            let entries = s
+                .protocols
+                .clone()
+                .unwrap_or_else(|| paper_protocols(s.robots));
             if entries.is_empty() {
-                return bad(at("protocols"), "at least one protocol configuration is needed");
+                return bad(
+                    at("protocols"),
+                    "at least one protocol configuration is needed",
+                );
             }
             let mut protocols = Vec::new();
             let mut configs = Vec::new();
@@ -392,20 +481,41 @@ impl ExperimentFile {
                 let mean = || {
                     TimeoutMean::from_seconds(p.t_m_s.min(u16::MAX as u32) as u16, time_base)
                         .filter(|_| p.t_m_s <= u16::MAX as u32)
-                        .ok_or_else(|| ConfigFieldError { field: at("t_m_s"), problem: format!("{} s does not fit the timeout unit", p.t_m_s) })
+                        .ok_or_else(|| ConfigFieldError {
+                            field: at("t_m_s"),
+                            problem: format!("{} s does not fit the timeout unit", p.t_m_s),
+                        })
                 };
                 let (protocol, name) = match p.protocol.as_str() {
                     "an" => (Protocol::An, ProtocolName::An),
                     "an-t" => (Protocol::AnT { mean: mean()? }, ProtocolName::AnT),
                     "an-tk" => {
                         if p.k == 0 || p.k >= buffer_max {
-                            return bad(at("k"), format!("{} must be in 1..B_M = {buffer_max}", p.k));
+                            return bad(
+                                at("k"),
+                                format!("{} must be in 1..B_M = {buffer_max}", p.k),
+                            );
                         }
-                        (Protocol::AnTk { mean: mean()?, k: p.k as u8, mask_when_above_k: p.mask_when_above_k }, ProtocolName::AnTk)
+                        (
+                            Protocol::AnTk {
+                                mean: mean()?,
+                                k: p.k as u8,
+                                mask_when_above_k: p.mask_when_above_k,
+                            },
+                            ProtocolName::AnTk,
+                        )
                     }
-                    other => return bad(at("protocol"), format!("{other:?} is not one of \"an\", \"an-t\", \"an-tk\"")),
+                    other => {
+                        return bad(
+                            at("protocol"),
+                            format!("{other:?} is not one of \"an\", \"an-t\", \"an-tk\""),
+                        )
+                    }
                 };
-                let config = ProtocolConfig { protocol, time_base };
+                let config = ProtocolConfig {
+                    protocol,
+                    time_base,
+                };
                 if let Err(e) = config.validate(buffer_max as u8, 15) {
                     return bad(at("protocol"), e.to_string());
                 }
@@ -429,8 +539,17 @@ impl ExperimentFile {
                 tau_percents: f.tau_percents.clone(),
                 duration_s: f.duration_s,
             };
-            shape.validate().map_err(|e| ConfigFieldError { field: at("name"), problem: e.to_string() })?;
-            scenarios.push(Scenario { shape, width_m: s.width_m, height_m: height, buffer_max, protocols });
+            shape.validate().map_err(|e| ConfigFieldError {
+                field: at("name"),
+                problem: e.to_string(),
+            })?;
+            scenarios.push(Scenario {
+                shape,
+                width_m: s.width_m,
+                height_m: height,
+                buffer_max,
+                protocols,
+            });
         }
         let base = match model {
             Model::Authors => MotionModel::authors(),
@@ -454,7 +573,10 @@ impl ExperimentFile {
                 distance_noise_mm: f.distance_noise_mm,
                 max_receptions_per_step: f.max_receptions_per_step,
             },
-            rule: QuorumRule { min_messages: f.min_messages, count_own_state: f.count_own_state },
+            rule: QuorumRule {
+                min_messages: f.min_messages,
+                count_own_state: f.count_own_state,
+            },
         })
     }
 }
@@ -477,14 +599,21 @@ mod tests {
 
     #[test]
     fn errors_name_the_field() {
-        let text = "runs = 3\n[[scenarios]]\nname = \"x\"\nrobots = 25\nwidth_m = 0.5\nbuffer_max = 23\n";
-        let e = ExperimentFile::from_toml(text).unwrap().resolve().unwrap_err();
+        let text =
+            "runs = 3\n[[scenarios]]\nname = \"x\"\nrobots = 25\nwidth_m = 0.5\nbuffer_max = 23\n";
+        let e = ExperimentFile::from_toml(text)
+            .unwrap()
+            .resolve()
+            .unwrap_err();
         assert_eq!(e.field, "scenarios[0].buffer_max");
         let text = "runz = 3\n";
         let e = ExperimentFile::from_toml(text).unwrap_err();
         assert!(e.contains("runz"), "{e}");
         let text = "[[scenarios]]\nname = \"x\"\nrobots = 25\nwidth_m = 0.5\n[[scenarios.protocols]]\nprotocol = \"an-tk\"\nt_m_s = 60\nk = 30\n";
-        let e = ExperimentFile::from_toml(text).unwrap().resolve().unwrap_err();
+        let e = ExperimentFile::from_toml(text)
+            .unwrap()
+            .resolve()
+            .unwrap_err();
         assert_eq!(e.field, "scenarios[0].protocols[0].k");
     }
 }

@@ -52,7 +52,9 @@ impl Grid {
 
     /// Re-buckets the robots at positions (x, y).
     pub fn rebuild(&mut self, x: &[f64], y: &[f64]) {
-        let same = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits());
+        let same = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits())
+        };
         if same(x, &self.built_x) && same(y, &self.built_y) {
             return;
         }
@@ -128,7 +130,10 @@ impl Grid {
         let y1 = (cy + 1).min(self.ny - 1);
         let mut spans = [(0, 0); 3];
         for (span, gy) in spans.iter_mut().zip(y0..=y1) {
-            *span = (self.start[gy * self.nx + x0] as usize, self.start[gy * self.nx + x1 + 1] as usize);
+            *span = (
+                self.start[gy * self.nx + x0] as usize,
+                self.start[gy * self.nx + x1 + 1] as usize,
+            );
         }
         spans
     }
@@ -149,7 +154,9 @@ mod tests {
     fn row_spans_and_slots_walk_the_neighbours_in_their_order() {
         let mut s = 99u64;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64 * 0.55
         };
         let (x, y): (Vec<f64>, Vec<f64>) = (0..120).map(|_| (r(), r())).unzip();
@@ -158,7 +165,11 @@ mod tests {
         for i in 0..120 {
             assert_eq!(g.item(g.slot_of(i)), i as u32);
             let (cx, cy) = g.cell_of(x[i], y[i]);
-            let by_spans: Vec<u32> = g.row_spans(cx, cy).iter().flat_map(|&(a, b)| (a..b).map(|k| g.item(k))).collect();
+            let by_spans: Vec<u32> = g
+                .row_spans(cx, cy)
+                .iter()
+                .flat_map(|&(a, b)| (a..b).map(|k| g.item(k)))
+                .collect();
             let by_cells: Vec<u32> = g.neighbours(cx, cy).collect();
             assert_eq!(by_spans, by_cells, "robot {i}");
         }
@@ -168,7 +179,9 @@ mod tests {
     fn finds_every_pair_within_one_cell() {
         let mut s = 12345u64;
         let mut r = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         let (x, y): (Vec<f64>, Vec<f64>) = (0..300).map(|_| (r(), r())).unzip();

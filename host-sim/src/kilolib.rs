@@ -37,7 +37,10 @@ impl TxClock {
 
     /// No clock: every robot may attempt whenever its behaviour has a frame.
     pub fn always_ready(n: usize) -> TxClock {
-        TxClock { enabled: false, ..TxClock::new(n, 1) }
+        TxClock {
+            enabled: false,
+            ..TxClock::new(n, 1)
+        }
     }
 
     /// The start of a control step (kilolib's `preloop`).

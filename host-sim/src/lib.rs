@@ -6,20 +6,20 @@
 
 pub mod ark;
 pub mod bank;
+pub mod bench;
 pub mod channel;
 pub mod experiment;
 pub mod figures;
 pub mod grid;
 pub mod kilolib;
+pub mod merge;
 pub mod metrics;
 pub mod replay;
+pub mod runfile;
+pub mod scale;
 pub mod seeds;
+pub mod shard;
 pub mod sim;
+pub mod sweep;
 pub mod trace;
 pub mod world;
-pub mod bench;
-pub mod merge;
-pub mod runfile;
-pub mod shard;
-pub mod scale;
-pub mod sweep;

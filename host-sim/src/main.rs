@@ -14,7 +14,11 @@ use host_sim::shard::Shard;
 use host_sim::sweep::{sweep, SweepOptions};
 
 #[derive(Parser)]
-#[command(name = "host-sim", version, about = "Anonymous quorum sensing on simulated Kilobots: the paper's experiment grid")]
+#[command(
+    name = "host-sim",
+    version,
+    about = "Anonymous quorum sensing on simulated Kilobots: the paper's experiment grid"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -188,11 +192,30 @@ fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
     let r = sweep(&exp, &opts)?;
     if let Some(s) = shard {
         let done = r.simulated + r.reused == r.units;
-        eprintln!("shard {s}: {} of its {} runs simulated, {} reused{}, {:.1} s", r.simulated, r.units, r.reused, stale_note(r.stale), r.simulate_s);
-        eprintln!("{}", if done { format!("shard done; `host-sim merge {}` once every shard is", c.out.display()) } else { "incomplete: run this shard again".into() });
+        eprintln!(
+            "shard {s}: {} of its {} runs simulated, {} reused{}, {:.1} s",
+            r.simulated,
+            r.units,
+            r.reused,
+            stale_note(r.stale),
+            r.simulate_s
+        );
+        eprintln!(
+            "{}",
+            if done {
+                format!(
+                    "shard done; `host-sim merge {}` once every shard is",
+                    c.out.display()
+                )
+            } else {
+                "incomplete: run this shard again".into()
+            }
+        );
         return Ok(());
     }
-    let robot_s: f64 = exp.scenarios.iter().map(|s| s.shape.n as f64).sum::<f64>() * exp.file.runs as f64 * exp.file.duration_s as f64;
+    let robot_s: f64 = exp.scenarios.iter().map(|s| s.shape.n as f64).sum::<f64>()
+        * exp.file.runs as f64
+        * exp.file.duration_s as f64;
     eprintln!(
         "{} runs simulated, {} reused{}, simulation {:.1} s, merge and outputs {:.1} s{}",
         r.simulated,
@@ -200,10 +223,17 @@ fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
         stale_note(r.stale),
         r.simulate_s,
         r.merge_s,
-        if r.complete { String::new() } else { " (incomplete: run again with --resume)".into() }
+        if r.complete {
+            String::new()
+        } else {
+            " (incomplete: run again with --resume)".into()
+        }
     );
     if r.complete && r.reused == 0 {
-        eprintln!("{:.0} simulated robot-seconds per wall-second", robot_s / r.simulate_s.max(1e-9));
+        eprintln!(
+            "{:.0} simulated robot-seconds per wall-second",
+            robot_s / r.simulate_s.max(1e-9)
+        );
     }
     if r.complete {
         eprintln!("outputs in {}", c.out.display());
@@ -212,14 +242,31 @@ fn run_sweep(file: ExperimentFile, c: &Common) -> anyhow::Result<()> {
 }
 
 /// `host-sim replay`: the experiment, then the page.
-fn replay(scenario: Option<String>, run: u32, config: Option<PathBuf>, out: &std::path::Path, choice: ReplayChoice, duration: u32, seed: u64) -> anyhow::Result<()> {
+fn replay(
+    scenario: Option<String>,
+    run: u32,
+    config: Option<PathBuf>,
+    out: &std::path::Path,
+    choice: ReplayChoice,
+    duration: u32,
+    seed: u64,
+) -> anyhow::Result<()> {
     let file = match &config {
         Some(path) => std::fs::read_to_string(path)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
-            .and_then(|t| ExperimentFile::from_toml(&t).map_err(|e| anyhow::anyhow!("{}: {e}", path.display())))?,
+            .and_then(|t| {
+                ExperimentFile::from_toml(&t)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+            })?,
         None => {
-            let name = scenario.clone().ok_or_else(|| anyhow::anyhow!("--scenario is required without --config"))?;
-            ExperimentFile { duration_s: duration, seed, ..ExperimentFile::paper(&[name])? }
+            let name = scenario
+                .clone()
+                .ok_or_else(|| anyhow::anyhow!("--scenario is required without --config"))?;
+            ExperimentFile {
+                duration_s: duration,
+                seed,
+                ..ExperimentFile::paper(&[name])?
+            }
         }
     };
     let scenario = match (scenario, file.scenarios.as_slice()) {
@@ -229,7 +276,11 @@ fn replay(scenario: Option<String>, run: u32, config: Option<PathBuf>, out: &std
     };
     let exp = file.resolve()?;
     let bytes = host_sim::replay::write_page(&exp, &scenario, run, &choice, out)?;
-    eprintln!("{}: {scenario} run {run}, {:.2} MB", out.display(), bytes as f64 / 1e6);
+    eprintln!(
+        "{}: {scenario} run {run}, {:.2} MB",
+        out.display(),
+        bytes as f64 / 1e6
+    );
     Ok(())
 }
 
@@ -251,10 +302,27 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         None => {
-            let common = Common { out: "results".into(), jobs: 0, resume: true, quiet: false, no_figures: false, trace: Vec::new(), stop_after: None, shard: None };
-            ExperimentFile::paper(&[]).map_err(anyhow::Error::from).and_then(|f| run_sweep(f, &common))
+            let common = Common {
+                out: "results".into(),
+                jobs: 0,
+                resume: true,
+                quiet: false,
+                no_figures: false,
+                trace: Vec::new(),
+                stop_after: None,
+                shard: None,
+            };
+            ExperimentFile::paper(&[])
+                .map_err(anyhow::Error::from)
+                .and_then(|f| run_sweep(f, &common))
         }
-        Some(Command::Reproduce { runs, scenarios, duration, seed, common }) => ExperimentFile::paper(&scenarios)
+        Some(Command::Reproduce {
+            runs,
+            scenarios,
+            duration,
+            seed,
+            common,
+        }) => ExperimentFile::paper(&scenarios)
             .map_err(anyhow::Error::from)
             .and_then(|mut f| {
                 f.runs = runs;
@@ -264,16 +332,58 @@ fn main() -> ExitCode {
             }),
         Some(Command::Run { config, common }) => std::fs::read_to_string(&config)
             .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))
-            .and_then(|t| ExperimentFile::from_toml(&t).map_err(|e| anyhow::anyhow!("{}: {e}", config.display())))
+            .and_then(|t| {
+                ExperimentFile::from_toml(&t)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))
+            })
             .and_then(|f| run_sweep(f, &common)),
-        Some(Command::Replay { scenario, run, config, out, protocol, t_m, k, g, tau, duration, seed }) => {
-            replay(scenario, run, config, &out, ReplayChoice { protocol, t_m_s: t_m, k, g, tau }, duration, seed)
-        }
-        Some(Command::Bench { runs, duration, jobs, scenarios, single }) => {
-            let what = if single { host_sim::bench::Configurations::Single } else { host_sim::bench::Configurations::PaperBank };
+        Some(Command::Replay {
+            scenario,
+            run,
+            config,
+            out,
+            protocol,
+            t_m,
+            k,
+            g,
+            tau,
+            duration,
+            seed,
+        }) => replay(
+            scenario,
+            run,
+            config,
+            &out,
+            ReplayChoice {
+                protocol,
+                t_m_s: t_m,
+                k,
+                g,
+                tau,
+            },
+            duration,
+            seed,
+        ),
+        Some(Command::Bench {
+            runs,
+            duration,
+            jobs,
+            scenarios,
+            single,
+        }) => {
+            let what = if single {
+                host_sim::bench::Configurations::Single
+            } else {
+                host_sim::bench::Configurations::PaperBank
+            };
             host_sim::bench::run(runs, duration, jobs, &scenarios, what)
         }
-        Some(Command::Scale { robots, duration, out, one }) => match one {
+        Some(Command::Scale {
+            robots,
+            duration,
+            out,
+            one,
+        }) => match one {
             Some(n) => host_sim::scale::run_one(n, duration),
             None => std::env::current_exe()
                 .map_err(anyhow::Error::from)
@@ -282,13 +392,26 @@ fn main() -> ExitCode {
                     println!("| N | robot-s per core-s | CPU s per {duration} s | peak MB |");
                     println!("| --- | --- | --- | --- |");
                     for p in points {
-                        println!("| {} | {:.0} | {:.2} | {:.1} |", p.robots, p.robot_s_per_core_s(), p.cpu_s, p.peak_mb);
+                        println!(
+                            "| {} | {:.0} | {:.2} | {:.1} |",
+                            p.robots,
+                            p.robot_s_per_core_s(),
+                            p.cpu_s,
+                            p.peak_mb
+                        );
                     }
                 }),
         },
-        Some(Command::Merge { out, no_figures }) => host_sim::merge::merge_directory(&out, no_figures).map(|r| {
-            eprintln!("{} runs merged in {:.1} s, outputs in {}", r.runs, r.merge_s, out.display());
-        }),
+        Some(Command::Merge { out, no_figures }) => {
+            host_sim::merge::merge_directory(&out, no_figures).map(|r| {
+                eprintln!(
+                    "{} runs merged in {:.1} s, outputs in {}",
+                    r.runs,
+                    r.merge_s,
+                    out.display()
+                );
+            })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -109,7 +109,8 @@ impl std::error::Error for Incomplete {}
 pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
     let mut all = Tables::default();
     let mut missing = Vec::new();
-    let fingerprint = runfile::ModelFingerprint::current(&crate::sweep::experiment_text(&exp.file)?);
+    let fingerprint =
+        runfile::ModelFingerprint::current(&crate::sweep::experiment_text(&exp.file)?);
     for (si, sc) in exp.scenarios.iter().enumerate() {
         let mut agg = Aggregate::new(&sc.shape);
         for run in 0..exp.file.runs {
@@ -119,15 +120,20 @@ pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
                 Err(e) => Some(Some(e.to_string())),
                 Ok(bytes) => match runfile::fingerprint(&bytes) {
                     Err(e) => Some(Some(e.to_string())),
-                    Ok(f) if f != fingerprint => Some(Some(format!("stale: made by {f}, this is {fingerprint}"))),
+                    Ok(f) if f != fingerprint => {
+                        Some(Some(format!("stale: made by {f}, this is {fingerprint}")))
+                    }
                     // Once a run is missing nothing is written; the rest are only checked.
-                    Ok(_) if missing.is_empty() => match runfile::decode_adding(&bytes, &mut agg.quorum_sum) {
-                        Err(e) => Some(Some(e.to_string())),
-                        Ok((_, r)) => {
-                            agg.add_run_counted(&r).with_context(|| format!("merging {}", path.display()))?;
-                            None
+                    Ok(_) if missing.is_empty() => {
+                        match runfile::decode_adding(&bytes, &mut agg.quorum_sum) {
+                            Err(e) => Some(Some(e.to_string())),
+                            Ok((_, r)) => {
+                                agg.add_run_counted(&r)
+                                    .with_context(|| format!("merging {}", path.display()))?;
+                                None
+                            }
                         }
-                    },
+                    }
                     Ok(_) => None,
                 },
             };

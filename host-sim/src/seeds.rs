@@ -94,7 +94,11 @@ mod tests {
         assert_ne!(base, stream_seed(1, 2, 0, 4, 5));
         assert_ne!(base, stream_seed(1, 2, 3, 0, 5));
         assert_ne!(base, stream_seed(1, 2, 3, 4, 0));
-        let s = RunSeeds { master: 1, scenario: 2, run: 3 };
+        let s = RunSeeds {
+            master: 1,
+            scenario: 2,
+            run: 3,
+        };
         assert_eq!(s.rng(4, 5).next_u64(), s.rng(4, 5).next_u64());
     }
 }

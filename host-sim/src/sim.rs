@@ -14,22 +14,22 @@
 //! Everything is in index order and every random draw comes from a named stream
 //! ([`crate::seeds`]), so a run is a pure function of (experiment, scenario, run index).
 
-use qs_core::params::{Arena, MotorCalibration, RobotParams, TxTiming, WalkParams};
 use qs_core::behaviour::Behaviour;
+use qs_core::params::{Arena, MotorCalibration, RobotParams, TxTiming, WalkParams};
 use qs_core::{QuorumRule, RobotRng, Threshold, TICKS_PER_SECOND};
 use rand_core::Rng;
 
 use crate::ark::{fix_period_us, ArkModel, ArkSchedule, ArkStartup};
-use crate::experiment::Model;
-use crate::kilolib::TxClock;
 use crate::bank::{g_index_of_rank, Bank};
 use crate::channel::{Channel, Delivery};
+use crate::experiment::Model;
 use crate::experiment::{Experiment, Scenario};
+use crate::kilolib::TxClock;
 use crate::metrics::{RunAccumulator, RunResult};
 use crate::seeds::{name_hash, stream_seed, Purpose, RunSeeds};
 use crate::trace::TraceRecorder;
-use qs_core::trace::{TraceHeader, TraceInput};
 use crate::world::{Drive, World};
+use qs_core::trace::{TraceHeader, TraceInput};
 
 /// Why a run could not be simulated.
 #[derive(Debug)]
@@ -110,7 +110,11 @@ fn permutation(n: usize, rng: &mut RobotRng) -> Vec<u16> {
 }
 
 /// Simulates run `run` of `scenario`.
-pub fn simulate(exp: &Experiment, scenario: &Scenario, run: u32) -> Result<(RunResult, RunStats), SimError> {
+pub fn simulate(
+    exp: &Experiment,
+    scenario: &Scenario,
+    run: u32,
+) -> Result<(RunResult, RunStats), SimError> {
     let mut no_traces = TraceRecorder::default();
     simulate_traced(exp, scenario, run, &mut no_traces)
 }
@@ -120,12 +124,25 @@ pub fn simulate(exp: &Experiment, scenario: &Scenario, run: u32) -> Result<(RunR
 pub trait StepObserver {
     /// Called for step 0 (the placement, before any tick) and at the end of every step, with
     /// that step's receptions.
-    fn on_step<const CAP: usize>(&mut self, step: u64, world: &World, robots: &[Behaviour<Bank<CAP>, u16>], deliveries: &[Delivery]);
+    fn on_step<const CAP: usize>(
+        &mut self,
+        step: u64,
+        world: &World,
+        robots: &[Behaviour<Bank<CAP>, u16>],
+        deliveries: &[Delivery],
+    );
 }
 
 impl StepObserver for () {
     #[inline(always)]
-    fn on_step<const CAP: usize>(&mut self, _: u64, _: &World, _: &[Behaviour<Bank<CAP>, u16>], _: &[Delivery]) {}
+    fn on_step<const CAP: usize>(
+        &mut self,
+        _: u64,
+        _: &World,
+        _: &[Behaviour<Bank<CAP>, u16>],
+        _: &[Delivery],
+    ) {
+    }
 }
 
 /// Simulates run `run` of `scenario`, recording every behaviour input of the robots `traces`
@@ -169,15 +186,29 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     let tracing = !rec.is_empty();
     let f = &exp.file;
     let n = sc.shape.n as usize;
-    let seeds = RunSeeds { master: f.seed, scenario: name_hash(&sc.shape.scenario), run };
+    let seeds = RunSeeds {
+        master: f.seed,
+        scenario: name_hash(&sc.shape.scenario),
+        run,
+    };
     let sps = f.steps_per_second as u64;
     let dt = 1.0 / sps as f64;
 
-    let mut world = World::place(n, sc.width_m, sc.height_m, f.placement_margin_m, exp.motion, &mut seeds.rng(0, Purpose::Placement as u64))
-        .map_err(SimError::Placement)?;
+    let mut world = World::place(
+        n,
+        sc.width_m,
+        sc.height_m,
+        f.placement_margin_m,
+        exp.motion,
+        &mut seeds.rng(0, Purpose::Placement as u64),
+    )
+    .map_err(SimError::Placement)?;
     let ranks = permutation(n, &mut seeds.rng(0, Purpose::Ranks as u64));
     let g_percents = &sc.shape.g_percents;
-    let g_index_of: Vec<u8> = ranks.iter().map(|&r| g_index_of_rank(r, n as u16, g_percents)).collect();
+    let g_index_of: Vec<u8> = ranks
+        .iter()
+        .map(|&r| g_index_of_rank(r, n as u16, g_percents))
+        .collect();
     // The commitment bit on the air (and the robot's own LED) follows the first G; the
     // observations use the ranks for every G (see crate::bank).
     let reference_committed = |i: usize| g_index_of[i] == 0;
@@ -198,7 +229,8 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     let mut robots = Vec::with_capacity(n);
     for i in 0..n {
         let rng_for = |family: usize| seeds.rng(i as u32, Purpose::Protocol as u64 + family as u64);
-        let bank = Bank::<CAP>::new(&sc.protocols, rng_for, &g_index_of, i, 0).map_err(SimError::Protocols)?;
+        let bank = Bank::<CAP>::new(&sc.protocols, rng_for, &g_index_of, i, 0)
+            .map_err(SimError::Protocols)?;
         let params = RobotParams {
             uid: i as u16,
             committed: reference_committed(i),
@@ -217,22 +249,49 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
             tx_timing,
         };
         let params = params.validate().map_err(SimError::Params)?;
-        let seed = stream_seed(seeds.master, seeds.scenario, run, i as u32, Purpose::Behaviour as u64);
-        let robot: Behaviour<Bank<CAP>, u16> = Behaviour::new(params, bank, seed).map_err(SimError::Params)?;
+        let seed = stream_seed(
+            seeds.master,
+            seeds.scenario,
+            run,
+            i as u32,
+            Purpose::Behaviour as u64,
+        );
+        let robot: Behaviour<Bank<CAP>, u16> =
+            Behaviour::new(params, bank, seed).map_err(SimError::Params)?;
         if tracing {
-            rec.header(i, &TraceHeader { params, seed, start: 0 });
+            rec.header(
+                i,
+                &TraceHeader {
+                    params,
+                    seed,
+                    start: 0,
+                },
+            );
         }
         robots.push(robot);
     }
-    let mut actuator_rngs: Vec<RobotRng> = (0..n).map(|i| seeds.rng(i as u32, Purpose::Actuators as u64)).collect();
-    let mut channel_rngs: Vec<RobotRng> = (0..n).map(|i| seeds.rng(i as u32, Purpose::Channel as u64)).collect();
+    let mut actuator_rngs: Vec<RobotRng> = (0..n)
+        .map(|i| seeds.rng(i as u32, Purpose::Actuators as u64))
+        .collect();
+    let mut channel_rngs: Vec<RobotRng> = (0..n)
+        .map(|i| seeds.rng(i as u32, Purpose::Channel as u64))
+        .collect();
     let schedule = match exp.model {
         Model::Authors => ArkSchedule::Authors,
         Model::PaperText => ArkSchedule::Phased,
     };
-    let startup = ArkStartup { tau_percent: sc.shape.tau_percents[0] };
+    let startup = ArkStartup {
+        tau_percent: sc.shape.tau_percents[0],
+    };
     let period = fix_period_us(n, f.ark_min_period_s, f.ark_slot_s);
-    let mut ark = ArkModel::new(n, arena, period, schedule, startup, &mut seeds.rng(0, Purpose::Ark as u64));
+    let mut ark = ArkModel::new(
+        n,
+        arena,
+        period,
+        schedule,
+        startup,
+        &mut seeds.rng(0, Purpose::Ark as u64),
+    );
     let mut tx_clock = match exp.model {
         Model::Authors => TxClock::new(n, 1_000_000 / sps),
         Model::PaperText => TxClock::always_ready(n),
@@ -280,7 +339,14 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
             for &id in &ids[..*len as usize] {
                 robots[id as usize].on_frame(frame.bytes(), 0, u16::MAX, now);
                 if tracing {
-                    rec.input(id as usize, TraceInput::Frame { now, distance_mm: 0, bytes: *frame.bytes() });
+                    rec.input(
+                        id as usize,
+                        TraceInput::Frame {
+                            now,
+                            distance_mm: 0,
+                            bytes: *frame.bytes(),
+                        },
+                    );
                 }
                 stats.fixes += 1;
             }
@@ -298,14 +364,33 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
         }
         if !pending.is_empty() {
             world.rebuild_grid();
-            channel.step(world.grid(), &world.x, &world.y, &pending, dt, &mut channel_rngs);
+            channel.step(
+                world.grid(),
+                &world.x,
+                &world.y,
+                &pending,
+                dt,
+                &mut channel_rngs,
+            );
             for &s in &channel.sent {
                 frames[s as usize] = *robots[s as usize].message().bytes();
             }
             for d in &channel.deliveries {
-                robots[d.to as usize].on_frame(&frames[d.from as usize], d.distance_mm, d.from as u16, now);
+                robots[d.to as usize].on_frame(
+                    &frames[d.from as usize],
+                    d.distance_mm,
+                    d.from as u16,
+                    now,
+                );
                 if tracing {
-                    rec.input(d.to as usize, TraceInput::Frame { now, distance_mm: d.distance_mm, bytes: frames[d.from as usize] });
+                    rec.input(
+                        d.to as usize,
+                        TraceInput::Frame {
+                            now,
+                            distance_mm: d.distance_mm,
+                            bytes: frames[d.from as usize],
+                        },
+                    );
                 }
             }
             stats.frames_sent += channel.sent.len() as u64;
@@ -364,7 +449,16 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
             }
         }
         // `channel.deliveries` holds this step's receptions only if someone transmitted.
-        observer.on_step(step, &world, &robots, if pending.is_empty() { &[] } else { &channel.deliveries });
+        observer.on_step(
+            step,
+            &world,
+            &robots,
+            if pending.is_empty() {
+                &[]
+            } else {
+                &channel.deliveries
+            },
+        );
     }
     stats.late_robot_s = n as u64 * (f.duration_s as u64).saturating_sub(CALIBRATION_FROM_S);
     stats.driven_mm = (world.driven_m * 1000.0) as u64;

@@ -87,7 +87,9 @@ enum RunFileState {
 
 /// Path of one run's file.
 pub fn run_path(out: &Path, scenario: &str, run: u32) -> PathBuf {
-    out.join("runs").join(scenario).join(format!("run-{run:05}.qsrun"))
+    out.join("runs")
+        .join(scenario)
+        .join(format!("run-{run:05}.qsrun"))
 }
 
 /// The experiment as `experiment.toml` holds it.
@@ -108,8 +110,13 @@ pub fn recorded_shard_count(out: &Path) -> Result<Option<u32>> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
     };
-    let count = text.trim().strip_prefix("count = ").and_then(|n| n.parse::<u32>().ok());
-    count.map(Some).with_context(|| format!("{}: expected `count = N`, found {text:?}", path.display()))
+    let count = text
+        .trim()
+        .strip_prefix("count = ")
+        .and_then(|n| n.parse::<u32>().ok());
+    count
+        .map(Some)
+        .with_context(|| format!("{}: expected `count = N`, found {text:?}", path.display()))
 }
 
 /// Writes `experiment.toml` (or checks the one there) and, for a shard, `shards.toml`.
@@ -117,11 +124,20 @@ fn claim_directory(exp: &Experiment, opts: &SweepOptions) -> Result<()> {
     let out = &opts.out;
     let manifest_path = out.join("experiment.toml");
     let text = experiment_text(&exp.file)?;
-    if !runfile::write_once(&manifest_path, text.as_bytes()).with_context(|| format!("writing {}", manifest_path.display()))? {
+    if !runfile::write_once(&manifest_path, text.as_bytes())
+        .with_context(|| format!("writing {}", manifest_path.display()))?
+    {
         let old = std::fs::read_to_string(&manifest_path)?;
         if old != text {
-            let who = opts.shard.map(|s| format!(" than this shard {s}")).unwrap_or_default();
-            bail!("{} holds a different experiment{who} ({}); choose another --out", out.display(), manifest_path.display());
+            let who = opts
+                .shard
+                .map(|s| format!(" than this shard {s}"))
+                .unwrap_or_default();
+            bail!(
+                "{} holds a different experiment{who} ({}); choose another --out",
+                out.display(),
+                manifest_path.display()
+            );
         }
         if !opts.resume && opts.shard.is_none() {
             bail!("{} already holds this experiment; pass --resume to continue it or choose another --out", out.display());
@@ -129,7 +145,8 @@ fn claim_directory(exp: &Experiment, opts: &SweepOptions) -> Result<()> {
     }
     if let Some(s) = opts.shard {
         let path = shards_path(out);
-        runfile::write_once(&path, format!("count = {}\n", s.count).as_bytes()).with_context(|| format!("writing {}", path.display()))?;
+        runfile::write_once(&path, format!("count = {}\n", s.count).as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
         let recorded = recorded_shard_count(out)?;
         if recorded != Some(s.count) {
             let n = recorded.map_or("?".into(), |c| c.to_string());
@@ -159,12 +176,21 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
     order.sort_by_key(|&i| std::cmp::Reverse(exp.scenarios[i].shape.n));
     for &si in &order {
         for run in 0..exp.file.runs {
-            if opts.shard.is_none_or(|s| s.owns(shard::unit(si, exp.file.runs, run))) {
+            if opts
+                .shard
+                .is_none_or(|s| s.owns(shard::unit(si, exp.file.runs, run)))
+            {
                 tasks.push((si, run));
             }
         }
     }
-    let jobs = if opts.jobs == 0 { std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1) } else { opts.jobs };
+    let jobs = if opts.jobs == 0 {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    } else {
+        opts.jobs
+    };
     let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs).build()?;
     // A finished run is one whose file reads back intact and was made by this build and
     // experiment; an intact file of another is stale.
@@ -184,7 +210,12 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
             })
             .collect()
     });
-    let todo: Vec<(usize, u32)> = tasks.iter().zip(&found).filter(|(_, &f)| f != RunFileState::Finished).map(|(t, _)| *t).collect();
+    let todo: Vec<(usize, u32)> = tasks
+        .iter()
+        .zip(&found)
+        .filter(|(_, &f)| f != RunFileState::Finished)
+        .map(|(t, _)| *t)
+        .collect();
     let mut report = SweepReport {
         reused: tasks.len() - todo.len(),
         stale: found.iter().filter(|&&f| f == RunFileState::Stale).count(),
@@ -192,11 +223,17 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
         ..Default::default()
     };
 
-    let bar = if opts.progress { ProgressBar::new(todo.len() as u64) } else { ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden()) };
+    let bar = if opts.progress {
+        ProgressBar::new(todo.len() as u64)
+    } else {
+        ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden())
+    };
     bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} runs  ETA {eta_precise}  {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} runs  ETA {eta_precise}  {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
     let started = AtomicUsize::new(0);
     let t0 = Instant::now();
@@ -210,15 +247,21 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
                 }
                 let sc = &exp.scenarios[si];
                 let mut traces = TraceRecorder::new(sc.shape.n as usize, &opts.trace);
-                let (result, stats) =
-                    simulate_traced(exp, sc, run, &mut traces).with_context(|| format!("{} run {run}", sc.shape.scenario))?;
+                let (result, stats) = simulate_traced(exp, sc, run, &mut traces)
+                    .with_context(|| format!("{} run {run}", sc.shape.scenario))?;
                 if !traces.is_empty() {
                     // Before the run file: a finished run always has its traces.
-                    let dir = out.join("traces").join(&sc.shape.scenario).join(format!("run-{run:05}"));
-                    traces.write(&dir).with_context(|| format!("writing traces into {}", dir.display()))?;
+                    let dir = out
+                        .join("traces")
+                        .join(&sc.shape.scenario)
+                        .join(format!("run-{run:05}"));
+                    traces
+                        .write(&dir)
+                        .with_context(|| format!("writing traces into {}", dir.display()))?;
                 }
                 let path = run_path(out, &sc.shape.scenario, run);
-                runfile::write_atomic(&path, &runfile::encode(&result, &fingerprint)).with_context(|| format!("writing {}", path.display()))?;
+                runfile::write_atomic(&path, &runfile::encode(&result, &fingerprint))
+                    .with_context(|| format!("writing {}", path.display()))?;
                 bar.inc(1);
                 Ok(Some(stats))
             })

@@ -87,7 +87,11 @@ impl TraceRecorder {
 pub fn parse_ids(s: &str) -> Result<Vec<u16>, String> {
     s.split(',')
         .filter(|p| !p.trim().is_empty())
-        .map(|p| p.trim().parse::<u16>().map_err(|_| format!("--trace: `{p}` is not a robot index (0..65535)")))
+        .map(|p| {
+            p.trim()
+                .parse::<u16>()
+                .map_err(|_| format!("--trace: `{p}` is not a robot index (0..65535)"))
+        })
         .collect()
 }
 

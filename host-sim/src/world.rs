@@ -178,14 +178,22 @@ struct HeadingTrig {
 
 impl HeadingTrig {
     /// A cache entry no finite angle hits.
-    const EMPTY: HeadingTrig = HeadingTrig { angle: f64::NAN, cos: f64::NAN, sin: f64::NAN };
+    const EMPTY: HeadingTrig = HeadingTrig {
+        angle: f64::NAN,
+        cos: f64::NAN,
+        sin: f64::NAN,
+    };
 
     /// `(cos a, sin a)`, recomputed only when `a` is not the cached angle (bit for bit, so the
     /// result is always exactly `libm`'s).
     #[inline]
     fn of(&mut self, a: f64) -> (f64, f64) {
         if self.angle.to_bits() != a.to_bits() {
-            *self = HeadingTrig { angle: a, cos: libm::cos(a), sin: libm::sin(a) };
+            *self = HeadingTrig {
+                angle: a,
+                cos: libm::cos(a),
+                sin: libm::sin(a),
+            };
         }
         (self.cos, self.sin)
     }
@@ -220,7 +228,11 @@ pub struct PlacementError {
 
 impl core::fmt::Display for PlacementError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "could place only {} of {} robots without overlap", self.placed, self.robots)
+        write!(
+            f,
+            "could place only {} of {} robots without overlap",
+            self.placed, self.robots
+        )
     }
 }
 
@@ -257,13 +269,19 @@ impl World {
             pushes: 0,
         };
         if wx < 0.0 || wy < 0.0 {
-            return Err(PlacementError { robots: n, placed: 0 });
+            return Err(PlacementError {
+                robots: n,
+                placed: 0,
+            });
         }
         let mut attempts = 0u32;
         while world.x.len() < n {
             attempts += 1;
             if attempts > 1_000_000 {
-                return Err(PlacementError { robots: n, placed: world.x.len() });
+                return Err(PlacementError {
+                    robots: n,
+                    placed: world.x.len(),
+                });
             }
             let px = lo + unit_f64(rng) * wx;
             let py = lo + unit_f64(rng) * wy;
@@ -284,13 +302,21 @@ impl World {
     }
 
     /// A world with robots at given poses (tests, custom set-ups).
-    pub fn from_poses(width: f64, height: f64, poses: &[(f64, f64, f64)], motion: MotionModel) -> World {
+    pub fn from_poses(
+        width: f64,
+        height: f64,
+        poses: &[(f64, f64, f64)],
+        motion: MotionModel,
+    ) -> World {
         World {
             width,
             height,
             x: poses.iter().map(|p| p.0).collect(),
             y: poses.iter().map(|p| p.1).collect(),
-            heading: poses.iter().map(|p| p.2.rem_euclid(core::f64::consts::TAU)).collect(),
+            heading: poses
+                .iter()
+                .map(|p| p.2.rem_euclid(core::f64::consts::TAU))
+                .collect(),
             motion,
             grid: Grid::new(width, height, 0.1, poses.len()),
             trig: vec![HeadingTrig::EMPTY; poses.len()],
@@ -357,7 +383,13 @@ impl World {
         // Without noise and drift every draw would be multiplied by zero (jitter exactly 1,
         // drift exactly +-0), and the actuator streams feed nothing else: skip them.
         let noiseless = m.noise == 0.0 && m.drift == 0.0;
-        let draw = |rng: &mut RobotRng| if noiseless { 0.0 } else { 2.0 * unit_f64(rng) - 1.0 };
+        let draw = |rng: &mut RobotRng| {
+            if noiseless {
+                0.0
+            } else {
+                2.0 * unit_f64(rng) - 1.0
+            }
+        };
         match drive {
             Drive::Stop => {}
             Drive::Straight => {
@@ -371,7 +403,11 @@ impl World {
                 self.heading[i] = wrap_heading(h + d);
             }
             Drive::TurnLeft | Drive::TurnRight => {
-                let (sign, side) = if drive == Drive::TurnLeft { (1.0, 0) } else { (-1.0, 1) };
+                let (sign, side) = if drive == Drive::TurnLeft {
+                    (1.0, 0)
+                } else {
+                    (-1.0, 1)
+                };
                 let w = sign * m.turn_rate * (1.0 + m.noise * draw(rng)) * dt;
                 let h = self.heading[i];
                 if m.pivot_half_axle > 0.0 {
@@ -452,7 +488,11 @@ impl World {
                     return d2;
                 }
                 let d = d2.sqrt();
-                let (ux, uy) = if d > 1e-12 { (dx / d, dy / d) } else { (1.0, 0.0) };
+                let (ux, uy) = if d > 1e-12 {
+                    (dx / d, dy / d)
+                } else {
+                    (1.0, 0.0)
+                };
                 let back = ROBOT_DIAMETER - d;
                 self.x[i] += ux * back;
                 self.y[i] += uy * back;
@@ -511,7 +551,11 @@ impl World {
                     }
                     let d = d2.sqrt();
                     // Coincident centres: separate along x, lower index to the left.
-                    let (ux, uy) = if d > 1e-12 { (dx / d, dy / d) } else { (1.0, 0.0) };
+                    let (ux, uy) = if d > 1e-12 {
+                        (dx / d, dy / d)
+                    } else {
+                        (1.0, 0.0)
+                    };
                     let push = 0.5 * (ROBOT_DIAMETER - d);
                     self.x[i] -= ux * push;
                     self.y[i] -= uy * push;

@@ -64,6 +64,9 @@ fn allocations_do_not_grow_with_simulated_time() {
     for scenario in ["hd25", "hd100"] {
         let short = allocations_for(scenario, 20);
         let long = allocations_for(scenario, 120);
-        assert_eq!(short, long, "{scenario}: {short} allocations for 20 s, {long} for 120 s");
+        assert_eq!(
+            short, long,
+            "{scenario}: {short} allocations for 20 s, {long} for 120 s"
+        );
     }
 }

@@ -5,7 +5,9 @@ use host_sim::grid::Grid;
 use qs_core::RobotRng;
 
 fn rngs(n: usize) -> Vec<RobotRng> {
-    (0..n).map(|i| RobotRng::seed_from_u64(100 + i as u64)).collect()
+    (0..n)
+        .map(|i| RobotRng::seed_from_u64(100 + i as u64))
+        .collect()
 }
 
 fn grid(x: &[f64], y: &[f64]) -> Grid {
@@ -20,9 +22,19 @@ fn range_is_ten_centimetres() {
     let x = [0.5, 0.599, 0.5, 0.45];
     let y = [0.5, 0.5, 0.601, 0.5];
     let g = grid(&x, &y);
-    let mut ch = Channel::new(ChannelModel { max_receptions_per_step: 0, ..ChannelModel::default() }, 4);
+    let mut ch = Channel::new(
+        ChannelModel {
+            max_receptions_per_step: 0,
+            ..ChannelModel::default()
+        },
+        4,
+    );
     ch.step(&g, &x, &y, &[0], 0.1, &mut rngs(4));
-    let mut got: Vec<(u32, u8)> = ch.deliveries.iter().map(|d| (d.to, d.distance_mm)).collect();
+    let mut got: Vec<(u32, u8)> = ch
+        .deliveries
+        .iter()
+        .map(|d| (d.to, d.distance_mm))
+        .collect();
     got.sort();
     assert_eq!(got, vec![(1, 99), (3, 50)]);
 }
@@ -50,7 +62,10 @@ fn argos_contention_succeeds_with_probability_one_over_n_plus_one() {
         let sigma = (p * (1.0 - p) / trials as f64).sqrt();
         for (i, &w) in wins.iter().enumerate() {
             let f = w as f64 / trials as f64;
-            assert!((f - p).abs() < 5.0 * sigma, "n = {n}, robot {i}: {f} vs {p}");
+            assert!(
+                (f - p).abs() < 5.0 * sigma,
+                "n = {n}, robot {i}: {f} vs {p}"
+            );
         }
     }
 }
@@ -75,7 +90,10 @@ fn csma_hidden_terminals_collide_at_the_receiver() {
     let x = [0.42, 0.50, 0.58];
     let y = [0.5; 3];
     let g = grid(&x, &y);
-    let model = ChannelModel { contention: Contention::Csma { frame_s: 0.1 }, ..ChannelModel::default() };
+    let model = ChannelModel {
+        contention: Contention::Csma { frame_s: 0.1 },
+        ..ChannelModel::default()
+    };
     let mut ch = Channel::new(model, 3);
     let mut r = rngs(3);
     for _ in 0..200 {
@@ -104,7 +122,10 @@ fn csma_short_frames_rarely_collide() {
     let x = [0.45, 0.50];
     let y = [0.5; 2];
     let g = grid(&x, &y);
-    let model = ChannelModel { contention: Contention::Csma { frame_s: 0.0044 }, ..ChannelModel::default() };
+    let model = ChannelModel {
+        contention: Contention::Csma { frame_s: 0.0044 },
+        ..ChannelModel::default()
+    };
     let mut ch = Channel::new(model, 2);
     let mut r = rngs(2);
     let trials = 20_000;
@@ -123,7 +144,13 @@ fn drops_happen_at_the_given_rate() {
     let x = [0.5, 0.55];
     let y = [0.5; 2];
     let g = grid(&x, &y);
-    let mut ch = Channel::new(ChannelModel { drop_probability: 0.25, ..ChannelModel::default() }, 2);
+    let mut ch = Channel::new(
+        ChannelModel {
+            drop_probability: 0.25,
+            ..ChannelModel::default()
+        },
+        2,
+    );
     let mut r = rngs(2);
     let trials = 20_000;
     let mut got = 0;
@@ -139,7 +166,10 @@ fn drops_happen_at_the_given_rate() {
 /// message, never cleared, always takes one: at most 3 robot frames per receiver per step.
 #[test]
 fn at_most_three_robot_frames_per_step_in_the_default_model() {
-    let exp = host_sim::experiment::ExperimentFile::paper(&["hd25".into()]).unwrap().resolve().unwrap();
+    let exp = host_sim::experiment::ExperimentFile::paper(&["hd25".into()])
+        .unwrap()
+        .resolve()
+        .unwrap();
     assert_eq!(exp.channel.max_receptions_per_step, 3);
     // A receiver at the centre of a ring of 12 transmitters 9 cm out: they contend with their
     // ring neighbours only, so several succeed in most steps.
@@ -165,5 +195,8 @@ fn at_most_three_robot_frames_per_step_in_the_default_model() {
             capped_steps += 1;
         }
     }
-    assert!(capped_steps > 50, "the cap was reached in only {capped_steps} steps");
+    assert!(
+        capped_steps > 50,
+        "the cap was reached in only {capped_steps} steps"
+    );
 }

@@ -10,11 +10,31 @@ use host_sim::experiment::{ExperimentFile, ProtocolEntry, ScenarioEntry};
 /// tau grids, short runs.
 pub fn small_experiment(runs: u32, duration_s: u32) -> ExperimentFile {
     let protocols = vec![
-        ProtocolEntry { protocol: "an".into(), t_m_s: 0, k: 0, mask_when_above_k: false },
-        ProtocolEntry { protocol: "an-t".into(), t_m_s: 60, k: 0, mask_when_above_k: false },
-        ProtocolEntry { protocol: "an-tk".into(), t_m_s: 60, k: 5, mask_when_above_k: false },
+        ProtocolEntry {
+            protocol: "an".into(),
+            t_m_s: 0,
+            k: 0,
+            mask_when_above_k: false,
+        },
+        ProtocolEntry {
+            protocol: "an-t".into(),
+            t_m_s: 60,
+            k: 0,
+            mask_when_above_k: false,
+        },
+        ProtocolEntry {
+            protocol: "an-tk".into(),
+            t_m_s: 60,
+            k: 5,
+            mask_when_above_k: false,
+        },
     ];
-    let mut f = ExperimentFile { runs, duration_s, seed: 42, ..Default::default() };
+    let mut f = ExperimentFile {
+        runs,
+        duration_s,
+        seed: 42,
+        ..Default::default()
+    };
     f.scenarios.push(ScenarioEntry {
         name: "small25".into(),
         robots: 25,

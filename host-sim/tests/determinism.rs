@@ -6,7 +6,16 @@ use common_support::{assert_same_tree, small_experiment, tree};
 use host_sim::sweep::{sweep, SweepOptions};
 
 fn opts(out: &std::path::Path, jobs: usize) -> SweepOptions {
-    SweepOptions { out: out.into(), jobs, resume: false, progress: false, stop_after: None, skip_figures: true, trace: Vec::new(), shard: None }
+    SweepOptions {
+        out: out.into(),
+        jobs,
+        resume: false,
+        progress: false,
+        stop_after: None,
+        skip_figures: true,
+        trace: Vec::new(),
+        shard: None,
+    }
 }
 
 #[test]
@@ -19,7 +28,11 @@ fn jobs_1_and_jobs_2_give_identical_bytes() {
     assert_eq!(ra.simulated, 8);
     assert_same_tree(a.path(), b.path());
     let t = tree(a.path());
-    assert!(t.keys().any(|k| k.ends_with(".csv")), "no tables written: {:?}", t.keys().collect::<Vec<_>>());
+    assert!(
+        t.keys().any(|k| k.ends_with(".csv")),
+        "no tables written: {:?}",
+        t.keys().collect::<Vec<_>>()
+    );
     assert_eq!(t.keys().filter(|k| k.ends_with(".qsrun")).count(), 8);
 }
 

@@ -33,20 +33,34 @@ fn refused_parameters_carry_qs_cores_error() {
     // A mask k at B_M: qs-core's ConfigError, kept as the source.
     let base = sc.protocols[0].time_base;
     sc.protocols[0] = qs_core::ProtocolConfig {
-        protocol: qs_core::Protocol::AnTk { mean: qs_core::TimeoutMean::ZERO, k: sc.buffer_max as u8, mask_when_above_k: false },
+        protocol: qs_core::Protocol::AnTk {
+            mean: qs_core::TimeoutMean::ZERO,
+            k: sc.buffer_max as u8,
+            mask_when_above_k: false,
+        },
         time_base: base,
     };
     let e = simulate(&exp, &sc, 0).unwrap_err();
     let source = e.source().expect("the qs-core error as source");
-    assert!(source.to_string().contains("must be below the buffer capacity"), "{source}");
-    assert!(e.to_string().starts_with("protocol configurations: "), "{e}");
+    assert!(
+        source
+            .to_string()
+            .contains("must be below the buffer capacity"),
+        "{source}"
+    );
+    assert!(
+        e.to_string().starts_with("protocol configurations: "),
+        "{e}"
+    );
 }
 
 #[test]
 fn experiment_errors_name_the_field_in_words() {
-    let e = ExperimentFile::from_toml("runs = 0\n[[scenarios]]\nname = \"x\"\nrobots = 25\nwidth_m = 0.5\n")
-        .unwrap()
-        .resolve()
-        .unwrap_err();
+    let e = ExperimentFile::from_toml(
+        "runs = 0\n[[scenarios]]\nname = \"x\"\nrobots = 25\nwidth_m = 0.5\n",
+    )
+    .unwrap()
+    .resolve()
+    .unwrap_err();
     assert_eq!(e.to_string(), "runs: must be at least 1");
 }

@@ -15,16 +15,26 @@ fn hd100_run_has_the_ark_period_and_moving_robots() {
     assert_eq!(stats.fixes, 35 * 100, "ARK messages");
     // Robots drive at most 1 cm/s; the walk keeps them going most of the time.
     let mm_per_robot_s = stats.driven_mm as f64 / 6000.0;
-    assert!(mm_per_robot_s > 4.0 && mm_per_robot_s < 10.6, "{mm_per_robot_s} mm/s");
+    assert!(
+        mm_per_robot_s > 4.0 && mm_per_robot_s < 10.6,
+        "{mm_per_robot_s} mm/s"
+    );
     // Broadcasts about every 16 ticks (0.516 s): ~1.9 sends per robot-second at most.
     let sends = stats.frames_sent as f64 / 6000.0;
-    assert!(sends > 1.2 && sends < 1.95, "{sends} frames per robot-second");
+    assert!(
+        sends > 1.2 && sends < 1.95,
+        "{sends} frames per robot-second"
+    );
     assert!(stats.receptions > 0 && stats.pushes > 0);
     // Buffers fill: at the end, AN's quorum count at G = 1.00, tau = 0.50 is most robots.
     let (n_g, n_tau, d) = (13, 51, 60);
     let (config, g, tau) = (0usize, 12usize, 0usize); // AN, G = 1.00, tau = 0.50
     let idx = ((config * n_g + g) * n_tau + tau) * d + (d - 1);
-    assert!(result.quorum_counts[idx] > 50, "{}", result.quorum_counts[idx]);
+    assert!(
+        result.quorum_counts[idx] > 50,
+        "{}",
+        result.quorum_counts[idx]
+    );
 }
 
 #[test]
@@ -54,8 +64,11 @@ fn no_walking_or_broadcasting_before_the_first_fix() {
     let first_fix_tick = 158;
     for (id, bytes) in rec.traces() {
         let header = TraceHeader::decode(bytes).unwrap();
-        let sink = qs_core::behaviour::SingleSensor::<u16, 99>::for_params(&header.params, header.seed).unwrap();
-        let mut robot: qs_core::Behaviour<_, ()> = qs_core::Behaviour::new(header.params, sink, header.seed).unwrap();
+        let sink =
+            qs_core::behaviour::SingleSensor::<u16, 99>::for_params(&header.params, header.seed)
+                .unwrap();
+        let mut robot: qs_core::Behaviour<_, ()> =
+            qs_core::Behaviour::new(header.params, sink, header.seed).unwrap();
         let mut at = TraceHeader::LEN;
         let (mut ark_frames, mut first_attempt, mut first_motion) = (Vec::new(), None, None);
         while at < bytes.len() {
@@ -67,7 +80,9 @@ fn no_walking_or_broadcasting_before_the_first_fix() {
                 first_motion.get_or_insert(input.now());
             }
             match input {
-                TraceInput::Frame { now, bytes, .. } if bytes[9] <= 1 => ark_frames.push((now, bytes[9])),
+                TraceInput::Frame { now, bytes, .. } if bytes[9] <= 1 => {
+                    ark_frames.push((now, bytes[9]))
+                }
                 TraceInput::Transmitted { now } | TraceInput::ChannelBusy { now } => {
                     first_attempt.get_or_insert(now);
                 }
@@ -75,8 +90,20 @@ fn no_walking_or_broadcasting_before_the_first_fix() {
             }
         }
         // Init and state (type 0, three-in-one), then fixes (type 1).
-        assert_eq!(ark_frames[..3], [(52, 0), (105, 0), (first_fix_tick, 1)], "robot {id}");
-        assert_eq!(first_attempt, Some(first_fix_tick), "robot {id}: first attempt");
-        assert_eq!(first_motion, Some(first_fix_tick), "robot {id}: first motion");
+        assert_eq!(
+            ark_frames[..3],
+            [(52, 0), (105, 0), (first_fix_tick, 1)],
+            "robot {id}"
+        );
+        assert_eq!(
+            first_attempt,
+            Some(first_fix_tick),
+            "robot {id}: first attempt"
+        );
+        assert_eq!(
+            first_motion,
+            Some(first_fix_tick),
+            "robot {id}: first motion"
+        );
     }
 }

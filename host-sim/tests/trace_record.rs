@@ -37,8 +37,15 @@ fn traces_leave_the_run_unchanged_and_replay() {
                 TraceInput::Poll { .. } => {}
                 // The simulator only sends when the robot's own schedule says so.
                 TraceInput::Transmitted { now } | TraceInput::ChannelBusy { now } => {
-                    assert!(robot.transmit_due(now), "robot {id}: attempt at {now} while not due");
-                    if matches!(input, TraceInput::Transmitted { .. }) { sent += 1 } else { busy += 1 }
+                    assert!(
+                        robot.transmit_due(now),
+                        "robot {id}: attempt at {now} while not due"
+                    );
+                    if matches!(input, TraceInput::Transmitted { .. }) {
+                        sent += 1
+                    } else {
+                        busy += 1
+                    }
                 }
             }
             apply(&mut robot, &input, ());
@@ -48,9 +55,16 @@ fn traces_leave_the_run_unchanged_and_replay() {
         // 60 s at 31 ticks a second; at most one send per 16 ticks (fewer where neighbours
         // contend); fixes and messages received.
         assert_eq!(ticks, 60 * 31);
-        assert!((40..=117).contains(&sent), "robot {id}: {sent} sends ({busy} busy)");
+        assert!(
+            (40..=117).contains(&sent),
+            "robot {id}: {sent} sends ({busy} busy)"
+        );
         // 60 s of the authors' ARK: init, state, then a fix a second from 3 s on.
-        assert!(robot.counters().ark_applied >= 59, "robot {id}: {} ARK messages", robot.counters().ark_applied);
+        assert!(
+            robot.counters().ark_applied >= 59,
+            "robot {id}: {} ARK messages",
+            robot.counters().ark_applied
+        );
         assert!(robot.counters().quorum > 0 && frames > robot.counters().ark_applied as u32);
         assert!(moving > ticks / 2, "robot {id} hardly moved in the replay");
     }

@@ -130,9 +130,7 @@ fn exit_two_on_what_cannot_be_analysed() {
     let elf = avr_gcc(dir.path(), PROGRAM);
     let out = memory_budget(&["--buffer-capacity", "99", "--timeout-bits", "7"], &elf);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8(out.stderr)
-        .unwrap()
-        .contains("\"ROBOT\""));
+    assert!(String::from_utf8(out.stderr).unwrap().contains("\"ROBOT\""));
 
     let missing = dir.path().join("missing.elf");
     let out = memory_budget(&[], &missing);

@@ -14,12 +14,28 @@ fn configs(n: u8) -> [(&'static str, ProtocolConfig); 3] {
     let base = TimeBase { bits: 15, shift: 0 };
     let mean = TimeoutMean::from_seconds(300, base).unwrap();
     [
-        ("an", ProtocolConfig { protocol: Protocol::An, time_base: base }),
-        ("an-t", ProtocolConfig { protocol: Protocol::AnT { mean }, time_base: base }),
+        (
+            "an",
+            ProtocolConfig {
+                protocol: Protocol::An,
+                time_base: base,
+            },
+        ),
+        (
+            "an-t",
+            ProtocolConfig {
+                protocol: Protocol::AnT { mean },
+                time_base: base,
+            },
+        ),
         (
             "an-tk",
             ProtocolConfig {
-                protocol: Protocol::AnTk { mean, k: n / 5, mask_when_above_k: false },
+                protocol: Protocol::AnTk {
+                    mean,
+                    k: n / 5,
+                    mask_when_above_k: false,
+                },
                 time_base: base,
             },
         ),
@@ -41,12 +57,22 @@ fn bench_cap<const CAP: usize>(c: &mut Criterion) {
         group.bench_function(BenchmarkId::new("reception", name), |b| {
             b.iter(|| {
                 now = now.wrapping_add(8);
-                sensor.receive(bits.next_u32() & 1 == 1, (), black_box(now), &mut rng, &mut ());
+                sensor.receive(
+                    bits.next_u32() & 1 == 1,
+                    (),
+                    black_box(now),
+                    &mut rng,
+                    &mut (),
+                );
             })
         });
         let tau = Threshold::from_percent(73).unwrap();
         group.bench_function(BenchmarkId::new("quorum", name), |b| {
-            b.iter(|| black_box(&sensor).estimate().quorum(QuorumRule::PAPER, black_box(tau), false))
+            b.iter(|| {
+                black_box(&sensor)
+                    .estimate()
+                    .quorum(QuorumRule::PAPER, black_box(tau), false)
+            })
         });
     }
     group.finish();

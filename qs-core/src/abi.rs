@@ -165,7 +165,8 @@ impl Probe {
     /// The record from a copy of its SRAM bytes (little-endian); `None` if `b` is too short.
     pub fn from_bytes(b: &[u8]) -> Option<Probe> {
         use probe_offset as o;
-        let u16_at = |i: usize| -> Option<u16> { Some(u16::from_le_bytes([*b.get(i)?, *b.get(i + 1)?])) };
+        let u16_at =
+            |i: usize| -> Option<u16> { Some(u16::from_le_bytes([*b.get(i)?, *b.get(i + 1)?])) };
         let mut last_frame = [0u8; FRAME_LEN];
         last_frame.copy_from_slice(b.get(o::LAST_FRAME..o::LAST_FRAME + FRAME_LEN)?);
         let ticks = b.get(o::TICKS..o::TICKS + 4)?;
@@ -292,8 +293,14 @@ mod tests {
         use crate::timeout::TimeoutMean;
         let all = [
             Protocol::An,
-            Protocol::AnT { mean: TimeoutMean::ZERO },
-            Protocol::AnTk { mean: TimeoutMean::ZERO, k: 1, mask_when_above_k: false },
+            Protocol::AnT {
+                mean: TimeoutMean::ZERO,
+            },
+            Protocol::AnTk {
+                mean: TimeoutMean::ZERO,
+                k: 1,
+                mask_when_above_k: false,
+            },
         ];
         for (i, p) in all.iter().enumerate() {
             assert_eq!(parse_protocol_name(protocol_name(p)), Some(i as u8));

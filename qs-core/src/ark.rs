@@ -45,10 +45,10 @@
 //! [`crate::waypoint`]). ARK's camera frame has y downwards: the host flips y (and the sense
 //! of the heading) before calling [`PositionFix::quantise`].
 
+use crate::digest::{Digest, StateDigest};
 use crate::frame::{message_type, Frame, DATA_LEN};
 use crate::params::Arena;
 use crate::waypoint::{sector_from_binary_angle, Pose, SECTORS};
-use crate::digest::{Digest, StateDigest};
 
 /// The id of an empty slot.
 pub const EMPTY_ID: u16 = 1023;
@@ -76,14 +76,22 @@ pub struct Slot {
 
 impl Slot {
     /// The empty slot.
-    pub const EMPTY: Slot = Slot { id: EMPTY_ID, kind: 0, data: 0 };
+    pub const EMPTY: Slot = Slot {
+        id: EMPTY_ID,
+        kind: 0,
+        data: 0,
+    };
 
     /// The 3 bytes on the wire (fields masked to their widths).
     pub const fn encode(self) -> [u8; 3] {
         let id = self.id & 0x3FF;
         let kind = self.kind & 0xF;
         let data = self.data & 0x3FF;
-        [(id >> 2) as u8, (((id & 3) << 6) as u8) | (kind << 2) | ((data >> 8) as u8), data as u8]
+        [
+            (id >> 2) as u8,
+            (((id & 3) << 6) as u8) | (kind << 2) | ((data >> 8) as u8),
+            data as u8,
+        ]
     }
 
     /// The slot in 3 wire bytes (every bit pattern is a slot).
@@ -135,7 +143,11 @@ impl PositionGrid {
 
     /// The arrival tolerance the grid needs: half the larger cell, rounded up.
     pub const fn min_arrival_mm(&self) -> u16 {
-        let c = if self.cell_x_mm > self.cell_y_mm { self.cell_x_mm } else { self.cell_y_mm };
+        let c = if self.cell_x_mm > self.cell_y_mm {
+            self.cell_x_mm
+        } else {
+            self.cell_y_mm
+        };
         c.div_ceil(2)
     }
 
@@ -163,7 +175,11 @@ impl PositionGrid {
             Some(y) => y,
             None => return None,
         };
-        Some(Pose { x_mm: x, y_mm: y, sector: fix.sector })
+        Some(Pose {
+            x_mm: x,
+            y_mm: y,
+            sector: fix.sector,
+        })
     }
 }
 
@@ -217,7 +233,12 @@ impl IndividualFix {
         let cell = |v: u16| (v / INDIVIDUAL_CELL_MM).min(255) as u8;
         // floor(heading * 15 / 65536) is 0..=14.
         let sector = ((heading as u32 * SECTORS as u32) >> 16) as u8;
-        IndividualFix { id, x_cell: cell(x_mm), y_cell: cell(y_mm), sector }
+        IndividualFix {
+            id,
+            x_cell: cell(x_mm),
+            y_cell: cell(y_mm),
+            sector,
+        }
     }
 
     /// The frame (type 1, CRC computed); `BadId` or `Malformed` for out-of-range fields.
@@ -228,7 +249,17 @@ impl IndividualFix {
         if self.sector >= SECTORS {
             return Err(ArkError::Malformed);
         }
-        let data = [self.id as u8, (self.id >> 8) as u8, self.x_cell, self.y_cell, self.sector, 0, 0, 0, 0];
+        let data = [
+            self.id as u8,
+            (self.id >> 8) as u8,
+            self.x_cell,
+            self.y_cell,
+            self.sector,
+            0,
+            0,
+            0,
+            0,
+        ];
         Ok(Frame::new(data, INDIVIDUAL_FIX_TYPE))
     }
 
@@ -246,7 +277,12 @@ impl IndividualFix {
         if id != uid {
             return Ok(None);
         }
-        Ok(Some(IndividualFix { id, x_cell: b[2], y_cell: b[3], sector: b[4] }))
+        Ok(Some(IndividualFix {
+            id,
+            x_cell: b[2],
+            y_cell: b[3],
+            sector: b[4],
+        }))
     }
 
     /// The pose the robot takes: the cell's lower corner, `None` outside `arena`.
@@ -256,7 +292,11 @@ impl IndividualFix {
         if x > arena.width_mm || y > arena.height_mm || self.sector >= SECTORS {
             return None;
         }
-        Some(Pose { x_mm: x, y_mm: y, sector: self.sector })
+        Some(Pose {
+            x_mm: x,
+            y_mm: y,
+            sector: self.sector,
+        })
     }
 }
 
@@ -380,7 +420,10 @@ impl Default for ArkMessage {
 impl ArkMessage {
     /// A message of 3 empty slots.
     pub const fn new() -> ArkMessage {
-        ArkMessage { slots: [Slot::EMPTY; SLOTS], len: 0 }
+        ArkMessage {
+            slots: [Slot::EMPTY; SLOTS],
+            len: 0,
+        }
     }
 
     /// Adds a command for robot `id`.
@@ -389,7 +432,10 @@ impl ArkMessage {
             return Err(ArkError::BadId(id));
         }
         let (kind, data) = command.to_kind_data()?;
-        let slot = self.slots.get_mut(self.len as usize).ok_or(ArkError::Full)?;
+        let slot = self
+            .slots
+            .get_mut(self.len as usize)
+            .ok_or(ArkError::Full)?;
         *slot = Slot { id, kind, data };
         self.len += 1;
         Ok(())
@@ -441,7 +487,11 @@ pub fn read_for(frame: &Frame, uid: u16) -> Result<Option<ArkCommand>, ArkError>
 
 impl StateDigest for PositionGrid {
     fn digest(&self, d: &mut Digest) {
-        let PositionGrid { arena, cell_x_mm, cell_y_mm } = self;
+        let PositionGrid {
+            arena,
+            cell_x_mm,
+            cell_y_mm,
+        } = self;
         d.put(arena).put(cell_x_mm).put(cell_y_mm);
     }
 }
@@ -453,7 +503,11 @@ mod tests {
 
     #[test]
     fn slot_layout_is_arks() {
-        let s = Slot { id: 0b10_1100_1101, kind: 0b1011, data: 0b11_0101_0110 };
+        let s = Slot {
+            id: 0b10_1100_1101,
+            kind: 0b1011,
+            data: 0b11_0101_0110,
+        };
         assert_eq!(s.encode(), [0b1011_0011, 0b0110_1111, 0b0101_0110]);
         assert_eq!(Slot::decode(s.encode()), s);
         assert_eq!(Slot::EMPTY.encode()[0], 0xFF);
@@ -461,7 +515,12 @@ mod tests {
 
     #[test]
     fn grid_per_arena() {
-        let g = |w| PositionGrid::new(Arena { width_mm: w, height_mm: w });
+        let g = |w| {
+            PositionGrid::new(Arena {
+                width_mm: w,
+                height_mm: w,
+            })
+        };
         assert_eq!(g(500).cell_x_mm(), 20);
         assert_eq!(g(640).cell_x_mm(), 20);
         assert_eq!(g(1000).cell_x_mm(), 32);
@@ -512,18 +571,36 @@ mod tests {
         for c in [false, true] {
             let mut m = ArkMessage::new();
             m.push(5, ArkCommand::SetCommitment(c)).unwrap();
-            assert_eq!(read_for(&m.frame(), 5), Ok(Some(ArkCommand::SetCommitment(c))));
+            assert_eq!(
+                read_for(&m.frame(), 5),
+                Ok(Some(ArkCommand::SetCommitment(c)))
+            );
             assert_eq!(read_for(&m.frame(), 6), Ok(None));
         }
-        assert_eq!(ArkCommand::from_kind_data(15, 0x200), Err(ArkError::UnknownOperation(2)));
-        assert_eq!(ArkCommand::from_kind_data(15, 0x300), Err(ArkError::UnknownOperation(3)));
-        assert_eq!(ArkCommand::from_kind_data(15, 0x002), Err(ArkError::Malformed));
+        assert_eq!(
+            ArkCommand::from_kind_data(15, 0x200),
+            Err(ArkError::UnknownOperation(2))
+        );
+        assert_eq!(
+            ArkCommand::from_kind_data(15, 0x300),
+            Err(ArkError::UnknownOperation(3))
+        );
+        assert_eq!(
+            ArkCommand::from_kind_data(15, 0x002),
+            Err(ArkError::Malformed)
+        );
         for p in 0..=100u8 {
             let mut m = ArkMessage::new();
             m.push(7, ArkCommand::SetThreshold(p)).unwrap();
-            assert_eq!(read_for(&m.frame(), 7), Ok(Some(ArkCommand::SetThreshold(p))));
+            assert_eq!(
+                read_for(&m.frame(), 7),
+                Ok(Some(ArkCommand::SetThreshold(p)))
+            );
         }
-        assert_eq!(ArkCommand::from_kind_data(15, 0x165), Err(ArkError::Malformed)); // 101 %
+        assert_eq!(
+            ArkCommand::from_kind_data(15, 0x165),
+            Err(ArkError::Malformed)
+        ); // 101 %
         assert_eq!(
             ArkMessage::new().push(7, ArkCommand::SetThreshold(101)),
             Err(ArkError::Malformed)
@@ -533,15 +610,35 @@ mod tests {
     #[test]
     fn encoder_refuses_bad_input() {
         let mut m = ArkMessage::new();
-        assert_eq!(m.push(1023, ArkCommand::SetCommitment(true)), Err(ArkError::BadId(1023)));
-        let bad = PositionFix { x_cell: 32, y_cell: 0, sector: 0 };
-        assert_eq!(m.push(1, ArkCommand::Position(bad)), Err(ArkError::Malformed));
-        let bad = PositionFix { x_cell: 0, y_cell: 0, sector: 15 };
-        assert_eq!(m.push(1, ArkCommand::Position(bad)), Err(ArkError::Malformed));
+        assert_eq!(
+            m.push(1023, ArkCommand::SetCommitment(true)),
+            Err(ArkError::BadId(1023))
+        );
+        let bad = PositionFix {
+            x_cell: 32,
+            y_cell: 0,
+            sector: 0,
+        };
+        assert_eq!(
+            m.push(1, ArkCommand::Position(bad)),
+            Err(ArkError::Malformed)
+        );
+        let bad = PositionFix {
+            x_cell: 0,
+            y_cell: 0,
+            sector: 15,
+        };
+        assert_eq!(
+            m.push(1, ArkCommand::Position(bad)),
+            Err(ArkError::Malformed)
+        );
         for i in 0..3 {
             m.push(i, ArkCommand::SetCommitment(false)).unwrap();
         }
-        assert_eq!(m.push(9, ArkCommand::SetCommitment(false)), Err(ArkError::Full));
+        assert_eq!(
+            m.push(9, ArkCommand::SetCommitment(false)),
+            Err(ArkError::Full)
+        );
     }
 
     proptest! {
@@ -571,24 +668,71 @@ mod tests {
 
     #[test]
     fn individual_fix_refuses_bad_fields() {
-        let f = IndividualFix { id: 3, x_cell: 1, y_cell: 2, sector: 15 };
+        let f = IndividualFix {
+            id: 3,
+            x_cell: 1,
+            y_cell: 2,
+            sector: 15,
+        };
         assert_eq!(f.frame(), Err(ArkError::Malformed));
-        assert_eq!(IndividualFix { id: 1023, ..f }.frame(), Err(ArkError::BadId(1023)));
+        assert_eq!(
+            IndividualFix { id: 1023, ..f }.frame(),
+            Err(ArkError::BadId(1023))
+        );
         let mut data = [3, 0, 1, 2, 4, 0, 0, 0, 0];
-        assert!(IndividualFix::read_for(&Frame::new(data, 1), 3).unwrap().is_some());
+        assert!(IndividualFix::read_for(&Frame::new(data, 1), 3)
+            .unwrap()
+            .is_some());
         data[7] = 1;
-        assert_eq!(IndividualFix::read_for(&Frame::new(data, 1), 3), Err(ArkError::Malformed));
-        assert_eq!(IndividualFix::read_for(&Frame::new(data, 0), 3), Err(ArkError::WrongType(0)));
+        assert_eq!(
+            IndividualFix::read_for(&Frame::new(data, 1), 3),
+            Err(ArkError::Malformed)
+        );
+        assert_eq!(
+            IndividualFix::read_for(&Frame::new(data, 0), 3),
+            Err(ArkError::WrongType(0))
+        );
         // 28 cells = 560 mm: outside a 550 mm arena.
-        let f = IndividualFix { id: 3, x_cell: 28, y_cell: 0, sector: 0 };
-        assert_eq!(f.pose(Arena { width_mm: 550, height_mm: 550 }), None);
+        let f = IndividualFix {
+            id: 3,
+            x_cell: 28,
+            y_cell: 0,
+            sector: 0,
+        };
+        assert_eq!(
+            f.pose(Arena {
+                width_mm: 550,
+                height_mm: 550
+            }),
+            None
+        );
     }
 
     #[test]
     fn cells_outside_a_small_arena_are_rejected() {
         let grid = PositionGrid::new(Arena::SMALL); // 20 mm cells: 25 cover 500 mm
-        assert!(grid.pose(PositionFix { x_cell: 24, y_cell: 0, sector: 0 }).is_some());
-        assert_eq!(grid.pose(PositionFix { x_cell: 25, y_cell: 0, sector: 0 }), None);
-        assert_eq!(grid.pose(PositionFix { x_cell: 0, y_cell: 31, sector: 3 }), None);
+        assert!(grid
+            .pose(PositionFix {
+                x_cell: 24,
+                y_cell: 0,
+                sector: 0
+            })
+            .is_some());
+        assert_eq!(
+            grid.pose(PositionFix {
+                x_cell: 25,
+                y_cell: 0,
+                sector: 0
+            }),
+            None
+        );
+        assert_eq!(
+            grid.pose(PositionFix {
+                x_cell: 0,
+                y_cell: 31,
+                sector: 3
+            }),
+            None
+        );
     }
 }

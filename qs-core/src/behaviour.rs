@@ -57,9 +57,9 @@
 
 use core::marker::PhantomData;
 
-
 use crate::ark::{self, ArkCommand, ArkError, PositionGrid};
 use crate::buffer::TimeoutWord;
+use crate::digest::{Digest, StateDigest};
 use crate::frame::{message_type, Frame, QuorumMessage, FRAME_LEN};
 use crate::params::{ParamError, RobotParams, TxTiming};
 use crate::protocol::{ConfigError, ProtocolConfig, QuorumSensor};
@@ -67,7 +67,6 @@ use crate::quorum::{QuorumEstimate, Threshold};
 use crate::transmit::TransmitSchedule;
 use crate::waypoint::{Motion, Pose, RandomWaypoint, WalkEvent, WalkState};
 use crate::RobotRng;
-use crate::digest::{Digest, StateDigest};
 
 /// Salt of [`SingleSensor`]'s timeout stream seed.
 pub const SINK_SEED_SALT: u64 = 0x5153_5f53_656e_736f; // "QS_Senso"
@@ -118,7 +117,12 @@ impl<W: TimeoutWord, const CAP: usize> SingleSensor<W, CAP> {
 
     /// Starts over in place: what [`SingleSensor::new`] builds, without a second buffer on
     /// the stack. On error the sensor is left unchanged.
-    pub fn restart(&mut self, config: ProtocolConfig, now: u32, seed: u64) -> Result<(), ConfigError> {
+    pub fn restart(
+        &mut self,
+        config: ProtocolConfig,
+        now: u32,
+        seed: u64,
+    ) -> Result<(), ConfigError> {
         self.sensor.restart(config, now)?;
         self.rng = RobotRng::seed_from_u64(seed ^ SINK_SEED_SALT);
         Ok(())
@@ -138,7 +142,10 @@ impl<W: TimeoutWord, const CAP: usize> SingleSensor<W, CAP> {
         };
         if CAP > 255 || params.buffer_capacity as usize != CAP {
             let sink = if CAP > 255 { 255 } else { CAP as u8 };
-            return Err(ParamError::SinkCapacity { params: params.buffer_capacity, sink });
+            return Err(ParamError::SinkCapacity {
+                params: params.buffer_capacity,
+                sink,
+            });
         }
         match params.protocol.validate(CAP as u8, W::MAX_BITS) {
             Ok(_) => Ok(params),
@@ -154,7 +161,8 @@ impl<W: TimeoutWord, const CAP: usize> SingleSensor<W, CAP> {
 
 impl<W: TimeoutWord, const CAP: usize> QuorumSink<()> for SingleSensor<W, CAP> {
     fn receive(&mut self, committed: bool, _tag: (), now: u32) {
-        self.sensor.receive(committed, (), now, &mut self.rng, &mut ());
+        self.sensor
+            .receive(committed, (), now, &mut self.rng, &mut ());
     }
     fn advance_to(&mut self, now: u32) {
         self.sensor.advance_to(now);
@@ -182,12 +190,21 @@ pub struct MotorOutput {
 impl MotorOutput {
     /// Both motors off, since `now`.
     pub const fn stopped(now: u32) -> MotorOutput {
-        MotorOutput { motion: Motion::Stop, left: 0, right: 0, since: now, spin_up: false }
+        MotorOutput {
+            motion: Motion::Stop,
+            left: 0,
+            right: 0,
+            since: now,
+            spin_up: false,
+        }
     }
 
     /// 255 on every motor this command runs, 0 on the others.
     pub const fn spin_up_duties(&self) -> (u8, u8) {
-        (if self.left > 0 { 255 } else { 0 }, if self.right > 0 { 255 } else { 0 })
+        (
+            if self.left > 0 { 255 } else { 0 },
+            if self.right > 0 { 255 } else { 0 },
+        )
     }
 }
 
@@ -349,7 +366,12 @@ impl<W: TimeoutWord, const CAP: usize> Behaviour<SingleSensor<W, CAP>, ()> {
     /// builds it; `const`.
     pub const fn new_single(params: RobotParams, seed: u64, now: u32) -> Result<Self, ParamError> {
         match SingleSensor::<W, CAP>::check_params(params) {
-            Ok(p) => Ok(Self::assemble(p, SingleSensor::from_valid(p.protocol, now, seed), seed, now)),
+            Ok(p) => Ok(Self::assemble(
+                p,
+                SingleSensor::from_valid(p.protocol, now, seed),
+                seed,
+                now,
+            )),
             Err(e) => Err(e),
         }
     }
@@ -418,7 +440,9 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
                 Ok(m) => {
                     self.sink.receive(m.committed, tag, now);
                     bump(&mut self.counters.quorum);
-                    FrameOutcome::Quorum { committed: m.committed }
+                    FrameOutcome::Quorum {
+                        committed: m.committed,
+                    }
                 }
                 Err(_) => {
                     bump(&mut self.counters.malformed_quorum);
@@ -514,7 +538,13 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
         if spin_up {
             self.last_spin_up = Some(now);
         }
-        self.motor = MotorOutput { motion, left, right, since: now, spin_up };
+        self.motor = MotorOutput {
+            motion,
+            left,
+            right,
+            since: now,
+            spin_up,
+        };
     }
 
     /// Whether a broadcast attempt is due at kilo-tick `now` (a query: it prepares nothing;
@@ -568,7 +598,10 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
 
     /// The frame to broadcast: this robot's commitment bit, nothing else.
     pub fn message(&self) -> Frame {
-        QuorumMessage { committed: self.committed }.encode()
+        QuorumMessage {
+            committed: self.committed,
+        }
+        .encode()
     }
 
     /// The sink's current estimate.
@@ -578,7 +611,9 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
 
     /// b_q: the estimate against tau under the parameters' rule.
     pub fn quorum_bit(&self) -> bool {
-        self.sink.estimate().quorum(self.params.rule, self.params.threshold, self.committed)
+        self.sink
+            .estimate()
+            .quorum(self.params.rule, self.params.threshold, self.committed)
     }
 
     /// The commitment b_c.
@@ -646,7 +681,13 @@ impl<W: TimeoutWord, const CAP: usize> StateDigest for SingleSensor<W, CAP> {
 
 impl StateDigest for MotorOutput {
     fn digest(&self, d: &mut Digest) {
-        let MotorOutput { motion, left, right, since, spin_up } = self;
+        let MotorOutput {
+            motion,
+            left,
+            right,
+            since,
+            spin_up,
+        } = self;
         d.put(motion).put(left).put(right).put(since).put(spin_up);
     }
 }
@@ -663,7 +704,11 @@ impl StateDigest for FrameCounters {
             malformed_ark,
             unknown_type,
         } = self;
-        d.put(quorum).put(ark_applied).put(ark_not_for_me).put(system).put(bad_crc);
+        d.put(quorum)
+            .put(ark_applied)
+            .put(ark_not_for_me)
+            .put(system)
+            .put(bad_crc);
         d.put(malformed_quorum).put(malformed_ark).put(unknown_type);
     }
 }
@@ -695,7 +740,13 @@ impl<S: StateDigest, T> Behaviour<S, T> {
             counters: _,
             _tag,
         } = self;
-        d.put(params).put(grid).put(sink).put(walk).put(rng).put(tx_rng).put(tx);
+        d.put(params)
+            .put(grid)
+            .put(sink)
+            .put(walk)
+            .put(rng)
+            .put(tx_rng)
+            .put(tx);
         d.put(committed).put(motor).put(last_spin_up);
     }
 }
@@ -708,8 +759,10 @@ mod tests {
 
     #[test]
     fn sink_and_motion_streams_differ_for_one_seed() {
-        let config =
-            ProtocolConfig { protocol: Protocol::An, time_base: TimeBase { bits: 7, shift: 0 } };
+        let config = ProtocolConfig {
+            protocol: Protocol::An,
+            time_base: TimeBase { bits: 7, shift: 0 },
+        };
         let sink = SingleSensor::<u8, 8>::new(config, 0, 5).unwrap();
         assert_ne!(sink.rng, RobotRng::seed_from_u64(5));
         assert_ne!(sink.rng, RobotRng::seed_from_u64(5 ^ TX_SEED_SALT));

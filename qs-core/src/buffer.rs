@@ -25,8 +25,8 @@
 
 use heapless::Vec;
 
-use crate::timeout::TimeBase;
 use crate::digest::{Digest, StateDigest};
+use crate::timeout::TimeBase;
 
 /// Storage word of one entry: commitment in the top bit, the timeout stamp in the low B_t bits.
 ///
@@ -168,12 +168,19 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
     pub const fn new(base: TimeBase, mask: Mask) -> Self {
         #[allow(clippy::let_unit_value)]
         let () = Self::CAP_FITS_U8;
-        let bits = if base.bits > W::MAX_BITS { W::MAX_BITS } else { base.bits };
+        let bits = if base.bits > W::MAX_BITS {
+            W::MAX_BITS
+        } else {
+            base.bits
+        };
         MessageBuffer {
             entries: Vec::new(),
             expired: 0,
             clock: 0,
-            base: TimeBase { bits, shift: base.shift },
+            base: TimeBase {
+                bits,
+                shift: base.shift,
+            },
             mask: Self::clamp_mask(mask),
         }
     }
@@ -199,7 +206,14 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         self.entries.clear();
         self.expired = 0;
         self.clock = 0;
-        self.base = TimeBase { bits: if base.bits > W::MAX_BITS { W::MAX_BITS } else { base.bits }, shift: base.shift };
+        self.base = TimeBase {
+            bits: if base.bits > W::MAX_BITS {
+                W::MAX_BITS
+            } else {
+                base.bits
+            },
+            shift: base.shift,
+        };
         self.mask = Self::clamp_mask(mask);
     }
 
@@ -298,7 +312,10 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         let max = self.base.max_units();
         let timeout = if timeout > max { max } else { timeout };
         let stamp = self.clock.wrapping_add(timeout) & max;
-        let entry = Entry { word: W::pack(committed, stamp), tag };
+        let entry = Entry {
+            word: W::pack(committed, stamp),
+            tag,
+        };
         // Position among the stored entries (before any eviction): after every entry whose
         // remaining timeout is <= the new one.
         let pos = if timeout == 0 {
@@ -319,7 +336,10 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         tag: T,
         tally: &mut Y,
     ) -> Option<Entry<W, T>> {
-        let entry = Entry { word: W::pack(committed, 0), tag };
+        let entry = Entry {
+            word: W::pack(committed, 0),
+            tag,
+        };
         let pos = self.entries.len();
         // Only meaningful when every entry is expired, as AN keeps them.
         let expired_add = (self.expired as usize == self.entries.len()) as u8;
@@ -429,7 +449,8 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
 impl<W: TimeoutWord, T: StateDigest> StateDigest for Entry<W, T> {
     fn digest(&self, d: &mut Digest) {
         let Entry { word, tag } = self;
-        d.put(&((word.committed() as u16) << 15 | word.stamp())).put(tag);
+        d.put(&((word.committed() as u16) << 15 | word.stamp()))
+            .put(tag);
     }
 }
 
@@ -447,7 +468,13 @@ impl StateDigest for Mask {
 /// The number of entries (one byte), the entries lowest first, then the other fields.
 impl<W: TimeoutWord, T: StateDigest, const CAP: usize> StateDigest for MessageBuffer<W, T, CAP> {
     fn digest(&self, d: &mut Digest) {
-        let MessageBuffer { entries, expired, clock, base, mask } = self;
+        let MessageBuffer {
+            entries,
+            expired,
+            clock,
+            base,
+            mask,
+        } = self;
         d.put(&(entries.len() as u8));
         for e in entries {
             d.put(e);

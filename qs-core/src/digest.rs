@@ -136,10 +136,18 @@ mod tests {
     #[test]
     fn the_encoding_is_the_documented_bytes() {
         let mut d = Digest::new();
-        d.put(&true).put(&0x12u8).put(&0x3456u16).put(&0x789a_bcdeu32).put(&0x0102_0304_0506_0708u64);
-        d.put(&None::<u16>).put(&Some(0xabcdu16)).put(&()).put(&(7u8, false));
+        d.put(&true)
+            .put(&0x12u8)
+            .put(&0x3456u16)
+            .put(&0x789a_bcdeu32)
+            .put(&0x0102_0304_0506_0708u64);
+        d.put(&None::<u16>)
+            .put(&Some(0xabcdu16))
+            .put(&())
+            .put(&(7u8, false));
         let expected = [
-            1, 0x12, 0x56, 0x34, 0xde, 0xbc, 0x9a, 0x78, 8, 7, 6, 5, 4, 3, 2, 1, 0, 1, 0xcd, 0xab, 7, 0,
+            1, 0x12, 0x56, 0x34, 0xde, 0xbc, 0x9a, 0x78, 8, 7, 6, 5, 4, 3, 2, 1, 0, 1, 0xcd, 0xab,
+            7, 0,
         ];
         assert_eq!(d.finish(), crc16(&expected));
     }

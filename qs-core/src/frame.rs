@@ -132,7 +132,9 @@ impl QuorumMessage {
         if b[0] > 1 || b[1..DATA_LEN].iter().any(|&x| x != 0) {
             return Err(FrameError::Malformed);
         }
-        Ok(QuorumMessage { committed: b[0] == 1 })
+        Ok(QuorumMessage {
+            committed: b[0] == 1,
+        })
     }
 
     /// Checks and decodes 12 raw bytes in one step.
@@ -150,7 +152,10 @@ mod tests {
     fn round_trip() {
         for committed in [false, true] {
             let f = QuorumMessage { committed }.encode();
-            assert_eq!(QuorumMessage::from_bytes(f.bytes()), Ok(QuorumMessage { committed }));
+            assert_eq!(
+                QuorumMessage::from_bytes(f.bytes()),
+                Ok(QuorumMessage { committed })
+            );
         }
     }
 
@@ -167,7 +172,10 @@ mod tests {
             for bit in 0..8 {
                 let mut bad = good;
                 bad[byte] ^= 1 << bit;
-                assert!(QuorumMessage::from_bytes(&bad).is_err(), "flip {byte}:{bit}");
+                assert!(
+                    QuorumMessage::from_bytes(&bad).is_err(),
+                    "flip {byte}:{bit}"
+                );
             }
         }
     }

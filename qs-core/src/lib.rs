@@ -35,9 +35,12 @@ pub use timeout::{TimeBase, TimeoutMean, TICKS_PER_SECOND};
 
 pub use ark::{ArkCommand, ArkError, ArkMessage, PositionFix, PositionGrid};
 pub use behaviour::{
-    Behaviour, DropReason, FrameCounters, FrameOutcome, LedColour, MotorOutput, QuorumSink, SingleSensor,
+    Behaviour, DropReason, FrameCounters, FrameOutcome, LedColour, MotorOutput, QuorumSink,
+    SingleSensor,
 };
-pub use params::{Arena, MotorCalibration, ParamError, RobotParams, TxTiming, WalkParams, WalkStyle};
+pub use params::{
+    Arena, MotorCalibration, ParamError, RobotParams, TxTiming, WalkParams, WalkStyle,
+};
 pub use transmit::TransmitSchedule;
 pub use waypoint::{Motion, Pose, RandomWaypoint, WalkEvent, WalkState};
 

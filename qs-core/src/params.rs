@@ -15,10 +15,10 @@
 //!   under it, or a waypoint outside a shrunk arena, would make the run meaningless).
 //! - Motor calibration: the firmware reads it from EEPROM (kilolib order) and puts it here.
 
+use crate::digest::{Digest, StateDigest};
 use crate::protocol::{ConfigError, ProtocolConfig};
 use crate::quorum::{QuorumRule, Threshold};
 use crate::timeout::MAX_TIMEOUT_BITS;
-use crate::digest::{Digest, StateDigest};
 
 /// Rectangular arena, origin at one corner, x along the width, y along the height, in mm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -35,9 +35,15 @@ impl Arena {
     /// Largest side accepted (ARK covers 2 m x 2 m; 4 m keeps all geometry in i32).
     pub const MAX_SIDE_MM: u16 = 4000;
     /// The paper's small arena, 0.25 m^2 (HD25).
-    pub const SMALL: Arena = Arena { width_mm: 500, height_mm: 500 };
+    pub const SMALL: Arena = Arena {
+        width_mm: 500,
+        height_mm: 500,
+    };
     /// The paper's large arena, 1 m^2 (LD25, HD100).
-    pub const LARGE: Arena = Arena { width_mm: 1000, height_mm: 1000 };
+    pub const LARGE: Arena = Arena {
+        width_mm: 1000,
+        height_mm: 1000,
+    };
 }
 
 /// Motor duties as the calibration tools store them (kilolib's EEPROM order:
@@ -59,8 +65,12 @@ pub struct MotorCalibration {
 
 impl MotorCalibration {
     /// Typical values of a calibrated Kilobot (running duty about 60-90).
-    pub const TYPICAL: MotorCalibration =
-        MotorCalibration { turn_left: 70, turn_right: 70, straight_left: 70, straight_right: 70 };
+    pub const TYPICAL: MotorCalibration = MotorCalibration {
+        turn_left: 70,
+        turn_right: 70,
+        straight_left: 70,
+        straight_right: 70,
+    };
 }
 
 /// Whose walk the robot runs: the paper's text, or what the authors' controller (`bestN.c`)
@@ -226,8 +236,16 @@ pub enum ParamError {
 impl core::fmt::Display for ParamError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match *self {
-            ParamError::OutOfRange { field, value, min, max } => {
-                write!(f, "parameter `{field}` = {value} is out of range {min}..={max}")
+            ParamError::OutOfRange {
+                field,
+                value,
+                min,
+                max,
+            } => {
+                write!(
+                    f,
+                    "parameter `{field}` = {value} is out of range {min}..={max}"
+                )
             }
             ParamError::Protocol(e) => write!(f, "parameter `protocol`: {e}"),
             ParamError::SinkCapacity { params, sink } => write!(
@@ -255,7 +273,12 @@ impl From<ConfigError> for ParamError {
 
 const fn check(field: &'static str, value: u32, min: u32, max: u32) -> Result<(), ParamError> {
     if value < min || value > max {
-        Err(ParamError::OutOfRange { field, value, min, max })
+        Err(ParamError::OutOfRange {
+            field,
+            value,
+            min,
+            max,
+        })
     } else {
         Ok(())
     }
@@ -291,8 +314,16 @@ impl RobotParams {
             Arena::MIN_SIDE_MM as u32,
             Arena::MAX_SIDE_MM as u32
         ));
-        tri!(check("buffer_capacity", self.buffer_capacity as u32, 1, 255));
-        match self.protocol.validate(self.buffer_capacity, MAX_TIMEOUT_BITS) {
+        tri!(check(
+            "buffer_capacity",
+            self.buffer_capacity as u32,
+            1,
+            255
+        ));
+        match self
+            .protocol
+            .validate(self.buffer_capacity, MAX_TIMEOUT_BITS)
+        {
             Ok(_) => {}
             Err(e) => return Err(ParamError::Protocol(e)),
         }
@@ -305,18 +336,43 @@ impl RobotParams {
         let m = self.motors;
         tri!(check("motors.turn_left", m.turn_left as u32, 1, 254));
         tri!(check("motors.turn_right", m.turn_right as u32, 1, 254));
-        tri!(check("motors.straight_left", m.straight_left as u32, 1, 254));
-        tri!(check("motors.straight_right", m.straight_right as u32, 1, 254));
+        tri!(check(
+            "motors.straight_left",
+            m.straight_left as u32,
+            1,
+            254
+        ));
+        tri!(check(
+            "motors.straight_right",
+            m.straight_right as u32,
+            1,
+            254
+        ));
         let w = self.walk;
-        tri!(check("walk.straight_speed_mm_s", w.straight_speed_mm_s as u32, 1, 100));
-        tri!(check("walk.turn_speed_deg_s", w.turn_speed_deg_s as u32, 1, 255));
+        tri!(check(
+            "walk.straight_speed_mm_s",
+            w.straight_speed_mm_s as u32,
+            1,
+            100
+        ));
+        tri!(check(
+            "walk.turn_speed_deg_s",
+            w.turn_speed_deg_s as u32,
+            1,
+            255
+        ));
         // Waypoints need a non-empty band inside the margins on both axes.
         let min_side = if self.arena.width_mm < self.arena.height_mm {
             self.arena.width_mm
         } else {
             self.arena.height_mm
         };
-        tri!(check("walk.wall_margin_mm", w.wall_margin_mm as u32, 0, (min_side as u32 - 1) / 2));
+        tri!(check(
+            "walk.wall_margin_mm",
+            w.wall_margin_mm as u32,
+            0,
+            (min_side as u32 - 1) / 2
+        ));
         tri!(check(
             "walk.far_wall_margin_mm",
             w.far_wall_margin_mm as u32,
@@ -325,24 +381,50 @@ impl RobotParams {
         ));
         tri!(check("walk.arrival_mm", w.arrival_mm as u32, 1, 500));
         tri!(check("walk.push_mm", w.push_mm as u32, 1, 1000));
-        tri!(check("walk.escape_clear_mm", w.escape_clear_mm as u32, 1, 1000));
-        tri!(check("walk.give_up_percent", w.give_up_percent as u32, 100, 1000));
-        tri!(check("tx_period_ticks", self.tx_period_ticks as u32, 1, 255));
+        tri!(check(
+            "walk.escape_clear_mm",
+            w.escape_clear_mm as u32,
+            1,
+            1000
+        ));
+        tri!(check(
+            "walk.give_up_percent",
+            w.give_up_percent as u32,
+            100,
+            1000
+        ));
+        tri!(check(
+            "tx_period_ticks",
+            self.tx_period_ticks as u32,
+            1,
+            255
+        ));
         Ok(self)
     }
 }
 
 impl StateDigest for Arena {
     fn digest(&self, d: &mut Digest) {
-        let Arena { width_mm, height_mm } = self;
+        let Arena {
+            width_mm,
+            height_mm,
+        } = self;
         d.put(width_mm).put(height_mm);
     }
 }
 
 impl StateDigest for MotorCalibration {
     fn digest(&self, d: &mut Digest) {
-        let MotorCalibration { turn_left, turn_right, straight_left, straight_right } = self;
-        d.put(turn_left).put(turn_right).put(straight_left).put(straight_right);
+        let MotorCalibration {
+            turn_left,
+            turn_right,
+            straight_left,
+            straight_right,
+        } = self;
+        d.put(turn_left)
+            .put(turn_right)
+            .put(straight_left)
+            .put(straight_right);
     }
 }
 
@@ -361,9 +443,15 @@ impl StateDigest for WalkParams {
             escape_limit_ticks,
             fix_timeout_ticks,
         } = self;
-        d.put(style).put(straight_speed_mm_s).put(turn_speed_deg_s).put(wall_margin_mm);
+        d.put(style)
+            .put(straight_speed_mm_s)
+            .put(turn_speed_deg_s)
+            .put(wall_margin_mm);
         d.put(far_wall_margin_mm).put(arrival_mm).put(push_mm);
-        d.put(escape_clear_mm).put(give_up_percent).put(escape_limit_ticks).put(fix_timeout_ticks);
+        d.put(escape_clear_mm)
+            .put(give_up_percent)
+            .put(escape_limit_ticks)
+            .put(fix_timeout_ticks);
     }
 }
 
@@ -382,8 +470,17 @@ impl StateDigest for RobotParams {
             tx_period_ticks,
             tx_timing,
         } = self;
-        d.put(uid).put(committed).put(arena).put(protocol).put(buffer_capacity).put(threshold);
-        d.put(rule).put(motors).put(walk).put(tx_period_ticks).put(tx_timing);
+        d.put(uid)
+            .put(committed)
+            .put(arena)
+            .put(protocol)
+            .put(buffer_capacity)
+            .put(threshold);
+        d.put(rule)
+            .put(motors)
+            .put(walk)
+            .put(tx_period_ticks)
+            .put(tx_timing);
     }
 }
 
@@ -451,7 +548,10 @@ mod tests {
             (|p| p.arena.height_mm = 60000, "arena.height_mm"),
             (|p| p.motors.straight_left = 255, "motors.straight_left"),
             (|p| p.motors.turn_right = 0, "motors.turn_right"),
-            (|p| p.walk.straight_speed_mm_s = 0, "walk.straight_speed_mm_s"),
+            (
+                |p| p.walk.straight_speed_mm_s = 0,
+                "walk.straight_speed_mm_s",
+            ),
             (|p| p.walk.wall_margin_mm = 500, "walk.wall_margin_mm"),
             (|p| p.walk.give_up_percent = 50, "walk.give_up_percent"),
             (|p| p.rule.min_messages = 25, "rule.min_messages"),

@@ -8,9 +8,9 @@
 use rand_core::Rng;
 
 use crate::buffer::{Entry, Mask, MessageBuffer, Tally, TimeoutWord};
+use crate::digest::{Digest, StateDigest};
 use crate::quorum::QuorumEstimate;
 use crate::timeout::{sample_timeout, TimeBase, TimeoutMean};
-use crate::digest::{Digest, StateDigest};
 
 /// Which protocol, with its parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -71,7 +71,10 @@ impl core::fmt::Display for ConfigError {
             }
             ConfigError::TickShift(s) => write!(f, "tick shift {s} must be at most 15"),
             ConfigError::MaskTooLarge { k, capacity } => {
-                write!(f, "k = {k} must be below the buffer capacity B_M = {capacity}")
+                write!(
+                    f,
+                    "k = {k} must be below the buffer capacity B_M = {capacity}"
+                )
             }
         }
     }
@@ -84,7 +87,10 @@ impl ProtocolConfig {
     pub const fn validate(self, cap: u8, max_bits: u8) -> Result<ProtocolConfig, ConfigError> {
         let bits = self.time_base.bits;
         if bits == 0 || bits > max_bits {
-            return Err(ConfigError::TimeoutBits { bits, max: max_bits });
+            return Err(ConfigError::TimeoutBits {
+                bits,
+                max: max_bits,
+            });
         }
         if self.time_base.shift > 15 {
             return Err(ConfigError::TickShift(self.time_base.shift));
@@ -100,8 +106,16 @@ impl ProtocolConfig {
     /// The masking rule this configuration's quorum count uses.
     pub const fn mask(self) -> Mask {
         match self.protocol {
-            Protocol::AnTk { k, mask_when_above_k: false, .. } => Mask::WhenFull(k),
-            Protocol::AnTk { k, mask_when_above_k: true, .. } => Mask::WhenAbove(k),
+            Protocol::AnTk {
+                k,
+                mask_when_above_k: false,
+                ..
+            } => Mask::WhenFull(k),
+            Protocol::AnTk {
+                k,
+                mask_when_above_k: true,
+                ..
+            } => Mask::WhenAbove(k),
             _ => Mask::None,
         }
     }
@@ -198,7 +212,10 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> QuorumSensor<W, T, CAP> {
         tally: &mut Y,
     ) {
         self.advance_to(now);
-        let mut count = CommittedCount { committed: &mut self.committed, outer: tally };
+        let mut count = CommittedCount {
+            committed: &mut self.committed,
+            outer: tally,
+        };
         match self.protocol {
             Protocol::An => {
                 self.buffer.push_newest(committed, tag, &mut count);
@@ -214,7 +231,11 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> QuorumSensor<W, T, CAP> {
     #[inline]
     pub fn estimate(&self) -> QuorumEstimate {
         let stored = self.buffer.len();
-        QuorumEstimate { stored, counted: stored - self.buffer.masked(), committed: self.committed }
+        QuorumEstimate {
+            stored,
+            counted: stored - self.buffer.masked(),
+            committed: self.committed,
+        }
     }
 
     /// Forgets every message.
@@ -234,7 +255,11 @@ impl StateDigest for Protocol {
             Protocol::AnT { mean } => {
                 d.variant(1).put(&mean);
             }
-            Protocol::AnTk { mean, k, mask_when_above_k } => {
+            Protocol::AnTk {
+                mean,
+                k,
+                mask_when_above_k,
+            } => {
                 d.variant(2).put(&mean).put(&k).put(&mask_when_above_k);
             }
         }
@@ -243,14 +268,22 @@ impl StateDigest for Protocol {
 
 impl StateDigest for ProtocolConfig {
     fn digest(&self, d: &mut Digest) {
-        let ProtocolConfig { protocol, time_base } = *self;
+        let ProtocolConfig {
+            protocol,
+            time_base,
+        } = *self;
         d.put(&protocol).put(&time_base);
     }
 }
 
 impl<W: TimeoutWord, T: StateDigest, const CAP: usize> StateDigest for QuorumSensor<W, T, CAP> {
     fn digest(&self, d: &mut Digest) {
-        let QuorumSensor { buffer, protocol, committed, last_ticks } = self;
+        let QuorumSensor {
+            buffer,
+            protocol,
+            committed,
+            last_ticks,
+        } = self;
         d.put(buffer).put(protocol).put(committed).put(last_ticks);
     }
 }

@@ -57,7 +57,10 @@ pub struct QuorumRule {
 
 impl QuorumRule {
     /// The paper's rule with B_m = 5 and no own-state counting.
-    pub const PAPER: QuorumRule = QuorumRule { min_messages: 5, count_own_state: false };
+    pub const PAPER: QuorumRule = QuorumRule {
+        min_messages: 5,
+        count_own_state: false,
+    };
 }
 
 /// What a robot knows: stored, counted (unmasked) and committed-among-counted messages.
@@ -78,7 +81,10 @@ impl QuorumEstimate {
     #[inline]
     const fn votes(self, rule: QuorumRule, own_committed: bool) -> (u16, u16) {
         if rule.count_own_state {
-            (self.committed as u16 + own_committed as u16, self.counted as u16 + 1)
+            (
+                self.committed as u16 + own_committed as u16,
+                self.counted as u16 + 1,
+            )
         } else {
             (self.committed as u16, self.counted as u16)
         }
@@ -120,7 +126,10 @@ impl StateDigest for Threshold {
 
 impl StateDigest for QuorumRule {
     fn digest(&self, d: &mut Digest) {
-        let QuorumRule { min_messages, count_own_state } = self;
+        let QuorumRule {
+            min_messages,
+            count_own_state,
+        } = self;
         d.put(min_messages).put(count_own_state);
     }
 }
@@ -133,25 +142,60 @@ mod tests {
     #[test]
     fn exact_at_percent_boundaries() {
         // 57 of 100 committed reaches 0.57 but not 0.58; floats would wobble here.
-        let e = QuorumEstimate { stored: 100, counted: 100, committed: 57 };
-        assert!(e.quorum(QuorumRule::PAPER, Threshold::from_percent(57).unwrap(), false));
-        assert!(!e.quorum(QuorumRule::PAPER, Threshold::from_percent(58).unwrap(), false));
+        let e = QuorumEstimate {
+            stored: 100,
+            counted: 100,
+            committed: 57,
+        };
+        assert!(e.quorum(
+            QuorumRule::PAPER,
+            Threshold::from_percent(57).unwrap(),
+            false
+        ));
+        assert!(!e.quorum(
+            QuorumRule::PAPER,
+            Threshold::from_percent(58).unwrap(),
+            false
+        ));
         // 0.29 * 100 = 28.999999999999996 in f64.
-        let e = QuorumEstimate { stored: 100, counted: 100, committed: 29 };
-        assert!(e.quorum(QuorumRule::PAPER, Threshold::from_percent(29).unwrap(), false));
+        let e = QuorumEstimate {
+            stored: 100,
+            counted: 100,
+            committed: 29,
+        };
+        assert!(e.quorum(
+            QuorumRule::PAPER,
+            Threshold::from_percent(29).unwrap(),
+            false
+        ));
     }
 
     #[test]
     fn too_few_messages() {
-        let e = QuorumEstimate { stored: 4, counted: 4, committed: 4 };
-        assert!(!e.quorum(QuorumRule::PAPER, Threshold::from_percent(50).unwrap(), true));
+        let e = QuorumEstimate {
+            stored: 4,
+            counted: 4,
+            committed: 4,
+        };
+        assert!(!e.quorum(
+            QuorumRule::PAPER,
+            Threshold::from_percent(50).unwrap(),
+            true
+        ));
         assert_eq!(e.max_percent(QuorumRule::PAPER, true), None);
     }
 
     #[test]
     fn own_state_variant() {
-        let rule = QuorumRule { min_messages: 5, count_own_state: true };
-        let e = QuorumEstimate { stored: 9, counted: 9, committed: 4 };
+        let rule = QuorumRule {
+            min_messages: 5,
+            count_own_state: true,
+        };
+        let e = QuorumEstimate {
+            stored: 9,
+            counted: 9,
+            committed: 4,
+        };
         let half = Threshold::from_percent(50).unwrap();
         assert!(e.quorum(rule, half, true)); // 5/10
         assert!(!e.quorum(rule, half, false)); // 4/10

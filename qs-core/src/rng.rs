@@ -7,8 +7,8 @@
 
 use core::convert::Infallible;
 
-use rand_core::{SeedableRng, TryRng};
 use crate::digest::{Digest, StateDigest};
+use rand_core::{SeedableRng, TryRng};
 
 /// xorshift128 with 32-bit words (16 bytes of state).
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
@@ -50,9 +50,19 @@ impl RobotRng {
     /// From four state words; all-zero (a fixed point of xorshift) takes a preset state.
     pub const fn from_words(s: [u32; 4]) -> RobotRng {
         if s[0] == 0 && s[1] == 0 && s[2] == 0 && s[3] == 0 {
-            return RobotRng { x: 0x0BAD_5EED, y: 0x0BAD_5EED, z: 0x0BAD_5EED, w: 0x0BAD_5EED };
+            return RobotRng {
+                x: 0x0BAD_5EED,
+                y: 0x0BAD_5EED,
+                z: 0x0BAD_5EED,
+                w: 0x0BAD_5EED,
+            };
         }
-        RobotRng { x: s[0], y: s[1], z: s[2], w: s[3] }
+        RobotRng {
+            x: s[0],
+            y: s[1],
+            z: s[2],
+            w: s[3],
+        }
     }
 
     /// The next 32 random bits (usable in `const`).

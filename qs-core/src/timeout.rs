@@ -10,9 +10,9 @@
 //! arithmetic only (no floats, no division), so AVR and host give the same bits for the same
 //! random words.
 
+use crate::digest::{Digest, StateDigest};
 use fixed::types::{U16F16, U24F8};
 use rand_core::Rng;
-use crate::digest::{Digest, StateDigest};
 
 /// Kilo-ticks per second, as kilolib's `TICKS_PER_SEC` and the authors' simulations count.
 pub const TICKS_PER_SECOND: u32 = 31;
@@ -92,8 +92,12 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
     let x: u32 = ((word >> 8) << 1) | 1;
     // log2(x) = n + log2(y), y = x / 2^n in [1, 2).
     let n = 31 - x.leading_zeros(); // 0..=24
-    // y in Q1.15 (u32 to keep y*y in range).
-    let mut y: u32 = if n >= 15 { x >> (n - 15) } else { x << (15 - n) };
+                                    // y in Q1.15 (u32 to keep y*y in range).
+    let mut y: u32 = if n >= 15 {
+        x >> (n - 15)
+    } else {
+        x << (15 - n)
+    };
     let mut frac: u32 = 0;
     let mut i = 0;
     while i < 16 {
@@ -118,7 +122,7 @@ pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &
     }
     let e = neg_ln_uniform(rng.next_u32()).to_bits() as u64; // Q16.16
     let m = mean.0.to_bits() as u64; // Q24.8
-    // Q40.24 product, rounded to units. Fits: e < 2^21, m < 2^32.
+                                     // Q40.24 product, rounded to units. Fits: e < 2^21, m < 2^32.
     let units = (e * m + (1 << 23)) >> 24;
     let max = base.max_units() as u64;
     if units > max {
@@ -156,7 +160,10 @@ mod tests {
             let u = (((word >> 8) as f64) * 2.0 + 1.0) / (1u64 << 25) as f64;
             let exact = -u.ln();
             let got = neg_ln_uniform(word).to_num::<f64>();
-            assert!((got - exact).abs() < 1.0 / 16384.0, "word {word}: {got} vs {exact}");
+            assert!(
+                (got - exact).abs() < 1.0 / 16384.0,
+                "word {word}: {got} vs {exact}"
+            );
         }
     }
 
@@ -174,7 +181,9 @@ mod tests {
         let base = TimeBase { bits: 7, shift: 0 };
         let mean = TimeoutMean::from_seconds(600, base).unwrap();
         let mut rng = XorShiftRng::seed_from_u64(3);
-        let draws: Vec<u16> = (0..1000).map(|_| sample_timeout(mean, base, &mut rng)).collect();
+        let draws: Vec<u16> = (0..1000)
+            .map(|_| sample_timeout(mean, base, &mut rng))
+            .collect();
         assert!(draws.iter().all(|&d| d <= 127));
         // Exp(18600 ticks) exceeds 127 ticks with probability 0.993.
         assert!(draws.iter().filter(|&&d| d == 127).count() > 950);
@@ -185,7 +194,13 @@ mod tests {
     fn chi_square(draws: &[u16], mu: f64, max: f64) -> (f64, f64) {
         let n = draws.len() as f64;
         // P(round(X) <= v) = 1 - exp(-(v + 0.5) / mu) below the saturation point.
-        let cdf = |v: f64| if v >= max { 1.0 } else { 1.0 - (-(v + 0.5) / mu).exp() };
+        let cdf = |v: f64| {
+            if v >= max {
+                1.0
+            } else {
+                1.0 - (-(v + 0.5) / mu).exp()
+            }
+        };
         let mut edges: Vec<f64> = (1..40)
             .map(|i| (-mu * (1.0 - i as f64 / 40.0).ln() - 0.5).floor())
             .filter(|&e| e < max)
@@ -193,7 +208,10 @@ mod tests {
         edges.dedup();
         let mut counts = std::vec![0usize; edges.len() + 1];
         for &d in draws {
-            let bin = edges.iter().position(|&e| (d as f64) <= e).unwrap_or(edges.len());
+            let bin = edges
+                .iter()
+                .position(|&e| (d as f64) <= e)
+                .unwrap_or(edges.len());
             counts[bin] += 1;
         }
         let mut chi2 = 0.0;
@@ -214,7 +232,9 @@ mod tests {
 
     fn draws(mean: TimeoutMean, base: TimeBase, seed: u64) -> Vec<u16> {
         let mut rng = XorShiftRng::seed_from_u64(seed);
-        (0..200_000).map(|_| sample_timeout(mean, base, &mut rng)).collect()
+        (0..200_000)
+            .map(|_| sample_timeout(mean, base, &mut rng))
+            .collect()
     }
 
     /// Goodness of fit against the exact law, and the mean when saturation is negligible.

@@ -75,7 +75,10 @@ impl core::fmt::Display for TraceError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match *self {
             TraceError::Truncated => write!(f, "trace record is truncated"),
-            TraceError::BadTag(t) => write!(f, "trace record kind or header magic byte {t:#04x} is unknown"),
+            TraceError::BadTag(t) => write!(
+                f,
+                "trace record kind or header magic byte {t:#04x} is unknown"
+            ),
             TraceError::BadParams => write!(f, "trace header parameters do not validate"),
         }
     }
@@ -121,7 +124,10 @@ impl TraceInput {
     pub fn encode(&self, out: &mut [u8; Self::MAX_LEN]) -> usize {
         out[0] = self.kind();
         out[1..5].copy_from_slice(&self.now().to_le_bytes());
-        if let TraceInput::Frame { distance_mm, bytes, .. } = *self {
+        if let TraceInput::Frame {
+            distance_mm, bytes, ..
+        } = *self
+        {
             out[5] = distance_mm;
             out[6..18].copy_from_slice(&bytes);
             18
@@ -151,7 +157,11 @@ impl TraceInput {
                 };
                 let mut frame = [0u8; FRAME_LEN];
                 frame.copy_from_slice(body);
-                TraceInput::Frame { now, distance_mm, bytes: frame }
+                TraceInput::Frame {
+                    now,
+                    distance_mm,
+                    bytes: frame,
+                }
             }
         };
         Ok((input, len))
@@ -218,13 +228,17 @@ const MAGIC: [u8; 4] = *b"QST2";
 
 impl TraceHeader {
     /// Encoded length.
-    pub const LEN: usize = 4 + 2 + 1 + 4 + (1 + 4 + 1 + 1 + 1 + 1) + 1 + 4 + 2 + 4 + (3 + 16) + 2 + 8 + 4;
+    pub const LEN: usize =
+        4 + 2 + 1 + 4 + (1 + 4 + 1 + 1 + 1 + 1) + 1 + 4 + 2 + 4 + (3 + 16) + 2 + 8 + 4;
 
     /// Encodes the header.
     pub fn encode(&self) -> [u8; Self::LEN] {
         let mut out = [0u8; Self::LEN];
         let p = &self.params;
-        let mut w = Writer { bytes: &mut out, at: 0 };
+        let mut w = Writer {
+            bytes: &mut out,
+            at: 0,
+        };
         w.put(&MAGIC);
         w.put(&p.uid.to_le_bytes());
         w.put(&[p.committed as u8]);
@@ -233,11 +247,20 @@ impl TraceHeader {
         let (kind, mean, k, above) = match p.protocol.protocol {
             Protocol::An => (0u8, 0u32, 0u8, false),
             Protocol::AnT { mean } => (1, mean.0.to_bits(), 0, false),
-            Protocol::AnTk { mean, k, mask_when_above_k } => (2, mean.0.to_bits(), k, mask_when_above_k),
+            Protocol::AnTk {
+                mean,
+                k,
+                mask_when_above_k,
+            } => (2, mean.0.to_bits(), k, mask_when_above_k),
         };
         w.put(&[kind]);
         w.put(&mean.to_le_bytes());
-        w.put(&[k, above as u8, p.protocol.time_base.bits, p.protocol.time_base.shift]);
+        w.put(&[
+            k,
+            above as u8,
+            p.protocol.time_base.bits,
+            p.protocol.time_base.shift,
+        ]);
         w.put(&[p.buffer_capacity]);
         w.put(&p.threshold.num().to_le_bytes());
         w.put(&p.threshold.den().to_le_bytes());
@@ -279,21 +302,32 @@ impl TraceHeader {
         if magic != MAGIC {
             return Err(TraceError::BadTag(magic[0]));
         }
-        Self::decode_fields(&mut r).ok_or(TraceError::Truncated)?.ok_or(TraceError::BadParams)
+        Self::decode_fields(&mut r)
+            .ok_or(TraceError::Truncated)?
+            .ok_or(TraceError::BadParams)
     }
 
     fn decode_fields(r: &mut Reader<'_>) -> Option<Option<TraceHeader>> {
         let uid = r.u16()?;
         let committed = r.u8()? != 0;
-        let arena = Arena { width_mm: r.u16()?, height_mm: r.u16()? };
+        let arena = Arena {
+            width_mm: r.u16()?,
+            height_mm: r.u16()?,
+        };
         let kind = r.u8()?;
         let mean = TimeoutMean(U24F8::from_bits(r.u32()?));
         let k = r.u8()?;
         let above = r.u8()? != 0;
-        let time_base = TimeBase { bits: r.u8()?, shift: r.u8()? };
+        let time_base = TimeBase {
+            bits: r.u8()?,
+            shift: r.u8()?,
+        };
         let buffer_capacity = r.u8()?;
         let (num, den) = (r.u16()?, r.u16()?);
-        let rule = QuorumRule { min_messages: r.u8()?, count_own_state: r.u8()? != 0 };
+        let rule = QuorumRule {
+            min_messages: r.u8()?,
+            count_own_state: r.u8()? != 0,
+        };
         let motors = MotorCalibration {
             turn_left: r.u8()?,
             turn_right: r.u8()?,
@@ -329,7 +363,11 @@ impl TraceHeader {
         let protocol = match kind {
             0 => Protocol::An,
             1 => Protocol::AnT { mean },
-            2 => Protocol::AnTk { mean, k, mask_when_above_k: above },
+            2 => Protocol::AnTk {
+                mean,
+                k,
+                mask_when_above_k: above,
+            },
             _ => return Some(None),
         };
         let threshold = match Threshold::new(num, den) {
@@ -340,7 +378,10 @@ impl TraceHeader {
             uid,
             committed,
             arena,
-            protocol: ProtocolConfig { protocol, time_base },
+            protocol: ProtocolConfig {
+                protocol,
+                time_base,
+            },
             buffer_capacity,
             threshold,
             rule,
@@ -350,7 +391,11 @@ impl TraceHeader {
             tx_timing,
         };
         match params.validate() {
-            Ok(params) => Some(Some(TraceHeader { params, seed, start })),
+            Ok(params) => Some(Some(TraceHeader {
+                params,
+                seed,
+                start,
+            })),
             Err(_) => Some(None),
         }
     }
@@ -391,11 +436,19 @@ impl TraceOutput {
     /// Encodes the record.
     pub fn encode(&self) -> [u8; Self::LEN] {
         let mut out = [0u8; Self::LEN];
-        let mut w = Writer { bytes: &mut out, at: 0 };
+        let mut w = Writer {
+            bytes: &mut out,
+            at: 0,
+        };
         w.put(&[self.kind]);
         w.put(&self.now.to_le_bytes());
         w.put(&[self.motors.0, self.motors.1, self.flags, self.led]);
-        w.put(&[self.estimate.0, self.estimate.1, self.estimate.2, self.detail]);
+        w.put(&[
+            self.estimate.0,
+            self.estimate.1,
+            self.estimate.2,
+            self.detail,
+        ]);
         w.put(&self.waypoint.0.to_le_bytes());
         w.put(&self.waypoint.1.to_le_bytes());
         w.put(&self.message_crc.to_le_bytes());
@@ -413,7 +466,11 @@ impl TraceOutput {
             motors: (r.u8().ok_or_else(f)?, r.u8().ok_or_else(f)?),
             flags: r.u8().ok_or_else(f)?,
             led: r.u8().ok_or_else(f)?,
-            estimate: (r.u8().ok_or_else(f)?, r.u8().ok_or_else(f)?, r.u8().ok_or_else(f)?),
+            estimate: (
+                r.u8().ok_or_else(f)?,
+                r.u8().ok_or_else(f)?,
+                r.u8().ok_or_else(f)?,
+            ),
             detail: r.u8().ok_or_else(f)?,
             waypoint: (r.u16().ok_or_else(f)?, r.u16().ok_or_else(f)?),
             message_crc: r.u16().ok_or_else(f)?,
@@ -483,9 +540,11 @@ pub fn apply<S: QuorumSink<T> + StateDigest, T: Copy>(
             robot.on_tick(now);
             0
         }
-        TraceInput::Frame { now, distance_mm, bytes } => {
-            outcome_code(&robot.on_frame(&bytes, distance_mm, tag, now))
-        }
+        TraceInput::Frame {
+            now,
+            distance_mm,
+            bytes,
+        } => outcome_code(&robot.on_frame(&bytes, distance_mm, tag, now)),
         TraceInput::Transmitted { now } => {
             robot.on_transmitted(now);
             0
@@ -567,25 +626,37 @@ mod tests {
             tx_period_ticks: 16,
             tx_timing: crate::params::TxTiming::Kilolib,
         };
-        let h = TraceHeader { params, seed: 0x1234_5678_9abc_def0, start: 42 };
+        let h = TraceHeader {
+            params,
+            seed: 0x1234_5678_9abc_def0,
+            start: 42,
+        };
         assert_eq!(TraceHeader::decode(&h.encode()), Ok(h));
         let mut bad = h.encode();
         bad[4 + 2 + 1 + 4] = 9; // protocol kind
         assert_eq!(TraceHeader::decode(&bad), Err(TraceError::BadParams));
-        assert_eq!(TraceHeader::decode(&h.encode()[..20]), Err(TraceError::Truncated));
+        assert_eq!(
+            TraceHeader::decode(&h.encode()[..20]),
+            Err(TraceError::Truncated)
+        );
     }
 
     #[test]
     fn the_state_digest_sees_what_outputs_do_not() {
-        use crate::digest::state_digest;
         use crate::behaviour::SingleSensor;
+        use crate::digest::state_digest;
         type Robot = Behaviour<SingleSensor<u16, 24>, ()>;
         let base = TimeBase { bits: 15, shift: 0 };
         let params = RobotParams {
             uid: 1,
             committed: false,
             arena: Arena::SMALL,
-            protocol: ProtocolConfig { protocol: Protocol::AnT { mean: TimeoutMean::from_seconds(60, base).unwrap() }, time_base: base },
+            protocol: ProtocolConfig {
+                protocol: Protocol::AnT {
+                    mean: TimeoutMean::from_seconds(60, base).unwrap(),
+                },
+                time_base: base,
+            },
             buffer_capacity: 24,
             threshold: Threshold::from_percent(60).unwrap(),
             rule: QuorumRule::PAPER,
@@ -600,8 +671,14 @@ mod tests {
         assert_eq!(state_digest(&a), state_digest(&b));
         // Another seed: same visible outputs at the start, different generator state.
         assert_ne!(state_digest(&a), state_digest(&c));
-        let q = *crate::frame::QuorumMessage { committed: true }.encode().bytes();
-        let input = TraceInput::Frame { now: 3, distance_mm: 40, bytes: q };
+        let q = *crate::frame::QuorumMessage { committed: true }
+            .encode()
+            .bytes();
+        let input = TraceInput::Frame {
+            now: 3,
+            distance_mm: 40,
+            bytes: q,
+        };
         let (oa, ob) = (apply(&mut a, &input, ()), apply(&mut b, &input, ()));
         assert_eq!(oa, ob);
         let _ = apply(&mut c, &input, ());

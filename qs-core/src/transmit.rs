@@ -21,8 +21,8 @@
 //! send. How often the runtime polls is then part of the timing: the firmware polls every main
 //! loop pass, host-sim once per control step, as the authors' ARGoS runs did.
 
-use rand_core::Rng;
 use crate::digest::{Digest, StateDigest};
+use rand_core::Rng;
 
 use crate::params::TxTiming;
 
@@ -60,7 +60,15 @@ impl TransmitSchedule {
             TxTiming::Kilolib => start,
             TxTiming::Authors => start.wrapping_sub(period as u32),
         };
-        TransmitSchedule { timing, prepared: false, period, last, wait: period, sent: 0, busy: 0 }
+        TransmitSchedule {
+            timing,
+            prepared: false,
+            period,
+            last,
+            wait: period,
+            sent: 0,
+            busy: 0,
+        }
     }
 
     /// Whether an attempt is due at tick `now`. [`TxTiming::Authors`]: whether a message is
@@ -130,8 +138,22 @@ impl TransmitSchedule {
 
 impl StateDigest for TransmitSchedule {
     fn digest(&self, d: &mut Digest) {
-        let TransmitSchedule { timing, prepared, period, last, wait, sent, busy } = self;
-        d.put(timing).put(prepared).put(period).put(last).put(wait).put(sent).put(busy);
+        let TransmitSchedule {
+            timing,
+            prepared,
+            period,
+            last,
+            wait,
+            sent,
+            busy,
+        } = self;
+        d.put(timing)
+            .put(prepared)
+            .put(period)
+            .put(last)
+            .put(wait)
+            .put(sent)
+            .put(busy);
     }
 }
 

@@ -47,9 +47,9 @@
 
 use rand_core::Rng;
 
+use crate::digest::{Digest, StateDigest};
 use crate::params::{RobotParams, WalkStyle, AUTHORS_ARC_TOGGLE_TICKS};
 use crate::timeout::TICKS_PER_SECOND;
-use crate::digest::{Digest, StateDigest};
 
 /// Heading sectors in a full turn.
 pub const SECTORS: u8 = 15;
@@ -262,7 +262,12 @@ impl RandomWaypoint {
         let w = params.walk;
         let a = params.arena;
         let give_up_q16 = (TICKS_PER_SECOND * w.give_up_percent as u32 * 65_536)
-            / (100 * if w.straight_speed_mm_s == 0 { 1 } else { w.straight_speed_mm_s as u32 });
+            / (100
+                * if w.straight_speed_mm_s == 0 {
+                    1
+                } else {
+                    w.straight_speed_mm_s as u32
+                });
         let margin = w.wall_margin_mm;
         let far = w.far_wall_margin_mm;
         let k = WalkConstants {
@@ -442,7 +447,13 @@ impl RandomWaypoint {
     }
 
     /// The authors' push detection and arc end, on a fix at distance `d` (not arrived).
-    fn authors_fix<R: Rng + ?Sized>(&mut self, pose: Pose, d: u16, now: u32, rng: &mut R) -> WalkEvent {
+    fn authors_fix<R: Rng + ?Sized>(
+        &mut self,
+        pose: Pose,
+        d: u16,
+        now: u32,
+        rng: &mut R,
+    ) -> WalkEvent {
         let (d_cm, prev_cm) = (d / 10, self.best_mm / 10);
         self.best_mm = d;
         let (dx, dy) = self.goal_vector(pose);
@@ -496,7 +507,11 @@ impl RandomWaypoint {
             && now.wrapping_sub(self.arc_switched) >= AUTHORS_ARC_TOGGLE_TICKS as u32
         {
             self.arc_switched = now;
-            self.motion = if self.motion == Motion::Straight { self.arc_turn } else { Motion::Straight };
+            self.motion = if self.motion == Motion::Straight {
+                self.arc_turn
+            } else {
+                Motion::Straight
+            };
         }
         if self.state == WalkState::Escaping
             && self.k.escape_limit != 0
@@ -557,7 +572,14 @@ impl StateDigest for WalkConstants {
             escape_limit,
             give_up_q16,
         } = self;
-        d.put(style).put(x_lo).put(x_hi).put(y_lo).put(y_hi).put(arrival_mm).put(push_mm).put(clear_mm);
+        d.put(style)
+            .put(x_lo)
+            .put(x_hi)
+            .put(y_lo)
+            .put(y_hi)
+            .put(arrival_mm)
+            .put(push_mm)
+            .put(clear_mm);
         d.put(fix_timeout).put(escape_limit).put(give_up_q16);
     }
 }
@@ -579,8 +601,17 @@ impl StateDigest for RandomWaypoint {
             state,
             motion,
         } = self;
-        d.put(k).put(pose).put(last_fix).put(waypoint).put(leg_start).put(give_up_ticks);
-        d.put(best_mm).put(peak_mm).put(escape_start).put(arc_turn).put(arc_switched);
+        d.put(k)
+            .put(pose)
+            .put(last_fix)
+            .put(waypoint)
+            .put(leg_start)
+            .put(give_up_ticks);
+        d.put(best_mm)
+            .put(peak_mm)
+            .put(escape_start)
+            .put(arc_turn)
+            .put(arc_switched);
         d.put(state).put(motion);
     }
 }
@@ -640,7 +671,10 @@ mod tests {
         for dx in -300i32..=300 {
             for dy in (-300i32..=300).step_by(7) {
                 let exact = ((dx * dx + dy * dy) as f64).sqrt();
-                assert!((distance_mm(dx, dy) as f64 - exact).abs() <= 0.5, "{dx},{dy}");
+                assert!(
+                    (distance_mm(dx, dy) as f64 - exact).abs() <= 0.5,
+                    "{dx},{dy}"
+                );
             }
         }
         assert_eq!(distance_mm(4000, -4000), 5657);

@@ -13,8 +13,14 @@ fn params() -> RobotParams {
     RobotParams {
         uid: UID,
         committed: false,
-        arena: Arena { width_mm: 600, height_mm: 600 },
-        protocol: ProtocolConfig { protocol: Protocol::An, time_base: TimeBase { bits: 7, shift: 0 } },
+        arena: Arena {
+            width_mm: 600,
+            height_mm: 600,
+        },
+        protocol: ProtocolConfig {
+            protocol: Protocol::An,
+            time_base: TimeBase { bits: 7, shift: 0 },
+        },
         buffer_capacity: CAP as u8,
         threshold: Threshold::from_percent(60).unwrap(),
         rule: QuorumRule::PAPER,
@@ -32,7 +38,12 @@ fn robot(seed: u64) -> Robot {
 
 /// A fix at (x, y) mm, heading sector `s`, delivered at tick `now`.
 fn fix(r: &mut Robot, x: u16, y: u16, s: u8, now: u32) -> FrameOutcome {
-    let f = IndividualFix { id: UID, x_cell: (x / 20) as u8, y_cell: (y / 20) as u8, sector: s };
+    let f = IndividualFix {
+        id: UID,
+        x_cell: (x / 20) as u8,
+        y_cell: (y / 20) as u8,
+        sector: s,
+    };
     r.on_frame(f.frame().unwrap().bytes(), 0, (), now)
 }
 
@@ -51,7 +62,10 @@ fn give_up_time_is_4_03_s_per_whole_cm() {
         let t = w.give_up_time(cm * 10);
         // trunc(d_cm) * 1.3 * 31 control steps of 0.1 s = 4.03 s = 124.93 kilo-ticks per cm.
         let want = cm as f64 * 4.03 * 31.0;
-        assert!((t as f64 - want).abs() <= 0.5, "{cm} cm: {t} ticks, want {want}");
+        assert!(
+            (t as f64 - want).abs() <= 0.5,
+            "{cm} cm: {t} ticks, want {want}"
+        );
         // The distance is truncated to whole cm first.
         assert_eq!(w.give_up_time(cm * 10 + 9), t);
     }
@@ -66,7 +80,10 @@ fn silent_and_still_until_the_first_fix_then_talks_at_once() {
         assert_eq!(r.motors().motion, Motion::Stop);
     }
     fix(&mut r, 300, 300, 0, 200);
-    assert!(r.poll_transmit(200), "the first poll after the fix prepares");
+    assert!(
+        r.poll_transmit(200),
+        "the first poll after the fix prepares"
+    );
     assert_ne!(r.walk_state(), WalkState::AwaitingFix);
 }
 
@@ -76,7 +93,10 @@ fn waypoints_stay_in_the_authors_goal_area() {
         let mut r = robot(seed);
         fix(&mut r, 300, 300, 0, 1);
         let (x, y) = r.waypoint().unwrap();
-        assert!((50..=500).contains(&x) && (50..=500).contains(&y), "({x}, {y})");
+        assert!(
+            (50..=500).contains(&x) && (50..=500).contains(&y),
+            "({x}, {y})"
+        );
     }
 }
 
@@ -94,7 +114,9 @@ fn escape_arc_alternates_and_ends_on_a_closer_fix() {
         // Step away from the goal along x by 40 mm (2 cells): the distance rises by >= 1 cm
         // unless the goal is nearly straight above or below.
         let away_x = if gx >= 300 { 260 } else { 340 };
-        let d = |x: u16| (((gx as f64 - x as f64).powi(2) + (gy as f64 - 300.0).powi(2)).sqrt() / 10.0) as u32;
+        let d = |x: u16| {
+            (((gx as f64 - x as f64).powi(2) + (gy as f64 - 300.0).powi(2)).sqrt() / 10.0) as u32
+        };
         if d(away_x) <= d(300) {
             continue;
         }
@@ -113,22 +135,37 @@ fn escape_arc_alternates_and_ends_on_a_closer_fix() {
                         seen.push(r.motors().motion);
                     }
                 }
-                let want: Vec<Motion> = (0..6).map(|i| if i % 2 == 0 { Motion::Straight } else { turn }).collect();
+                let want: Vec<Motion> = (0..6)
+                    .map(|i| if i % 2 == 0 { Motion::Straight } else { turn })
+                    .collect();
                 assert_eq!(seen, want, "seed {seed}");
                 // A fix no closer keeps the arc; one closer by a whole cm ends it.
                 now += 31;
-                assert_eq!(walk_event(fix(&mut r, away_x, 300, 0, now)), WalkEvent::None);
+                assert_eq!(
+                    walk_event(fix(&mut r, away_x, 300, 0, now)),
+                    WalkEvent::None
+                );
                 assert_eq!(r.walk_state(), WalkState::Escaping);
                 now += 31;
-                assert_eq!(walk_event(fix(&mut r, 300, 300, 0, now)), WalkEvent::EscapeEnded);
+                assert_eq!(
+                    walk_event(fix(&mut r, 300, 300, 0, now)),
+                    WalkEvent::EscapeEnded
+                );
                 assert_eq!(r.walk_state(), WalkState::ToWaypoint);
             }
             WalkEvent::None => {
                 straight += 1;
-                assert_eq!(r.walk_state(), WalkState::ToWaypoint, "straight is no manoeuvre");
+                assert_eq!(
+                    r.walk_state(),
+                    WalkState::ToWaypoint,
+                    "straight is no manoeuvre"
+                );
             }
             other => panic!("seed {seed}: {other:?}"),
         }
     }
-    assert!(arcs > 10 && straight > 3, "{arcs} arcs, {straight} straight draws");
+    assert!(
+        arcs > 10 && straight > 3,
+        "{arcs} arcs, {straight} straight draws"
+    );
 }

@@ -86,7 +86,15 @@ struct Event {
 impl World {
     fn new(p: RobotParams, seed: u64, x: f64, y: f64, theta: f64) -> World {
         let grid = PositionGrid::new(p.arena);
-        World { robot: robot(p, seed), grid, x, y, theta, now: 0, push: (0.0, 0.0) }
+        World {
+            robot: robot(p, seed),
+            grid,
+            x,
+            y,
+            theta,
+            now: 0,
+            push: (0.0, 0.0),
+        }
     }
 
     fn send_fix(&mut self) -> FrameOutcome {
@@ -115,13 +123,23 @@ impl World {
         let mut events = Vec::new();
         let e = self.robot.on_tick(self.now);
         if e != WalkEvent::None {
-            events.push(Event { now: self.now, walk: e, x: self.x, y: self.y });
+            events.push(Event {
+                now: self.now,
+                walk: e,
+                x: self.x,
+                y: self.y,
+            });
         }
         if self.now.is_multiple_of(FIX_PERIOD) {
             match self.send_fix() {
                 FrameOutcome::Ark { walk, .. } => {
                     if walk != WalkEvent::None {
-                        events.push(Event { now: self.now, walk, x: self.x, y: self.y });
+                        events.push(Event {
+                            now: self.now,
+                            walk,
+                            x: self.x,
+                            y: self.y,
+                        });
                     }
                 }
                 other => panic!("fix not applied: {other:?}"),
@@ -139,19 +157,32 @@ impl World {
 #[test]
 fn fed_fixes_it_drives_to_its_waypoint_and_draws_the_next() {
     // The paper's two arenas and a 2 m x 1.2 m one (63 x 38 mm cells, arrival raised to 32 mm).
-    let rect = Arena { width_mm: 2000, height_mm: 1200 };
-    for (arena, minutes, min_arrivals) in
-        [(Arena::SMALL, 15u32, 25u32), (Arena::LARGE, 30, 20), (rect, 60, 25)]
-    {
+    let rect = Arena {
+        width_mm: 2000,
+        height_mm: 1200,
+    };
+    for (arena, minutes, min_arrivals) in [
+        (Arena::SMALL, 15u32, 25u32),
+        (Arena::LARGE, 30, 20),
+        (rect, 60, 25),
+    ] {
         for seed in [1u64, 2, 3] {
             let (w_mm, h_mm) = (arena.width_mm, arena.height_mm);
-            let mut w = World::new(params(arena), seed, w_mm as f64 / 2.0, h_mm as f64 / 2.0, 1.0);
+            let mut w = World::new(
+                params(arena),
+                seed,
+                w_mm as f64 / 2.0,
+                h_mm as f64 / 2.0,
+                1.0,
+            );
             assert_eq!(w.robot.walk_state(), WalkState::AwaitingFix);
             assert_eq!(w.robot.motors().motion, Motion::Stop);
             let tol = w.robot.walk().arrival_mm() as f64;
             let grid = *w.robot.grid();
-            let (slack_x, slack_y) =
-                (grid.cell_x_mm() as f64 / 2.0 + 0.5, grid.cell_y_mm() as f64 / 2.0 + 0.5);
+            let (slack_x, slack_y) = (
+                grid.cell_x_mm() as f64 / 2.0 + 0.5,
+                grid.cell_y_mm() as f64 / 2.0 + 0.5,
+            );
             let mut arrivals = 0;
             let mut give_ups = 0;
             let mut waypoint = None;
@@ -163,8 +194,14 @@ fn fed_fixes_it_drives_to_its_waypoint_and_draws_the_next() {
                         WalkEvent::Arrived => {
                             let (wx, wy) = before.unwrap();
                             // The fix said within the tolerance; the fix is within half a cell.
-                            assert!((e.x - wx as f64).abs() < tol + slack_x, "{e:?} vs {before:?}");
-                            assert!((e.y - wy as f64).abs() < tol + slack_y, "{e:?} vs {before:?}");
+                            assert!(
+                                (e.x - wx as f64).abs() < tol + slack_x,
+                                "{e:?} vs {before:?}"
+                            );
+                            assert!(
+                                (e.y - wy as f64).abs() < tol + slack_y,
+                                "{e:?} vs {before:?}"
+                            );
                             let next = w.robot.waypoint().unwrap();
                             assert_ne!(Some(next), before);
                             assert!(
@@ -311,7 +348,11 @@ fn pushed_back_it_escapes_then_resumes_the_same_waypoint() {
             if let Some(e) = ev.iter().find(|e| e.walk != WalkEvent::None) {
                 break e.walk;
             }
-            assert_eq!(w.robot.motors().motion, pushed, "seed {seed}: escape motion held");
+            assert_eq!(
+                w.robot.motors().motion,
+                pushed,
+                "seed {seed}: escape motion held"
+            );
             assert!(w.now - t1 < 10 * 31, "seed {seed}: escape never ended");
         };
         match pushed {
@@ -324,7 +365,11 @@ fn pushed_back_it_escapes_then_resumes_the_same_waypoint() {
             }
         }
         assert_eq!(w.robot.walk_state(), WalkState::ToWaypoint);
-        assert_eq!(w.robot.waypoint(), Some(goal), "seed {seed}: heads for the same waypoint");
+        assert_eq!(
+            w.robot.waypoint(),
+            Some(goal),
+            "seed {seed}: heads for the same waypoint"
+        );
         // ... and gets closer to it.
         let d_end = w.distance_to_waypoint();
         for _ in 0..31 * 12 {
@@ -344,7 +389,10 @@ fn pushed_back_it_escapes_then_resumes_the_same_waypoint() {
             "seed {seed}: did not resume toward the waypoint"
         );
     }
-    assert!(escapes.iter().all(|&c| c > 0), "all three escape motions occur: {escapes:?}");
+    assert!(
+        escapes.iter().all(|&c| c > 0),
+        "all three escape motions occur: {escapes:?}"
+    );
 }
 
 #[test]
@@ -355,8 +403,15 @@ fn escape_motion_is_left_right_straight_one_third_each() {
     let mut r = robot(params(Arena::LARGE), 77);
     let fix = |r: &mut Robot, now: u32, cx: u8, cy: u8| {
         let mut m = ArkMessage::new();
-        m.push(UID, ArkCommand::Position(PositionFix { x_cell: cx, y_cell: cy, sector: 0 }))
-            .unwrap();
+        m.push(
+            UID,
+            ArkCommand::Position(PositionFix {
+                x_cell: cx,
+                y_cell: cy,
+                sector: 0,
+            }),
+        )
+        .unwrap();
         match r.on_frame(m.frame().bytes(), 0, (), now) {
             FrameOutcome::Ark { walk, .. } => walk,
             o => panic!("{o:?}"),
@@ -433,7 +488,10 @@ fn it_broadcasts_its_bit_about_twice_a_second() {
         })
         .collect();
     assert!(firsts.iter().all(|t| (1..=16).contains(t)), "{firsts:?}");
-    assert!((1..=16).filter(|t| firsts.contains(t)).count() >= 12, "{firsts:?}");
+    assert!(
+        (1..=16).filter(|t| firsts.contains(t)).count() >= 12,
+        "{firsts:?}"
+    );
 
     // With the channel busy a third of the time, attempts retry at the next tick and the
     // rate drops only a little.
@@ -450,7 +508,11 @@ fn it_broadcasts_its_bit_about_twice_a_second() {
                 assert!(!r.transmit_due(now) && r.transmit_due(now + 1));
             } else {
                 if sent > 0 {
-                    assert!((16..=18).contains(&(now - last_sent)), "{}", now - last_sent);
+                    assert!(
+                        (16..=18).contains(&(now - last_sent)),
+                        "{}",
+                        now - last_sent
+                    );
                 }
                 r.on_transmitted(now);
                 last_sent = now;
@@ -458,7 +520,10 @@ fn it_broadcasts_its_bit_about_twice_a_second() {
             }
         }
     }
-    assert!(busy > 20 && (100..=117).contains(&sent), "{sent} sent, {busy} busy");
+    assert!(
+        busy > 20 && (100..=117).contains(&sent),
+        "{sent} sent, {busy} busy"
+    );
 
     // ARK reassigns the commitment: the broadcast bit follows.
     let mut m = ArkMessage::new();
@@ -500,7 +565,10 @@ fn corrupted_frames_and_ark_messages_for_others_change_nothing() {
         r.on_tick(now);
         let f = fix_frame(&grid, UID, 300.0 + 8.0 * i as f64, 400.0, 0.3);
         r.on_frame(f.bytes(), 0, (), now);
-        let q = QuorumMessage { committed: i % 3 == 0 }.encode();
+        let q = QuorumMessage {
+            committed: i % 3 == 0,
+        }
+        .encode();
         r.on_frame(q.bytes(), 50, (), now);
     }
     now += 1;
@@ -523,7 +591,15 @@ fn corrupted_frames_and_ark_messages_for_others_change_nothing() {
     let n_crc = bad.len();
     // Well-formed ARK messages, and malformed slots, for other robots only.
     let mut m = ArkMessage::new();
-    m.push(UID + 1, ArkCommand::Position(PositionFix { x_cell: 3, y_cell: 4, sector: 5 })).unwrap();
+    m.push(
+        UID + 1,
+        ArkCommand::Position(PositionFix {
+            x_cell: 3,
+            y_cell: 4,
+            sector: 5,
+        }),
+    )
+    .unwrap();
     m.push(UID - 1, ArkCommand::SetCommitment(false)).unwrap();
     m.push(0, ArkCommand::SetCommitment(false)).unwrap();
     bad.push(*m.frame().bytes());
@@ -553,7 +629,11 @@ fn corrupted_frames_and_ark_messages_for_others_change_nothing() {
             matches!(out, FrameOutcome::Dropped(_) | FrameOutcome::ArkNotForMe),
             "{b:02x?} gave {out:?}"
         );
-        assert_eq!(observe(&r), observe(&reference), "{b:02x?} changed the robot");
+        assert_eq!(
+            observe(&r),
+            observe(&reference),
+            "{b:02x?} changed the robot"
+        );
     }
     let c = *r.counters();
     assert_eq!(c.bad_crc - counters.bad_crc, n_crc as u16);
@@ -571,8 +651,13 @@ fn corrupted_frames_and_ark_messages_for_others_change_nothing() {
         for x in [&mut r, &mut reference] {
             x.on_tick(t);
             if t % 31 == 0 {
-                let f =
-                    fix_frame(&grid, UID, 100.0 + (i % 700) as f64, 800.0, 1.0 + i as f64 * 0.01);
+                let f = fix_frame(
+                    &grid,
+                    UID,
+                    100.0 + (i % 700) as f64,
+                    800.0,
+                    1.0 + i as f64 * 0.01,
+                );
                 x.on_frame(f.bytes(), 0, (), t);
             }
             if x.transmit_due(t) {
@@ -589,7 +674,15 @@ fn corrupted_frames_and_ark_messages_for_others_change_nothing() {
     // A fix for this robot, but in a cell outside its arena: dropped and counted.
     let mut small = robot(params(Arena::SMALL), 3);
     let mut m = ArkMessage::new();
-    m.push(UID, ArkCommand::Position(PositionFix { x_cell: 30, y_cell: 2, sector: 0 })).unwrap();
+    m.push(
+        UID,
+        ArkCommand::Position(PositionFix {
+            x_cell: 30,
+            y_cell: 2,
+            sector: 0,
+        }),
+    )
+    .unwrap();
     let before = observe(&small);
     assert!(matches!(
         small.on_frame(m.frame().bytes(), 0, (), 1),
@@ -629,19 +722,37 @@ fn the_led_follows_the_quorum_bit() {
     // Fewer than B_m = 5 messages: never a quorum, even all committed.
     let mut r = robot(params(Arena::LARGE), 4);
     for i in 0..4 {
-        r.on_frame(QuorumMessage { committed: true }.encode().bytes(), 20, (), i);
+        r.on_frame(
+            QuorumMessage { committed: true }.encode().bytes(),
+            20,
+            (),
+            i,
+        );
         assert_eq!(r.led().g, 0);
     }
-    r.on_frame(QuorumMessage { committed: true }.encode().bytes(), 20, (), 4);
+    r.on_frame(
+        QuorumMessage { committed: true }.encode().bytes(),
+        20,
+        (),
+        4,
+    );
     assert_eq!(r.led().g, 3);
     // ARK moves tau: 5 of 5 committed is a quorum at any tau; add 5 uncommitted (50 %).
     for i in 5..10 {
-        r.on_frame(QuorumMessage { committed: false }.encode().bytes(), 20, (), i);
+        r.on_frame(
+            QuorumMessage { committed: false }.encode().bytes(),
+            20,
+            (),
+            i,
+        );
     }
     assert_eq!(r.led().g, 0, "50 % is below tau = 60 %");
     let mut m = ArkMessage::new();
     m.push(UID, ArkCommand::SetThreshold(50)).unwrap();
-    assert!(matches!(r.on_frame(m.frame().bytes(), 0, (), 10), FrameOutcome::Ark { .. }));
+    assert!(matches!(
+        r.on_frame(m.frame().bytes(), 0, (), 10),
+        FrameOutcome::Ark { .. }
+    ));
     assert!(r.quorum_bit());
     assert_eq!(r.led().g, 3, "50 % reaches tau = 50 %");
     let mut m = ArkMessage::new();
@@ -666,7 +777,15 @@ fn motor_duties_follow_the_calibration_and_spin_up_only_from_standstill() {
     let mut now = 1000u32;
     let fix = |r: &mut Robot, now: u32, sector: u8| {
         let mut m = ArkMessage::new();
-        m.push(UID, ArkCommand::Position(PositionFix { x_cell: 15, y_cell: 15, sector })).unwrap();
+        m.push(
+            UID,
+            ArkCommand::Position(PositionFix {
+                x_cell: 15,
+                y_cell: 15,
+                sector,
+            }),
+        )
+        .unwrap();
         r.on_frame(m.frame().bytes(), 0, (), now);
     };
     fix(&mut r, now, 0);
@@ -729,7 +848,13 @@ fn without_fixes_it_stops_and_resumes_the_same_waypoint() {
     assert_eq!(w.robot.motors().motion, Motion::Stop);
     assert_eq!(w.robot.walk_state(), WalkState::AwaitingFix);
     w.now = stopped_at.unwrap() + 100;
-    assert!(matches!(w.send_fix(), FrameOutcome::Ark { walk: WalkEvent::LegStarted, .. }));
+    assert!(matches!(
+        w.send_fix(),
+        FrameOutcome::Ark {
+            walk: WalkEvent::LegStarted,
+            ..
+        }
+    ));
     assert_eq!(w.robot.waypoint(), goal);
     assert_eq!(w.robot.walk().leg_start(), w.now);
 }
@@ -760,19 +885,32 @@ fn nonsense_parameters_are_clear_errors() {
     p.walk.straight_speed_mm_s = 0;
     let sink = SingleSensor::<u8, CAP>::new(p.protocol, 0, 1).unwrap();
     let e = Behaviour::<_, ()>::new(p, sink, 1).err().unwrap();
-    assert!(e.to_string().contains("`walk.straight_speed_mm_s` = 0"), "{e}");
+    assert!(
+        e.to_string().contains("`walk.straight_speed_mm_s` = 0"),
+        "{e}"
+    );
 
     let mut p = params(Arena::LARGE);
     p.motors.turn_left = 255;
-    assert!(Behaviour::<_, ()>::new(p, SingleSensor::<u8, CAP>::new(p.protocol, 0, 1).unwrap(), 1)
-        .err()
-        .unwrap()
-        .to_string()
-        .contains("`motors.turn_left` = 255"));
+    assert!(Behaviour::<_, ()>::new(
+        p,
+        SingleSensor::<u8, CAP>::new(p.protocol, 0, 1).unwrap(),
+        1
+    )
+    .err()
+    .unwrap()
+    .to_string()
+    .contains("`motors.turn_left` = 255"));
 
     let p = params(Arena::LARGE);
     let e = SingleSensor::<u8, 99>::for_params(&p, 1).unwrap_err();
-    assert_eq!(e, ParamError::SinkCapacity { params: 24, sink: 99 });
+    assert_eq!(
+        e,
+        ParamError::SinkCapacity {
+            params: 24,
+            sink: 99
+        }
+    );
     assert!(e.to_string().contains("buffer_capacity"));
 
     let mut p = params(Arena::LARGE);
@@ -856,8 +994,14 @@ fn input() -> impl proptest::strategy::Strategy<Value = Input> {
     prop_oneof![
         prop_oneof![1u32..40, 1u32..2000, any::<u32>()].prop_map(Input::Ticks),
         proptest::array::uniform12(any::<u8>()).prop_map(Input::Raw),
-        (any::<bool>(), 0usize..3, 0u8..16, 0u16..1024)
-            .prop_map(|(mine, slot, kind, data)| Input::Ark { mine, slot, kind, data }),
+        (any::<bool>(), 0usize..3, 0u8..16, 0u16..1024).prop_map(|(mine, slot, kind, data)| {
+            Input::Ark {
+                mine,
+                slot,
+                kind,
+                data,
+            }
+        }),
         any::<bool>().prop_map(Input::Quorum),
         Just(Input::Busy),
         Just(Input::Sent),

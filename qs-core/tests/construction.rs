@@ -18,7 +18,11 @@ const fn params(uid: u16, committed: bool, tm: u16) -> RobotParams {
         committed,
         arena: Arena::SMALL,
         protocol: ProtocolConfig {
-            protocol: Protocol::AnTk { mean, k: 5, mask_when_above_k: false },
+            protocol: Protocol::AnTk {
+                mean,
+                k: 5,
+                mask_when_above_k: false,
+            },
             time_base: base,
         },
         buffer_capacity: CAP as u8,
@@ -45,7 +49,10 @@ fn exercise(r: &mut Robot, from: u32) {
     for t in from..from + 400 {
         r.on_tick(t);
         if t % 3 == 0 {
-            let f = QuorumMessage { committed: t % 7 < 4 }.encode();
+            let f = QuorumMessage {
+                committed: t % 7 < 4,
+            }
+            .encode();
             r.on_frame(f.bytes(), 50, (), t);
         }
         if r.transmit_due(t) {
@@ -58,7 +65,13 @@ fn exercise(r: &mut Robot, from: u32) {
 fn new_single_equals_new_at() {
     let p = params(9, true, 300);
     let a = Robot::new_single(p, 1234, 55).unwrap();
-    let b = Robot::new_at(p, SingleSensor::new(p.protocol, 55, 1234).unwrap(), 1234, 55).unwrap();
+    let b = Robot::new_at(
+        p,
+        SingleSensor::new(p.protocol, 55, 1234).unwrap(),
+        1234,
+        55,
+    )
+    .unwrap();
     assert_eq!(debug(&a), debug(&b));
 }
 
@@ -85,7 +98,13 @@ fn restart_with_bad_params_changes_nothing() {
     let before = debug(&r);
     let mut bad = params(17, true, 180);
     bad.buffer_capacity = 99; // not this sink's CAP
-    assert!(matches!(r.restart(bad, 1, 1), Err(ParamError::SinkCapacity { params: 99, sink: 24 })));
+    assert!(matches!(
+        r.restart(bad, 1, 1),
+        Err(ParamError::SinkCapacity {
+            params: 99,
+            sink: 24
+        })
+    ));
     let mut bad = params(17, true, 180);
     bad.walk.push_mm = 0;
     assert!(r.restart(bad, 1, 1).is_err());

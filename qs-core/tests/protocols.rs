@@ -61,7 +61,11 @@ impl<W: qs_core::TimeoutWord> Tally<W, u32> for CountedTags {
         self.0.push(e.tag);
     }
     fn uncount(&mut self, e: &Entry<W, u32>) {
-        let i = self.0.iter().position(|&t| t == e.tag).expect("uncount of an uncounted entry");
+        let i = self
+            .0
+            .iter()
+            .position(|&t| t == e.tag)
+            .expect("uncount of an uncounted entry");
         self.0.swap_remove(i);
     }
 }
@@ -98,7 +102,10 @@ fn check_against_reference<W: qs_core::TimeoutWord, const CAP: usize>(
 ) -> Result<(), TestCaseError> {
     let base = TimeBase { bits, shift: 0 };
     let mut buf: MessageBuffer<W, u32, CAP> = MessageBuffer::new(base, mask);
-    let mut reference = Reference { entries: Vec::new(), cap: CAP };
+    let mut reference = Reference {
+        entries: Vec::new(),
+        cap: CAP,
+    };
     let mut tally = CountedTags::default();
     let max = base.max_units();
     for (tag, op) in ops.iter().enumerate() {
@@ -110,12 +117,16 @@ fn check_against_reference<W: qs_core::TimeoutWord, const CAP: usize>(
             }
             Op::Insert(c, t) => {
                 let t = t.min(max);
-                let got = buf.insert(c, tag, t, &mut tally).map(|e| (e.committed(), e.tag));
+                let got = buf
+                    .insert(c, tag, t, &mut tally)
+                    .map(|e| (e.committed(), e.tag));
                 let want = reference.insert(c, t, tag);
                 prop_assert_eq!(got, want, "evicted entry");
             }
             Op::Fifo(c) => {
-                let got = buf.push_newest(c, tag, &mut tally).map(|e| (e.committed(), e.tag));
+                let got = buf
+                    .push_newest(c, tag, &mut tally)
+                    .map(|e| (e.committed(), e.tag));
                 prop_assert_eq!(got, reference.fifo(c, tag));
             }
         }
@@ -279,12 +290,23 @@ proptest! {
 fn same_run_shifted(shift: u8, offset: u32) {
     let base = TimeBase { bits: 15, shift };
     let mean = TimeoutMean::from_seconds(20, base).unwrap();
-    let cfg = ProtocolConfig { protocol: Protocol::AnT { mean }, time_base: base };
+    let cfg = ProtocolConfig {
+        protocol: Protocol::AnT { mean },
+        time_base: base,
+    };
     let mut plain: QuorumSensor<u16, u32, 16> = QuorumSensor::new(cfg, 0).unwrap();
     let mut shifted: QuorumSensor<u16, u32, 16> = QuorumSensor::new(cfg, offset).unwrap();
     let (mut rng_a, mut rng_b) = (RobotRng::seed_from_u64(7), RobotRng::seed_from_u64(7));
     let contents = |s: &MessageBuffer<u16, u32, 16>| -> Vec<(bool, u16, u32)> {
-        (0..s.len() as usize).map(|i| (s.entries()[i].committed(), s.remaining(i), s.entries()[i].tag)).collect()
+        (0..s.len() as usize)
+            .map(|i| {
+                (
+                    s.entries()[i].committed(),
+                    s.remaining(i),
+                    s.entries()[i].tag,
+                )
+            })
+            .collect()
     };
     let (mut steps, mut saw_expired, mut saw_live) = (0u32, false, false);
     // 40,000 ticks, a reception every 60 (T_m is 620 ticks), so entries expire, the buffer
@@ -327,8 +349,16 @@ fn units_between_wraps_with_the_tick_counter() {
         let base = TimeBase { bits: 15, shift };
         let unit = 1u32 << shift;
         assert_eq!(base.units_between(u32::MAX, 0), 1, "shift {shift}");
-        assert_eq!(base.units_between(0u32.wrapping_sub(unit), unit), 2, "shift {shift}");
-        assert_eq!(base.units_between(0u32.wrapping_sub(10 * unit), 6 * unit - 1), 15, "shift {shift}");
+        assert_eq!(
+            base.units_between(0u32.wrapping_sub(unit), unit),
+            2,
+            "shift {shift}"
+        );
+        assert_eq!(
+            base.units_between(0u32.wrapping_sub(10 * unit), 6 * unit - 1),
+            15,
+            "shift {shift}"
+        );
         assert_eq!(base.units_between(7 * unit, 7 * unit), 0);
         assert_eq!(base.units_between(3, 3 + 1000 * unit), 1000);
     }
@@ -338,21 +368,31 @@ fn units_between_wraps_with_the_tick_counter() {
 fn invalid_configs_are_errors() {
     use qs_core::ConfigError;
     let base = TimeBase { bits: 15, shift: 0 };
-    let cfg = ProtocolConfig { protocol: Protocol::An, time_base: base };
+    let cfg = ProtocolConfig {
+        protocol: Protocol::An,
+        time_base: base,
+    };
     // B_t = 15 does not fit a u8 word.
     assert!(matches!(
         QuorumSensor::<u8, (), 8>::new(cfg, 0),
         Err(ConfigError::TimeoutBits { bits: 15, max: 7 })
     ));
     let k8 = ProtocolConfig {
-        protocol: Protocol::AnTk { mean: TimeoutMean::ZERO, k: 8, mask_when_above_k: false },
+        protocol: Protocol::AnTk {
+            mean: TimeoutMean::ZERO,
+            k: 8,
+            mask_when_above_k: false,
+        },
         time_base: base,
     };
     assert!(matches!(
         QuorumSensor::<u16, (), 8>::new(k8, 0),
         Err(ConfigError::MaskTooLarge { k: 8, capacity: 8 })
     ));
-    let zero_bits = ProtocolConfig { protocol: Protocol::An, time_base: TimeBase { bits: 0, shift: 0 } };
+    let zero_bits = ProtocolConfig {
+        protocol: Protocol::An,
+        time_base: TimeBase { bits: 0, shift: 0 },
+    };
     assert!(QuorumSensor::<u16, (), 8>::new(zero_bits, 0).is_err());
 }
 
@@ -367,7 +407,9 @@ fn buffer_sizes() {
     let s24_15 = size_of::<MessageBuffer<u16, (), 24>>();
     let s99_7 = size_of::<MessageBuffer<u8, (), 99>>();
     let s99_15 = size_of::<MessageBuffer<u16, (), 99>>();
-    println!("MessageBuffer sizes: 24x7 {s24_7} B, 24x15 {s24_15} B, 99x7 {s99_7} B, 99x15 {s99_15} B");
+    println!(
+        "MessageBuffer sizes: 24x7 {s24_7} B, 24x15 {s24_15} B, 99x7 {s99_7} B, 99x15 {s99_15} B"
+    );
     // Entries plus at most 10 bytes of bookkeeping (length, expired count, clock, time base, mask,
     // alignment padding on the host; AVR has no padding).
     assert!(s24_7 <= 24 + 10 && s24_15 <= 48 + 10, "{s24_7} {s24_15}");

@@ -22,7 +22,8 @@ fn main() {
         .lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
         .count();
-    let mut kb = Kilobot::load(Path::new(&args[1]), &EepromImage::calibrated(1)).expect("load TX.elf");
+    let mut kb =
+        Kilobot::load(Path::new(&args[1]), &EepromImage::calibrated(1)).expect("load TX.elf");
     kb.run_ms(300);
     let end = kb.inject_frame_now(&ohc(0x88, [0; 9]));
     kb.run_until(end + 1_000);
@@ -34,7 +35,13 @@ fn main() {
         let mut frames: Vec<Vec<_>> = Vec::new();
         for e in edges {
             match frames.last_mut() {
-                Some(f) if e.cycle - f.last().map(|x: &simavr_kilobot::PinEdge| x.cycle).unwrap_or(0) <= 10_000 => {
+                Some(f)
+                    if e.cycle
+                        - f.last()
+                            .map(|x: &simavr_kilobot::PinEdge| x.cycle)
+                            .unwrap_or(0)
+                        <= 10_000 =>
+                {
                     f.push(e)
                 }
                 _ => frames.push(vec![e]),
@@ -47,12 +54,22 @@ fn main() {
             break frames;
         }
     };
-    assert!(frames.len() >= count, "only {} of {count} messages sent", frames.len());
+    assert!(
+        frames.len() >= count,
+        "only {} of {count} messages sent",
+        frames.len()
+    );
     let mut out = String::from("message,cycle,pin,level\n");
     for (i, f) in frames.iter().take(count).enumerate() {
         let first = f.iter().find(|e| e.high).expect("a rising edge").cycle;
         for e in f {
-            let _ = writeln!(out, "{i},{},PB{},{}", e.cycle - first, e.pin, u8::from(e.high));
+            let _ = writeln!(
+                out,
+                "{i},{},PB{},{}",
+                e.cycle - first,
+                e.pin,
+                u8::from(e.high)
+            );
         }
     }
     std::fs::write(&args[3], out).expect("write OUT.csv");

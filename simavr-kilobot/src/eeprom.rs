@@ -7,13 +7,19 @@ pub struct EepromImage {
 }
 
 /// A plausible high-gain table (amplitude at 0, 0.5, ..., 6.5 cm), decreasing.
-pub const TYPICAL_HIGH_GAIN: [u16; 14] = [1000, 900, 800, 700, 620, 550, 480, 420, 370, 320, 280, 240, 210, 180];
+pub const TYPICAL_HIGH_GAIN: [u16; 14] = [
+    1000, 900, 800, 700, 620, 550, 480, 420, 370, 320, 280, 240, 210, 180,
+];
 /// A plausible low-gain table.
-pub const TYPICAL_LOW_GAIN: [u16; 14] = [700, 600, 520, 450, 390, 340, 300, 260, 230, 200, 175, 150, 130, 110];
+pub const TYPICAL_LOW_GAIN: [u16; 14] = [
+    700, 600, 520, 450, 390, 340, 300, 260, 230, 200, 175, 150, 130, 110,
+];
 
 impl Default for EepromImage {
     fn default() -> Self {
-        EepromImage { bytes: [0xFF; 1024] }
+        EepromImage {
+            bytes: [0xFF; 1024],
+        }
     }
 }
 
@@ -45,8 +51,17 @@ impl EepromImage {
     }
 
     /// kilolib order: turn_left 0x05, turn_right 0x09, straight_left 0x0C, straight_right 0x14.
-    pub fn motors(self, turn_left: u8, turn_right: u8, straight_left: u8, straight_right: u8) -> Self {
-        self.set(0x05, turn_left).set(0x09, turn_right).set(0x0C, straight_left).set(0x14, straight_right)
+    pub fn motors(
+        self,
+        turn_left: u8,
+        turn_right: u8,
+        straight_left: u8,
+        straight_right: u8,
+    ) -> Self {
+        self.set(0x05, turn_left)
+            .set(0x09, turn_right)
+            .set(0x0C, straight_left)
+            .set(0x14, straight_right)
     }
 
     pub fn tx_mask(self, mask: u8) -> Self {

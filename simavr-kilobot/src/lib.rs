@@ -86,12 +86,21 @@ struct Watch {
 
 unsafe extern "C" fn on_pin(_irq: *mut ffi::avr_irq_t, value: u32, param: *mut std::ffi::c_void) {
     let w = &mut *(param as *mut Watch);
-    let high = if w.direction { (value >> w.pin) & 1 != 0 } else { value & 1 != 0 };
+    let high = if w.direction {
+        (value >> w.pin) & 1 != 0
+    } else {
+        value & 1 != 0
+    };
     if w.last == Some(high) {
         return;
     }
     w.last = Some(high);
-    (*w.log).push(PinEdge { cycle: (*w.avr).cycle, port: w.port, pin: w.pin, high });
+    (*w.log).push(PinEdge {
+        cycle: (*w.avr).cycle,
+        port: w.port,
+        pin: w.pin,
+        high,
+    });
 }
 
 unsafe extern "C" fn no_sleep(_avr: *mut ffi::avr_t, _how_long: ffi::avr_cycle_count_t) {}
@@ -156,8 +165,16 @@ impl Kilobot {
             (*avr).set_log(0);
 
             let mut bytes = eeprom.bytes().to_vec();
-            let mut desc = ffi::avr_eeprom_desc_t { ee: bytes.as_mut_ptr(), offset: 0, size: bytes.len() as u32 };
-            ffi::avr_ioctl(avr, IOCTL_EEPROM_SET, &mut desc as *mut _ as *mut std::ffi::c_void);
+            let mut desc = ffi::avr_eeprom_desc_t {
+                ee: bytes.as_mut_ptr(),
+                offset: 0,
+                size: bytes.len() as u32,
+            };
+            ffi::avr_ioctl(
+                avr,
+                IOCTL_EEPROM_SET,
+                &mut desc as *mut _ as *mut std::ffi::c_void,
+            );
 
             let ain0 = ffi::avr_io_getirq(avr, IOCTL_ACOMP_GETIRQ, ffi::ACOMP_IRQ_AIN0 as i32);
             let ain1 = ffi::avr_io_getirq(avr, IOCTL_ACOMP_GETIRQ, ffi::ACOMP_IRQ_AIN1 as i32);
@@ -194,7 +211,11 @@ impl Kilobot {
     }
 
     unsafe fn watch(&mut self, port: char, pin: u8, direction: bool) {
-        let irq_index = if direction { ffi::IOPORT_IRQ_DIRECTION_ALL as i32 } else { pin as i32 };
+        let irq_index = if direction {
+            ffi::IOPORT_IRQ_DIRECTION_ALL as i32
+        } else {
+            pin as i32
+        };
         let irq = ffi::avr_io_getirq(self.avr, ioctl_ioport(port as u8), irq_index);
         if irq.is_null() {
             return;
@@ -207,7 +228,11 @@ impl Kilobot {
             last: if direction { Some(false) } else { None },
             log: &mut *self.log,
         });
-        ffi::avr_irq_register_notify(irq, Some(on_pin), &mut *w as *mut Watch as *mut std::ffi::c_void);
+        ffi::avr_irq_register_notify(
+            irq,
+            Some(on_pin),
+            &mut *w as *mut Watch as *mut std::ffi::c_void,
+        );
         self._watches.push(w);
     }
 
@@ -305,7 +330,10 @@ impl Kilobot {
 
     /// Cycle at which a watched address was first reached.
     pub fn pc_reached(&self, byte_address: u32) -> Option<u64> {
-        self.pc_watch.iter().find(|w| w.0 == byte_address).and_then(|w| w.1)
+        self.pc_watch
+            .iter()
+            .find(|w| w.0 == byte_address)
+            .and_then(|w| w.1)
     }
 
     /// Forgets that watched addresses were reached (to detect the next time).
@@ -362,7 +390,10 @@ impl Kilobot {
 
     /// The first function symbol whose (mangled) name contains `part`: byte address and size.
     pub fn function_containing(&self, part: &str) -> Option<(u32, u64)> {
-        self.symbols.iter().find(|(n, a, s)| n.contains(part) && *a < 0x80_0000 && *s > 0).map(|&(_, a, s)| (a, s))
+        self.symbols
+            .iter()
+            .find(|(n, a, s)| n.contains(part) && *a < 0x80_0000 && *s > 0)
+            .map(|&(_, a, s)| (a, s))
     }
 
     /// Every pin / LED-DDR change so far.
@@ -372,12 +403,20 @@ impl Kilobot {
 
     /// Changes of one pin (`port`, `pin`) so far.
     pub fn pin_edges(&self, port: char, pin: u8) -> Vec<PinEdge> {
-        self.log.iter().copied().filter(|e| e.port == port && e.pin == pin).collect()
+        self.log
+            .iter()
+            .copied()
+            .filter(|e| e.port == port && e.pin == pin)
+            .collect()
     }
 
     /// Sets the comparator's AIN0 high or low at `cycle` (not before the present).
     pub fn drive_comparator(&mut self, cycle: u64, high: bool) {
-        let pos = self.ain_queue.iter().position(|&(c, _)| c > cycle).unwrap_or(self.ain_queue.len());
+        let pos = self
+            .ain_queue
+            .iter()
+            .position(|&(c, _)| c > cycle)
+            .unwrap_or(self.ain_queue.len());
         self.ain_queue.insert(pos, (cycle, high));
     }
 
@@ -399,7 +438,11 @@ impl Kilobot {
     /// Sets an ADC input (channel 0..=7) in millivolts (= the reading, with AREF 1023 mV).
     pub fn set_adc_mv(&mut self, channel: u8, mv: u32) {
         unsafe {
-            let irq = ffi::avr_io_getirq(self.avr, IOCTL_ADC_GETIRQ, ffi::ADC_IRQ_ADC0 as i32 + channel as i32);
+            let irq = ffi::avr_io_getirq(
+                self.avr,
+                IOCTL_ADC_GETIRQ,
+                ffi::ADC_IRQ_ADC0 as i32 + channel as i32,
+            );
             let _ = self.adc;
             ffi::avr_raise_irq(irq, mv);
         }
@@ -428,15 +471,27 @@ impl Kilobot {
     /// outside the SRAM: a harness bug, not a firmware one.
     pub fn write_data(&mut self, address: u16, bytes: &[u8]) {
         let end = address as usize + bytes.len();
-        assert!(address >= SRAM_START && end <= SRAM_END, "write_data {address:#x}..{end:#x} outside SRAM");
+        assert!(
+            address >= SRAM_START && end <= SRAM_END,
+            "write_data {address:#x}..{end:#x} outside SRAM"
+        );
         unsafe {
-            std::ptr::copy_nonoverlapping(bytes.as_ptr(), (*self.avr).data.add(address as usize), bytes.len());
+            std::ptr::copy_nonoverlapping(
+                bytes.as_ptr(),
+                (*self.avr).data.add(address as usize),
+                bytes.len(),
+            );
         }
     }
 
     /// Runs until the data byte at `address` satisfies `done`, at most `max_cycles` more
     /// cycles. Returns the byte, or `None` when the budget ran out or the core stopped.
-    pub fn run_until_byte(&mut self, address: u16, max_cycles: u64, done: impl Fn(u8) -> bool) -> Option<u8> {
+    pub fn run_until_byte(
+        &mut self,
+        address: u16,
+        max_cycles: u64,
+        done: impl Fn(u8) -> bool,
+    ) -> Option<u8> {
         let end = self.cycle() + max_cycles;
         loop {
             let b = self.data_byte(address);
@@ -469,7 +524,11 @@ impl Kilobot {
         unsafe {
             let mut bytes = vec![0u8; 1024];
             let mut desc = eeprom_get_desc(&mut bytes);
-            ffi::avr_ioctl(self.avr, ioctl(b'e', b'e', b'g', b'p'), &mut desc as *mut _ as *mut std::ffi::c_void);
+            ffi::avr_ioctl(
+                self.avr,
+                ioctl(b'e', b'e', b'g', b'p'),
+                &mut desc as *mut _ as *mut std::ffi::c_void,
+            );
             std::slice::from_raw_parts(desc.ee, 1024).to_vec()
         }
     }
@@ -489,7 +548,11 @@ impl Kilobot {
         let ddrc = self.data_byte(0x27);
         let ddrd = self.data_byte(0x2A);
         let bit = |v: u8, b: u8| (v >> b) & 1;
-        (bit(ddrd, 5) | (bit(ddrd, 4) << 1), bit(ddrc, 3) | (bit(ddrc, 2) << 1), bit(ddrc, 5) | (bit(ddrc, 4) << 1))
+        (
+            bit(ddrd, 5) | (bit(ddrd, 4) << 1),
+            bit(ddrc, 3) | (bit(ddrc, 2) << 1),
+            bit(ddrc, 5) | (bit(ddrc, 4) << 1),
+        )
     }
 
     /// Timer2 compare registers (left, right duty).
@@ -514,14 +577,20 @@ impl Kilobot {
         let ddrd = self.data_byte(0x2A);
         let com2a = (tccr2a >> 6) & 0b11;
         let com2b = (tccr2a >> 4) & 0b11;
-        let left = (phase_correct && com2a == 0b10 && ddrb & (1 << 3) != 0).then(|| self.data_byte(0xB3));
-        let right = (phase_correct && com2b == 0b10 && ddrd & (1 << 3) != 0).then(|| self.data_byte(0xB4));
+        let left =
+            (phase_correct && com2a == 0b10 && ddrb & (1 << 3) != 0).then(|| self.data_byte(0xB3));
+        let right =
+            (phase_correct && com2b == 0b10 && ddrd & (1 << 3) != 0).then(|| self.data_byte(0xB4));
         (left, right)
     }
 }
 
 fn eeprom_get_desc(bytes: &mut [u8]) -> ffi::avr_eeprom_desc_t {
-    ffi::avr_eeprom_desc_t { ee: bytes.as_mut_ptr(), offset: 0, size: bytes.len() as u32 }
+    ffi::avr_eeprom_desc_t {
+        ee: bytes.as_mut_ptr(),
+        offset: 0,
+        size: bytes.len() as u32,
+    }
 }
 
 impl Drop for Kilobot {
@@ -536,8 +605,16 @@ impl Drop for Kilobot {
 fn read_symbols(elf: &Path) -> Result<Vec<(String, u32, u64)>, Error> {
     use object::{Object, ObjectSymbol};
     let data = std::fs::read(elf).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
-    let file = object::File::parse(&*data).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
-    Ok(file.symbols().filter_map(|s| s.name().ok().map(|n| (n.to_string(), s.address() as u32, s.size()))).collect())
+    let file =
+        object::File::parse(&*data).map_err(|_| Error::ElfUnreadable(elf.display().to_string()))?;
+    Ok(file
+        .symbols()
+        .filter_map(|s| {
+            s.name()
+                .ok()
+                .map(|n| (n.to_string(), s.address() as u32, s.size()))
+        })
+        .collect())
 }
 
 /// All symbol names of an ELF (for checks such as "no panic path is linked").

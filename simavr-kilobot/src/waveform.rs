@@ -60,7 +60,10 @@ pub fn decode(edges: &[PinEdge]) -> Result<Vec<DecodedFrame>, DecodeError> {
             (true, None) => rise = Some(e.cycle),
             (false, Some(r)) => {
                 if e.cycle - r != PULSE_CYCLES {
-                    return Err(DecodeError::PulseWidth { at: r, cycles: e.cycle - r });
+                    return Err(DecodeError::PulseWidth {
+                        at: r,
+                        cycles: e.cycle - r,
+                    });
                 }
                 pulses.push(r);
                 rise = None;
@@ -147,8 +150,18 @@ mod tests {
             .iter()
             .flat_map(|&r| {
                 [
-                    PinEdge { cycle: r, port: 'B', pin: 0, high: true },
-                    PinEdge { cycle: r + width, port: 'B', pin: 0, high: false },
+                    PinEdge {
+                        cycle: r,
+                        port: 'B',
+                        pin: 0,
+                        high: true,
+                    },
+                    PinEdge {
+                        cycle: r + width,
+                        port: 'B',
+                        pin: 0,
+                        high: false,
+                    },
                 ]
             })
             .collect()
@@ -180,8 +193,14 @@ mod tests {
     fn decode_rejects_wrong_timing() {
         let bytes = frame([7; 9], 0x02);
         let mut rises = frame_pulses(&bytes);
-        assert!(matches!(decode(&edges(&rises, 8)), Err(DecodeError::PulseWidth { .. })));
+        assert!(matches!(
+            decode(&edges(&rises, 8)),
+            Err(DecodeError::PulseWidth { .. })
+        ));
         rises[5] += 1;
-        assert!(matches!(decode(&edges(&rises, PULSE_CYCLES)), Err(DecodeError::OffSlot { .. })));
+        assert!(matches!(
+            decode(&edges(&rises, PULSE_CYCLES)),
+            Err(DecodeError::OffSlot { .. })
+        ));
     }
 }

@@ -11,7 +11,10 @@ use simavr_kilobot::{EepromImage, Kilobot};
 pub const TICK_CYCLES: u64 = 256 * 1024;
 
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// Builds a firmware variant with `scripts/build-firmware.sh` (once per variant and process)
@@ -29,7 +32,9 @@ pub fn build(name: &str, env: &[(&str, &str)]) -> PathBuf {
     } else {
         root.join("target/kilobot-variants").join(name)
     };
-    let status = build_command(&out, name != "default", env).status().expect("run scripts/build-firmware.sh");
+    let status = build_command(&out, name != "default", env)
+        .status()
+        .expect("run scripts/build-firmware.sh");
     assert!(status.success(), "firmware build {name} failed");
     let elf = out.join("firmware-kilobot.elf");
     built.push((name.to_string(), elf.clone()));
@@ -43,7 +48,10 @@ pub fn build_command(out: &Path, variant: bool, env: &[(&str, &str)]) -> Command
     let mut cmd = Command::new(root.join("scripts/build-firmware.sh"));
     cmd.arg(out);
     if variant {
-        cmd.env("FIRMWARE_TARGET_DIR", root.join("target/kilobot-variants/cargo"));
+        cmd.env(
+            "FIRMWARE_TARGET_DIR",
+            root.join("target/kilobot-variants/cargo"),
+        );
     }
     for (k, v) in env {
         cmd.env(k, v);
@@ -73,7 +81,11 @@ pub fn boot(elf: &Path, eeprom: &EepromImage) -> Kilobot {
 /// The firmware's `FW_PROBE` record (its layout is `qs_core::abi::Probe`).
 pub fn probe(kb: &Kilobot) -> Probe {
     let b = kb.read_symbol("FW_PROBE").expect("FW_PROBE symbol");
-    assert_eq!(b.len(), qs_core::abi::probe_offset::LEN, "FW_PROBE is not qs_core::abi::Probe");
+    assert_eq!(
+        b.len(),
+        qs_core::abi::probe_offset::LEN,
+        "FW_PROBE is not qs_core::abi::Probe"
+    );
     Probe::from_bytes(&b).expect("FW_PROBE bytes")
 }
 

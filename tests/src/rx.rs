@@ -27,7 +27,10 @@ pub struct RxAddresses {
 }
 
 fn returns(kb: &Kilobot, start: u32, size: u64) -> Vec<u32> {
-    (start..start + size as u32).step_by(2).filter(|&a| kb.flash_word(a) == RETI).collect()
+    (start..start + size as u32)
+        .step_by(2)
+        .filter(|&a| kb.flash_word(a) == RETI)
+        .collect()
 }
 
 impl RxAddresses {
@@ -78,11 +81,19 @@ pub fn serviced(a: &RxAddresses, hits: &[PcHit], edges: &[u64]) -> Vec<Option<Ed
     edges
         .iter()
         .map(|&edge| {
-            let read = hits[from..].iter().position(|h| h.address == a.tcnt1_read && h.cycle >= edge)?;
+            let read = hits[from..]
+                .iter()
+                .position(|h| h.address == a.tcnt1_read && h.cycle >= edge)?;
             let read_i = from + read;
-            let ret = hits[read_i..].iter().find(|h| a.comparator_returns.contains(&h.address))?;
+            let ret = hits[read_i..]
+                .iter()
+                .find(|h| a.comparator_returns.contains(&h.address))?;
             from = read_i + 1;
-            Some(EdgeService { edge, to_read: hits[read_i].cycle - edge, handled: ret.cycle + 4 - edge })
+            Some(EdgeService {
+                edge,
+                to_read: hits[read_i].cycle - edge,
+                handled: ret.cycle + 4 - edge,
+            })
         })
         .collect()
 }
@@ -138,7 +149,12 @@ pub enum OwnTransmission {
 /// here); an attempt aborted by carrier sense leaves only its first pulse, with interrupts
 /// off for up to 2,412 cycles after it.
 pub fn own_transmission(kb: &Kilobot, from: u64, to: u64) -> Option<OwnTransmission> {
-    let rises: Vec<u64> = kb.pin_edges('B', 0).iter().filter(|e| e.high).map(|e| e.cycle).collect();
+    let rises: Vec<u64> = kb
+        .pin_edges('B', 0)
+        .iter()
+        .filter(|e| e.high)
+        .map(|e| e.cycle)
+        .collect();
     // Group pulses into attempts (gaps above 10,000 cycles split them).
     let mut i = 0;
     while i < rises.len() {
@@ -149,7 +165,11 @@ pub fn own_transmission(kb: &Kilobot, from: u64, to: u64) -> Option<OwnTransmiss
         }
         let end = (rises[j] + 300).max(start + 2_412);
         if start < to && end > from {
-            return Some(if j > i { OwnTransmission::Frame } else { OwnTransmission::Aborted });
+            return Some(if j > i {
+                OwnTransmission::Frame
+            } else {
+                OwnTransmission::Aborted
+            });
         }
         i = j + 1;
     }

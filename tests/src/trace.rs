@@ -5,11 +5,11 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use qs_core::abi::mailbox;
 use qs_core::ark::{ArkCommand, ArkMessage, PositionFix, PositionGrid, Slot};
 use qs_core::behaviour::{Behaviour, SingleSensor};
 use qs_core::frame::{message_type, Frame, QuorumMessage, FRAME_LEN};
 use qs_core::trace::{apply, TraceHeader, TraceInput, TraceOutput, TraceReader};
-use qs_core::abi::mailbox;
 use qs_core::RobotRng;
 use simavr_kilobot::{EepromImage, Kilobot};
 
@@ -22,8 +22,11 @@ pub struct Trace {
 impl Trace {
     /// Decodes a trace file (header, then input records).
     pub fn parse(file: &[u8]) -> Result<Trace, String> {
-        let (header, reader) = TraceReader::open(file).map_err(|e| format!("trace header: {e:?}"))?;
-        let inputs = reader.collect::<Result<Vec<_>, _>>().map_err(|e| format!("trace input: {e:?}"))?;
+        let (header, reader) =
+            TraceReader::open(file).map_err(|e| format!("trace header: {e:?}"))?;
+        let inputs = reader
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| format!("trace input: {e:?}"))?;
         Ok(Trace { header, inputs })
     }
 
@@ -51,8 +54,12 @@ impl HostRobot {
     pub fn new(h: &TraceHeader) -> Result<HostRobot, String> {
         let err = |e| format!("new_single: {e:?}");
         match h.params.buffer_capacity {
-            24 => Ok(HostRobot::B24(Box::new(Behaviour::new_single(h.params, h.seed, h.start).map_err(err)?))),
-            99 => Ok(HostRobot::B99(Box::new(Behaviour::new_single(h.params, h.seed, h.start).map_err(err)?))),
+            24 => Ok(HostRobot::B24(Box::new(
+                Behaviour::new_single(h.params, h.seed, h.start).map_err(err)?,
+            ))),
+            99 => Ok(HostRobot::B99(Box::new(
+                Behaviour::new_single(h.params, h.seed, h.start).map_err(err)?,
+            ))),
             b => Err(format!("no host robot for B_M = {b} (24 or 99)")),
         }
     }
@@ -88,7 +95,10 @@ pub fn replay_firmware(elf: &Path, trace: &Trace) -> Result<FirmwareRun, String>
     let mut kb = Kilobot::load(elf, &EepromImage::calibrated(1)).map_err(|e| e.to_string())?;
     let (addr, size) = kb.symbol("TRACE_MAILBOX").map_err(|e| e.to_string())?;
     let capacity = size as usize - 2;
-    if kb.run_until_byte(addr, RECORD_BUDGET_CYCLES, |s| s == mailbox::READY).is_none() {
+    if kb
+        .run_until_byte(addr, RECORD_BUDGET_CYCLES, |s| s == mailbox::READY)
+        .is_none()
+    {
         return Err("the firmware never set TRACE_MAILBOX ready".into());
     }
     let start = kb.cycle();
@@ -98,12 +108,20 @@ pub fn replay_firmware(elf: &Path, trace: &Trace) -> Result<FirmwareRun, String>
         kb.write_data(addr, &[mailbox::POSTED, record.len() as u8]);
         let state = kb
             .run_until_byte(addr, RECORD_BUDGET_CYCLES, |s| s != mailbox::POSTED)
-            .ok_or_else(|| format!("no answer within {RECORD_BUDGET_CYCLES} cycles (pc {:#x})", kb.pc()))?;
+            .ok_or_else(|| {
+                format!(
+                    "no answer within {RECORD_BUDGET_CYCLES} cycles (pc {:#x})",
+                    kb.pc()
+                )
+            })?;
         let len = kb.data_byte(addr + 1) as usize;
         let bytes = kb.read_data(addr + 2, len.min(capacity));
         match state {
             mailbox::OUTPUT | mailbox::STARTED => Ok(bytes),
-            mailbox::REJECTED => Err(format!("firmware rejected the record (code {:?})", bytes.first())),
+            mailbox::REJECTED => Err(format!(
+                "firmware rejected the record (code {:?})",
+                bytes.first()
+            )),
             s => Err(format!("unexpected mailbox state {s}")),
         }
     };
@@ -115,11 +133,18 @@ pub fn replay_firmware(elf: &Path, trace: &Trace) -> Result<FirmwareRun, String>
         let bytes = post(&mut kb, &buf[..n]).map_err(|e| format!("event {i} {input:?}: {e}"))?;
         outputs.push(TraceOutput::decode(&bytes).map_err(|e| format!("event {i}: output {e:?}"))?);
     }
-    Ok(FirmwareRun { outputs, cycles: kb.cycle() - start })
+    Ok(FirmwareRun {
+        outputs,
+        cycles: kb.cycle() - start,
+    })
 }
 
 /// Where two output sequences first differ, with everything needed to read it.
-pub fn first_divergence(inputs: &[TraceInput], a: &[TraceOutput], b: &[TraceOutput]) -> Option<(usize, String)> {
+pub fn first_divergence(
+    inputs: &[TraceInput],
+    a: &[TraceOutput],
+    b: &[TraceOutput],
+) -> Option<(usize, String)> {
     let n = a.len().min(b.len());
     let i = match (0..n).find(|&i| a[i].encode() != b[i].encode()) {
         Some(i) => i,
@@ -129,8 +154,16 @@ pub fn first_divergence(inputs: &[TraceInput], a: &[TraceOutput], b: &[TraceOutp
     let mut s = String::new();
     let _ = writeln!(s, "first diverging event: #{i} of {}", inputs.len());
     let _ = writeln!(s, "  input: {:?}", inputs.get(i));
-    let _ = writeln!(s, "  firmware (simavr): {}", a.get(i).map(describe).unwrap_or_else(|| "(none)".into()));
-    let _ = writeln!(s, "  host (qs-core):    {}", b.get(i).map(describe).unwrap_or_else(|| "(none)".into()));
+    let _ = writeln!(
+        s,
+        "  firmware (simavr): {}",
+        a.get(i).map(describe).unwrap_or_else(|| "(none)".into())
+    );
+    let _ = writeln!(
+        s,
+        "  host (qs-core):    {}",
+        b.get(i).map(describe).unwrap_or_else(|| "(none)".into())
+    );
     Some((i, s))
 }
 
@@ -216,10 +249,11 @@ pub fn generate(cfg: &GenConfig) -> Result<(Trace, GenStats), String> {
     let (w, hgt) = (p.arena.width_mm as f64, p.arena.height_mm as f64);
     let (mut x, mut y, mut heading) = (w * 0.3, hgt * 0.6, 1.0f64);
     let phases: Vec<u32> = (0..cfg.neighbours).map(|_| rng.below(16)).collect();
-    let push = |inputs: &mut Vec<TraceInput>, robot: &mut HostRobot, input: TraceInput| -> TraceOutput {
-        inputs.push(input);
-        robot.apply(&input)
-    };
+    let push =
+        |inputs: &mut Vec<TraceInput>, robot: &mut HostRobot, input: TraceInput| -> TraceOutput {
+            inputs.push(input);
+            robot.apply(&input)
+        };
     for dt in 1..=cfg.ticks {
         let now = h.start.wrapping_add(dt);
         let out = push(&mut inputs, &mut robot, TraceInput::Tick { now });
@@ -270,7 +304,11 @@ pub fn generate(cfg: &GenConfig) -> Result<(Trace, GenStats), String> {
                 bytes = *Frame::new(data, message_type::QUORUM).bytes();
                 stats.malformed += 1;
             } else if roll < 40 {
-                bytes = *Frame::new([rng.below(256) as u8; 9], [0x05, 0x41, 0x80, 0x90][rng.below(4) as usize]).bytes();
+                bytes = *Frame::new(
+                    [rng.below(256) as u8; 9],
+                    [0x05, 0x41, 0x80, 0x90][rng.below(4) as usize],
+                )
+                .bytes();
                 stats.malformed += 1;
             } else {
                 stats.quorum_frames += 1;
@@ -281,11 +319,14 @@ pub fn generate(cfg: &GenConfig) -> Result<(Trace, GenStats), String> {
         if dt % 31 == 0 && dt % 5580 > 217 {
             let mut msg = ArkMessage::new();
             if rng.chance(300) {
-                msg.push(p.uid ^ 1, ArkCommand::SetCommitment(true)).map_err(|e| format!("{e:?}"))?;
+                msg.push(p.uid ^ 1, ArkCommand::SetCommitment(true))
+                    .map_err(|e| format!("{e:?}"))?;
             }
             let turn = heading.rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
-            let fix = PositionFix::quantise(&grid, x as u16, y as u16, (turn * 65536.0) as u32 as u16);
-            msg.push(p.uid, ArkCommand::Position(fix)).map_err(|e| format!("{e:?}"))?;
+            let fix =
+                PositionFix::quantise(&grid, x as u16, y as u16, (turn * 65536.0) as u32 as u16);
+            msg.push(p.uid, ArkCommand::Position(fix))
+                .map_err(|e| format!("{e:?}"))?;
             stats.ark_fixes += 1;
             frames.push((0, *msg.frame().bytes()));
         }
@@ -302,7 +343,12 @@ pub fn generate(cfg: &GenConfig) -> Result<(Trace, GenStats), String> {
         }
         if dt % 4000 == 2000 {
             // A reserved control operation for this robot: malformed, dropped and counted.
-            let slot = Slot { id: p.uid, kind: 15, data: 2 << 8 }.encode();
+            let slot = Slot {
+                id: p.uid,
+                kind: 15,
+                data: 2 << 8,
+            }
+            .encode();
             let mut data = [0xFFu8; 9];
             data[..3].copy_from_slice(&slot);
             frames.push((0, *Frame::new(data, message_type::ARK).bytes()));
@@ -313,7 +359,15 @@ pub fn generate(cfg: &GenConfig) -> Result<(Trace, GenStats), String> {
             frames.swap(i, rng.below(i as u32 + 1) as usize);
         }
         for (distance_mm, bytes) in frames {
-            push(&mut inputs, &mut robot, TraceInput::Frame { now, distance_mm, bytes });
+            push(
+                &mut inputs,
+                &mut robot,
+                TraceInput::Frame {
+                    now,
+                    distance_mm,
+                    bytes,
+                },
+            );
         }
     }
     Ok((Trace { header: h, inputs }, stats))

@@ -11,7 +11,9 @@
 use std::time::Instant;
 
 use integration_tests::firmware::{build, default_elf};
-use integration_tests::trace::{first_divergence, generate, replay_firmware, replay_host, GenConfig, GenStats, Trace};
+use integration_tests::trace::{
+    first_divergence, generate, replay_firmware, replay_host, GenConfig, GenStats, Trace,
+};
 use qs_core::params::{Arena, MotorCalibration, RobotParams, WalkParams};
 use qs_core::protocol::{Protocol, ProtocolConfig};
 use qs_core::quorum::{QuorumRule, Threshold};
@@ -23,10 +25,20 @@ const TEN_MINUTES_TICKS: u32 = 10 * 60 * 31;
 
 /// The `trace-replay` firmware for buffer capacity `b_m` (`fault`: the `trace-fault` build).
 fn replay_elf(b_m: u8, fault: bool) -> std::path::PathBuf {
-    let name = format!("{}-b{b_m}", if fault { "trace-fault" } else { "trace-replay" });
+    let name = format!(
+        "{}-b{b_m}",
+        if fault { "trace-fault" } else { "trace-replay" }
+    );
     let b = b_m.to_string();
     let features = if fault { "trace-fault" } else { "trace-replay" };
-    build(&name, &[("FIRMWARE_FEATURES", features), ("QS_BUFFER", &b), ("QS_TIMEOUT_BITS", "15")])
+    build(
+        &name,
+        &[
+            ("FIRMWARE_FEATURES", features),
+            ("QS_BUFFER", &b),
+            ("QS_TIMEOUT_BITS", "15"),
+        ],
+    )
 }
 
 /// The robot of a swarm of `n` (25: the small arena, 100: the large one) running `protocol`.
@@ -36,7 +48,11 @@ fn header(n: u16, protocol: &str) -> TraceHeader {
     let protocol = match protocol {
         "an" => Protocol::An,
         "ant" => Protocol::AnT { mean: mean(120) },
-        "antk" => Protocol::AnTk { mean: mean(300), k: (n / 5) as u8, mask_when_above_k: false },
+        "antk" => Protocol::AnTk {
+            mean: mean(300),
+            k: (n / 5) as u8,
+            mask_when_above_k: false,
+        },
         p => panic!("protocol {p}"),
     };
     let uid = if n == 25 { 7 } else { 42 };
@@ -44,7 +60,10 @@ fn header(n: u16, protocol: &str) -> TraceHeader {
         uid,
         committed: n == 100,
         arena: if n == 25 { Arena::SMALL } else { Arena::LARGE },
-        protocol: ProtocolConfig { protocol, time_base },
+        protocol: ProtocolConfig {
+            protocol,
+            time_base,
+        },
         buffer_capacity: (n - 1) as u8,
         threshold: Threshold::from_percent(60).unwrap(),
         rule: QuorumRule::PAPER,
@@ -56,13 +75,28 @@ fn header(n: u16, protocol: &str) -> TraceHeader {
     .validate()
     .unwrap();
     // N = 25 crosses the u16 boundary of the tick count, N = 100 the u32 wrap, 5 minutes in.
-    let start = if n == 25 { 65_536 - TEN_MINUTES_TICKS / 2 } else { 0u32.wrapping_sub(TEN_MINUTES_TICKS / 2) };
-    TraceHeader { params, seed: qs_core::abi::robot_seed(uid), start }
+    let start = if n == 25 {
+        65_536 - TEN_MINUTES_TICKS / 2
+    } else {
+        0u32.wrapping_sub(TEN_MINUTES_TICKS / 2)
+    };
+    TraceHeader {
+        params,
+        seed: qs_core::abi::robot_seed(uid),
+        start,
+    }
 }
 
 fn generated(n: u16, protocol: &str, ticks: u32) -> (Trace, GenStats) {
-    let salt = protocol.bytes().fold(u64::from(n), |a, b| a << 8 | u64::from(b));
-    let cfg = GenConfig { header: header(n, protocol), ticks, neighbours: 5, seed: 0x5eed_0000 ^ salt };
+    let salt = protocol
+        .bytes()
+        .fold(u64::from(n), |a, b| a << 8 | u64::from(b));
+    let cfg = GenConfig {
+        header: header(n, protocol),
+        ticks,
+        neighbours: 5,
+        seed: 0x5eed_0000 ^ salt,
+    };
     generate(&cfg).unwrap()
 }
 
@@ -81,21 +115,33 @@ fn assert_equivalent(label: &str, trace: &Trace, b_m: u8) -> Coverage {
     let host = replay_host(trace).unwrap();
     let host_time = t0.elapsed();
     let t1 = Instant::now();
-    let fw = replay_firmware(&replay_elf(b_m, false), trace).unwrap_or_else(|e| panic!("{label}: {e}"));
+    let fw =
+        replay_firmware(&replay_elf(b_m, false), trace).unwrap_or_else(|e| panic!("{label}: {e}"));
     let sim_time = t1.elapsed();
     if let Some((_, report)) = first_divergence(&trace.inputs, &fw.outputs, &host) {
         panic!("{label}: the firmware and the host build differ\n{report}");
     }
     let full = host.iter().filter(|o| o.estimate.0 == b_m).count();
-    let quorum_changes = host.windows(2).filter(|w| (w[0].flags ^ w[1].flags) & 0x20 != 0).count();
-    let waypoints = host.windows(2).filter(|w| w[0].waypoint != w[1].waypoint).count();
+    let quorum_changes = host
+        .windows(2)
+        .filter(|w| (w[0].flags ^ w[1].flags) & 0x20 != 0)
+        .count();
+    let waypoints = host
+        .windows(2)
+        .filter(|w| w[0].waypoint != w[1].waypoint)
+        .count();
     let mut walk = [0usize; 3];
     let mut motion = [0usize; 4];
     for o in &host {
         walk[(((o.flags >> 3) & 3) as usize).min(2)] += 1;
         motion[((o.flags >> 1) & 3) as usize] += 1;
     }
-    let span = trace.inputs.last().unwrap().now().wrapping_sub(trace.header.start);
+    let span = trace
+        .inputs
+        .last()
+        .unwrap()
+        .now()
+        .wrapping_sub(trace.header.start);
     println!(
         "{label}: {} events over {span} ticks ({:.1} simulated min) identical; buffer full (stored = {b_m}) after {full} \
          events ({:.1} %); quorum bit changed {quorum_changes} times; simavr {} cycles ({:.1} s simulated AVR time) \
@@ -110,20 +156,37 @@ fn assert_equivalent(label: &str, trace: &Trace, b_m: u8) -> Coverage {
         host_time.as_secs_f64(),
         walk
     );
-    assert!(span >= TEN_MINUTES_TICKS, "{label}: {span} ticks < 10 minutes");
-    assert!(full * 10 >= host.len() * 9, "{label}: buffer full after only {full} of {} events", host.len());
-    Coverage { quorum_changes, waypoint_changes: waypoints, walk }
+    assert!(
+        span >= TEN_MINUTES_TICKS,
+        "{label}: {span} ticks < 10 minutes"
+    );
+    assert!(
+        full * 10 >= host.len() * 9,
+        "{label}: buffer full after only {full} of {} events",
+        host.len()
+    );
+    Coverage {
+        quorum_changes,
+        waypoint_changes: waypoints,
+        walk,
+    }
 }
 
 fn generated_case(n: u16, protocol: &str) {
     let (trace, stats) = generated(n, protocol, TEN_MINUTES_TICKS + 31);
     println!("{protocol} N={n} generated: {stats:?}");
-    assert!(stats.quorum_frames > 20 * u32::from(n), "too few receptions to fill B_M many times");
+    assert!(
+        stats.quorum_frames > 20 * u32::from(n),
+        "too few receptions to fill B_M many times"
+    );
     assert!(stats.corrupted > 0 && stats.busy > 0 && stats.malformed > 0 && stats.ark_commands > 0);
     let label = format!("{protocol} N={n} (generated)");
     let c = assert_equivalent(&label, &trace, (n - 1) as u8);
     assert!(c.quorum_changes >= 2, "{label}: the quorum bit never moved");
-    assert!(c.waypoint_changes >= 5 && c.walk[1] > 0 && c.walk[2] > 0, "{label}: the walk hardly moved");
+    assert!(
+        c.waypoint_changes >= 5 && c.walk[1] > 0 && c.walk[2] > 0,
+        "{label}: the walk hardly moved"
+    );
 }
 
 #[test]
@@ -165,32 +228,63 @@ fn tick_wrap_at_every_shift() {
     for shift in 0..=5u8 {
         let mut header = header(25, "ant");
         let time_base = TimeBase { bits: 15, shift };
-        header.params.protocol = ProtocolConfig { protocol: Protocol::AnT { mean: TimeoutMean::from_seconds(60, time_base).unwrap() }, time_base };
+        header.params.protocol = ProtocolConfig {
+            protocol: Protocol::AnT {
+                mean: TimeoutMean::from_seconds(60, time_base).unwrap(),
+            },
+            time_base,
+        };
         header.start = 0;
-        let cfg = GenConfig { header, ticks: 2 * 60 * 31, neighbours: 5, seed: 0x5eed_0a00 ^ u64::from(shift) };
+        let cfg = GenConfig {
+            header,
+            ticks: 2 * 60 * 31,
+            neighbours: 5,
+            seed: 0x5eed_0a00 ^ u64::from(shift),
+        };
         let (plain, _) = generate(&cfg).unwrap();
         // 1,280 ticks (41 s) before the wrap: a whole number of units at every shift.
         let offset = 0u32.wrapping_sub(1280);
         let moved = |now: u32| now.wrapping_add(offset);
-        let mut wrapped = Trace { header: plain.header, inputs: plain.inputs.clone() };
+        let mut wrapped = Trace {
+            header: plain.header,
+            inputs: plain.inputs.clone(),
+        };
         wrapped.header.start = moved(0);
         for input in &mut wrapped.inputs {
             match input {
-                TraceInput::Tick { now } | TraceInput::Frame { now, .. } | TraceInput::Transmitted { now } | TraceInput::ChannelBusy { now } | TraceInput::Poll { now } => *now = moved(*now),
+                TraceInput::Tick { now }
+                | TraceInput::Frame { now, .. }
+                | TraceInput::Transmitted { now }
+                | TraceInput::ChannelBusy { now }
+                | TraceInput::Poll { now } => *now = moved(*now),
             }
         }
-        let (host_plain, host_wrapped) = (replay_host(&plain).unwrap(), replay_host(&wrapped).unwrap());
+        let (host_plain, host_wrapped) =
+            (replay_host(&plain).unwrap(), replay_host(&wrapped).unwrap());
         let last = wrapped.inputs.last().unwrap().now();
-        assert!(last < 10_000, "shift {shift}: the trace does not cross the wrap");
+        assert!(
+            last < 10_000,
+            "shift {shift}: the trace does not cross the wrap"
+        );
         let stored = host_plain.iter().map(|o| o.estimate.0).max().unwrap();
         assert_eq!(stored, 24, "shift {shift}: the buffer never filled");
         for (i, (a, b)) in host_plain.iter().zip(&host_wrapped).enumerate() {
-            let strip = |o: &TraceOutput, now| TraceOutput { now, state_crc: 0, ..*o };
-            assert_eq!(strip(a, 0), strip(b, 0), "shift {shift}: event {i} differs across the wrap");
+            let strip = |o: &TraceOutput, now| TraceOutput {
+                now,
+                state_crc: 0,
+                ..*o
+            };
+            assert_eq!(
+                strip(a, 0),
+                strip(b, 0),
+                "shift {shift}: event {i} differs across the wrap"
+            );
         }
         let fw = replay_firmware(&replay_elf(24, false), &wrapped).unwrap();
         if let Some((_, report)) = first_divergence(&wrapped.inputs, &fw.outputs, &host_wrapped) {
-            panic!("shift {shift}: the firmware and the host build differ across the wrap\n{report}");
+            panic!(
+                "shift {shift}: the firmware and the host build differ across the wrap\n{report}"
+            );
         }
         println!("shift {shift}: {} events across the tick wrap, host unchanged by the wrap, firmware identical", wrapped.inputs.len());
     }
@@ -204,16 +298,23 @@ fn tick_wrap_at_every_shift() {
 fn injected_integer_width_fault_is_caught() {
     let (trace, _) = generated(25, "antk", 31 * 60);
     let host = replay_host(&trace).unwrap();
-    let mut cut = Trace { header: trace.header, inputs: trace.inputs.clone() };
+    let mut cut = Trace {
+        header: trace.header,
+        inputs: trace.inputs.clone(),
+    };
     cut.header.seed &= 0xFFFF;
     let predicted = replay_host(&cut).unwrap();
-    let (expected_at, _) =
-        first_divergence(&trace.inputs, &predicted, &host).expect("a 16-bit seed changes the robot within a minute");
+    let (expected_at, _) = first_divergence(&trace.inputs, &predicted, &host)
+        .expect("a 16-bit seed changes the robot within a minute");
     let fw = replay_firmware(&replay_elf(24, true), &trace).unwrap();
-    let (at, report) = first_divergence(&trace.inputs, &fw.outputs, &host).expect("the fault build was not caught");
+    let (at, report) = first_divergence(&trace.inputs, &fw.outputs, &host)
+        .expect("the fault build was not caught");
     println!("trace-fault build (seed as usize):\n{report}");
     assert_eq!(at, expected_at, "diverged at another event than predicted");
-    assert!(first_divergence(&trace.inputs, &fw.outputs, &predicted).is_none(), "the fault is not the 16-bit seed");
+    assert!(
+        first_divergence(&trace.inputs, &fw.outputs, &predicted).is_none(),
+        "the fault is not the 16-bit seed"
+    );
 }
 
 /// The test-only path is not in the robots' firmware.
@@ -252,7 +353,10 @@ fn host_sim_case(scenario: &str, n: u16) {
     let mut rec = host_sim::trace::TraceRecorder::new(n as usize, &[0, 1]);
     let t0 = Instant::now();
     host_sim::sim::simulate_traced(&exp, sc, 0, &mut rec).unwrap();
-    println!("{scenario}: host-sim run with 2 traced robots in {:.2} s", t0.elapsed().as_secs_f64());
+    println!(
+        "{scenario}: host-sim run with 2 traced robots in {:.2} s",
+        t0.elapsed().as_secs_f64()
+    );
     // Through the files `host-sim --trace` writes.
     let dir = tempfile::tempdir().unwrap();
     let paths = rec.write(dir.path()).unwrap();
@@ -265,9 +369,16 @@ fn host_sim_case(scenario: &str, n: u16) {
         for protocol in [
             Protocol::An,
             Protocol::AnT { mean },
-            Protocol::AnTk { mean, k: (n / 5) as u8, mask_when_above_k: false },
+            Protocol::AnTk {
+                mean,
+                k: (n / 5) as u8,
+                mask_when_above_k: false,
+            },
         ] {
-            let mut trace = Trace { header: recorded.header, inputs: recorded.inputs.clone() };
+            let mut trace = Trace {
+                header: recorded.header,
+                inputs: recorded.inputs.clone(),
+            };
             trace.header.params.protocol.protocol = protocol;
             trace.header.params = trace.header.params.validate().unwrap();
             let label = format!("{scenario} {id} {protocol:?} (host-sim trace)");

@@ -52,7 +52,11 @@ fn run_message_starts_the_behaviour_which_transmits_its_frame_with_exact_timing(
     assert_eq!(ticks, 16, "broadcast period {gap} cycles");
     // Whole frame: first rising to last falling edge.
     let first = edges.iter().find(|e| e.high).unwrap().cycle;
-    let last = edges.iter().rfind(|e| !e.high && e.cycle < first + 100_000).unwrap().cycle;
+    let last = edges
+        .iter()
+        .rfind(|e| !e.high && e.cycle < first + 100_000)
+        .unwrap()
+        .cycle;
     assert_eq!(last - first, waveform::FRAME_CYCLES);
     assert_eq!(waveform::FRAME_CYCLES, 34_977);
     assert_eq!(probe(&kb).sent as usize, frames.len());
@@ -68,7 +72,10 @@ fn tx_mask_from_eeprom_selects_the_pins() {
     assert!(!b1.is_empty());
     for pin in [2u8, 6] {
         let e = kb.pin_edges('B', pin);
-        assert_eq!(e.iter().map(|x| (x.cycle, x.high)).collect::<Vec<_>>(), b1.iter().map(|x| (x.cycle, x.high)).collect::<Vec<_>>());
+        assert_eq!(
+            e.iter().map(|x| (x.cycle, x.high)).collect::<Vec<_>>(),
+            b1.iter().map(|x| (x.cycle, x.high)).collect::<Vec<_>>()
+        );
     }
     assert!(kb.pin_edges('B', 0).is_empty());
     assert_eq!(decode(&b1).unwrap().len(), 1);

@@ -1,7 +1,9 @@
 //! IR between two simulated ATmega328Ps: robot A's IR LED waveform drives robot B's
 //! comparator; B's behaviour gets the same message with a sane distance. Plus carrier sense.
 
-use integration_tests::firmware::{boot, default_elf, probe, probe_frames_elf, start_running, TICK_CYCLES};
+use integration_tests::firmware::{
+    boot, default_elf, probe, probe_frames_elf, start_running, TICK_CYCLES,
+};
 use qs_core::frame::QuorumMessage;
 use simavr_kilobot::eeprom::TYPICAL_HIGH_GAIN;
 use simavr_kilobot::waveform::decode;
@@ -54,10 +56,17 @@ fn loopback_a_frame_sent_by_one_robot_reaches_the_others_behaviour() {
     assert!(pb.received as usize <= sent.len());
     assert_eq!(pb.last_frame, expected, "B's behaviour got another message");
     assert_eq!(pb.dropped, 0);
-    assert_eq!(pb.last_high_gain, u16::try_from(high).unwrap(), "ADC capture of the high gain");
+    assert_eq!(
+        pb.last_high_gain,
+        u16::try_from(high).unwrap(),
+        "ADC capture of the high gain"
+    );
     let want = kilolib_distance_high_only(high as u16, &TYPICAL_HIGH_GAIN);
     assert_eq!(f64::from(pb.last_distance), want, "distance");
-    assert!((60..=80).contains(&pb.last_distance), "3.7 cm between sensors + 33 mm body");
+    assert!(
+        (60..=80).contains(&pb.last_distance),
+        "3.7 cm between sensors + 33 mm body"
+    );
     assert_eq!(pa.sent as usize, sent.len());
 }
 
@@ -82,14 +91,26 @@ fn carrier_sense_aborts_the_send_when_the_channel_is_busy() {
     let p = probe(&kb);
     assert!(p.busy >= 1, "no busy channel seen: {p:?}");
     // The aborted attempt left just its leading pulse: one 9-cycle pulse, then nothing.
-    let after: Vec<_> = kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > first + 100_000).collect();
+    let after: Vec<_> = kb
+        .pin_edges('B', 0)
+        .into_iter()
+        .filter(|e| e.cycle > first + 100_000)
+        .collect();
     assert!(!after.is_empty(), "the attempt did not start");
-    assert!(after.len() <= 2 * p.busy as usize, "more than leading pulses: {after:?}");
+    assert!(
+        after.len() <= 2 * p.busy as usize,
+        "more than leading pulses: {after:?}"
+    );
     assert_eq!(after[1].cycle - after[0].cycle, 9);
     // The retry comes within the next tick and goes out whole.
     kb.run_until(next + 3 * TICK_CYCLES);
-    let frames =
-        decode(&kb.pin_edges('B', 0).into_iter().filter(|e| e.cycle > next + 8_000).collect::<Vec<_>>()).unwrap();
+    let frames = decode(
+        &kb.pin_edges('B', 0)
+            .into_iter()
+            .filter(|e| e.cycle > next + 8_000)
+            .collect::<Vec<_>>(),
+    )
+    .unwrap();
     assert_eq!(frames.len(), 1, "retry after back-off");
     assert!(frames[0].start < next + 2 * TICK_CYCLES + 8_000);
     assert_eq!(probe(&kb).sent, 2);
@@ -112,13 +133,23 @@ fn carrier_sense_window_is_533_to_2405_cycles_after_the_first_pulse() {
     let t = first_send(uid);
     // The same run again, with the comparator high for 12 cycles at `offset` after the first
     // pulse: busy only inside the polling window (ACO follows AIN0 one cycle later).
-    for (offset, busy) in [(480u64, false), (530, true), (1500, true), (2390, true), (2440, false)] {
+    for (offset, busy) in [
+        (480u64, false),
+        (530, true),
+        (1500, true),
+        (2390, true),
+        (2440, false),
+    ] {
         let mut kb = boot(&default_elf(), &EepromImage::calibrated(uid));
         assert!(start_running(&mut kb));
         kb.drive_comparator(t + offset, true);
         kb.drive_comparator(t + offset + 12, false);
         kb.run_until(t + 40_000);
-        assert_eq!(kb.pin_edges('B', 0)[0].cycle, t, "the run is not deterministic");
+        assert_eq!(
+            kb.pin_edges('B', 0)[0].cycle,
+            t,
+            "the run is not deterministic"
+        );
         let p = probe(&kb);
         assert_eq!(p.busy == 1, busy, "pulse at +{offset}: {p:?}");
         assert_eq!(p.sent == 1, !busy, "pulse at +{offset}: {p:?}");
@@ -147,11 +178,21 @@ fn kilolib_estimate(high: i32, low: i32, th: &[u16; 14], tl: &[u16; 14]) -> i32 
         let b = (amp as f64 - b) * 10.0;
         (b as i32 / slope as i32).clamp(0, 255)
     };
-    let dist_high = if high < 900 { one(high, th, 13, None) } else { 255 };
-    let dist_low = if high > 700 { one(low, tl, 255, Some(90)) } else { 255 };
+    let dist_high = if high < 900 {
+        one(high, th, 13, None)
+    } else {
+        255
+    };
+    let dist_low = if high > 700 {
+        one(low, tl, 255, Some(90))
+    } else {
+        255
+    };
     if dist_low != 255 {
         if dist_high != 255 {
-            33 + ((dist_high as f64 * (900.0 - high as f64) + dist_low as f64 * (high as f64 - 700.0)) / 200.0) as i32
+            33 + ((dist_high as f64 * (900.0 - high as f64)
+                + dist_low as f64 * (high as f64 - 700.0))
+                / 200.0) as i32
         } else {
             33 + dist_low
         }
@@ -192,9 +233,25 @@ fn distance_estimates_match_kilolib_over_both_gains() {
             }
         }
         let p = probe(&kb);
-        assert_eq!(p.received, before + 1, "frame at ({high}, {low}) not received");
-        assert_eq!((p.last_high_gain, p.last_low_gain), (high as u16, low as u16));
-        let want = kilolib_estimate(high as i32, low as i32, &TYPICAL_HIGH_GAIN, &TYPICAL_LOW_GAIN);
-        assert_eq!(i32::from(p.last_distance), want, "distance at ({high}, {low})");
+        assert_eq!(
+            p.received,
+            before + 1,
+            "frame at ({high}, {low}) not received"
+        );
+        assert_eq!(
+            (p.last_high_gain, p.last_low_gain),
+            (high as u16, low as u16)
+        );
+        let want = kilolib_estimate(
+            high as i32,
+            low as i32,
+            &TYPICAL_HIGH_GAIN,
+            &TYPICAL_LOW_GAIN,
+        );
+        assert_eq!(
+            i32::from(p.last_distance),
+            want,
+            "distance at ({high}, {low})"
+        );
     }
 }

@@ -123,7 +123,11 @@ fn running_robot(elf: &std::path::Path) -> (Kilobot, u64) {
 fn corrupted_frames_are_dropped_and_change_nothing() {
     let elf = default_elf();
     let names = simavr_kilobot::symbol_names(&elf).unwrap();
-    let robot_symbol = names.iter().find(|n| n.contains("5ROBOT")).expect("a ROBOT static").clone();
+    let robot_symbol = names
+        .iter()
+        .find(|n| n.contains("5ROBOT"))
+        .expect("a ROBOT static")
+        .clone();
     let t0 = Instant::now();
 
     let (mut hit, start) = running_robot(&elf);
@@ -131,11 +135,17 @@ fn corrupted_frames_are_dropped_and_change_nothing() {
     let robot_before = robot_bytes(&hit, &robot_symbol);
     let mut rng = Rng(0x1c0d_e5ee_d000_0016);
     let frame = *QuorumMessage { committed: true }.encode().bytes();
-    let kinds = [Damage::BitFlips, Damage::Truncated, Damage::ExtraPulses, Damage::MissingPulses];
+    let kinds = [
+        Damage::BitFlips,
+        Damage::Truncated,
+        Damage::ExtraPulses,
+        Damage::MissingPulses,
+    ];
     // Per damage: frames sent, frames dropped after 12 bytes (CRC), frames the receive
     // interrupt discarded before 12 bytes.
     let mut tally = [(0u32, 0u32, 0u32); 4];
-    let (mut last_counts, mut last_damage, mut last_rises) = ((before.dropped, before.received), None, Vec::new());
+    let (mut last_counts, mut last_damage, mut last_rises) =
+        ((before.dropped, before.received), None, Vec::new());
     let mut prev_probe = before;
     for i in 0..FRAMES {
         let damage_index = rng.below(4) as usize;
@@ -146,7 +156,14 @@ fn corrupted_frames_are_dropped_and_change_nothing() {
         hit.run_until(at - 10);
         let now_probe = probe(&hit);
         let (dropped, received) = (now_probe.dropped, now_probe.received);
-        assert_eq!((dropped, received), last_counts, "frame {} ({:?}) was handed on late; pulses {:?}", i.wrapping_sub(1), last_damage, last_rises);
+        assert_eq!(
+            (dropped, received),
+            last_counts,
+            "frame {} ({:?}) was handed on late; pulses {:?}",
+            i.wrapping_sub(1),
+            last_damage,
+            last_rises
+        );
         let rises = damaged(&frame, damage, &mut rng);
         for &rise in &rises {
             hit.drive_comparator(at + rise, true);
@@ -155,17 +172,32 @@ fn corrupted_frames_are_dropped_and_change_nothing() {
         // The frame and the receiver's timeout (11 bit periods), then the main loop.
         hit.run_until(at + FRAME_CYCLES + 12 * SLOT_CYCLES + 4_000);
         let p = probe(&hit);
-        assert_eq!(p.received, received, "frame {i} ({damage:?}) reached the behaviour as {:02x?}; pulses {rises:?}", p.last_frame);
+        assert_eq!(
+            p.received, received,
+            "frame {i} ({damage:?}) reached the behaviour as {:02x?}; pulses {rises:?}",
+            p.last_frame
+        );
         let counted = p.dropped - dropped;
-        assert!(counted <= 1, "frame {i} ({damage:?}) counted {counted} times");
+        assert!(
+            counted <= 1,
+            "frame {i} ({damage:?}) counted {counted} times"
+        );
         if damage == Damage::BitFlips {
-            assert_eq!(counted, 1, "frame {i}: 12 bytes with a bad CRC were not counted as dropped");
+            assert_eq!(
+                counted, 1,
+                "frame {i}: 12 bytes with a bad CRC were not counted as dropped"
+            );
         }
         // A frame the receive interrupt discards before 12 bytes is counted there: a framing
         // error, a timeout or a collision.
-        let receiver_losses = |q: &qs_core::abi::Probe| u32::from(q.framing) + u32::from(q.timeouts) + u32::from(q.collisions);
+        let receiver_losses = |q: &qs_core::abi::Probe| {
+            u32::from(q.framing) + u32::from(q.timeouts) + u32::from(q.collisions)
+        };
         let lost_in_receiver = receiver_losses(&p) - receiver_losses(&prev_probe);
-        assert!(counted == 1 || lost_in_receiver >= 1, "frame {i} ({damage:?}) vanished uncounted; pulses {rises:?}");
+        assert!(
+            counted == 1 || lost_in_receiver >= 1,
+            "frame {i} ({damage:?}) vanished uncounted; pulses {rises:?}"
+        );
         prev_probe = p;
         last_counts = (p.dropped, p.received);
         last_damage = Some(damage);
@@ -194,21 +226,50 @@ fn corrupted_frames_are_dropped_and_change_nothing() {
     for (kind, (sent, crc, discarded)) in kinds.iter().zip(tally) {
         println!("  {kind:?}: {sent} sent, {crc} dropped and counted after 12 bytes (bad CRC), {discarded} discarded and counted by the receive interrupt before 12 bytes");
     }
-    println!("  robot: {} sends, {} busy; clean run: {} sends, {} busy", after.sent, after.busy, reference.sent, reference.busy);
-    assert_eq!(after.dropped - before.dropped, tally.iter().map(|t| t.1).sum::<u32>() as u16);
-    assert!(tally.iter().all(|t| t.0 > 2_000), "every kind of damage is tried often");
+    println!(
+        "  robot: {} sends, {} busy; clean run: {} sends, {} busy",
+        after.sent, after.busy, reference.sent, reference.busy
+    );
+    assert_eq!(
+        after.dropped - before.dropped,
+        tally.iter().map(|t| t.1).sum::<u32>() as u16
+    );
+    assert!(
+        tally.iter().all(|t| t.0 > 2_000),
+        "every kind of damage is tried often"
+    );
     assert_eq!((after.received, after.overruns), (before.received, 0));
-    assert_eq!(after.last_frame, before.last_frame, "a corrupted frame was handed on");
-    assert_eq!((after.ticks, after.state), (reference.ticks, reference.state));
-    assert_eq!((after.sent, after.busy), (reference.sent, reference.busy), "the frames disturbed the transmit schedule");
+    assert_eq!(
+        after.last_frame, before.last_frame,
+        "a corrupted frame was handed on"
+    );
+    assert_eq!(
+        (after.ticks, after.state),
+        (reference.ticks, reference.state)
+    );
+    assert_eq!(
+        (after.sent, after.busy),
+        (reference.sent, reference.busy),
+        "the frames disturbed the transmit schedule"
+    );
     // One send per 16 ticks, each outside the windows of the injected frames.
-    assert!(u64::from(after.sent) * 16 + 32 >= ticks, "{} sends in {ticks} ticks", after.sent);
+    assert!(
+        u64::from(after.sent) * 16 + 32 >= ticks,
+        "{} sends in {ticks} ticks",
+        after.sent
+    );
     let windows = FIRST_OFFSET - 1_000..FIRST_OFFSET + PER_TICK as u64 * WINDOW;
     for e in hit.pin_edges('B', 0) {
         let in_tick = (e.cycle - start) % TICK_CYCLES;
-        assert!(!windows.contains(&in_tick), "the robot sent at {in_tick} cycles into a tick, inside the injection windows");
+        assert!(
+            !windows.contains(&in_tick),
+            "the robot sent at {in_tick} cycles into a tick, inside the injection windows"
+        );
     }
-    let (a, b) = (robot_bytes(&hit, &robot_symbol), robot_bytes(&clean, &robot_symbol));
+    let (a, b) = (
+        robot_bytes(&hit, &robot_symbol),
+        robot_bytes(&clean, &robot_symbol),
+    );
     let differing: Vec<usize> = (0..a.len()).filter(|&i| a[i] != b[i]).collect();
     // Apart from its counters: the one field allowed to differ is the behaviour's bad-CRC count
     // (the frames of a robot type that reached it; the runtime drops the others itself). It is
@@ -218,7 +279,11 @@ fn corrupted_frames_are_dropped_and_change_nothing() {
     let counter_only = match (differing.first(), differing.last()) {
         (None, _) => true,
         (Some(&first), Some(&last)) if last <= first + 1 => {
-            let at = if last == first + 1 || first + 1 >= a.len() { first.min(a.len() - 2) } else { first };
+            let at = if last == first + 1 || first + 1 >= a.len() {
+                first.min(a.len() - 2)
+            } else {
+                first
+            };
             let v = |x: &[u8]| u32::from(u16::from_le_bytes([x[at], x[at + 1]]));
             let low = v(&b) == 0 && v(&a) > 0 && v(&a) <= dropped_total;
             // A single differing byte may be the counter's high byte.
@@ -237,5 +302,8 @@ fn corrupted_frames_are_dropped_and_change_nothing() {
     hit.run_until(done);
     clean.run_until(done);
     assert_eq!(probe(&hit).received, after.received + 1);
-    assert_ne!(robot_bytes(&hit, &robot_symbol), robot_bytes(&clean, &robot_symbol));
+    assert_ne!(
+        robot_bytes(&hit, &robot_symbol),
+        robot_bytes(&clean, &robot_symbol)
+    );
 }

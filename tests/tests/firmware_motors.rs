@@ -20,15 +20,30 @@ fn default_params(uid: u16, duty: u8) -> RobotParams {
     RobotParams {
         uid,
         committed: false,
-        arena: Arena { width_mm: 1000, height_mm: 1000 },
+        arena: Arena {
+            width_mm: 1000,
+            height_mm: 1000,
+        },
         protocol: ProtocolConfig {
-            protocol: Protocol::AnTk { mean: TimeoutMean::from_seconds(60, base).unwrap(), k: 2, mask_when_above_k: false },
+            protocol: Protocol::AnTk {
+                mean: TimeoutMean::from_seconds(60, base).unwrap(),
+                k: 2,
+                mask_when_above_k: false,
+            },
             time_base: base,
         },
         buffer_capacity: 20,
         threshold: Threshold::from_percent(50).unwrap(),
-        rule: QuorumRule { min_messages: 5, count_own_state: false },
-        motors: MotorCalibration { turn_left: duty, turn_right: duty, straight_left: duty, straight_right: duty },
+        rule: QuorumRule {
+            min_messages: 5,
+            count_own_state: false,
+        },
+        motors: MotorCalibration {
+            turn_left: duty,
+            turn_right: duty,
+            straight_left: duty,
+            straight_right: duty,
+        },
         walk: WalkParams::PAPER,
         tx_period_ticks: 16,
         tx_timing: qs_core::TxTiming::Kilolib,
@@ -45,14 +60,21 @@ fn fix_frame(uid: u16, fix: PositionFix) -> [u8; 12] {
 fn pwm_follows_the_behaviours_motor_command_with_spin_up() {
     let uid = 5;
     let duty = 80;
-    let mut kb: Kilobot = boot(&default_elf(), &EepromImage::calibrated(uid).motors(duty, duty, duty, duty));
+    let mut kb: Kilobot = boot(
+        &default_elf(),
+        &EepromImage::calibrated(uid).motors(duty, duty, duty, duty),
+    );
     assert!(start_running(&mut kb));
     let run_tick = probe(&kb).ticks;
     // Running but no position yet: pins driven by the PWM at duty 0.
     kb.run_cycles(2 * TICK_CYCLES);
     assert_eq!(kb.motor_pwm(), (Some(0), Some(0)));
 
-    let fix = PositionFix { x_cell: 5, y_cell: 5, sector: 0 };
+    let fix = PositionFix {
+        x_cell: 5,
+        y_cell: 5,
+        sector: 0,
+    };
     let end = kb.inject_frame_now(&fix_frame(uid, fix));
     kb.run_until(end);
     let fix_tick = probe(&kb).ticks;
@@ -67,7 +89,10 @@ fn pwm_follows_the_behaviours_motor_command_with_spin_up() {
     }
     host.on_frame(&fix_frame(uid, fix), 60, (), fix_tick);
     let cmd = host.motors();
-    assert!(cmd.left > 0 || cmd.right > 0, "the host behaviour does not move: {cmd:?}");
+    assert!(
+        cmd.left > 0 || cmd.right > 0,
+        "the host behaviour does not move: {cmd:?}"
+    );
     assert!(cmd.spin_up);
 
     // Sample the PWM every 0.5 ms for 40 ms: 255 on the running motors first, then the duties.
@@ -79,11 +104,20 @@ fn pwm_follows_the_behaviours_motor_command_with_spin_up() {
     let kick = (Some(cmd.spin_up_duties().0), Some(cmd.spin_up_duties().1));
     let run = (Some(cmd.left), Some(cmd.right));
     // The main loop hands the frame to the behaviour within a millisecond or two.
-    let before = samples.iter().take_while(|&&s| s == (Some(0), Some(0))).count();
+    let before = samples
+        .iter()
+        .take_while(|&&s| s == (Some(0), Some(0)))
+        .count();
     assert!(before <= 4, "no reaction within 2 ms: {samples:?}");
     let samples = &samples[before..];
     let kick_samples = samples.iter().take_while(|&&s| s == kick).count();
     // 15 ms of spin-up = 30 samples (give or take one for the sampling phase).
-    assert!((29..=31).contains(&kick_samples), "spin-up lasted {kick_samples} samples: {samples:?}");
-    assert!(samples[kick_samples..].iter().all(|&s| s == run), "after spin-up: {samples:?} want {run:?}");
+    assert!(
+        (29..=31).contains(&kick_samples),
+        "spin-up lasted {kick_samples} samples: {samples:?}"
+    );
+    assert!(
+        samples[kick_samples..].iter().all(|&s| s == run),
+        "after spin-up: {samples:?} want {run:?}"
+    );
 }

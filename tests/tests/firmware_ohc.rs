@@ -1,6 +1,8 @@
 //! Overhead-controller system messages on the real ELF, and frames that must be dropped.
 
-use integration_tests::firmware::{boot, default_elf, probe, probe_frames_elf, start_running, TICK_CYCLES};
+use integration_tests::firmware::{
+    boot, default_elf, probe, probe_frames_elf, start_running, TICK_CYCLES,
+};
 use qs_core::abi::state;
 use simavr_kilobot::waveform::{self, ohc};
 use simavr_kilobot::EepromImage;
@@ -24,7 +26,10 @@ fn boot_jumps_to_the_bootloader() {
         let end = kb.inject_frame_now(&ohc(BOOT, [0; 9]));
         kb.run_until(end + 50_000);
         if let Some(at) = kb.pc_reached(0x7000) {
-            assert!(at > end - waveform::FRAME_CYCLES / 10 && at < end + 50_000, "jumped at {at}, frame ended {end}");
+            assert!(
+                at > end - waveform::FRAME_CYCLES / 10 && at < end + 50_000,
+                "jumped at {at}, frame ended {end}"
+            );
         }
         tries += 1;
     }
@@ -134,14 +139,25 @@ fn sleep_wakeup_voltage_and_run_states() {
         t += 48_000;
     }
     kb.run_until(slept_at + 7 * 8_000_000);
-    assert_eq!(probe(&kb).state, state::SLEEPING, "woke before the watchdog");
+    assert_eq!(
+        probe(&kb).state,
+        state::SLEEPING,
+        "woke before the watchdog"
+    );
     kb.run_until(slept_at + 9 * 8_000_000);
-    assert_eq!(probe(&kb).state, state::IDLE, "WAKEUP not heard after the watchdog wake");
+    assert_eq!(
+        probe(&kb).state,
+        state::IDLE,
+        "WAKEUP not heard after the watchdog wake"
+    );
 }
 
 #[test]
 fn calib_messages_drive_the_motors_and_save_to_eeprom() {
-    let mut kb = boot(&default_elf(), &EepromImage::calibrated(5).motors(70, 70, 70, 70));
+    let mut kb = boot(
+        &default_elf(),
+        &EepromImage::calibrated(5).motors(70, 70, 70, 70),
+    );
     // CALIB_UID (mode 1) = 0x0123, then CALIB_STRAIGHT (mode 4) 90 / 95, then CALIB_SAVE.
     let end = kb.inject_frame_now(&ohc(CALIB, [1, 0x23, 0x01, 0, 0, 0, 0, 0, 0]));
     kb.run_until(end + 30_000);
@@ -163,7 +179,10 @@ fn calib_messages_drive_the_motors_and_save_to_eeprom() {
 #[test]
 fn boot_reaches_the_bootloader_from_the_receive_interrupt_when_the_main_loop_hangs() {
     // This build's main loop spins forever once RUN has started the behaviour.
-    let elf = integration_tests::firmware::build("stuck-after-run", &[("FIRMWARE_FEATURES", "stuck-after-run")]);
+    let elf = integration_tests::firmware::build(
+        "stuck-after-run",
+        &[("FIRMWARE_FEATURES", "stuck-after-run")],
+    );
     let mut kb = boot(&elf, &EepromImage::calibrated(6));
     let end = kb.inject_frame_now(&ohc(RUN, [0; 9]));
     kb.run_until(end + 10 * TICK_CYCLES);
@@ -177,12 +196,20 @@ fn boot_reaches_the_bootloader_from_the_receive_interrupt_when_the_main_loop_han
     bad[11] ^= 0x40;
     let end = kb.inject_frame_now(&bad);
     kb.run_until(end + 2 * TICK_CYCLES);
-    assert!(kb.pc_reached(0x7000).is_none(), "jumped on a BOOT with a bad CRC");
+    assert!(
+        kb.pc_reached(0x7000).is_none(),
+        "jumped on a BOOT with a bad CRC"
+    );
     // The intact one is, at the end of its frame.
     let end = kb.inject_frame_now(&ohc(BOOT, [0; 9]));
     kb.run_until(end + 2 * TICK_CYCLES);
-    let at = kb.pc_reached(0x7000).expect("no jump to 0x7000 with the main loop stuck");
-    assert!(at >= end - 100 && at < end + 2_000, "jumped at {at}, frame ended {end}");
+    let at = kb
+        .pc_reached(0x7000)
+        .expect("no jump to 0x7000 with the main loop stuck");
+    assert!(
+        at >= end - 100 && at < end + 2_000,
+        "jumped at {at}, frame ended {end}"
+    );
     assert!(!kb.interrupts_enabled());
     assert_eq!(kb.data_byte(0x6E), 0, "TIMSK0");
 }

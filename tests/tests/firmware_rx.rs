@@ -56,7 +56,12 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
     let mut last_tick = 0u64;
     for (k, &rise) in rises.iter().enumerate() {
         for o in -6i64..=2 {
-            if let Some(t) = kb.pc_hits().iter().rev().find(|h| h.address == a.tick_entry) {
+            if let Some(t) = kb
+                .pc_hits()
+                .iter()
+                .rev()
+                .find(|h| h.address == a.tick_entry)
+            {
                 last_tick = t.cycle;
             }
             assert!(last_tick > 0, "no tick interrupt seen");
@@ -73,10 +78,20 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
                 skipped += 1;
                 continue;
             }
-            let tick = kb.pc_hits().iter().find(|h| h.address == a.tick_entry && h.cycle + 10 >= next_tick);
-            let offset = tick.map(|t| (start + rise) as i64 - t.cycle as i64).unwrap_or(i64::MAX);
-            for (i, s) in serviced(&a, kb.pc_hits(), &edges(&frame, start)).into_iter().enumerate() {
-                let s = s.unwrap_or_else(|| panic!("edge {i} of the frame (k = {k}, o = {o}) not serviced"));
+            let tick = kb
+                .pc_hits()
+                .iter()
+                .find(|h| h.address == a.tick_entry && h.cycle + 10 >= next_tick);
+            let offset = tick
+                .map(|t| (start + rise) as i64 - t.cycle as i64)
+                .unwrap_or(i64::MAX);
+            for (i, s) in serviced(&a, kb.pc_hits(), &edges(&frame, start))
+                .into_iter()
+                .enumerate()
+            {
+                let s = s.unwrap_or_else(|| {
+                    panic!("edge {i} of the frame (k = {k}, o = {o}) not serviced")
+                });
                 worst_read = worst_read.max(s.to_read);
                 let e = &mut per_edge[i];
                 e.0 = e.0.max(s.to_read);
@@ -115,8 +130,12 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
         0 => "leading start pulse",
         1 => "leading stop pulse",
         i if i == last => "last stop pulse",
-        i if (rises[i] - waveform::FIRST_BYTE).is_multiple_of(waveform::BYTE_PERIOD) => "byte start pulses",
-        i if (rises[i] - waveform::FIRST_BYTE) % waveform::BYTE_PERIOD == 9 * waveform::SLOT_CYCLES => {
+        i if (rises[i] - waveform::FIRST_BYTE).is_multiple_of(waveform::BYTE_PERIOD) => {
+            "byte start pulses"
+        }
+        i if (rises[i] - waveform::FIRST_BYTE) % waveform::BYTE_PERIOD
+            == 9 * waveform::SLOT_CYCLES =>
+        {
             "byte stop pulses"
         }
         _ => "data bits",
@@ -137,8 +156,14 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
     for (k, read, handled, alone) in &by_kind {
         println!("  | {k} | {read} | {handled} | {alone} |");
     }
-    assert!(measured > rises.len() * 6, "too few frames measured: {measured}");
-    assert!(worst_handled <= SERVICE_LIMIT, "an edge took {worst_handled} cycles");
+    assert!(
+        measured > rises.len() * 6,
+        "too few frames measured: {measured}"
+    );
+    assert!(
+        worst_handled <= SERVICE_LIMIT,
+        "an edge took {worst_handled} cycles"
+    );
 }
 
 /// Entry to end of `reti` of the tick interrupt, the longest seen.
@@ -147,7 +172,10 @@ fn tick_handler_length(kb: &simavr_kilobot::Kilobot, a: &RxAddresses) -> u64 {
     let mut longest = 0;
     for (i, h) in hits.iter().enumerate() {
         if h.address == a.tick_entry {
-            if let Some(r) = hits[i..].iter().find(|r| a.tick_returns.contains(&r.address)) {
+            if let Some(r) = hits[i..]
+                .iter()
+                .find(|r| a.tick_returns.contains(&r.address))
+            {
                 longest = longest.max(r.cycle + 4 - h.cycle);
             }
         }
@@ -182,12 +210,20 @@ fn no_clean_frame_is_lost_among_10000_at_random_phases_while_the_robot_runs() {
         // All-ones data every other frame, random data otherwise; a user type, valid CRC. Every
         // 25th is an ARK position fix for this robot instead, so that it walks.
         let frame = if i % 25 == 0 {
-            let fix = PositionFix { x_cell: 2 + rng.below(8) as u8, y_cell: 2 + rng.below(8) as u8, sector: 0 };
+            let fix = PositionFix {
+                x_cell: 2 + rng.below(8) as u8,
+                y_cell: 2 + rng.below(8) as u8,
+                sector: 0,
+            };
             let mut m = ArkMessage::new();
             m.push(22, ArkCommand::Position(fix)).unwrap();
             *m.frame().bytes()
         } else {
-            let data: [u8; 9] = if i % 2 == 0 { [0xFF; 9] } else { std::array::from_fn(|_| rng.next() as u8) };
+            let data: [u8; 9] = if i % 2 == 0 {
+                [0xFF; 9]
+            } else {
+                std::array::from_fn(|_| rng.next() as u8)
+            };
             waveform::frame(data, 0x01)
         };
         kb.clear_pc_hits();
@@ -202,7 +238,10 @@ fn no_clean_frame_is_lost_among_10000_at_random_phases_while_the_robot_runs() {
         let cause = (0..4).find(|&c| after[c] > before[c]);
         fates.push((start, cause));
         if !overlaps_own_transmission(&kb, start, start + waveform::FRAME_CYCLES) {
-            for s in serviced(&a, kb.pc_hits(), &edges(&frame, start)).into_iter().flatten() {
+            for s in serviced(&a, kb.pc_hits(), &edges(&frame, start))
+                .into_iter()
+                .flatten()
+            {
                 worst_handled = worst_handled.max(s.handled);
             }
         }
@@ -234,14 +273,21 @@ fn no_clean_frame_is_lost_among_10000_at_random_phases_while_the_robot_runs() {
     // Every delivered frame reached the behaviour or failed its CRC in the main loop.
     let received = usize::from(end.received);
     let bad_crc = usize::from(end.dropped);
-    assert_eq!(received + bad_crc, delivered, "delivered frames unaccounted for: {end:?}");
+    assert_eq!(
+        received + bad_crc,
+        delivered,
+        "delivered frames unaccounted for: {end:?}"
+    );
     // CRC drops are counted against the clean frames (the test cannot tell which frame failed).
     let clean_lost = lost_clean.iter().sum::<usize>() + bad_crc;
     println!(
         "{FRAMES} frames (half all-ones data), start to start 40k..340k cycles: {clean} clean, {overlapped} overlapping the robot's own transmission (sent {})",
         end.sent
     );
-    println!("  clean frames lost: {clean_lost} ({:.3} %)", 100.0 * clean_lost as f64 / clean as f64);
+    println!(
+        "  clean frames lost: {clean_lost} ({:.3} %)",
+        100.0 * clean_lost as f64 / clean as f64
+    );
     for c in 0..4 {
         println!("    {}: {}", LOSS_NAMES[c], lost_clean[c]);
     }
@@ -251,14 +297,25 @@ fn no_clean_frame_is_lost_among_10000_at_random_phases_while_the_robot_runs() {
         end.busy,
         overlapped - over_aborted
     );
-    println!("  overlapping frames lost: {}", lost_overlapped.iter().sum::<usize>());
+    println!(
+        "  overlapping frames lost: {}",
+        lost_overlapped.iter().sum::<usize>()
+    );
     for c in 0..4 {
         println!("    {}: {}", LOSS_NAMES[c], lost_overlapped[c]);
     }
-    println!("  worst edge service in the clean frames (edge to end of handler): {worst_handled} cycles");
+    println!(
+        "  worst edge service in the clean frames (edge to end of handler): {worst_handled} cycles"
+    );
     assert!(motors_ran, "the robot did not walk");
     assert!(end.sent > 100, "the robot hardly transmitted: {}", end.sent);
     assert!(overlapped > 0 && clean > 9_000);
-    assert!(clean_lost * 1000 <= clean, "{clean_lost} of {clean} clean frames lost");
-    assert!(worst_handled <= SERVICE_LIMIT, "an edge of a clean frame took {worst_handled} cycles");
+    assert!(
+        clean_lost * 1000 <= clean,
+        "{clean_lost} of {clean} clean frames lost"
+    );
+    assert!(
+        worst_handled <= SERVICE_LIMIT,
+        "an edge of a clean frame took {worst_handled} cycles"
+    );
 }

@@ -16,7 +16,15 @@ fn peak_stack_stays_clear_of_static_data() {
     assert!(start_running(&mut b));
     for (i, sector) in [0u8, 5, 10].into_iter().enumerate() {
         let mut m = ArkMessage::new();
-        m.push(2, ArkCommand::Position(PositionFix { x_cell: 4 + i as u8, y_cell: 20, sector })).unwrap();
+        m.push(
+            2,
+            ArkCommand::Position(PositionFix {
+                x_cell: 4 + i as u8,
+                y_cell: 20,
+                sector,
+            }),
+        )
+        .unwrap();
         let end = b.inject_frame_now(m.frame().bytes());
         let until = end + 12 * TICK_CYCLES;
         run_linked(&mut a, &mut b, 0x01, until);
@@ -27,7 +35,10 @@ fn peak_stack_stays_clear_of_static_data() {
     let min_sp = b.min_stack_pointer();
     let peak = 0x8FF - u32::from(min_sp);
     let statics = u32::from(bss_end) - 0x100;
-    println!("peak stack {peak} B (lowest SP {min_sp:#06x}), static RAM {statics} B, total {} B", peak + statics);
+    println!(
+        "peak stack {peak} B (lowest SP {min_sp:#06x}), static RAM {statics} B, total {} B",
+        peak + statics
+    );
     assert!(min_sp > bss_end, "stack ran into .bss");
     b.reset_min_stack_pointer();
     assert_eq!(b.min_stack_pointer(), u16::MAX);

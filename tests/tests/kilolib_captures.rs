@@ -8,11 +8,15 @@ use simavr_kilobot::{EepromImage, Kilobot, PinEdge};
 
 /// The messages of the captures (data and type; the CRC is kilolib's, computed here too).
 fn messages() -> Vec<[u8; 12]> {
-    let text = std::fs::read_to_string(repo_root().join("tests/data/kilolib/messages.txt")).unwrap();
+    let text =
+        std::fs::read_to_string(repo_root().join("tests/data/kilolib/messages.txt")).unwrap();
     text.lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
         .map(|l| {
-            let b: Vec<u8> = l.split_whitespace().map(|x| u8::from_str_radix(x, 16).unwrap()).collect();
+            let b: Vec<u8> = l
+                .split_whitespace()
+                .map(|x| u8::from_str_radix(x, 16).unwrap())
+                .collect();
             assert_eq!(b.len(), 10, "{l}");
             waveform::frame(b[..9].try_into().unwrap(), b[9])
         })
@@ -21,7 +25,8 @@ fn messages() -> Vec<[u8; 12]> {
 
 /// The captured edges, per message, cycles from its first rising edge.
 fn captures() -> Vec<Vec<PinEdge>> {
-    let text = std::fs::read_to_string(repo_root().join("tests/data/kilolib/tx-edges.csv")).unwrap();
+    let text =
+        std::fs::read_to_string(repo_root().join("tests/data/kilolib/tx-edges.csv")).unwrap();
     let mut out: Vec<Vec<PinEdge>> = Vec::new();
     for line in text.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
@@ -31,7 +36,12 @@ fn captures() -> Vec<Vec<PinEdge>> {
         if out.len() <= m {
             out.resize(m + 1, Vec::new());
         }
-        out[m].push(PinEdge { cycle, port: 'B', pin: 0, high: level == "1" });
+        out[m].push(PinEdge {
+            cycle,
+            port: 'B',
+            pin: 0,
+            high: level == "1",
+        });
     }
     out
 }
@@ -47,9 +57,10 @@ fn kilolibs_transmitter_matches_this_projects_model_of_it_cycle_for_cycle() {
         assert_eq!(frames[0].bytes, *m, "message {i}");
         let rises: Vec<u64> = edges.iter().filter(|e| e.high).map(|e| e.cycle).collect();
         assert_eq!(rises, frame_pulses(m), "message {i}: rising edges");
-        assert!(edges
-            .iter()
-            .all(|e| e.high || edges.iter().any(|r| r.high && r.cycle + waveform::PULSE_CYCLES == e.cycle)));
+        assert!(edges.iter().all(|e| e.high
+            || edges
+                .iter()
+                .any(|r| r.high && r.cycle + waveform::PULSE_CYCLES == e.cycle)));
     }
 }
 
@@ -84,9 +95,16 @@ fn the_firmware_decodes_every_captured_kilolib_frame_at_50_random_phases() {
             let end = start + edges.last().unwrap().cycle;
             kb.run_until(end + 2_000);
             if m[9] == 0x80 {
-                assert!(kb.pc_reached(0x7000).is_some(), "message {i}, phase {phase}: BOOT not taken");
+                assert!(
+                    kb.pc_reached(0x7000).is_some(),
+                    "message {i}, phase {phase}: BOOT not taken"
+                );
             } else {
-                assert_eq!(kb.read_data(slots, 12), m.to_vec(), "message {i}, phase {phase}");
+                assert_eq!(
+                    kb.read_data(slots, 12),
+                    m.to_vec(),
+                    "message {i}, phase {phase}"
+                );
             }
         }
     }

@@ -42,10 +42,21 @@ fn compile_with_stack_usage(source: &str) -> (tempfile::TempDir, Vec<(String, u6
     std::fs::write(dir.path().join("chain.c"), source).unwrap();
     let out = Command::new("avr-gcc")
         .current_dir(dir.path())
-        .args(["-mmcu=atmega328p", "-Os", "-fstack-usage", "-o", "chain.elf", "chain.c"])
+        .args([
+            "-mmcu=atmega328p",
+            "-Os",
+            "-fstack-usage",
+            "-o",
+            "chain.elf",
+            "chain.c",
+        ])
         .output()
         .expect("avr-gcc must be installed (scripts/setup.sh)");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let usage = stack_usage(dir.path());
     (dir, usage)
 }

@@ -7,9 +7,17 @@ use std::process::{Command, ExitCode};
 
 /// Command name, script under `scripts/`, what it does.
 const COMMANDS: &[(&str, &str, &str)] = &[
-    ("firmware", "build-firmware.sh", "firmware ELF + HEX [OUT_DIR] (default target/kilobot)"),
+    (
+        "firmware",
+        "build-firmware.sh",
+        "firmware ELF + HEX [OUT_DIR] (default target/kilobot)",
+    ),
     ("test-all", "test.sh", "every test, as CI runs it"),
-    ("fuzz-all", "fuzz.sh", "each fuzz target for a bounded time [SECONDS] (default 30)"),
+    (
+        "fuzz-all",
+        "fuzz.sh",
+        "each fuzz target for a bounded time [SECONDS] (default 30)",
+    ),
 ];
 
 fn main() -> ExitCode {
@@ -26,12 +34,22 @@ fn main() -> ExitCode {
     // What `cargo run` sets for this binary would pin its toolchain onto the scripts' own
     // cargo calls (the firmware needs its nightly): the scripts start without it. CARGO_HOME
     // and the user's own settings stay.
-    const RUN_VARS: &[&str] =
-        &["RUSTUP_TOOLCHAIN", "CARGO", "CARGO_MANIFEST_DIR", "CARGO_MANIFEST_PATH", "CARGO_PRIMARY_PACKAGE", "CARGO_CRATE_NAME", "CARGO_BIN_NAME", "CARGO_MAKEFLAGS"];
+    const RUN_VARS: &[&str] = &[
+        "RUSTUP_TOOLCHAIN",
+        "CARGO",
+        "CARGO_MANIFEST_DIR",
+        "CARGO_MANIFEST_PATH",
+        "CARGO_PRIMARY_PACKAGE",
+        "CARGO_CRATE_NAME",
+        "CARGO_BIN_NAME",
+        "CARGO_MAKEFLAGS",
+    ];
     let mut cmd = Command::new(root.join("scripts").join(script));
     cmd.args(args).current_dir(&root);
     for (k, _) in std::env::vars_os() {
-        if k.to_str().is_some_and(|k| RUN_VARS.contains(&k) || k.starts_with("CARGO_PKG_")) {
+        if k.to_str()
+            .is_some_and(|k| RUN_VARS.contains(&k) || k.starts_with("CARGO_PKG_"))
+        {
             cmd.env_remove(&k);
         }
     }
