@@ -384,8 +384,12 @@ impl StackWatch {
                 self.min_sp = sp;
                 self.pc = pc;
             }
-            // The watermark is monotonic; the current SP is what this instruction left.
+            // The watermark is monotonic; the current SP is what this instruction left. Between
+            // the writes of SP's two bytes it is neither the old nor the new value: no depth.
             let now = u16::from(kb.data_byte(SPL)) | u16::from(kb.data_byte(SPL + 1)) << 8;
+            if !kb.stack_pointer_settled() {
+                continue;
+            }
             if let Some(i) = self.functions.index_of(pc) {
                 let slot = &mut self.min_sp_by_function[i];
                 *slot = (*slot).min(now);

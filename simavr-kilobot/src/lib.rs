@@ -120,6 +120,8 @@ pub struct Kilobot {
     /// Comparator input changes to apply: (cycle, AIN0 high).
     ain_queue: VecDeque<(u64, bool)>,
     min_sp: u16,
+    /// SPH has been written and SPL not yet: SP is half old, half new (see [`Kilobot::step`]).
+    sp_half_written: bool,
     pc_watch: Vec<(u32, Option<u64>)>,
     stop_at_watch: bool,
     /// Addresses whose every execution is recorded (timing measurements), and the hits.
@@ -191,6 +193,7 @@ impl Kilobot {
                 adc,
                 ain_queue: VecDeque::new(),
                 min_sp: u16::MAX,
+                sp_half_written: false,
                 pc_watch: Vec::new(),
                 stop_at_watch: true,
                 pc_trace: Vec::new(),
@@ -287,10 +290,21 @@ impl Kilobot {
                 ffi::avr_raise_irq(self.ain0, if high { AIN0_PULSE_MV } else { 0 });
                 self.ain_queue.pop_front();
             }
+            // The instruction about to run: a frame's prologue and epilogue write the stack
+            // pointer's high byte (I/O 0x3E) first and its low byte (0x3D) two instructions
+            // later, so in between SP holds the new high byte with the old low byte. Crossing
+            // a 256-byte page that transient is up to 255 bytes off; it is not a stack depth.
+            let op = self.flash_word((*self.avr).pc);
+            let out_to = |op: u16| (op & 0xF800 == 0xB800).then_some(((op >> 5) & 0x30) | (op & 0x0F));
+            match out_to(op) {
+                Some(0x3E) => self.sp_half_written = true,
+                Some(0x3D) => self.sp_half_written = false,
+                _ => {}
+            }
             let state = ffi::avr_run(self.avr);
             let data = (*self.avr).data;
             let sp = u16::from(*data.add(SP_ADDR)) | (u16::from(*data.add(SP_ADDR + 1)) << 8);
-            if sp < self.min_sp {
+            if sp < self.min_sp && !self.sp_half_written {
                 self.min_sp = sp;
             }
             let pc = (*self.avr).pc;
@@ -368,6 +382,12 @@ impl Kilobot {
     /// counter where they went off).
     pub fn interrupts_off_spans(&self) -> &[(u64, u64, u32)] {
         &self.irq_off_spans
+    }
+
+    /// Whether the stack pointer is whole: false between a write of its high byte and the
+    /// write of its low byte, when it is half old, half new (see [`Kilobot::step`]).
+    pub fn stack_pointer_settled(&self) -> bool {
+        !self.sp_half_written
     }
 
     /// One 16-bit word of program flash at a byte address.
