@@ -295,7 +295,8 @@ impl Kilobot {
             // later, so in between SP holds the new high byte with the old low byte. Crossing
             // a 256-byte page that transient is up to 255 bytes off; it is not a stack depth.
             let op = self.flash_word((*self.avr).pc);
-            let out_to = |op: u16| (op & 0xF800 == 0xB800).then_some(((op >> 5) & 0x30) | (op & 0x0F));
+            let out_to =
+                |op: u16| (op & 0xF800 == 0xB800).then_some(((op >> 5) & 0x30) | (op & 0x0F));
             match out_to(op) {
                 Some(0x3E) => self.sp_half_written = true,
                 Some(0x3D) => self.sp_half_written = false,
