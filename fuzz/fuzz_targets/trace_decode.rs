@@ -5,7 +5,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use qs_core::behaviour::{Behaviour, SingleSensor};
-use qs_core::params::{Arena, MotorCalibration, RobotParams, WalkParams};
+use qs_core::params::{Arena, MotorCalibration, RobotParams, TxTiming, WalkParams};
 use qs_core::protocol::{Protocol, ProtocolConfig};
 use qs_core::quorum::{QuorumRule, Threshold};
 use qs_core::timeout::{TimeBase, TimeoutMean};
@@ -33,8 +33,9 @@ fn fixed_header() -> TraceHeader {
         threshold: Threshold::from_percent(60).unwrap(),
         rule: QuorumRule::PAPER,
         motors: MotorCalibration::TYPICAL,
-        walk: WalkParams::PAPER,
+        walk: WalkParams::AUTHORS,
         tx_period_ticks: 16,
+        tx_timing: TxTiming::Authors,
     };
     TraceHeader {
         params,

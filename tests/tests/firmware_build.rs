@@ -118,9 +118,17 @@ fn build_time_parameters_reach_the_firmware() {
 fn rejected_parameters_fail_the_build_with_the_reason() {
     // k must be below B_M: RobotParams::validate runs at compile time.
     let out = repo_root().join("target/kilobot-variants/rejected");
-    let result = build_command(&out, true, &[("QS_K", "25"), ("QS_BUFFER", "20")])
-        .output()
-        .unwrap();
+    let result = build_command(
+        &out,
+        true,
+        &[
+            ("QS_PROTOCOL", "an-tk"),
+            ("QS_K", "25"),
+            ("QS_BUFFER", "20"),
+        ],
+    )
+    .output()
+    .unwrap();
     assert!(!result.status.success(), "k = 25 >= B_M = 20 built");
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(stderr.contains("RobotParams::validate"), "{stderr}");
