@@ -21,18 +21,16 @@ fn default_params(uid: u16, duty: u8) -> RobotParams {
         uid,
         committed: false,
         arena: Arena {
-            width_mm: 1000,
-            height_mm: 1000,
+            width_mm: 600,
+            height_mm: 600,
         },
         protocol: ProtocolConfig {
-            protocol: Protocol::AnTk {
+            protocol: Protocol::AnT {
                 mean: TimeoutMean::from_seconds(60, base).unwrap(),
-                k: 2,
-                mask_when_above_k: false,
             },
             time_base: base,
         },
-        buffer_capacity: 20,
+        buffer_capacity: 24,
         threshold: Threshold::from_percent(50).unwrap(),
         rule: QuorumRule {
             min_messages: 5,
@@ -44,7 +42,7 @@ fn default_params(uid: u16, duty: u8) -> RobotParams {
             straight_left: duty,
             straight_right: duty,
         },
-        walk: WalkParams::PAPER,
+        walk: WalkParams::AUTHORS,
         tx_period_ticks: 16,
         tx_timing: qs_core::TxTiming::Kilolib,
     }
@@ -82,7 +80,7 @@ fn pwm_follows_the_behaviours_motor_command_with_spin_up() {
     // The same behaviour on the host: same seed and parameters, RUN and the fix at the same ticks.
     let params = default_params(uid, duty);
     let seed = qs_core::abi::robot_seed(uid);
-    let sink = SingleSensor::<u16, 20>::new(params.protocol, run_tick, seed).unwrap();
+    let sink = SingleSensor::<u16, 24>::new(params.protocol, run_tick, seed).unwrap();
     let mut host: Behaviour<_, ()> = Behaviour::new_at(params, sink, seed, run_tick).unwrap();
     for t in run_tick + 1..=fix_tick {
         host.on_tick(t);
