@@ -275,25 +275,20 @@ fn corrupted_frames_are_dropped_and_change_nothing() {
     // (the frames of a robot type that reached it; the runtime drops the others itself). It is
     // a u16 that is 0 in the clean run and at most the probe's drop count here.
     let dropped_total = u32::from(after.dropped - before.dropped);
-    // The differing bytes must lie within one aligned-or-not 2-byte field.
-    let counter_only = match (differing.first(), differing.last()) {
-        (None, _) => true,
-        (Some(&first), Some(&last)) if last <= first + 1 => {
-            let at = if last == first + 1 || first + 1 >= a.len() {
-                first.min(a.len() - 2)
-            } else {
-                first
-            };
-            let v = |x: &[u8]| u32::from(u16::from_le_bytes([x[at], x[at + 1]]));
-            let low = v(&b) == 0 && v(&a) > 0 && v(&a) <= dropped_total;
-            // A single differing byte may be the counter's high byte.
-            let high = at > 0 && {
-                let v1 = |x: &[u8]| u32::from(u16::from_le_bytes([x[at - 1], x[at]]));
-                v1(&b) == 0 && v1(&a) > 0 && v1(&a) <= dropped_total
-            };
-            low || (first == last && high)
+    // Every differing byte lies in one u16 (starting at `at`), 0 in the clean run and a count
+    // the probe's drops cover here.
+    let is_counter = |at: usize| {
+        let v = |x: &[u8]| u32::from(u16::from_le_bytes([x[at], x[at + 1]]));
+        differing.iter().all(|&i| i == at || i == at + 1)
+            && v(&b) == 0
+            && v(&a) > 0
+            && v(&a) <= dropped_total
+    };
+    let counter_only = match differing.first() {
+        None => true,
+        Some(&first) => {
+            (first.saturating_sub(1)..=first).any(|at| at + 1 < a.len() && is_counter(at))
         }
-        _ => false,
     };
     assert!(counter_only, "the robot's state differs from the clean run's beyond its bad-CRC counter, at bytes {differing:?} of {}", a.len());
 
