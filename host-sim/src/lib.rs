@@ -8,6 +8,7 @@ pub mod ark;
 pub mod bank;
 pub mod bench;
 pub mod channel;
+pub mod dynamics;
 pub mod experiment;
 pub mod figures;
 pub mod grid;

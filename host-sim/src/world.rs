@@ -20,6 +20,7 @@
 
 use qs_core::RobotRng;
 
+use crate::dynamics::{Body, Command, Dynamics, Walls};
 use crate::grid::Grid;
 use crate::seeds::unit_f64;
 
@@ -31,8 +32,11 @@ pub const ROBOT_RADIUS: f64 = ROBOT_DIAMETER / 2.0;
 /// How bodies in contact interact (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum ContactModel {
-    /// No pushing: the mover is held out of the other body and the walls (ARGoS dynamics2d).
+    /// ARGoS dynamics2d's impulse solver with the Kilobot's capped drive ([`crate::dynamics`]).
     #[default]
+    Dynamics,
+    /// No pushing: the mover is held out of the other body and the walls (a kinematic
+    /// approximation of dynamics2d, this project's first model of the authors' world).
     Rigid,
     /// Overlapping pairs pushed apart, half each.
     Push,
@@ -79,7 +83,7 @@ impl MotionModel {
             noise: 0.0,
             drift: 0.0,
             collision_passes: 3,
-            contact: ContactModel::Rigid,
+            contact: ContactModel::Dynamics,
             body_offset: ARGOS_BODY_OFFSET,
             pivot_half_axle: ARGOS_HALF_AXLE,
             wall_inset: ARGOS_WALL_INSET,
@@ -162,6 +166,11 @@ pub struct World {
     grid_body: Vec<[f64; 2]>,
     /// Rigid contacts: the grid items near the mover found in its first pass (scratch).
     near: Vec<u32>,
+    /// Dynamics contacts: velocities, accumulated impulses, contact candidates.
+    dynamics: Dynamics,
+    /// Dynamics contacts: this step's commands and heading (cos, sin) per robot (scratch).
+    commands: Vec<Command>,
+    heading_cs: Vec<[f64; 2]>,
     /// Distance driven straight, summed over robots, metres.
     pub driven_m: f64,
     /// Overlapping pairs pushed apart, summed over passes and steps.
@@ -265,6 +274,9 @@ impl World {
             turn_trig: [HeadingTrig::EMPTY; 2],
             grid_body: vec![[0.0; 2]; n],
             near: Vec::with_capacity(n),
+            dynamics: Dynamics::new(n),
+            commands: Vec::with_capacity(n),
+            heading_cs: Vec::with_capacity(n),
             driven_m: 0.0,
             pushes: 0,
         };
@@ -323,6 +335,9 @@ impl World {
             turn_trig: [HeadingTrig::EMPTY; 2],
             grid_body: vec![[0.0; 2]; poses.len()],
             near: Vec::with_capacity(poses.len()),
+            dynamics: Dynamics::new(poses.len()),
+            commands: Vec::with_capacity(poses.len()),
+            heading_cs: Vec::with_capacity(poses.len()),
             driven_m: 0.0,
             pushes: 0,
         }
@@ -435,6 +450,7 @@ impl World {
                 }
                 self.resolve_collisions();
             }
+            ContactModel::Dynamics => self.step_dynamics(drives, dt, actuator_rngs),
             ContactModel::Rigid => {
                 self.grid.rebuild(&self.x, &self.y);
                 self.grid_body.resize(self.len(), [0.0; 2]);
@@ -453,6 +469,79 @@ impl World {
                 }
             }
         }
+    }
+
+    /// Dynamics contacts: the drives as velocity commands, then dynamics2d's sub-steps.
+    fn step_dynamics(&mut self, drives: &[Drive], dt: f64, actuator_rngs: &mut [RobotRng]) {
+        let m = self.motion;
+        let n = self.len();
+        let noiseless = m.noise == 0.0 && m.drift == 0.0;
+        self.grid.rebuild(&self.x, &self.y);
+        self.commands.clear();
+        self.heading_cs.clear();
+        for i in 0..n {
+            let mut draw = || {
+                if noiseless {
+                    0.0
+                } else {
+                    2.0 * unit_f64(&mut actuator_rngs[i]) - 1.0
+                }
+            };
+            let cmd = match drives[i] {
+                Drive::Stop => Command::default(),
+                Drive::Straight => {
+                    let speed = m.speed * (1.0 + m.noise * draw());
+                    self.driven_m += speed * dt;
+                    Command {
+                        speed,
+                        turn: m.drift * draw(),
+                    }
+                }
+                Drive::TurnLeft | Drive::TurnRight => {
+                    let sign = if drives[i] == Drive::TurnLeft {
+                        1.0
+                    } else {
+                        -1.0
+                    };
+                    let rate = m.turn_rate * (1.0 + m.noise * draw());
+                    // Pivoting about the stationary leg: the reference point moves forward at
+                    // the turn rate times the half axle (ARGoS: v = (vl + vr) / 2).
+                    Command {
+                        speed: rate * m.pivot_half_axle,
+                        turn: sign * rate,
+                    }
+                }
+            };
+            self.commands.push(cmd);
+            let (c, s) = self.heading_trig(i);
+            self.heading_cs.push([c, s]);
+        }
+        let inset = m.wall_inset;
+        self.dynamics.step(
+            &mut self.x,
+            &mut self.y,
+            &mut self.heading,
+            &self.heading_cs,
+            &self.commands,
+            &self.grid,
+            Body {
+                radius: ROBOT_RADIUS,
+                offset: m.body_offset,
+            },
+            Walls {
+                faces: [inset, self.width - inset, inset, self.height - inset],
+            },
+            dt,
+        );
+        for h in self.heading.iter_mut() {
+            *h = wrap_heading(*h);
+        }
+        self.pushes = self.dynamics.contact_substeps;
+    }
+
+    /// Robot `i`'s velocity (m/s) and turn rate (rad/s) under dynamics contacts.
+    pub fn velocity(&self, i: usize) -> ([f64; 2], f64) {
+        self.dynamics.velocity(i)
     }
 
     /// Rigid contacts: puts robot `i` (which just moved) back out of every body it overlaps

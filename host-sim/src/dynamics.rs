@@ -1,0 +1,483 @@
+//! The contact dynamics the authors' Kilobots live in: ARGoS's dynamics2d engine (Chipmunk
+//! 6.0.1) with the Kilobot model of their plugin, re-derived here as a small impulse solver.
+//!
+//! What it reproduces (facts from ilpincy/argos3's dynamics2d engine and velocity control, and
+//! Fabio930/argos3-kilobot's `dynamics2d_kilobot_model.cpp` and `.argos` files):
+//! - Each 100 ms control step is 10 physics sub-steps of 10 ms; each sub-step integrates the
+//!   positions with the current velocities, finds the contacts, then runs 10 solver iterations
+//!   over the contacts and the robots' drive constraints, warm-started with the impulses the
+//!   previous sub-step accumulated.
+//! - A Kilobot is a 10 g body whose centre of gravity is its reference point (the axle); its
+//!   33 mm disk sits 9.2 mm ahead. Its moment of inertia is Chipmunk's circle moment with the
+//!   diameter passed as the radius, as the plugin does.
+//! - The drive: the body is tied to a kinematic "control body" moving at the commanded
+//!   velocity by a velocity-only pivot joint and gear joint whose impulses are capped at
+//!   0.001 N and 0.001 N m times the sub-step. So a robot pulls itself toward its command with
+//!   at most 1 mN, and holds still with at most 1 mN: one robot cannot shove another, two can;
+//!   a robot takes 10 sub-steps to reach 1 cm/s from rest.
+//! - The command's direction is the heading at the start of the control step (ARGoS sets it
+//!   once per step), so within a step a turning robot translates straight while it rotates.
+//! - Contacts are inelastic with Coulomb friction: 0.7 x 0.7 between robots (the `.argos`
+//!   friction), 0.7 x 0.1 against the walls (ARGoS's static boxes). Overlap is never pushed
+//!   out: Chipmunk's default slop (0.1, in ARGoS's metres) exceeds any overlap, so a contact
+//!   only removes the approach velocity.
+//!
+//! What it does not: Chipmunk's iteration order over contacts (that of its spatial index) is
+//! replaced by pair order, and a contact's impulses are forgotten as soon as it separates
+//! (Chipmunk keeps a separated arbiter for 3 steps). Everything is a pure function of the
+//! state, in index order.
+
+use crate::grid::Grid;
+
+/// Sub-steps per control step (ARGoS's default `iterations`).
+pub const SUBSTEPS: u32 = 10;
+/// Solver iterations per sub-step (Chipmunk's default).
+pub const SOLVER_ITERATIONS: u32 = 10;
+/// Kilobot mass, kg.
+pub const MASS: f64 = 0.01;
+/// Drive force and torque caps, N and N m.
+pub const MAX_FORCE: f64 = 0.001;
+/// See [`MAX_FORCE`].
+pub const MAX_TORQUE: f64 = 0.001;
+/// Friction coefficient between two robots (0.7 each, multiplied as Chipmunk does).
+pub const ROBOT_FRICTION: f64 = 0.7 * 0.7;
+/// Friction coefficient between a robot and a wall (0.7 x ARGoS's 0.1 for static boxes).
+pub const WALL_FRICTION: f64 = 0.7 * 0.1;
+/// Body pairs closer than a diameter plus this at a control step's start are solved together
+/// for the whole step: no body centre moves 2.5 mm in 100 ms (1 cm/s plus 9.2 mm x 45 deg/s).
+const CANDIDATE_MARGIN: f64 = 0.005;
+
+/// A wall, as the `j` of a contact: `WALL + side` (left, right, bottom, top).
+const WALL: u32 = u32::MAX - 3;
+
+/// What a robot's drive asks for this control step: forward speed of the reference point
+/// (m/s, along the heading) and turn rate (rad/s, counter-clockwise).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Command {
+    /// Forward speed, m/s.
+    pub speed: f64,
+    /// Turn rate, rad/s.
+    pub turn: f64,
+}
+
+/// A contact candidate for this control step, with its accumulated impulses.
+#[derive(Clone, Copy, Debug)]
+struct Contact {
+    i: u32,
+    /// The other robot, or `WALL + side`.
+    j: u32,
+    /// Accumulated normal and tangent impulses (warm start), N s.
+    jn: f64,
+    jt: f64,
+    // This sub-step's geometry (valid while `touching`).
+    touching: bool,
+    n: [f64; 2],
+    r1: [f64; 2],
+    r2: [f64; 2],
+    n_mass: f64,
+    t_mass: f64,
+    friction: f64,
+}
+
+/// The velocity state and solver scratch for every robot.
+#[derive(Clone, Debug, Default)]
+pub struct Dynamics {
+    /// Linear velocity of each reference point, m/s.
+    v: Vec<[f64; 2]>,
+    /// Angular velocity, rad/s.
+    w: Vec<f64>,
+    /// Accumulated drive impulses (pivot joint), N s.
+    j_lin: Vec<[f64; 2]>,
+    /// Accumulated drive angular impulses (gear joint), N m s.
+    j_ang: Vec<f64>,
+    /// This step's candidates, sorted by (i, j).
+    contacts: Vec<Contact>,
+    /// The previous step's, for carrying impulses over.
+    previous: Vec<Contact>,
+    /// Robots in at least one candidate this step.
+    active: Vec<bool>,
+    active_list: Vec<u32>,
+    /// Scratch: body-centre heading cosines and sines of active robots this sub-step.
+    cs: Vec<[f64; 2]>,
+    /// Touching contacts, summed over sub-steps (a diagnostic).
+    pub contact_substeps: u64,
+}
+
+/// The arena's walls as the solver needs them.
+#[derive(Clone, Copy, Debug)]
+pub struct Walls {
+    /// Inner faces: left, right, bottom, top (metres).
+    pub faces: [f64; 4],
+}
+
+/// Geometry of a Kilobot body relative to its reference point.
+#[derive(Clone, Copy, Debug)]
+pub struct Body {
+    /// Body radius, m.
+    pub radius: f64,
+    /// Body centre ahead of the reference point, m.
+    pub offset: f64,
+}
+
+impl Body {
+    /// Moment of inertia about the reference point: Chipmunk's `cpMomentForCircle(m, 0, 2 r,
+    /// offset)` = m (0.5 (2r)^2 + offset^2), as ARGoS's Kilobot model calls it.
+    pub fn moment(&self) -> f64 {
+        let d = 2.0 * self.radius;
+        MASS * (0.5 * d * d + self.offset * self.offset)
+    }
+}
+
+#[inline]
+fn cross(a: [f64; 2], b: [f64; 2]) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+impl Dynamics {
+    /// State for `n` robots at rest.
+    pub fn new(n: usize) -> Dynamics {
+        Dynamics {
+            v: vec![[0.0; 2]; n],
+            w: vec![0.0; n],
+            j_lin: vec![[0.0; 2]; n],
+            j_ang: vec![0.0; n],
+            active: vec![false; n],
+            ..Dynamics::default()
+        }
+    }
+
+    /// Robot `i`'s velocity (m/s) and turn rate (rad/s).
+    pub fn velocity(&self, i: usize) -> ([f64; 2], f64) {
+        (self.v[i], self.w[i])
+    }
+
+    /// One control step of `dt` seconds. `heading_cs` holds each robot's (cos, sin) of its
+    /// heading at the step's start; `grid` is bucketed at the step's start positions.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        x: &mut [f64],
+        y: &mut [f64],
+        heading: &mut [f64],
+        heading_cs: &[[f64; 2]],
+        commands: &[Command],
+        grid: &Grid,
+        body: Body,
+        walls: Walls,
+        dt: f64,
+    ) {
+        let n = x.len();
+        if self.v.len() != n {
+            *self = Dynamics::new(n);
+        }
+        let h = dt / SUBSTEPS as f64;
+        let inv_m = 1.0 / MASS;
+        let moment = body.moment();
+        let inv_i = 1.0 / moment;
+        let lin_cap = MAX_FORCE * h;
+        let ang_cap = MAX_TORQUE * h;
+        let diameter = 2.0 * body.radius;
+
+        // Candidates: body pairs and body-wall pairs that could touch within the step.
+        core::mem::swap(&mut self.contacts, &mut self.previous);
+        self.contacts.clear();
+        self.active.iter_mut().for_each(|a| *a = false);
+        self.active_list.clear();
+        let reach = diameter + CANDIDATE_MARGIN;
+        let body_of = |i: usize| {
+            [
+                x[i] + body.offset * heading_cs[i][0],
+                y[i] + body.offset * heading_cs[i][1],
+            ]
+        };
+        let blank = |i: usize, j: u32| Contact {
+            i: i as u32,
+            j,
+            jn: 0.0,
+            jt: 0.0,
+            touching: false,
+            n: [0.0; 2],
+            r1: [0.0; 2],
+            r2: [0.0; 2],
+            n_mass: 0.0,
+            t_mass: 0.0,
+            friction: 0.0,
+        };
+        for i in 0..n {
+            let c = body_of(i);
+            let first = self.contacts.len();
+            for j in grid.near(i) {
+                if (j as usize) <= i {
+                    continue;
+                }
+                let o = body_of(j as usize);
+                let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
+                if dx * dx + dy * dy < reach * reach {
+                    self.contacts.push(blank(i, j));
+                }
+            }
+            let near_wall = [
+                c[0] - walls.faces[0],
+                walls.faces[1] - c[0],
+                c[1] - walls.faces[2],
+                walls.faces[3] - c[1],
+            ];
+            for (side, gap) in near_wall.iter().enumerate() {
+                if *gap < body.radius + CANDIDATE_MARGIN {
+                    self.contacts.push(blank(i, WALL + side as u32));
+                }
+            }
+            // Grid order within a robot's block is not index order: sort its own entries.
+            self.contacts[first..].sort_unstable_by_key(|k| k.j);
+        }
+        // Carry impulses of contacts that were touching at the end of the previous step.
+        {
+            let mut p = 0;
+            for c in self.contacts.iter_mut() {
+                while p < self.previous.len()
+                    && (self.previous[p].i, self.previous[p].j) < (c.i, c.j)
+                {
+                    p += 1;
+                }
+                if p < self.previous.len()
+                    && (self.previous[p].i, self.previous[p].j) == (c.i, c.j)
+                    && self.previous[p].touching
+                {
+                    c.jn = self.previous[p].jn;
+                    c.jt = self.previous[p].jt;
+                    c.touching = true;
+                }
+            }
+        }
+        for c in &self.contacts {
+            for k in [c.i, c.j] {
+                if k < WALL && !self.active[k as usize] {
+                    self.active[k as usize] = true;
+                    self.active_list.push(k);
+                }
+            }
+        }
+        self.active_list.sort_unstable();
+
+        // The control bodies' velocities for this step.
+        let target = |i: usize| -> ([f64; 2], f64) {
+            let cmd = commands[i];
+            (
+                [cmd.speed * heading_cs[i][0], cmd.speed * heading_cs[i][1]],
+                cmd.turn,
+            )
+        };
+
+        // Free robots: nothing to touch, so each sub-step's solve has a closed form (the first
+        // iteration reaches the clamped target; later ones change nothing).
+        for i in 0..n {
+            if self.active[i] {
+                continue;
+            }
+            let (vc, wc) = target(i);
+            let (mut v, mut w) = (self.v[i], self.w[i]);
+            let mut a = heading[i];
+            for _ in 0..SUBSTEPS {
+                x[i] += v[0] * h;
+                y[i] += v[1] * h;
+                a += w * h;
+                // Within the cap the joint reaches the target exactly (as the algebra says:
+                // v - m (v - vc) / m); beyond it, it moves the cap's worth toward it.
+                let want = [MASS * (v[0] - vc[0]), MASS * (v[1] - vc[1])];
+                let jl = clamp_len(want, lin_cap);
+                v = if jl == want {
+                    vc
+                } else {
+                    [v[0] - jl[0] * inv_m, v[1] - jl[1] * inv_m]
+                };
+                let want = moment * (w - wc);
+                let ja = want.clamp(-ang_cap, ang_cap);
+                w = if ja == want { wc } else { w - ja * inv_i };
+                self.j_lin[i] = jl;
+                self.j_ang[i] = ja;
+            }
+            self.v[i] = v;
+            self.w[i] = w;
+            heading[i] = a;
+        }
+
+        // Robots that may touch something: the full solver.
+        if !self.active_list.is_empty() {
+            self.cs.resize(n, [0.0; 2]);
+            for _ in 0..SUBSTEPS {
+                for &k in &self.active_list {
+                    let i = k as usize;
+                    x[i] += self.v[i][0] * h;
+                    y[i] += self.v[i][1] * h;
+                    heading[i] += self.w[i] * h;
+                    self.cs[i] = [libm::cos(heading[i]), libm::sin(heading[i])];
+                }
+                // Contacts at the new positions.
+                for c in self.contacts.iter_mut() {
+                    let i = c.i as usize;
+                    let ci = [
+                        x[i] + body.offset * self.cs[i][0],
+                        y[i] + body.offset * self.cs[i][1],
+                    ];
+                    let was = c.touching;
+                    c.touching = false;
+                    if c.j < WALL {
+                        let j = c.j as usize;
+                        let cj = [
+                            x[j] + body.offset * self.cs[j][0],
+                            y[j] + body.offset * self.cs[j][1],
+                        ];
+                        let d = [cj[0] - ci[0], cj[1] - ci[1]];
+                        let d2 = d[0] * d[0] + d[1] * d[1];
+                        if d2 >= diameter * diameter {
+                            c.jn = 0.0;
+                            c.jt = 0.0;
+                            continue;
+                        }
+                        let dist = d2.sqrt();
+                        let nrm = if dist > 1e-12 {
+                            [d[0] / dist, d[1] / dist]
+                        } else {
+                            [1.0, 0.0]
+                        };
+                        let p = [ci[0] + 0.5 * d[0], ci[1] + 0.5 * d[1]];
+                        c.n = nrm;
+                        c.r1 = [p[0] - x[i], p[1] - y[i]];
+                        c.r2 = [p[0] - x[j], p[1] - y[j]];
+                        let t = [-nrm[1], nrm[0]];
+                        let kn = 2.0 * inv_m
+                            + inv_i * (cross(c.r1, nrm).powi(2) + cross(c.r2, nrm).powi(2));
+                        let kt = 2.0 * inv_m
+                            + inv_i * (cross(c.r1, t).powi(2) + cross(c.r2, t).powi(2));
+                        c.n_mass = 1.0 / kn;
+                        c.t_mass = 1.0 / kt;
+                        c.friction = ROBOT_FRICTION;
+                    } else {
+                        let side = (c.j - WALL) as usize;
+                        let (nrm, gap) = match side {
+                            0 => ([-1.0, 0.0], ci[0] - walls.faces[0]),
+                            1 => ([1.0, 0.0], walls.faces[1] - ci[0]),
+                            2 => ([0.0, -1.0], ci[1] - walls.faces[2]),
+                            _ => ([0.0, 1.0], walls.faces[3] - ci[1]),
+                        };
+                        let sep = gap - body.radius;
+                        if sep >= 0.0 {
+                            c.jn = 0.0;
+                            c.jt = 0.0;
+                            continue;
+                        }
+                        let reach = body.radius + 0.5 * sep;
+                        let p = [ci[0] + nrm[0] * reach, ci[1] + nrm[1] * reach];
+                        c.n = nrm;
+                        c.r1 = [p[0] - x[i], p[1] - y[i]];
+                        let t = [-nrm[1], nrm[0]];
+                        c.n_mass = 1.0 / (inv_m + inv_i * cross(c.r1, nrm).powi(2));
+                        c.t_mass = 1.0 / (inv_m + inv_i * cross(c.r1, t).powi(2));
+                        c.friction = WALL_FRICTION;
+                    }
+                    if !was {
+                        c.jn = 0.0;
+                        c.jt = 0.0;
+                    }
+                    c.touching = true;
+                    self.contact_substeps += 1;
+                }
+                // Warm start: the impulses accumulated in the previous sub-step.
+                for c in &self.contacts {
+                    if c.touching {
+                        let t = [-c.n[1], c.n[0]];
+                        let jv = [c.n[0] * c.jn + t[0] * c.jt, c.n[1] * c.jn + t[1] * c.jt];
+                        apply(&mut self.v, &mut self.w, c, jv, inv_m, inv_i);
+                    }
+                }
+                for &k in &self.active_list {
+                    let i = k as usize;
+                    self.v[i][0] -= self.j_lin[i][0] * inv_m;
+                    self.v[i][1] -= self.j_lin[i][1] * inv_m;
+                    self.w[i] -= self.j_ang[i] * inv_i;
+                }
+                for _ in 0..SOLVER_ITERATIONS {
+                    for idx in 0..self.contacts.len() {
+                        let c = self.contacts[idx];
+                        if !c.touching {
+                            continue;
+                        }
+                        let i = c.i as usize;
+                        let vi = self.v[i];
+                        let wi = self.w[i];
+                        let mut vr = [
+                            -(vi[0] - wi * c.r1[1]),
+                            -(vi[1] + wi * c.r1[0]),
+                        ];
+                        if c.j < WALL {
+                            let j = c.j as usize;
+                            let (vj, wj) = (self.v[j], self.w[j]);
+                            vr[0] += vj[0] - wj * c.r2[1];
+                            vr[1] += vj[1] + wj * c.r2[0];
+                        }
+                        let t = [-c.n[1], c.n[0]];
+                        let vrn = vr[0] * c.n[0] + vr[1] * c.n[1];
+                        let vrt = vr[0] * t[0] + vr[1] * t[1];
+                        let jn_old = c.jn;
+                        let jn_acc = (jn_old - vrn * c.n_mass).max(0.0);
+                        let jt_max = c.friction * jn_acc;
+                        let jt_old = c.jt;
+                        let jt_acc = (jt_old - vrt * c.t_mass).clamp(-jt_max, jt_max);
+                        let (djn, djt) = (jn_acc - jn_old, jt_acc - jt_old);
+                        let jv = [c.n[0] * djn + t[0] * djt, c.n[1] * djn + t[1] * djt];
+                        self.contacts[idx].jn = jn_acc;
+                        self.contacts[idx].jt = jt_acc;
+                        apply(&mut self.v, &mut self.w, &c, jv, inv_m, inv_i);
+                    }
+                    for &k in &self.active_list {
+                        let i = k as usize;
+                        let (vc, wc) = target(i);
+                        let v = self.v[i];
+                        let old = self.j_lin[i];
+                        let acc = clamp_len(
+                            [
+                                old[0] + MASS * (v[0] - vc[0]),
+                                old[1] + MASS * (v[1] - vc[1]),
+                            ],
+                            lin_cap,
+                        );
+                        self.v[i][0] -= (acc[0] - old[0]) * inv_m;
+                        self.v[i][1] -= (acc[1] - old[1]) * inv_m;
+                        self.j_lin[i] = acc;
+                        let old = self.j_ang[i];
+                        let acc = (old + moment * (self.w[i] - wc)).clamp(-ang_cap, ang_cap);
+                        self.w[i] -= (acc - old) * inv_i;
+                        self.j_ang[i] = acc;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Applies impulse `jv` at contact `c`: -jv to robot i, +jv to the other (walls are fixed).
+#[inline]
+fn apply(v: &mut [[f64; 2]], w: &mut [f64], c: &Contact, jv: [f64; 2], inv_m: f64, inv_i: f64) {
+    let i = c.i as usize;
+    v[i][0] -= jv[0] * inv_m;
+    v[i][1] -= jv[1] * inv_m;
+    w[i] -= cross(c.r1, jv) * inv_i;
+    if c.j < WALL {
+        let j = c.j as usize;
+        v[j][0] += jv[0] * inv_m;
+        v[j][1] += jv[1] * inv_m;
+        w[j] += cross(c.r2, jv) * inv_i;
+    }
+}
+
+/// `v` scaled down to length `cap` if longer (Chipmunk's `cpvclamp`).
+#[inline]
+fn clamp_len(v: [f64; 2], cap: f64) -> [f64; 2] {
+    let l2 = v[0] * v[0] + v[1] * v[1];
+    if l2 > cap * cap {
+        let s = cap / l2.sqrt();
+        [v[0] * s, v[1] * s]
+    } else {
+        v
+    }
+}
