@@ -97,10 +97,18 @@ pub struct Dynamics {
     /// Robots in at least one candidate this step.
     active: Vec<bool>,
     active_list: Vec<u32>,
-    /// Scratch: body-centre heading cosines and sines of active robots this sub-step.
+    /// Scratch: heading cosines and sines of active robots this sub-step.
     cs: Vec<[f64; 2]>,
+    /// Scratch: whether each active robot touches something this sub-step.
+    touching: Vec<bool>,
     /// Touching contacts, summed over sub-steps (a diagnostic).
     pub contact_substeps: u64,
+    /// Solver iterations run, summed over sub-steps (a diagnostic).
+    pub solver_iterations: u64,
+    /// Control steps, and robots solved sub-step by sub-step summed over them (diagnostics).
+    pub steps: u64,
+    /// See [`Dynamics::steps`].
+    pub active_robot_steps: u64,
 }
 
 /// The arena's walls as the solver needs them.
@@ -171,11 +179,14 @@ impl Dynamics {
             *self = Dynamics::new(n);
         }
         let h = dt / SUBSTEPS as f64;
-        let inv_m = 1.0 / MASS;
         let moment = body.moment();
-        let inv_i = 1.0 / moment;
-        let lin_cap = MAX_FORCE * h;
-        let ang_cap = MAX_TORQUE * h;
+        let caps = Caps {
+            lin: MAX_FORCE * h,
+            ang: MAX_TORQUE * h,
+            inv_m: 1.0 / MASS,
+            moment,
+            inv_i: 1.0 / moment,
+        };
         let diameter = 2.0 * body.radius;
 
         // Candidates: body pairs and body-wall pairs that could touch within the step.
@@ -258,6 +269,8 @@ impl Dynamics {
             }
         }
         self.active_list.sort_unstable();
+        self.steps += 1;
+        self.active_robot_steps += self.active_list.len() as u64;
 
         // The control bodies' velocities for this step.
         let target = |i: usize| -> ([f64; 2], f64) {
@@ -268,205 +281,288 @@ impl Dynamics {
             )
         };
 
-        // Free robots: nothing to touch, so each sub-step's solve has a closed form (the first
-        // iteration reaches the clamped target; later ones change nothing).
+        // Free robots: nothing within reach all step, so every sub-step is the closed form.
         for i in 0..n {
             if self.active[i] {
                 continue;
             }
             let (vc, wc) = target(i);
-            let (mut v, mut w) = (self.v[i], self.w[i]);
             let mut a = heading[i];
             for _ in 0..SUBSTEPS {
-                x[i] += v[0] * h;
-                y[i] += v[1] * h;
-                a += w * h;
-                // Within the cap the joint reaches the target exactly (as the algebra says:
-                // v - m (v - vc) / m); beyond it, it moves the cap's worth toward it.
-                let want = [MASS * (v[0] - vc[0]), MASS * (v[1] - vc[1])];
-                let jl = clamp_len(want, lin_cap);
-                v = if jl == want {
-                    vc
-                } else {
-                    [v[0] - jl[0] * inv_m, v[1] - jl[1] * inv_m]
-                };
-                let want = moment * (w - wc);
-                let ja = want.clamp(-ang_cap, ang_cap);
-                w = if ja == want { wc } else { w - ja * inv_i };
-                self.j_lin[i] = jl;
-                self.j_ang[i] = ja;
+                x[i] += self.v[i][0] * h;
+                y[i] += self.v[i][1] * h;
+                a += self.w[i] * h;
+                self.drive_alone(i, vc, wc, caps);
             }
-            self.v[i] = v;
-            self.w[i] = w;
             heading[i] = a;
         }
+        if self.active_list.is_empty() {
+            return;
+        }
 
-        // Robots that may touch something: the full solver.
-        if !self.active_list.is_empty() {
-            self.cs.resize(n, [0.0; 2]);
-            for _ in 0..SUBSTEPS {
-                for &k in &self.active_list {
-                    let i = k as usize;
-                    x[i] += self.v[i][0] * h;
-                    y[i] += self.v[i][1] * h;
+        // Robots that may touch something: sub-step by sub-step.
+        self.cs.resize(n, [0.0; 2]);
+        self.touching.resize(n, false);
+        for &k in &self.active_list {
+            self.cs[k as usize] = heading_cs[k as usize];
+        }
+        for _ in 0..SUBSTEPS {
+            for &k in &self.active_list {
+                let i = k as usize;
+                x[i] += self.v[i][0] * h;
+                y[i] += self.v[i][1] * h;
+                if self.w[i] != 0.0 {
                     heading[i] += self.w[i] * h;
                     self.cs[i] = [libm::cos(heading[i]), libm::sin(heading[i])];
                 }
-                // Contacts at the new positions.
-                for c in self.contacts.iter_mut() {
-                    let i = c.i as usize;
-                    let ci = [
-                        x[i] + body.offset * self.cs[i][0],
-                        y[i] + body.offset * self.cs[i][1],
-                    ];
-                    let was = c.touching;
-                    c.touching = false;
+                self.touching[i] = false;
+            }
+            // Contacts at the new positions.
+            let mut any = false;
+            for c in self.contacts.iter_mut() {
+                if c.detect(x, y, &self.cs, body, walls, caps) {
+                    self.touching[c.i as usize] = true;
                     if c.j < WALL {
-                        let j = c.j as usize;
-                        let cj = [
-                            x[j] + body.offset * self.cs[j][0],
-                            y[j] + body.offset * self.cs[j][1],
-                        ];
-                        let d = [cj[0] - ci[0], cj[1] - ci[1]];
-                        let d2 = d[0] * d[0] + d[1] * d[1];
-                        if d2 >= diameter * diameter {
-                            c.jn = 0.0;
-                            c.jt = 0.0;
-                            continue;
-                        }
-                        let dist = d2.sqrt();
-                        let nrm = if dist > 1e-12 {
-                            [d[0] / dist, d[1] / dist]
-                        } else {
-                            [1.0, 0.0]
-                        };
-                        let p = [ci[0] + 0.5 * d[0], ci[1] + 0.5 * d[1]];
-                        c.n = nrm;
-                        c.r1 = [p[0] - x[i], p[1] - y[i]];
-                        c.r2 = [p[0] - x[j], p[1] - y[j]];
-                        let t = [-nrm[1], nrm[0]];
-                        let kn = 2.0 * inv_m
-                            + inv_i * (cross(c.r1, nrm).powi(2) + cross(c.r2, nrm).powi(2));
-                        let kt = 2.0 * inv_m
-                            + inv_i * (cross(c.r1, t).powi(2) + cross(c.r2, t).powi(2));
-                        c.n_mass = 1.0 / kn;
-                        c.t_mass = 1.0 / kt;
-                        c.friction = ROBOT_FRICTION;
-                    } else {
-                        let side = (c.j - WALL) as usize;
-                        let (nrm, gap) = match side {
-                            0 => ([-1.0, 0.0], ci[0] - walls.faces[0]),
-                            1 => ([1.0, 0.0], walls.faces[1] - ci[0]),
-                            2 => ([0.0, -1.0], ci[1] - walls.faces[2]),
-                            _ => ([0.0, 1.0], walls.faces[3] - ci[1]),
-                        };
-                        let sep = gap - body.radius;
-                        if sep >= 0.0 {
-                            c.jn = 0.0;
-                            c.jt = 0.0;
-                            continue;
-                        }
-                        let reach = body.radius + 0.5 * sep;
-                        let p = [ci[0] + nrm[0] * reach, ci[1] + nrm[1] * reach];
-                        c.n = nrm;
-                        c.r1 = [p[0] - x[i], p[1] - y[i]];
-                        let t = [-nrm[1], nrm[0]];
-                        c.n_mass = 1.0 / (inv_m + inv_i * cross(c.r1, nrm).powi(2));
-                        c.t_mass = 1.0 / (inv_m + inv_i * cross(c.r1, t).powi(2));
-                        c.friction = WALL_FRICTION;
+                        self.touching[c.j as usize] = true;
                     }
-                    if !was {
-                        c.jn = 0.0;
-                        c.jt = 0.0;
-                    }
-                    c.touching = true;
+                    any = true;
                     self.contact_substeps += 1;
                 }
-                // Warm start: the impulses accumulated in the previous sub-step.
-                for c in &self.contacts {
-                    if c.touching {
-                        let t = [-c.n[1], c.n[0]];
-                        let jv = [c.n[0] * c.jn + t[0] * c.jt, c.n[1] * c.jn + t[1] * c.jt];
-                        apply(&mut self.v, &mut self.w, c, jv, inv_m, inv_i);
+            }
+            // Robots touching nothing now: the closed form, as free robots.
+            for a in 0..self.active_list.len() {
+                let i = self.active_list[a] as usize;
+                if !self.touching[i] {
+                    let (vc, wc) = target(i);
+                    self.drive_alone(i, vc, wc, caps);
+                }
+            }
+            if !any {
+                continue;
+            }
+            // Touching robots: warm start with the impulses of the previous sub-step, then
+            // the iterations over the contacts and the touching robots' drives.
+            for c in &self.contacts {
+                if c.touching {
+                    let t = [-c.n[1], c.n[0]];
+                    let jv = [c.n[0] * c.jn + t[0] * c.jt, c.n[1] * c.jn + t[1] * c.jt];
+                    apply(&mut self.v, &mut self.w, c, jv, caps);
+                }
+            }
+            for &k in &self.active_list {
+                let i = k as usize;
+                if self.touching[i] {
+                    self.v[i][0] -= self.j_lin[i][0] * caps.inv_m;
+                    self.v[i][1] -= self.j_lin[i][1] * caps.inv_m;
+                    self.w[i] -= self.j_ang[i] * caps.inv_i;
+                }
+            }
+            // An iteration that changes no impulse leaves the velocities as it found them (up
+            // to the sign of a zero), so every later one would change nothing either.
+            for _ in 0..SOLVER_ITERATIONS {
+                let mut changed = false;
+                for idx in 0..self.contacts.len() {
+                    if self.contacts[idx].touching {
+                        let c = &mut self.contacts[idx];
+                        changed |= c.solve(&mut self.v, &mut self.w, caps);
                     }
                 }
-                for &k in &self.active_list {
-                    let i = k as usize;
-                    self.v[i][0] -= self.j_lin[i][0] * inv_m;
-                    self.v[i][1] -= self.j_lin[i][1] * inv_m;
-                    self.w[i] -= self.j_ang[i] * inv_i;
-                }
-                for _ in 0..SOLVER_ITERATIONS {
-                    for idx in 0..self.contacts.len() {
-                        let c = self.contacts[idx];
-                        if !c.touching {
-                            continue;
-                        }
-                        let i = c.i as usize;
-                        let vi = self.v[i];
-                        let wi = self.w[i];
-                        let mut vr = [
-                            -(vi[0] - wi * c.r1[1]),
-                            -(vi[1] + wi * c.r1[0]),
-                        ];
-                        if c.j < WALL {
-                            let j = c.j as usize;
-                            let (vj, wj) = (self.v[j], self.w[j]);
-                            vr[0] += vj[0] - wj * c.r2[1];
-                            vr[1] += vj[1] + wj * c.r2[0];
-                        }
-                        let t = [-c.n[1], c.n[0]];
-                        let vrn = vr[0] * c.n[0] + vr[1] * c.n[1];
-                        let vrt = vr[0] * t[0] + vr[1] * t[1];
-                        let jn_old = c.jn;
-                        let jn_acc = (jn_old - vrn * c.n_mass).max(0.0);
-                        let jt_max = c.friction * jn_acc;
-                        let jt_old = c.jt;
-                        let jt_acc = (jt_old - vrt * c.t_mass).clamp(-jt_max, jt_max);
-                        let (djn, djt) = (jn_acc - jn_old, jt_acc - jt_old);
-                        let jv = [c.n[0] * djn + t[0] * djt, c.n[1] * djn + t[1] * djt];
-                        self.contacts[idx].jn = jn_acc;
-                        self.contacts[idx].jt = jt_acc;
-                        apply(&mut self.v, &mut self.w, &c, jv, inv_m, inv_i);
-                    }
-                    for &k in &self.active_list {
-                        let i = k as usize;
+                for a in 0..self.active_list.len() {
+                    let i = self.active_list[a] as usize;
+                    if self.touching[i] {
                         let (vc, wc) = target(i);
-                        let v = self.v[i];
-                        let old = self.j_lin[i];
-                        let acc = clamp_len(
-                            [
-                                old[0] + MASS * (v[0] - vc[0]),
-                                old[1] + MASS * (v[1] - vc[1]),
-                            ],
-                            lin_cap,
-                        );
-                        self.v[i][0] -= (acc[0] - old[0]) * inv_m;
-                        self.v[i][1] -= (acc[1] - old[1]) * inv_m;
-                        self.j_lin[i] = acc;
-                        let old = self.j_ang[i];
-                        let acc = (old + moment * (self.w[i] - wc)).clamp(-ang_cap, ang_cap);
-                        self.w[i] -= (acc - old) * inv_i;
-                        self.j_ang[i] = acc;
+                        changed |= self.drive_iteration(i, vc, wc, caps);
                     }
+                }
+                self.solver_iterations += 1;
+                if !changed {
+                    break;
                 }
             }
         }
+    }
+
+    /// A robot touching nothing: its drive's sub-step solve in closed form. Warm start and
+    /// iterations add up to one clamped impulse toward the target; within the cap it reaches
+    /// the target exactly (v - m (v - vc) / m, as the algebra says).
+    #[inline]
+    fn drive_alone(&mut self, i: usize, vc: [f64; 2], wc: f64, caps: Caps) {
+        let v = self.v[i];
+        let want = [MASS * (v[0] - vc[0]), MASS * (v[1] - vc[1])];
+        let jl = clamp_len(want, caps.lin);
+        self.v[i] = if jl == want {
+            vc
+        } else {
+            [v[0] - jl[0] * caps.inv_m, v[1] - jl[1] * caps.inv_m]
+        };
+        let want = caps.moment * (self.w[i] - wc);
+        let ja = want.clamp(-caps.ang, caps.ang);
+        self.w[i] = if ja == want {
+            wc
+        } else {
+            self.w[i] - ja * caps.inv_i
+        };
+        self.j_lin[i] = jl;
+        self.j_ang[i] = ja;
+    }
+
+    /// One solver iteration of robot `i`'s pivot and gear joints (Chipmunk's accumulated,
+    /// clamped impulses).
+    #[inline]
+    fn drive_iteration(&mut self, i: usize, vc: [f64; 2], wc: f64, caps: Caps) -> bool {
+        let v = self.v[i];
+        let old = self.j_lin[i];
+        let old_lin = old;
+        let acc = clamp_len(
+            [
+                old[0] + MASS * (v[0] - vc[0]),
+                old[1] + MASS * (v[1] - vc[1]),
+            ],
+            caps.lin,
+        );
+        self.v[i][0] -= (acc[0] - old[0]) * caps.inv_m;
+        self.v[i][1] -= (acc[1] - old[1]) * caps.inv_m;
+        self.j_lin[i] = acc;
+        let old = self.j_ang[i];
+        let acc = (old + caps.moment * (self.w[i] - wc)).clamp(-caps.ang, caps.ang);
+        let changed = acc != old || self.j_lin[i] != old_lin;
+        self.w[i] -= (acc - old) * caps.inv_i;
+        self.j_ang[i] = acc;
+        changed
+    }
+}
+
+/// A sub-step's constants.
+#[derive(Clone, Copy, Debug)]
+struct Caps {
+    /// Drive impulse caps per sub-step, N s and N m s.
+    lin: f64,
+    ang: f64,
+    inv_m: f64,
+    moment: f64,
+    inv_i: f64,
+}
+
+impl Contact {
+    /// Recomputes the contact at the current positions; returns whether the bodies touch. A
+    /// contact that was not touching starts from zero impulses; one that was keeps them.
+    #[inline]
+    fn detect(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        cs: &[[f64; 2]],
+        body: Body,
+        walls: Walls,
+        caps: Caps,
+    ) -> bool {
+        let i = self.i as usize;
+        let ci = [x[i] + body.offset * cs[i][0], y[i] + body.offset * cs[i][1]];
+        let was = self.touching;
+        self.touching = false;
+        let diameter = 2.0 * body.radius;
+        if self.j < WALL {
+            let j = self.j as usize;
+            let cj = [x[j] + body.offset * cs[j][0], y[j] + body.offset * cs[j][1]];
+            let d = [cj[0] - ci[0], cj[1] - ci[1]];
+            let d2 = d[0] * d[0] + d[1] * d[1];
+            if d2 >= diameter * diameter {
+                self.jn = 0.0;
+                self.jt = 0.0;
+                return false;
+            }
+            let dist = d2.sqrt();
+            let nrm = if dist > 1e-12 {
+                [d[0] / dist, d[1] / dist]
+            } else {
+                [1.0, 0.0]
+            };
+            // Chipmunk's point for equal circles: halfway between the centres.
+            let p = [ci[0] + 0.5 * d[0], ci[1] + 0.5 * d[1]];
+            self.n = nrm;
+            self.r1 = [p[0] - x[i], p[1] - y[i]];
+            self.r2 = [p[0] - x[j], p[1] - y[j]];
+            let t = [-nrm[1], nrm[0]];
+            let kn = 2.0 * caps.inv_m
+                + caps.inv_i * (cross(self.r1, nrm).powi(2) + cross(self.r2, nrm).powi(2));
+            let kt = 2.0 * caps.inv_m
+                + caps.inv_i * (cross(self.r1, t).powi(2) + cross(self.r2, t).powi(2));
+            self.n_mass = 1.0 / kn;
+            self.t_mass = 1.0 / kt;
+            self.friction = ROBOT_FRICTION;
+        } else {
+            let (nrm, gap) = match self.j - WALL {
+                0 => ([-1.0, 0.0], ci[0] - walls.faces[0]),
+                1 => ([1.0, 0.0], walls.faces[1] - ci[0]),
+                2 => ([0.0, -1.0], ci[1] - walls.faces[2]),
+                _ => ([0.0, 1.0], walls.faces[3] - ci[1]),
+            };
+            let sep = gap - body.radius;
+            if sep >= 0.0 {
+                self.jn = 0.0;
+                self.jt = 0.0;
+                return false;
+            }
+            // Halfway through the overlap, on the line through the body centre.
+            let reach = body.radius + 0.5 * sep;
+            let p = [ci[0] + nrm[0] * reach, ci[1] + nrm[1] * reach];
+            self.n = nrm;
+            self.r1 = [p[0] - x[i], p[1] - y[i]];
+            let t = [-nrm[1], nrm[0]];
+            self.n_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.r1, nrm).powi(2));
+            self.t_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.r1, t).powi(2));
+            self.friction = WALL_FRICTION;
+        }
+        if !was {
+            self.jn = 0.0;
+            self.jt = 0.0;
+        }
+        self.touching = true;
+        true
+    }
+
+    /// One solver iteration of this contact: inelastic normal impulse, then Coulomb friction
+    /// bounded by the accumulated normal impulse, both from the same relative velocity
+    /// (Chipmunk 6's order).
+    #[inline]
+    fn solve(&mut self, v: &mut [[f64; 2]], w: &mut [f64], caps: Caps) -> bool {
+        let i = self.i as usize;
+        let (vi, wi) = (v[i], w[i]);
+        let mut vr = [-(vi[0] - wi * self.r1[1]), -(vi[1] + wi * self.r1[0])];
+        if self.j < WALL {
+            let j = self.j as usize;
+            let (vj, wj) = (v[j], w[j]);
+            vr[0] += vj[0] - wj * self.r2[1];
+            vr[1] += vj[1] + wj * self.r2[0];
+        }
+        let n = self.n;
+        let t = [-n[1], n[0]];
+        let vrn = vr[0] * n[0] + vr[1] * n[1];
+        let vrt = vr[0] * t[0] + vr[1] * t[1];
+        let jn_old = self.jn;
+        self.jn = (jn_old - vrn * self.n_mass).max(0.0);
+        let jt_max = self.friction * self.jn;
+        let jt_old = self.jt;
+        self.jt = (jt_old - vrt * self.t_mass).clamp(-jt_max, jt_max);
+        let (djn, djt) = (self.jn - jn_old, self.jt - jt_old);
+        let jv = [n[0] * djn + t[0] * djt, n[1] * djn + t[1] * djt];
+        apply(v, w, self, jv, caps);
+        djn != 0.0 || djt != 0.0
     }
 }
 
 /// Applies impulse `jv` at contact `c`: -jv to robot i, +jv to the other (walls are fixed).
 #[inline]
-fn apply(v: &mut [[f64; 2]], w: &mut [f64], c: &Contact, jv: [f64; 2], inv_m: f64, inv_i: f64) {
+fn apply(v: &mut [[f64; 2]], w: &mut [f64], c: &Contact, jv: [f64; 2], caps: Caps) {
     let i = c.i as usize;
-    v[i][0] -= jv[0] * inv_m;
-    v[i][1] -= jv[1] * inv_m;
-    w[i] -= cross(c.r1, jv) * inv_i;
+    v[i][0] -= jv[0] * caps.inv_m;
+    v[i][1] -= jv[1] * caps.inv_m;
+    w[i] -= cross(c.r1, jv) * caps.inv_i;
     if c.j < WALL {
         let j = c.j as usize;
-        v[j][0] += jv[0] * inv_m;
-        v[j][1] += jv[1] * inv_m;
-        w[j] += cross(c.r2, jv) * inv_i;
+        v[j][0] += jv[0] * caps.inv_m;
+        v[j][1] += jv[1] * caps.inv_m;
+        w[j] += cross(c.r2, jv) * caps.inv_i;
     }
 }
 

@@ -85,7 +85,8 @@ pub struct RunStats {
     pub fixes: u64,
     /// Distance driven straight by all robots, millimetres.
     pub driven_mm: u64,
-    /// Overlapping pairs pushed apart (push contacts) or movers held out (rigid contacts).
+    /// Overlapping pairs pushed apart (push contacts) or touching contacts summed over
+    /// sub-steps (dynamics contacts).
     pub pushes: u64,
     /// Robot frames received from [`CALIBRATION_FROM_S`] on (the authors' calibration window).
     pub late_receptions: u64,

@@ -7,10 +7,10 @@
 //! function of the previous state and the streams.
 //!
 //! Two contact models ([`ContactModel`]):
-//! - **Rigid** (the authors' ARGoS dynamics2d, default): a Kilobot's drive and grip are capped
-//!   at 0.001 N, so a driving robot cannot push another. Each robot moves in turn; where its
-//!   body would overlap another body or a wall, it is put back out along the contact normal,
-//!   so it jams or slides along the obstacle, and the other robot does not move.
+//! - **Dynamics** (the authors' ARGoS dynamics2d, default): [`crate::dynamics`]'s impulse
+//!   solver. A Kilobot pulls itself toward its commanded velocity with at most 1 mN, so a
+//!   driver cannot accelerate a stopped robot it meets, only share its momentum (the pair
+//!   goes on at half speed); two drivers do push; bodies slide with friction.
 //! - **Push** (this project's earlier model): every robot moves, then overlapping pairs are
 //!   pushed apart by half the overlap each, so a driving robot shoves a stationary one.
 //!
@@ -35,9 +35,6 @@ pub enum ContactModel {
     /// ARGoS dynamics2d's impulse solver with the Kilobot's capped drive ([`crate::dynamics`]).
     #[default]
     Dynamics,
-    /// No pushing: the mover is held out of the other body and the walls (a kinematic
-    /// approximation of dynamics2d, this project's first model of the authors' world).
-    Rigid,
     /// Overlapping pairs pushed apart, half each.
     Push,
 }
@@ -61,7 +58,7 @@ pub struct MotionModel {
     pub noise: f64,
     /// Heading drift while going straight, rad/s at most (uniform in [-drift, drift]).
     pub drift: f64,
-    /// Overlap-resolution passes per step.
+    /// Overlap-resolution passes per step (push contacts).
     pub collision_passes: u8,
     /// Contact model.
     pub contact: ContactModel,
@@ -75,7 +72,7 @@ pub struct MotionModel {
 
 impl MotionModel {
     /// The authors' ARGoS Kilobot: 1 cm/s, 45 deg/s about a leg, no actuator noise (their
-    /// differential steering has none configured), rigid contacts, offset body, 5 mm walls.
+    /// differential steering has none configured), dynamics2d contacts, offset body, 5 mm walls.
     pub fn authors() -> MotionModel {
         MotionModel {
             speed: 0.01,
@@ -161,11 +158,6 @@ pub struct World {
     /// The last one-motor turn angles with their cosine and sine (left and right; constant
     /// without actuator noise).
     turn_trig: [HeadingTrig; 2],
-    /// Rigid contacts: body centres as of each robot's last move, stored in the grid's item
-    /// order, so a contact test reads a row of cells contiguously.
-    grid_body: Vec<[f64; 2]>,
-    /// Rigid contacts: the grid items near the mover found in its first pass (scratch).
-    near: Vec<u32>,
     /// Dynamics contacts: velocities, accumulated impulses, contact candidates.
     dynamics: Dynamics,
     /// Dynamics contacts: this step's commands and heading (cos, sin) per robot (scratch).
@@ -173,7 +165,8 @@ pub struct World {
     heading_cs: Vec<[f64; 2]>,
     /// Distance driven straight, summed over robots, metres.
     pub driven_m: f64,
-    /// Overlapping pairs pushed apart, summed over passes and steps.
+    /// Contacts: overlapping pairs pushed apart (push contacts, summed over passes and steps)
+    /// or touching contacts summed over sub-steps (dynamics contacts).
     pub pushes: u64,
 }
 
@@ -207,13 +200,6 @@ impl HeadingTrig {
         (self.cos, self.sin)
     }
 }
-
-/// Rigid contacts: a mover's first pass remembers the bodies within this much more than a
-/// diameter; later passes test only those while the mover has been put back by less than
-/// [`CONTACT_LIST_SLACK`] in all (no other body can then reach it).
-const CONTACT_LIST_MARGIN: f64 = 0.005;
-/// See [`CONTACT_LIST_MARGIN`]; the difference covers rounding many times over.
-const CONTACT_LIST_SLACK: f64 = 0.004;
 
 /// `h` wrapped into [0, 2 pi): `rem_euclid`'s value, without its `fmod` when `h` is already
 /// in range (`rem_euclid` is the identity there, -0.0 included).
@@ -272,8 +258,6 @@ impl World {
             grid: Grid::new(width, height, 0.1, n),
             trig: vec![HeadingTrig::EMPTY; n],
             turn_trig: [HeadingTrig::EMPTY; 2],
-            grid_body: vec![[0.0; 2]; n],
-            near: Vec::with_capacity(n),
             dynamics: Dynamics::new(n),
             commands: Vec::with_capacity(n),
             heading_cs: Vec::with_capacity(n),
@@ -333,8 +317,6 @@ impl World {
             grid: Grid::new(width, height, 0.1, poses.len()),
             trig: vec![HeadingTrig::EMPTY; poses.len()],
             turn_trig: [HeadingTrig::EMPTY; 2],
-            grid_body: vec![[0.0; 2]; poses.len()],
-            near: Vec::with_capacity(poses.len()),
             dynamics: Dynamics::new(poses.len()),
             commands: Vec::with_capacity(poses.len()),
             heading_cs: Vec::with_capacity(poses.len()),
@@ -368,18 +350,6 @@ impl World {
     #[inline]
     pub fn body(&self, i: usize) -> (f64, f64) {
         self.body_at(self.x[i], self.y[i], self.heading[i])
-    }
-
-    /// [`World::body`] with the heading's cosine and sine from the cache (the same bits).
-    #[inline]
-    fn body_cached(&mut self, i: usize) -> (f64, f64) {
-        let off = self.motion.body_offset;
-        if off == 0.0 {
-            (self.x[i], self.y[i])
-        } else {
-            let (c, s) = self.heading_trig(i);
-            (self.x[i] + off * c, self.y[i] + off * s)
-        }
     }
 
     /// `(cos, sin)` of robot `i`'s heading.
@@ -451,23 +421,6 @@ impl World {
                 self.resolve_collisions();
             }
             ContactModel::Dynamics => self.step_dynamics(drives, dt, actuator_rngs),
-            ContactModel::Rigid => {
-                self.grid.rebuild(&self.x, &self.y);
-                self.grid_body.resize(self.len(), [0.0; 2]);
-                for i in 0..self.len() {
-                    let (bx, by) = self.body_cached(i);
-                    self.grid_body[self.grid.slot_of(i)] = [bx, by];
-                }
-                for i in 0..self.len() {
-                    if drives[i] == Drive::Stop {
-                        continue;
-                    }
-                    self.drive_one(i, drives[i], dt, &mut actuator_rngs[i]);
-                    self.hold_out(i);
-                    let (bx, by) = self.body_cached(i);
-                    self.grid_body[self.grid.slot_of(i)] = [bx, by];
-                }
-            }
         }
     }
 
@@ -539,84 +492,21 @@ impl World {
         self.pushes = self.dynamics.contact_substeps;
     }
 
+    /// The contact solver's counters: control steps, robots solved sub-step by sub-step,
+    /// touching contacts and solver iterations, each summed over sub-steps.
+    pub fn contact_counters(&self) -> (u64, u64, u64, u64) {
+        let d = &self.dynamics;
+        (
+            d.steps,
+            d.active_robot_steps,
+            d.contact_substeps,
+            d.solver_iterations,
+        )
+    }
+
     /// Robot `i`'s velocity (m/s) and turn rate (rad/s) under dynamics contacts.
     pub fn velocity(&self, i: usize) -> ([f64; 2], f64) {
         self.dynamics.velocity(i)
-    }
-
-    /// Rigid contacts: puts robot `i` (which just moved) back out of every body it overlaps
-    /// and inside the walls, moving only `i`. The grid holds the positions of the step's start;
-    /// a robot moves at most a few mm a step, far less than a cell.
-    ///
-    /// The bodies are tested cell by cell of the 3 x 3 block, each cell in index order. The
-    /// first pass notes the items within [`CONTACT_LIST_MARGIN`] of a contact; later passes
-    /// test only those, in the same order, unless the mover has since been put back by
-    /// [`CONTACT_LIST_SLACK`] or more (then they scan the block again). Either way the same
-    /// bodies are found in the same order, so the result is the full scan's bit for bit.
-    fn hold_out(&mut self, i: usize) {
-        let d2min = ROBOT_DIAMETER * ROBOT_DIAMETER;
-        let reach = ROBOT_DIAMETER + CONTACT_LIST_MARGIN;
-        let reach2 = reach * reach;
-        let (cx, cy) = self.grid.cell_of(self.x[i], self.y[i]);
-        let own = self.grid.slot_of(i);
-        let rows = self.grid.row_spans(cx, cy);
-        let mut near = core::mem::take(&mut self.near);
-        near.clear();
-        // How far the body has been put back since the first pass began.
-        let mut shifted = 0.0;
-        for pass in 0..self.motion.collision_passes {
-            let mut moved = false;
-            let (mut bx, mut by) = self.body_cached(i);
-            let listed = pass > 0 && shifted < CONTACT_LIST_SLACK;
-            // Tests item k; returns its squared distance before any put-back.
-            let mut test = |k: usize, bx: &mut f64, by: &mut f64| -> f64 {
-                let [ox, oy] = self.grid_body[k];
-                let (dx, dy) = (*bx - ox, *by - oy);
-                let d2 = dx * dx + dy * dy;
-                if d2 >= d2min {
-                    return d2;
-                }
-                let d = d2.sqrt();
-                let (ux, uy) = if d > 1e-12 {
-                    (dx / d, dy / d)
-                } else {
-                    (1.0, 0.0)
-                };
-                let back = ROBOT_DIAMETER - d;
-                self.x[i] += ux * back;
-                self.y[i] += uy * back;
-                *bx += ux * back;
-                *by += uy * back;
-                shifted += back.abs();
-                moved = true;
-                self.pushes += 1;
-                d2
-            };
-            if listed {
-                for &k in &near {
-                    test(k as usize, &mut bx, &mut by);
-                }
-            } else {
-                for (a, b) in rows.iter().copied() {
-                    for k in a..b {
-                        if k != own && test(k, &mut bx, &mut by) < reach2 && pass == 0 {
-                            near.push(k as u32);
-                        }
-                    }
-                }
-            }
-            // Walls: keep the body inside.
-            let inset = self.motion.wall_inset + ROBOT_RADIUS;
-            let ex = bx.clamp(inset, self.width - inset) - bx;
-            let ey = by.clamp(inset, self.height - inset) - by;
-            self.x[i] += ex;
-            self.y[i] += ey;
-            shifted += ex.abs() + ey.abs();
-            if !moved {
-                break;
-            }
-        }
-        self.near = near;
     }
 
     /// Pushes overlapping robots apart (each by half the overlap, along the line of centres)
