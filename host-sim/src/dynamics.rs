@@ -150,6 +150,13 @@ impl Dynamics {
             j_lin: vec![[0.0; 2]; n],
             j_ang: vec![0.0; n],
             active: vec![false; n],
+            // A body has at most 6 neighbours within reach (each pair listed once) and 2
+            // walls: the step loop never grows these.
+            contacts: Vec::with_capacity(6 * n),
+            previous: Vec::with_capacity(6 * n),
+            active_list: Vec::with_capacity(n),
+            cs: vec![[0.0; 2]; n],
+            touching: vec![false; n],
             ..Dynamics::default()
         }
     }
