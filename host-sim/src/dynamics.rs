@@ -101,6 +101,15 @@ pub struct Dynamics {
     cs: Vec<[f64; 2]>,
     /// Scratch: whether each active robot touches something this sub-step.
     touching: Vec<bool>,
+    /// Scratch for the islands: union-find roots, island numbers, and the islands' robots
+    /// and contact indices with their start offsets.
+    root: Vec<u32>,
+    island_of: Vec<u32>,
+    island_robots: Vec<u32>,
+    island_contacts: Vec<u32>,
+    island_start: Vec<u32>,
+    island_cstart: Vec<u32>,
+    fill: Vec<u32>,
     /// Touching contacts, summed over sub-steps (a diagnostic).
     pub contact_substeps: u64,
     /// Solver iterations run, summed over sub-steps (a diagnostic).
@@ -157,6 +166,13 @@ impl Dynamics {
             active_list: Vec::with_capacity(n),
             cs: vec![[0.0; 2]; n],
             touching: vec![false; n],
+            root: vec![0; n],
+            island_of: vec![0; n],
+            island_robots: Vec::with_capacity(n),
+            island_contacts: Vec::with_capacity(6 * n),
+            island_start: Vec::with_capacity(n + 1),
+            island_cstart: Vec::with_capacity(n + 1),
+            fill: Vec::with_capacity(n),
             ..Dynamics::default()
         }
     }
@@ -347,39 +363,123 @@ impl Dynamics {
             if !any {
                 continue;
             }
-            // Touching robots: warm start with the impulses of the previous sub-step, then
-            // the iterations over the contacts and the touching robots' drives.
-            for c in &self.contacts {
-                if c.touching {
-                    let t = [-c.n[1], c.n[0]];
-                    let jv = [c.n[0] * c.jn + t[0] * c.jt, c.n[1] * c.jn + t[1] * c.jt];
-                    apply(&mut self.v, &mut self.w, c, jv, caps);
+            self.solve_islands(&target, caps);
+        }
+    }
+
+    /// The touching robots, island by island (robots linked by touching contacts; walls link
+    /// nothing): warm start with the previous sub-step's impulses, then the iterations over the
+    /// island's contacts and drives. Islands share no body, so solving them one after another,
+    /// each in the global order, is the same as solving them together; and an iteration that
+    /// changes no impulse leaves the velocities as it found them (up to the sign of a zero),
+    /// so an island stops there.
+    fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
+        // Union-find over the touching robots.
+        for &k in &self.active_list {
+            self.root[k as usize] = k;
+        }
+        fn find(root: &mut [u32], mut i: u32) -> u32 {
+            while root[i as usize] != i {
+                let up = root[root[i as usize] as usize];
+                root[i as usize] = up;
+                i = up;
+            }
+            i
+        }
+        for c in &self.contacts {
+            if c.touching && c.j < WALL {
+                let (a, b) = (find(&mut self.root, c.i), find(&mut self.root, c.j));
+                if a != b {
+                    // The lower index roots the island (any fixed rule will do).
+                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+                    self.root[hi as usize] = lo;
                 }
             }
-            for &k in &self.active_list {
-                let i = k as usize;
-                if self.touching[i] {
-                    self.v[i][0] -= self.j_lin[i][0] * caps.inv_m;
-                    self.v[i][1] -= self.j_lin[i][1] * caps.inv_m;
-                    self.w[i] -= self.j_ang[i] * caps.inv_i;
-                }
+        }
+        // Number the islands in order of their lowest robot; count robots and contacts.
+        self.island_robots.clear();
+        self.island_contacts.clear();
+        self.island_start.clear();
+        let mut islands = 0u32;
+        for a in 0..self.active_list.len() {
+            let i = self.active_list[a];
+            if !self.touching[i as usize] {
+                continue;
             }
-            // An iteration that changes no impulse leaves the velocities as it found them (up
-            // to the sign of a zero), so every later one would change nothing either.
+            let r = find(&mut self.root, i);
+            if r == i {
+                self.island_of[i as usize] = islands;
+                islands += 1;
+            }
+        }
+        self.island_start.resize(islands as usize + 1, 0);
+        self.island_cstart.clear();
+        self.island_cstart.resize(islands as usize + 1, 0);
+        for a in 0..self.active_list.len() {
+            let i = self.active_list[a];
+            if self.touching[i as usize] {
+                let r = find(&mut self.root, i);
+                self.island_of[i as usize] = self.island_of[r as usize];
+                self.island_start[self.island_of[i as usize] as usize + 1] += 1;
+            }
+        }
+        for c in &self.contacts {
+            if c.touching {
+                self.island_cstart[self.island_of[c.i as usize] as usize + 1] += 1;
+            }
+        }
+        for k in 0..islands as usize {
+            self.island_start[k + 1] += self.island_start[k];
+            self.island_cstart[k + 1] += self.island_cstart[k];
+        }
+        self.island_robots.resize(self.island_start[islands as usize] as usize, 0);
+        self.island_contacts
+            .resize(self.island_cstart[islands as usize] as usize, 0);
+        // Scatter, keeping the global order inside each island.
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.island_start[..islands as usize]);
+        for a in 0..self.active_list.len() {
+            let i = self.active_list[a];
+            if self.touching[i as usize] {
+                let k = self.island_of[i as usize] as usize;
+                self.island_robots[self.fill[k] as usize] = i;
+                self.fill[k] += 1;
+            }
+        }
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.island_cstart[..islands as usize]);
+        for (idx, c) in self.contacts.iter().enumerate() {
+            if c.touching {
+                let k = self.island_of[c.i as usize] as usize;
+                self.island_contacts[self.fill[k] as usize] = idx as u32;
+                self.fill[k] += 1;
+            }
+        }
+        for k in 0..islands as usize {
+            let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
+            let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
+            for q in contacts.clone() {
+                let c = &self.contacts[self.island_contacts[q] as usize];
+                let t = [-c.n[1], c.n[0]];
+                let jv = [c.n[0] * c.jn + t[0] * c.jt, c.n[1] * c.jn + t[1] * c.jt];
+                apply(&mut self.v, &mut self.w, c, jv, caps);
+            }
+            for q in robots.clone() {
+                let i = self.island_robots[q] as usize;
+                self.v[i][0] -= self.j_lin[i][0] * caps.inv_m;
+                self.v[i][1] -= self.j_lin[i][1] * caps.inv_m;
+                self.w[i] -= self.j_ang[i] * caps.inv_i;
+            }
             for _ in 0..SOLVER_ITERATIONS {
                 let mut changed = false;
-                for idx in 0..self.contacts.len() {
-                    if self.contacts[idx].touching {
-                        let c = &mut self.contacts[idx];
-                        changed |= c.solve(&mut self.v, &mut self.w, caps);
-                    }
+                for q in contacts.clone() {
+                    let c = &mut self.contacts[self.island_contacts[q] as usize];
+                    changed |= c.solve(&mut self.v, &mut self.w, caps);
                 }
-                for a in 0..self.active_list.len() {
-                    let i = self.active_list[a] as usize;
-                    if self.touching[i] {
-                        let (vc, wc) = target(i);
-                        changed |= self.drive_iteration(i, vc, wc, caps);
-                    }
+                for q in robots.clone() {
+                    let i = self.island_robots[q] as usize;
+                    let (vc, wc) = target(i);
+                    changed |= self.drive_iteration(i, vc, wc, caps);
                 }
                 self.solver_iterations += 1;
                 if !changed {
