@@ -55,7 +55,7 @@ pub struct ScenarioEntry {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum Model {
     /// `"authors"`: the authors' ARGoS set-up item by item (host-sim/README.md, parity
-    /// table): rigid contacts with an offset body pivoting about a leg, ARK's init, state and
+    /// table): dynamics2d contacts with an offset body pivoting about a leg, ARK's init, state and
     /// synchronous 2 cm fixes, at most 3 robot frames per step, the simulated kilolib transmit
     /// clock, and on the robot the authors' walk and `talk()` timing.
     #[default]
