@@ -432,12 +432,14 @@ impl Dynamics {
             self.island_start[k + 1] += self.island_start[k];
             self.island_cstart[k + 1] += self.island_cstart[k];
         }
-        self.island_robots.resize(self.island_start[islands as usize] as usize, 0);
+        self.island_robots
+            .resize(self.island_start[islands as usize] as usize, 0);
         self.island_contacts
             .resize(self.island_cstart[islands as usize] as usize, 0);
         // Scatter, keeping the global order inside each island.
         self.fill.clear();
-        self.fill.extend_from_slice(&self.island_start[..islands as usize]);
+        self.fill
+            .extend_from_slice(&self.island_start[..islands as usize]);
         for a in 0..self.active_list.len() {
             let i = self.active_list[a];
             if self.touching[i as usize] {
@@ -447,7 +449,8 @@ impl Dynamics {
             }
         }
         self.fill.clear();
-        self.fill.extend_from_slice(&self.island_cstart[..islands as usize]);
+        self.fill
+            .extend_from_slice(&self.island_cstart[..islands as usize]);
         for (idx, c) in self.contacts.iter().enumerate() {
             if c.touching {
                 let k = self.island_of[c.i as usize] as usize;
