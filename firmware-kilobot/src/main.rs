@@ -39,7 +39,15 @@ use qs_core::behaviour::{Behaviour, SingleSensor};
 use qs_core::frame::FRAME_LEN;
 use runtime::{Runtime, State};
 
-/// The behaviour with the build-time protocol.
+/// The behaviour with the build-time protocol, linking only the build's walk and transmit
+/// timing (`params::BuildVariants`). The trace replay takes every variant from its traces.
+#[cfg(not(feature = "trace-replay"))]
+pub(crate) type Robot = Behaviour<
+    SingleSensor<params::TimeoutWordT, { params::BUFFER_CAPACITY }>,
+    (),
+    params::BuildVariants,
+>;
+#[cfg(feature = "trace-replay")]
 pub(crate) type Robot =
     Behaviour<SingleSensor<params::TimeoutWordT, { params::BUFFER_CAPACITY }>, ()>;
 

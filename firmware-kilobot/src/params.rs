@@ -1,7 +1,7 @@
 //! The experiment's parameters, fixed at build time (see build.rs and README.md) and checked at
 //! compile time: a combination qs-core rejects does not build.
 
-use qs_core::params::{Arena, MotorCalibration, RobotParams, TxTiming, WalkParams};
+use qs_core::params::{Arena, MotorCalibration, RobotParams, TxTiming, Variants, WalkParams};
 use qs_core::protocol::{Protocol, ProtocolConfig};
 use qs_core::quorum::{QuorumRule, Threshold};
 use qs_core::timeout::{TimeBase, TimeoutMean};
@@ -49,6 +49,16 @@ pub const PARAMS: RobotParams = match (RobotParams {
     Ok(p) => p,
     Err(_) => panic!("the QS_* build parameters are rejected by RobotParams::validate"),
 };
+
+/// The walk and transmit timing of this build (`QS_WALK`, `QS_TX_TIMING`): the only ones the
+/// firmware links (the other walk and timing cost about 0.9 KB of flash).
+#[allow(dead_code)] // unused by the trace-replay build, which links every variant
+pub struct BuildVariants;
+
+impl Variants for BuildVariants {
+    const WALK: Option<WalkParams> = Some(WALK);
+    const TX_TIMING: Option<TxTiming> = Some(TX_TIMING);
+}
 
 /// The stored duty, or the typical one when the EEPROM holds 0 or 255 (blank / uncalibrated).
 const fn duty_or(stored: u8, typical: u8) -> u8 {

@@ -61,7 +61,7 @@ use crate::ark::{self, ArkCommand, ArkError, PositionGrid};
 use crate::buffer::TimeoutWord;
 use crate::digest::{Digest, StateDigest};
 use crate::frame::{message_type, Frame, QuorumMessage, FRAME_LEN};
-use crate::params::{ParamError, RobotParams, TxTiming};
+use crate::params::{check_variants, AllVariants, ParamError, RobotParams, TxTiming, Variants};
 use crate::protocol::{ConfigError, ProtocolConfig, QuorumSensor};
 use crate::quorum::{QuorumEstimate, Threshold};
 use crate::transmit::TransmitSchedule;
@@ -302,16 +302,17 @@ fn bump(c: &mut u16) {
     *c = c.saturating_add(1);
 }
 
-/// One robot: walk, commitment, broadcast schedule and quorum sink.
+/// One robot: walk, commitment, broadcast schedule and quorum sink. `V` says which walk and
+/// transmit timing the code handles ([`Variants`]; the default follows the parameters).
 #[derive(Clone, Debug, Hash)]
-pub struct Behaviour<S, T> {
+pub struct Behaviour<S, T, V = AllVariants> {
     params: RobotParams,
     grid: PositionGrid,
     sink: S,
-    walk: RandomWaypoint,
+    walk: RandomWaypoint<V>,
     rng: RobotRng,
     tx_rng: RobotRng,
-    tx: TransmitSchedule,
+    tx: TransmitSchedule<V>,
     committed: bool,
     motor: MotorOutput,
     last_spin_up: Option<u32>,
@@ -319,7 +320,7 @@ pub struct Behaviour<S, T> {
     _tag: PhantomData<fn(T)>,
 }
 
-impl<S, T> Behaviour<S, T> {
+impl<S, T, V: Variants> Behaviour<S, T, V> {
     /// The robot around `sink`, from validated `params` (`const`: no trait calls, no drops).
     const fn assemble(params: RobotParams, sink: S, seed: u64, now: u32) -> Self {
         let grid = PositionGrid::new(params.arena);
@@ -343,14 +344,18 @@ impl<S, T> Behaviour<S, T> {
 
 /// Ticks before the first attempt: 1..=period (0 for a zero period), from the channel stream.
 const fn first_phase(tx_rng: &mut RobotRng, period: u8) -> u32 {
-    ((tx_rng.next_word() as u64 * period as u64) >> 32) as u32
+    crate::wide::mul_hi_u32(tx_rng.next_word(), period as u32)
 }
 
 /// The transmit schedule of `params` started at `now`. kilolib's: a random first phase (one
 /// channel draw). The authors': no phase (all robots start at their first fix), no draw.
-const fn schedule(params: &RobotParams, tx_rng: &mut RobotRng, now: u32) -> TransmitSchedule {
+const fn schedule<V: Variants>(
+    params: &RobotParams,
+    tx_rng: &mut RobotRng,
+    now: u32,
+) -> TransmitSchedule<V> {
     let period = params.tx_period_ticks;
-    match params.tx_timing {
+    match timing_of::<V>(params) {
         TxTiming::Kilolib => {
             TransmitSchedule::new(period, now.wrapping_sub(first_phase(tx_rng, period)))
         }
@@ -358,14 +363,22 @@ const fn schedule(params: &RobotParams, tx_rng: &mut RobotRng, now: u32) -> Tran
     }
 }
 
+/// The transmit timing in force: `V`'s when it fixes one (a constant the optimiser folds).
+const fn timing_of<V: Variants>(params: &RobotParams) -> TxTiming {
+    match V::TX_TIMING {
+        Some(t) => t,
+        None => params.tx_timing,
+    }
+}
+
 /// The firmware's robot: one [`SingleSensor`]. Buildable at compile time ([`Behaviour::new_single`])
 /// and restartable in place ([`Behaviour::restart`]), so that neither ever puts a second copy of
 /// the robot on the ATmega328P's stack.
-impl<W: TimeoutWord, const CAP: usize> Behaviour<SingleSensor<W, CAP>, ()> {
+impl<W: TimeoutWord, const CAP: usize, V: Variants> Behaviour<SingleSensor<W, CAP>, (), V> {
     /// The robot with its own sensor, as `new_at(params, SingleSensor::new(.., now, seed), seed, now)`
     /// builds it; `const`.
     pub const fn new_single(params: RobotParams, seed: u64, now: u32) -> Result<Self, ParamError> {
-        match SingleSensor::<W, CAP>::check_params(params) {
+        match Self::check_params(params) {
             Ok(p) => Ok(Self::assemble(
                 p,
                 SingleSensor::from_valid(p.protocol, now, seed),
@@ -376,10 +389,21 @@ impl<W: TimeoutWord, const CAP: usize> Behaviour<SingleSensor<W, CAP>, ()> {
         }
     }
 
+    /// The sink's checks of `params`, and that this build links their walk and timing.
+    const fn check_params(params: RobotParams) -> Result<RobotParams, ParamError> {
+        match SingleSensor::<W, CAP>::check_params(params) {
+            Ok(p) => match check_variants::<V>(&p) {
+                Ok(()) => Ok(p),
+                Err(e) => Err(e),
+            },
+            Err(e) => Err(e),
+        }
+    }
+
     /// Starts over in place, equal to `new_single(params, seed, now)` (a test holds it to that).
     /// On error nothing changes.
     pub fn restart(&mut self, params: RobotParams, seed: u64, now: u32) -> Result<(), ParamError> {
-        let params = SingleSensor::<W, CAP>::check_params(params)?;
+        let params = Self::check_params(params)?;
         self.sink.restart(params.protocol, now, seed)?;
         self.grid = PositionGrid::new(params.arena);
         self.walk = RandomWaypoint::new(&params, self.grid.min_arrival_mm());
@@ -395,6 +419,7 @@ impl<W: TimeoutWord, const CAP: usize> Behaviour<SingleSensor<W, CAP>, ()> {
     }
 }
 
+/// Any sink, every variant ([`AllVariants`]): the simulator's robots.
 impl<S: QuorumSink<T>, T> Behaviour<S, T> {
     /// A robot at kilo-tick 0, stopped, waiting for its first position fix.
     pub fn new(params: RobotParams, sink: S, seed: u64) -> Result<Self, ParamError> {
@@ -407,7 +432,9 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
         let params = params.validate()?;
         Ok(Self::assemble(params, sink, seed, now))
     }
+}
 
+impl<S: QuorumSink<T>, T, V: Variants> Behaviour<S, T, V> {
     /// Time passed to kilo-tick `now` (wrapping): timeouts, give-up timer, fix watchdog.
     pub fn on_tick(&mut self, now: u32) -> WalkEvent {
         self.sink.advance_to(now);
@@ -564,7 +591,7 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
     }
 
     fn may_transmit(&self) -> bool {
-        match self.params.tx_timing {
+        match timing_of::<V>(&self.params) {
             TxTiming::Kilolib => true,
             TxTiming::Authors => self.walk.pose().is_some(),
         }
@@ -622,7 +649,7 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
     }
 
     /// The walk, for traces and the simulator.
-    pub fn walk(&self) -> &RandomWaypoint {
+    pub fn walk(&self) -> &RandomWaypoint<V> {
         &self.walk
     }
 
@@ -652,7 +679,7 @@ impl<S: QuorumSink<T>, T> Behaviour<S, T> {
     }
 
     /// The transmit schedule.
-    pub fn transmit(&self) -> &TransmitSchedule {
+    pub fn transmit(&self) -> &TransmitSchedule<V> {
         &self.tx
     }
 
@@ -715,14 +742,14 @@ impl StateDigest for FrameCounters {
 
 /// Everything the robot holds, the sink included; the frame counters last, so that
 /// [`Behaviour::digest_without_counters`] encodes a prefix of the same bytes.
-impl<S: StateDigest, T> StateDigest for Behaviour<S, T> {
+impl<S: StateDigest, T, V> StateDigest for Behaviour<S, T, V> {
     fn digest(&self, d: &mut Digest) {
         self.digest_without_counters(d);
         d.put(&self.counters);
     }
 }
 
-impl<S: StateDigest, T> Behaviour<S, T> {
+impl<S: StateDigest, T, V> Behaviour<S, T, V> {
     /// The state digest's encoding of everything but the frame counters: what a dropped frame
     /// must leave unchanged.
     pub fn digest_without_counters(&self, d: &mut Digest) {

@@ -26,6 +26,7 @@ pub mod timeout;
 pub mod trace;
 pub mod transmit;
 pub mod waypoint;
+pub mod wide;
 
 pub use buffer::{Entry, Mask, MessageBuffer, Tally, TimeoutWord};
 pub use frame::{Frame, FrameError, QuorumMessage};
@@ -39,7 +40,8 @@ pub use behaviour::{
     SingleSensor,
 };
 pub use params::{
-    Arena, MotorCalibration, ParamError, RobotParams, TxTiming, WalkParams, WalkStyle,
+    check_variants, AllVariants, Arena, MotorCalibration, ParamError, RobotParams, TxTiming,
+    Variants, WalkParams, WalkStyle,
 };
 pub use transmit::TransmitSchedule;
 pub use waypoint::{Motion, Pose, RandomWaypoint, WalkEvent, WalkState};

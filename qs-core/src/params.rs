@@ -180,6 +180,61 @@ impl WalkParams {
     };
 }
 
+/// Which walks and transmit timings a build's code handles. [`AllVariants`] (host-sim, the trace
+/// replay) follows whatever [`RobotParams`] say at run time; the firmware fixes both at build
+/// time, so that the optimiser drops the code of the others (about 0.9 KB of flash on the
+/// ATmega328P), and [`crate::Behaviour`] then refuses parameters that name others
+/// ([`ParamError::NotLinked`]). Results are the same either way: a fixed variant equals the
+/// parameters' own.
+pub trait Variants {
+    /// The walk constants of every robot of this build; `None`: the parameters' `walk`.
+    const WALK: Option<WalkParams>;
+    /// The transmit timing of every robot of this build; `None`: the parameters' `tx_timing`.
+    const TX_TIMING: Option<TxTiming>;
+}
+
+/// Every walk and timing, as the parameters say (the default).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct AllVariants;
+
+impl Variants for AllVariants {
+    const WALK: Option<WalkParams> = None;
+    const TX_TIMING: Option<TxTiming> = None;
+}
+
+/// `Ok` when a build of variants `V` runs `params` as they say (`const`: the firmware checks its
+/// parameters at compile time).
+pub const fn check_variants<V: Variants>(params: &RobotParams) -> Result<(), ParamError> {
+    if let Some(w) = V::WALK {
+        if !params.walk.same_as(&w) {
+            return Err(ParamError::NotLinked { field: "walk" });
+        }
+    }
+    if let Some(t) = V::TX_TIMING {
+        if params.tx_timing as u8 != t as u8 {
+            return Err(ParamError::NotLinked { field: "tx_timing" });
+        }
+    }
+    Ok(())
+}
+
+impl WalkParams {
+    /// Field-by-field equality, usable in `const`.
+    pub const fn same_as(&self, other: &WalkParams) -> bool {
+        self.style as u8 == other.style as u8
+            && self.straight_speed_mm_s == other.straight_speed_mm_s
+            && self.turn_speed_deg_s == other.turn_speed_deg_s
+            && self.wall_margin_mm == other.wall_margin_mm
+            && self.far_wall_margin_mm == other.far_wall_margin_mm
+            && self.arrival_mm == other.arrival_mm
+            && self.push_mm == other.push_mm
+            && self.escape_clear_mm == other.escape_clear_mm
+            && self.give_up_percent == other.give_up_percent
+            && self.escape_limit_ticks == other.escape_limit_ticks
+            && self.fix_timeout_ticks == other.fix_timeout_ticks
+    }
+}
+
 /// A robot's whole configuration.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct RobotParams {
@@ -231,6 +286,11 @@ pub enum ParamError {
         /// The sink's capacity.
         sink: u8,
     },
+    /// A build whose code handles one walk or transmit timing ([`Variants`]) was given another.
+    NotLinked {
+        /// `walk` or `tx_timing`.
+        field: &'static str,
+    },
 }
 
 impl core::fmt::Display for ParamError {
@@ -251,6 +311,10 @@ impl core::fmt::Display for ParamError {
             ParamError::SinkCapacity { params, sink } => write!(
                 f,
                 "parameter `buffer_capacity` = {params} but the quorum sink holds {sink} messages"
+            ),
+            ParamError::NotLinked { field } => write!(
+                f,
+                "parameter `{field}` names a variant this build does not link"
             ),
         }
     }

@@ -24,7 +24,7 @@ pub struct RobotRng {
 const fn pcg32(state: &mut u64) -> u32 {
     const MUL: u64 = 6_364_136_223_846_793_005;
     const INC: u64 = 11_634_580_027_462_260_723;
-    *state = state.wrapping_mul(MUL).wrapping_add(INC);
+    *state = crate::wide::wrapping_mul_u64(*state, MUL).wrapping_add(INC);
     let s = *state;
     let xorshifted = (((s >> 18) ^ s) >> 27) as u32;
     let rot = (s >> 59) as u32;

@@ -14,6 +14,8 @@ use crate::digest::{Digest, StateDigest};
 use fixed::types::{U16F16, U24F8};
 use rand_core::Rng;
 
+use crate::wide::{mul_u16, mul_u32};
+
 /// Kilo-ticks per second, as kilolib's `TICKS_PER_SEC` and the authors' simulations count.
 pub const TICKS_PER_SECOND: u32 = 31;
 
@@ -83,36 +85,53 @@ impl TimeoutMean {
     }
 }
 
+/// ln 2 in Q16.16, as `fixed` rounds it (0xB172).
+const LN_2_Q16: u32 = U16F16::LN_2.to_bits();
+
 /// -ln(U) for U = (m + 1/2) / 2^24, where m is the top 24 bits of a random word.
 ///
 /// log2 by repeated squaring of the mantissa (16 fractional bits), then times ln 2.
 /// Range: [~2^-25, 16.64]; error below 2^-14.
+///
+/// The mantissa stays in [2^15, 2^16), so each squaring is one 16 x 16 -> 32-bit product (the
+/// ATmega328P's `__umulhisi3`) and the product by ln 2 is [`mul_u32`]: about 1,000 cycles on
+/// the robot instead of 4,950 with 32- and 64-bit multiplies, and the same bits for every input
+/// (a test compares all 2^24 of them with the 32-bit formulation).
 pub fn neg_ln_uniform(word: u32) -> U16F16 {
     // U in (0, 1): numerator x = 2m + 1 over 2^25, so U is never 0 or 1.
     let x: u32 = ((word >> 8) << 1) | 1;
-    // log2(x) = n + log2(y), y = x / 2^n in [1, 2).
-    let n = 31 - x.leading_zeros(); // 0..=24
-                                    // y in Q1.15 (u32 to keep y*y in range).
-    let mut y: u32 = if n >= 15 {
-        x >> (n - 15)
-    } else {
-        x << (15 - n)
-    };
-    let mut frac: u32 = 0;
+    // log2(x) = n + log2(y), y = x / 2^n in [1, 2): x shifted up until its top bit is bit 24
+    // (a loop of constant shifts: AVR has no barrel shifter, and this is short for most x).
+    let mut n: u32 = 24;
+    let mut normalised = x;
+    while normalised < 1 << 24 {
+        normalised <<= 1;
+        n -= 1;
+    }
+    // y in Q1.15 (top bit 15): x >> (n - 15), or x << (15 - n) when n < 15; no bit is lost
+    // either way.
+    let mut y = (normalised >> 9) as u16;
+    let mut frac: u16 = 0;
     let mut i = 0;
     while i < 16 {
-        y = (y * y) >> 15;
+        // y^2 in Q2.30, in [2^30, 2^32): at or above 2 (bit 31 set) it is halved, and that
+        // halving is the next bit of the logarithm. Either way the new y is y^2's 16 bits
+        // from bit 16 or from bit 15.
+        let square = mul_u16(y, y);
+        let high = (square >> 16) as u16;
         frac <<= 1;
-        if y >= 1 << 16 {
-            y >>= 1;
+        if high >= 1 << 15 {
+            y = high;
             frac |= 1;
+        } else {
+            y = (high << 1) | ((square as u16) >> 15);
         }
         i += 1;
     }
-    // -log2(U) = 25 - log2(x), in Q16.16.
-    let log2_x = (n << 16) | frac;
-    let neg_log2_u = U16F16::from_bits((25u32 << 16) - log2_x);
-    neg_log2_u.saturating_mul(U16F16::LN_2)
+    // -log2(U) = 25 - log2(x), in Q16.16 (below 2^21).
+    let neg_log2_u = (25u32 << 16) - ((n << 16) | frac as u32);
+    // Times ln 2, truncated as `fixed` multiplies; below 2^21, so it never saturates.
+    U16F16::from_bits((mul_u32(neg_log2_u, LN_2_Q16) >> 16) as u32)
 }
 
 /// A timeout drawn from Exp(mean), rounded to whole units, saturated at `base.max_units()`.
@@ -120,10 +139,10 @@ pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &
     if mean.is_zero() {
         return 0;
     }
-    let e = neg_ln_uniform(rng.next_u32()).to_bits() as u64; // Q16.16
-    let m = mean.0.to_bits() as u64; // Q24.8
-                                     // Q40.24 product, rounded to units. Fits: e < 2^21, m < 2^32.
-    let units = (e * m + (1 << 23)) >> 24;
+    let e = neg_ln_uniform(rng.next_u32()).to_bits(); // Q16.16
+    let m = mean.0.to_bits(); // Q24.8
+    // Q40.24 product, rounded to units. Fits: e < 2^21, m < 2^32.
+    let units = (mul_u32(e, m) + (1 << 23)) >> 24;
     let max = base.max_units() as u64;
     if units > max {
         max as u16
@@ -153,6 +172,86 @@ mod tests {
     use rand_xorshift::XorShiftRng;
     extern crate std;
     use std::vec::Vec;
+
+    /// The formulation with 32-bit mantissa products and `fixed`'s multiply, as it was before
+    /// the 16-bit one: the reference the robot's results are held to.
+    /// -ln(U) for U = (m + 1/2) / 2^24, where m is the top 24 bits of a random word.
+    ///
+    /// log2 by repeated squaring of the mantissa (16 fractional bits), then times ln 2.
+    /// Range: [~2^-25, 16.64]; error below 2^-14.
+    fn neg_ln_reference(word: u32) -> U16F16 {
+        // U in (0, 1): numerator x = 2m + 1 over 2^25, so U is never 0 or 1.
+        let x: u32 = ((word >> 8) << 1) | 1;
+        // log2(x) = n + log2(y), y = x / 2^n in [1, 2).
+        let n = 31 - x.leading_zeros(); // 0..=24
+                                        // y in Q1.15 (u32 to keep y*y in range).
+        let mut y: u32 = if n >= 15 {
+            x >> (n - 15)
+        } else {
+            x << (15 - n)
+        };
+        let mut frac: u32 = 0;
+        let mut i = 0;
+        while i < 16 {
+            y = (y * y) >> 15;
+            frac <<= 1;
+            if y >= 1 << 16 {
+                y >>= 1;
+                frac |= 1;
+            }
+            i += 1;
+        }
+        // -log2(U) = 25 - log2(x), in Q16.16.
+        let log2_x = (n << 16) | frac;
+        let neg_log2_u = U16F16::from_bits((25u32 << 16) - log2_x);
+        neg_log2_u.saturating_mul(U16F16::LN_2)
+    }
+
+    /// Every one of the 2^24 inputs (the low 8 bits of the word are ignored) gives the
+    /// reference's bits.
+    #[test]
+    fn neg_ln_equals_the_reference_everywhere() {
+        for m in 0..1u32 << 24 {
+            let word = (m << 8) | (m & 0xFF);
+            assert_eq!(neg_ln_uniform(word), neg_ln_reference(word), "word {word:#x}");
+        }
+    }
+
+    /// sample_timeout's product against u64 arithmetic, over draws and means.
+    #[test]
+    fn timeout_product_equals_u64_arithmetic() {
+        let mut rng = XorShiftRng::seed_from_u64(21);
+        for seconds in [1u16, 60, 600, 65_535] {
+            for shift in [0u8, 3, 5] {
+                let base = TimeBase { bits: 15, shift };
+                let mean = TimeoutMean::from_seconds(seconds, base).unwrap();
+                for _ in 0..20_000 {
+                    let word = rng.next_u32();
+                    let e = neg_ln_reference(word).to_bits() as u64;
+                    let units = (e * mean.0.to_bits() as u64 + (1 << 23)) >> 24;
+                    let expected = units.min(base.max_units() as u64) as u16;
+                    let mut one = Fixed(word);
+                    assert_eq!(sample_timeout(mean, base, &mut one), expected);
+                }
+            }
+        }
+    }
+
+    /// A generator that returns one given word.
+    struct Fixed(u32);
+
+    impl rand_core::TryRng for Fixed {
+        type Error = core::convert::Infallible;
+        fn try_next_u32(&mut self) -> Result<u32, Self::Error> {
+            Ok(self.0)
+        }
+        fn try_next_u64(&mut self) -> Result<u64, Self::Error> {
+            Ok(self.0 as u64)
+        }
+        fn try_fill_bytes(&mut self, _: &mut [u8]) -> Result<(), Self::Error> {
+            Ok(())
+        }
+    }
 
     #[test]
     fn neg_ln_is_accurate() {

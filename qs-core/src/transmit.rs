@@ -24,14 +24,17 @@
 use crate::digest::{Digest, StateDigest};
 use rand_core::Rng;
 
-use crate::params::TxTiming;
+use core::marker::PhantomData;
+
+use crate::params::{AllVariants, TxTiming, Variants};
 
 /// kilolib's period: 16 kilo-ticks (~0.52 s).
 pub const KILOLIB_PERIOD_TICKS: u8 = 16;
 
-/// The broadcast schedule of one robot.
+/// The broadcast schedule of one robot; `V` fixes the timing at build time when it names one.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub struct TransmitSchedule {
+pub struct TransmitSchedule<V = AllVariants> {
+    /// As the parameters say (with a fixed `V`, equal to `V::TX_TIMING`).
     timing: TxTiming,
     /// [`TxTiming::Authors`]: a message is prepared and waits to be sent.
     prepared: bool,
@@ -42,19 +45,20 @@ pub struct TransmitSchedule {
     wait: u8,
     sent: u16,
     busy: u16,
+    _variants: PhantomData<V>,
 }
 
-impl TransmitSchedule {
+impl<V: Variants> TransmitSchedule<V> {
     /// A schedule whose first attempt is due `period` ticks after `start`
     /// (a period of 0 is taken as 1).
-    pub const fn new(period: u8, start: u32) -> TransmitSchedule {
+    pub const fn new(period: u8, start: u32) -> Self {
         Self::with_timing(TxTiming::Kilolib, period, start)
     }
 
     /// A schedule of the given timing. [`TxTiming::Kilolib`]: the first attempt is due
     /// `period` ticks after `start`. [`TxTiming::Authors`]: the first poll prepares at once
     /// (the authors' `last_broadcast_ticks` starts at 0).
-    pub const fn with_timing(timing: TxTiming, period: u8, start: u32) -> TransmitSchedule {
+    pub const fn with_timing(timing: TxTiming, period: u8, start: u32) -> Self {
         let period = if period == 0 { 1 } else { period };
         let last = match timing {
             TxTiming::Kilolib => start,
@@ -68,6 +72,15 @@ impl TransmitSchedule {
             wait: period,
             sent: 0,
             busy: 0,
+            _variants: PhantomData,
+        }
+    }
+
+    /// The timing in force: `V`'s when it fixes one (a constant the optimiser folds).
+    const fn timing(&self) -> TxTiming {
+        match V::TX_TIMING {
+            Some(t) => t,
+            None => self.timing,
         }
     }
 
@@ -80,7 +93,7 @@ impl TransmitSchedule {
     /// The runtime asks at tick `now` whether a frame is ready; [`TxTiming::Authors`] prepares
     /// one here when its period has passed. [`TxTiming::Kilolib`]: the same as [`Self::due`].
     pub fn poll(&mut self, now: u32) -> bool {
-        match self.timing {
+        match self.timing() {
             TxTiming::Kilolib => self.due(now),
             TxTiming::Authors => {
                 if !self.prepared && now.wrapping_sub(self.last) >= self.period as u32 {
@@ -95,7 +108,7 @@ impl TransmitSchedule {
     /// The frame went out at tick `now`: the next attempt is a full period later
     /// ([`TxTiming::Authors`]: a period after it was prepared).
     pub fn sent(&mut self, now: u32) {
-        if let TxTiming::Kilolib = self.timing {
+        if let TxTiming::Kilolib = self.timing() {
             self.last = now;
             self.wait = self.period;
         }
@@ -107,7 +120,7 @@ impl TransmitSchedule {
     /// message stays prepared). Returns the random delay (timer counts, 0..=255) kilolib puts
     /// before that next interrupt.
     pub fn busy<R: Rng + ?Sized>(&mut self, now: u32, rng: &mut R) -> u8 {
-        if let TxTiming::Kilolib = self.timing {
+        if let TxTiming::Kilolib = self.timing() {
             self.last = now;
             self.wait = 1;
         }
@@ -136,7 +149,7 @@ impl TransmitSchedule {
     }
 }
 
-impl StateDigest for TransmitSchedule {
+impl<V> StateDigest for TransmitSchedule<V> {
     fn digest(&self, d: &mut Digest) {
         let TransmitSchedule {
             timing,
@@ -146,6 +159,7 @@ impl StateDigest for TransmitSchedule {
             wait,
             sent,
             busy,
+            _variants,
         } = self;
         d.put(timing)
             .put(prepared)
@@ -164,7 +178,7 @@ mod tests {
 
     #[test]
     fn every_sixteenth_tick() {
-        let mut s = TransmitSchedule::new(KILOLIB_PERIOD_TICKS, 0);
+        let mut s: TransmitSchedule = TransmitSchedule::new(KILOLIB_PERIOD_TICKS, 0);
         let mut sends = 0u32;
         let mut last = 0;
         for now in 0..31 * 60 {
@@ -184,7 +198,7 @@ mod tests {
     #[test]
     fn busy_retries_next_tick_with_random_delay() {
         let mut rng = RobotRng::seed_from_u64(9);
-        let mut s = TransmitSchedule::new(16, 100);
+        let mut s: TransmitSchedule = TransmitSchedule::new(16, 100);
         assert!(!s.due(115));
         assert!(s.due(116));
         let mut delays = [0u16; 256];
@@ -203,7 +217,7 @@ mod tests {
     #[test]
     fn authors_timing_counts_from_preparation() {
         let mut rng = RobotRng::seed_from_u64(3);
-        let mut s = TransmitSchedule::with_timing(TxTiming::Authors, 16, 100);
+        let mut s: TransmitSchedule = TransmitSchedule::with_timing(TxTiming::Authors, 16, 100);
         assert!(s.poll(100), "the first poll prepares at once");
         // Busy for 7 ticks: stays prepared; sent at 107.
         for t in 100..107 {
@@ -225,7 +239,7 @@ mod tests {
 
     #[test]
     fn across_the_tick_wrap() {
-        let mut s = TransmitSchedule::new(16, u32::MAX - 5);
+        let mut s: TransmitSchedule = TransmitSchedule::new(16, u32::MAX - 5);
         assert!(!s.due(u32::MAX));
         assert!(!s.due(9));
         assert!(s.due(10));

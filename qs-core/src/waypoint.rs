@@ -48,8 +48,11 @@
 use rand_core::Rng;
 
 use crate::digest::{Digest, StateDigest};
-use crate::params::{RobotParams, WalkStyle, AUTHORS_ARC_TOGGLE_TICKS};
+use core::marker::PhantomData;
+
+use crate::params::{AllVariants, RobotParams, Variants, WalkStyle, AUTHORS_ARC_TOGGLE_TICKS};
 use crate::timeout::TICKS_PER_SECOND;
+use crate::wide::{mul_hi_u32, mul_u32};
 
 /// Heading sectors in a full turn.
 pub const SECTORS: u8 = 15;
@@ -67,8 +70,8 @@ const SIN_Q14: [i16; 15] = [
     -6664,
 ];
 /// tan(36 degrees) = 0.72654..., as TAN36_NUM / TAN36_DEN.
-const TAN36_NUM: i64 = 72_654;
-const TAN36_DEN: i64 = 100_000;
+const TAN36_NUM: u32 = 72_654;
+const TAN36_DEN: u32 = 100_000;
 
 /// The sector nearest to a binary angle (65536 = one turn, counter-clockwise from +x).
 pub const fn sector_from_binary_angle(angle: u16) -> u8 {
@@ -151,7 +154,7 @@ pub fn steer(dx: i32, dy: i32, sector: u8) -> Motion {
     // |dx|, |dy| <= 4000 and |c|, |s| <= 2^14: both fit i32 with room.
     let dot = dx * c + dy * sn;
     let cross = c * dy - sn * dx;
-    if dot > 0 && (cross.unsigned_abs() as i64) * TAN36_DEN <= TAN36_NUM * dot as i64 {
+    if dot > 0 && mul_u32(cross.unsigned_abs(), TAN36_DEN) <= mul_u32(TAN36_NUM, dot as u32) {
         Motion::Straight
     } else if cross >= 0 {
         Motion::Left
@@ -199,8 +202,8 @@ pub const fn distance_mm(dx: i32, dy: i32) -> u16 {
 
 /// A draw uniform in `lo..=hi` from one random word (multiply-shift; bias below 2^-20).
 fn uniform<R: Rng + ?Sized>(rng: &mut R, lo: u16, hi: u16) -> u16 {
-    let span = (hi - lo) as u64 + 1;
-    lo + ((rng.next_u32() as u64 * span) >> 32) as u16
+    let span = (hi - lo) as u32 + 1;
+    lo + mul_hi_u32(rng.next_u32(), span) as u16
 }
 
 /// The walk's constants, derived once from [`RobotParams`].
@@ -220,9 +223,10 @@ struct WalkConstants {
     give_up_q16: u32,
 }
 
-/// The random-waypoint walk of one robot: all its state, nothing of the hardware.
+/// The random-waypoint walk of one robot: all its state, nothing of the hardware. `V` fixes the
+/// walk at build time when it names one.
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
-pub struct RandomWaypoint {
+pub struct RandomWaypoint<V = AllVariants> {
     k: WalkConstants,
     pose: Option<Pose>,
     last_fix: u32,
@@ -238,13 +242,14 @@ pub struct RandomWaypoint {
     arc_switched: u32,
     state: WalkState,
     motion: Motion,
+    _variants: PhantomData<V>,
 }
 
-impl RandomWaypoint {
-    /// A walk waiting for its first fix. `params` must be validated (it is, via
-    /// [`crate::Behaviour::new`]); `arrival_floor_mm` raises the arrival tolerance to what
-    /// the position grid can resolve.
-    pub const fn new(params: &RobotParams, arrival_floor_mm: u16) -> RandomWaypoint {
+impl<V: Variants> RandomWaypoint<V> {
+    /// A walk waiting for its first fix. `params` must be validated, and with a fixed `V` their
+    /// walk must be `V`'s (both are, via [`crate::Behaviour::new`]); `arrival_floor_mm` raises the
+    /// arrival tolerance to what the position grid can resolve.
+    pub const fn new(params: &RobotParams, arrival_floor_mm: u16) -> Self {
         const fn min(a: u16, b: u16) -> u16 {
             if a < b {
                 a
@@ -297,6 +302,31 @@ impl RandomWaypoint {
             arc_switched: 0,
             state: WalkState::AwaitingFix,
             motion: Motion::Stop,
+            _variants: PhantomData,
+        }
+    }
+
+    /// The walk style: `V`'s when it fixes one (a constant the optimiser folds).
+    const fn style(&self) -> WalkStyle {
+        match V::WALK {
+            Some(w) => w.style,
+            None => self.k.style,
+        }
+    }
+
+    /// Kilo-ticks without a fix before the motors stop (0: never), folded like [`Self::style`].
+    const fn fix_timeout(&self) -> u16 {
+        match V::WALK {
+            Some(w) => w.fix_timeout_ticks,
+            None => self.k.fix_timeout,
+        }
+    }
+
+    /// The escape's bound in kilo-ticks (0: none), folded like [`Self::style`].
+    const fn escape_limit(&self) -> u16 {
+        match V::WALK {
+            Some(w) => w.escape_limit_ticks,
+            None => self.k.escape_limit,
         }
     }
 
@@ -343,11 +373,11 @@ impl RandomWaypoint {
     /// Give-up time for a leg of `d_mm`, kilo-ticks (rounded to nearest); the authors' walk
     /// truncates the distance to whole cm first.
     pub fn give_up_time(&self, d_mm: u16) -> u32 {
-        let d_mm = match self.k.style {
+        let d_mm = match self.style() {
             WalkStyle::Paper => d_mm,
             WalkStyle::Authors => d_mm / 10 * 10,
         };
-        let t = (d_mm as u64 * self.k.give_up_q16 as u64 + 0x8000) >> 16;
+        let t = (mul_u32(d_mm as u32, self.k.give_up_q16) + 0x8000) >> 16;
         if t > u32::MAX as u64 {
             u32::MAX
         } else {
@@ -400,7 +430,7 @@ impl RandomWaypoint {
             return WalkEvent::Arrived;
         }
         let d = distance_mm(dx, dy);
-        if let WalkStyle::Authors = self.k.style {
+        if let WalkStyle::Authors = self.style() {
             return self.authors_fix(pose, d, now, rng);
         }
         match self.state {
@@ -420,7 +450,7 @@ impl RandomWaypoint {
                     self.state = WalkState::Escaping;
                     self.peak_mm = d;
                     self.escape_start = now;
-                    self.motion = match (rng.next_u32() as u64 * 3) >> 32 {
+                    self.motion = match mul_hi_u32(rng.next_u32(), 3) {
                         0 => Motion::Left,
                         1 => Motion::Right,
                         _ => Motion::Straight,
@@ -437,7 +467,7 @@ impl RandomWaypoint {
 
     /// A new leg from `pose`; in the authors' walk an arc in progress goes on.
     fn new_leg_keeping_arc(&mut self, pose: Pose, now: u32) {
-        let arc = self.k.style == WalkStyle::Authors && self.state == WalkState::Escaping;
+        let arc = self.style() == WalkStyle::Authors && self.state == WalkState::Escaping;
         let motion = self.motion;
         self.start_leg(pose, now);
         if arc {
@@ -466,7 +496,7 @@ impl RandomWaypoint {
             return WalkEvent::None;
         }
         if d_cm > prev_cm {
-            let turn = match (rng.next_u32() as u64 * 3) >> 32 {
+            let turn = match mul_hi_u32(rng.next_u32(), 3) {
                 0 => Motion::Left,
                 1 => Motion::Right,
                 _ => Motion::Straight,
@@ -489,7 +519,7 @@ impl RandomWaypoint {
         if self.state == WalkState::AwaitingFix {
             return WalkEvent::None;
         }
-        if self.k.fix_timeout != 0 && now.wrapping_sub(self.last_fix) >= self.k.fix_timeout as u32 {
+        if self.fix_timeout() != 0 && now.wrapping_sub(self.last_fix) >= self.fix_timeout() as u32 {
             self.state = WalkState::AwaitingFix;
             self.motion = Motion::Stop;
             return WalkEvent::FixLost;
@@ -503,7 +533,7 @@ impl RandomWaypoint {
             return WalkEvent::GaveUp;
         }
         if self.state == WalkState::Escaping
-            && self.k.style == WalkStyle::Authors
+            && self.style() == WalkStyle::Authors
             && now.wrapping_sub(self.arc_switched) >= AUTHORS_ARC_TOGGLE_TICKS as u32
         {
             self.arc_switched = now;
@@ -514,8 +544,8 @@ impl RandomWaypoint {
             };
         }
         if self.state == WalkState::Escaping
-            && self.k.escape_limit != 0
-            && now.wrapping_sub(self.escape_start) >= self.k.escape_limit as u32
+            && self.escape_limit() != 0
+            && now.wrapping_sub(self.escape_start) >= self.escape_limit() as u32
         {
             let (dx, dy) = self.goal_vector(pose);
             self.state = WalkState::ToWaypoint;
@@ -584,7 +614,7 @@ impl StateDigest for WalkConstants {
     }
 }
 
-impl StateDigest for RandomWaypoint {
+impl<V> StateDigest for RandomWaypoint<V> {
     fn digest(&self, d: &mut Digest) {
         let RandomWaypoint {
             k,
@@ -600,6 +630,7 @@ impl StateDigest for RandomWaypoint {
             arc_switched,
             state,
             motion,
+            _variants,
         } = self;
         d.put(k)
             .put(pose)
