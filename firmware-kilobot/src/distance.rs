@@ -7,6 +7,9 @@
 //! b = t[i] - (t[i] - t[i-1]) i, computed here exactly in i32 and truncated toward zero, as
 //! kilolib's casts do (its `int` is 16 bits; i32 keeps extreme tables from
 //! wrapping). Results are clamped to 0..=255 (kilolib's u8 would wrap).
+// Only the probe-frames build estimates distances (the behaviour ignores them, see
+// `Runtime::on_frame`); the default build keeps just the amplitudes' type.
+#![cfg_attr(not(feature = "probe-frames"), allow(dead_code))]
 
 use crate::eeprom::{addr, Eeprom};
 

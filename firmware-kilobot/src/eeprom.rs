@@ -10,7 +10,9 @@ pub mod addr {
     pub const TURN_RIGHT: u16 = 0x09;
     pub const STRAIGHT_LEFT: u16 = 0x0C;
     pub const STRAIGHT_RIGHT: u16 = 0x14;
+    #[cfg_attr(not(feature = "probe-frames"), allow(dead_code))] // the distance tables
     pub const IR_LOW_GAIN: u16 = 0x20;
+    #[cfg_attr(not(feature = "probe-frames"), allow(dead_code))]
     pub const IR_HIGH_GAIN: u16 = 0x50;
     pub const TX_MASK: u16 = 0x90;
     pub const UID: u16 = 0xB0;
@@ -45,6 +47,7 @@ impl Eeprom {
     }
 
     /// Big-endian u16, as the distance tables are stored.
+    #[cfg_attr(not(feature = "probe-frames"), allow(dead_code))]
     pub fn read_u16_be(&self, address: u16) -> u16 {
         (u16::from(self.read(address)) << 8) | u16::from(self.read(address + 1))
     }

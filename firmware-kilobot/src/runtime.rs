@@ -9,7 +9,9 @@ use crate::ir_tx::{self, IrTransmitter};
 use crate::led::Led;
 use crate::motors::Motors;
 use crate::ohc::System;
-use crate::{distance, jump_to, params, probe, Robot};
+#[cfg(feature = "probe-frames")]
+use crate::distance;
+use crate::{jump_to, params, probe, Robot};
 use qs_core::behaviour::{DropReason, FrameOutcome};
 use qs_core::frame::{message_type, Frame};
 
@@ -153,10 +155,16 @@ impl Runtime {
         if raw.bytes[9] < message_type::SYSTEM_FIRST && self.state == State::Running && self.started
         {
             let robot = &mut *self.robot;
+            // The paper's protocols count every message heard and the behaviour ignores the
+            // distance, so only the probe-frames build (which records it) estimates it: the
+            // estimate's EEPROM reads cost 830 cycles a frame.
+            #[cfg(feature = "probe-frames")]
             let distance = distance::DistanceTables {
                 eeprom: &self.eeprom,
             }
             .estimate_mm(raw.amplitudes);
+            #[cfg(not(feature = "probe-frames"))]
+            let distance = 0;
             let now = self.clock.ticks();
             match robot.on_frame(&raw.bytes, distance, (), now) {
                 FrameOutcome::Dropped(DropReason::BadCrc) => probe::dropped(),
