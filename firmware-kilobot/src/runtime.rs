@@ -3,14 +3,14 @@
 
 use crate::calibration::CalibMotion;
 use crate::clock::Clock;
+#[cfg(feature = "probe-frames")]
+use crate::distance;
 use crate::eeprom::{Eeprom, RobotData};
 use crate::ir_rx;
 use crate::ir_tx::{self, IrTransmitter};
 use crate::led::Led;
 use crate::motors::Motors;
 use crate::ohc::System;
-#[cfg(feature = "probe-frames")]
-use crate::distance;
 use crate::{jump_to, params, probe, Robot};
 use qs_core::behaviour::{DropReason, FrameOutcome};
 use qs_core::frame::{message_type, Frame};

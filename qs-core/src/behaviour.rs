@@ -794,4 +794,117 @@ mod tests {
         assert_ne!(sink.rng, RobotRng::seed_from_u64(5));
         assert_ne!(sink.rng, RobotRng::seed_from_u64(5 ^ TX_SEED_SALT));
     }
+
+    /// The firmware's fixed variants: the authors' walk, kilolib's timing.
+    #[derive(Clone, Debug, Hash)]
+    struct AuthorsKilolib;
+
+    impl Variants for AuthorsKilolib {
+        const WALK: Option<crate::params::WalkParams> = Some(crate::params::WalkParams::AUTHORS);
+        const TX_TIMING: Option<TxTiming> = Some(TxTiming::Kilolib);
+    }
+
+    fn params(walk: crate::params::WalkParams, tx_timing: TxTiming) -> RobotParams {
+        use crate::params::{Arena, MotorCalibration};
+        use crate::quorum::QuorumRule;
+        let time_base = TimeBase { bits: 15, shift: 3 };
+        RobotParams {
+            uid: 3,
+            committed: false,
+            arena: Arena {
+                width_mm: 600,
+                height_mm: 600,
+            },
+            protocol: ProtocolConfig {
+                protocol: Protocol::AnT {
+                    mean: crate::timeout::TimeoutMean::from_seconds(60, time_base).unwrap(),
+                },
+                time_base,
+            },
+            buffer_capacity: 8,
+            threshold: Threshold::from_percent(50).unwrap(),
+            rule: QuorumRule::PAPER,
+            motors: MotorCalibration::TYPICAL,
+            walk,
+            tx_period_ticks: 16,
+            tx_timing,
+        }
+    }
+
+    /// A build of fixed variants runs exactly as the run-time choice of the same ones (same
+    /// state digest after ticks, quorum frames, position fixes that push the robot back and
+    /// broadcasts), and refuses parameters naming others.
+    #[test]
+    fn fixed_variants_equal_the_run_time_choice() {
+        use crate::ark::IndividualFix;
+        use crate::params::WalkParams;
+        type Fixed = Behaviour<SingleSensor<u16, 8>, (), AuthorsKilolib>;
+        type Any = Behaviour<SingleSensor<u16, 8>, ()>;
+        let p = params(WalkParams::AUTHORS, TxTiming::Kilolib);
+        let mut fixed = Fixed::new_single(p, 11, 5).unwrap();
+        let mut any = Any::new_single(p, 11, 5).unwrap();
+        let digest = |d: &dyn Fn(&mut Digest)| {
+            let mut g = Digest::new();
+            d(&mut g);
+            g.finish()
+        };
+        let mut x: u32 = 0x9E37_79B9;
+        for now in 5..4000u32 {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            fixed.on_tick(now);
+            any.on_tick(now);
+            if x.is_multiple_of(3) {
+                let q = QuorumMessage {
+                    committed: x & 8 != 0,
+                }
+                .encode();
+                assert_eq!(
+                    fixed.on_frame(q.bytes(), 0, (), now),
+                    any.on_frame(q.bytes(), 0, (), now)
+                );
+            }
+            if now.is_multiple_of(10) {
+                // Fixes wandering around the arena: the walk arrives, gives up and is pushed.
+                let fix = IndividualFix::quantise(
+                    3,
+                    (x >> 8) as u16 % 600,
+                    (x >> 20) as u16 % 600,
+                    x as u16,
+                )
+                .frame()
+                .unwrap();
+                assert_eq!(
+                    fixed.on_frame(fix.bytes(), 0, (), now),
+                    any.on_frame(fix.bytes(), 0, (), now)
+                );
+            }
+            assert_eq!(fixed.poll_transmit(now), any.poll_transmit(now));
+            if fixed.transmit_due(now) {
+                fixed.on_transmitted(now);
+                any.on_transmitted(now);
+            }
+            assert_eq!(fixed.motors(), any.motors(), "tick {now}");
+            assert_eq!(fixed.walk_state(), any.walk_state(), "tick {now}");
+            assert_eq!(
+                digest(&|g| fixed.digest(g)),
+                digest(&|g| any.digest(g)),
+                "tick {now}"
+            );
+        }
+        assert!(fixed.transmit().sent_count() > 100);
+        assert!(fixed.counters().ark_applied > 100);
+        let paper = params(WalkParams::PAPER, TxTiming::Kilolib);
+        assert_eq!(
+            Fixed::new_single(paper, 1, 0).err(),
+            Some(ParamError::NotLinked { field: "walk" })
+        );
+        let authors_timing = params(WalkParams::AUTHORS, TxTiming::Authors);
+        assert_eq!(
+            fixed.restart(authors_timing, 1, 0),
+            Err(ParamError::NotLinked { field: "tx_timing" })
+        );
+        assert!(Any::new_single(paper, 1, 0).is_ok());
+    }
 }

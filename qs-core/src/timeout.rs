@@ -141,7 +141,7 @@ pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &
     }
     let e = neg_ln_uniform(rng.next_u32()).to_bits(); // Q16.16
     let m = mean.0.to_bits(); // Q24.8
-    // Q40.24 product, rounded to units. Fits: e < 2^21, m < 2^32.
+                              // Q40.24 product, rounded to units. Fits: e < 2^21, m < 2^32.
     let units = (mul_u32(e, m) + (1 << 23)) >> 24;
     let max = base.max_units() as u64;
     if units > max {
@@ -213,7 +213,11 @@ mod tests {
     fn neg_ln_equals_the_reference_everywhere() {
         for m in 0..1u32 << 24 {
             let word = (m << 8) | (m & 0xFF);
-            assert_eq!(neg_ln_uniform(word), neg_ln_reference(word), "word {word:#x}");
+            assert_eq!(
+                neg_ln_uniform(word),
+                neg_ln_reference(word),
+                "word {word:#x}"
+            );
         }
     }
 

@@ -21,8 +21,8 @@ pub const fn mul_u32(a: u32, b: u32) -> u64 {
 /// the same values would call `__mulsi3` (32 x 32 bits).
 #[inline]
 pub const fn mul_u16(a: u16, b: u16) -> u32 {
-    let (a0, a1) = ((a & 0xFF) as u16, a >> 8);
-    let (b0, b1) = ((b & 0xFF) as u16, b >> 8);
+    let (a0, a1) = (a & 0xFF, a >> 8);
+    let (b0, b1) = (b & 0xFF, b >> 8);
     let mid = (a0 * b1) as u32 + (a1 * b0) as u32;
     (((a1 * b1) as u32) << 16) + (mid << 8) + (a0 * b0) as u32
 }
@@ -49,8 +49,19 @@ mod tests {
     /// Corner values and a spread of others, against the `u64` product.
     #[test]
     fn equals_u64_arithmetic() {
-        let mut values = [0u32, 1, 2, 3, 0xFFFF, 0x1_0000, 0x1_0001, 0x7FFF_FFFF, 0x8000_0000, u32::MAX]
-            .to_vec();
+        let mut values = [
+            0u32,
+            1,
+            2,
+            3,
+            0xFFFF,
+            0x1_0000,
+            0x1_0001,
+            0x7FFF_FFFF,
+            0x8000_0000,
+            u32::MAX,
+        ]
+        .to_vec();
         let mut x: u32 = 0x1234_5678;
         for _ in 0..2000 {
             x ^= x << 13;

@@ -34,11 +34,10 @@ fn no_panic_path_is_linked() {
     );
 }
 
-/// The default image's flash bound. Issue 12's target is 16 KiB, which the image met (16,074 B)
-/// before the parity work linked both walks (the walk style is a run-time parameter), the
-/// authors' transmit timing and individual ARK fixes into it: 17,582 B now. This bound keeps it
-/// from growing further until the walk style is chosen at build time.
-const DEFAULT_IMAGE_TARGET: u64 = 18 * 1024;
+/// The default image's flash bound: issue 12's 16 KiB. The build links only its own walk and
+/// transmit timing (`qs_core::Variants`) and estimates distances only in the probe-frames build:
+/// 16,232 B.
+const DEFAULT_IMAGE_TARGET: u64 = 16 * 1024;
 
 #[test]
 fn flash_image_ends_where_kilolibs_boot_lands_and_within_its_bound() {
