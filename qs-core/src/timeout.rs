@@ -85,8 +85,9 @@ impl TimeoutMean {
     }
 }
 
-/// ln 2 in Q16.16, as `fixed` rounds it (0xB172).
+/// ln 2 in Q16.16, as `fixed` rounds it (0xB172, below 2^16).
 const LN_2_Q16: u32 = U16F16::LN_2.to_bits();
+const _: () = assert!(LN_2_Q16 < 1 << 16);
 
 /// -ln(U) for U = (m + 1/2) / 2^24, where m is the top 24 bits of a random word.
 ///
@@ -117,7 +118,7 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
         // y^2 in Q2.30, in [2^30, 2^32): at or above 2 (bit 31 set) it is halved, and that
         // halving is the next bit of the logarithm. Either way the new y is y^2's 16 bits
         // from bit 16 or from bit 15.
-        let square = mul_u16(y, y);
+        let square = square_u16(y);
         let high = (square >> 16) as u16;
         frac <<= 1;
         if high >= 1 << 15 {
@@ -130,8 +131,19 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
     }
     // -log2(U) = 25 - log2(x), in Q16.16 (below 2^21).
     let neg_log2_u = (25u32 << 16) - ((n << 16) | frac as u32);
-    // Times ln 2, truncated as `fixed` multiplies; below 2^21, so it never saturates.
-    U16F16::from_bits((mul_u32(neg_log2_u, LN_2_Q16) >> 16) as u32)
+    // Times ln 2, truncated as `fixed` multiplies; below 2^21, so it never saturates. In two
+    // 16-bit halves: (lo + hi 2^16) ln2 >> 16 = (lo ln2 >> 16) + hi ln2, exactly.
+    let (lo, hi) = (neg_log2_u as u16, (neg_log2_u >> 16) as u16);
+    let ln_2 = LN_2_Q16 as u16;
+    U16F16::from_bits((mul_u16(lo, ln_2) >> 16) + mul_u16(hi, ln_2))
+}
+
+/// `y * y` from three byte products (the AVR's `mul` instruction), inlined in the 16 squarings
+/// of [`neg_ln_uniform`].
+#[inline]
+fn square_u16(y: u16) -> u32 {
+    let (h, l) = (y >> 8, y & 0xFF);
+    (((h * h) as u32) << 16) + (((h * l) as u32) << 9) + (l * l) as u32
 }
 
 /// A timeout drawn from Exp(mean), rounded to whole units, saturated at `base.max_units()`.

@@ -18,8 +18,8 @@ pub const fn mul_u32(a: u32, b: u32) -> u64 {
 }
 
 /// `a * b` from four byte products: the AVR's `mul` instruction, where a `u32` product of
-/// the same values would call `__mulsi3` (32 x 32 bits).
-#[inline]
+/// the same values would call `__mulsi3` (32 x 32 bits). One copy, for flash.
+#[inline(never)]
 pub const fn mul_u16(a: u16, b: u16) -> u32 {
     let (a0, a1) = (a & 0xFF, a >> 8);
     let (b0, b1) = (b & 0xFF, b >> 8);
