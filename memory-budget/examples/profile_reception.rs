@@ -1,0 +1,106 @@
+//! Where `Runtime::on_frame`'s cycles go: runs the ELF in simavr, injects 200 quorum frames
+//! and attributes every instruction's cycles inside each `on_frame` run to the function whose
+//! symbol holds its address (unnamed assembly shows as `?address`); prints the mean per frame.
+//! A development aid behind the README's breakdown, not a test.
+//!
+//!     cargo run --release -p memory-budget --example profile_reception -- ELF
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use qs_core::frame::QuorumMessage;
+use simavr_kilobot::waveform::{self, ohc};
+use simavr_kilobot::{EepromImage, Kilobot};
+
+fn main() {
+    let elf = std::env::args().nth(1).unwrap();
+    let nm = std::process::Command::new("avr-nm")
+        .args(["-S", "-C", "--size-sort", &elf])
+        .output()
+        .unwrap();
+    let mut syms: Vec<(u32, u32, String)> = Vec::new();
+    for line in String::from_utf8_lossy(&nm.stdout).lines() {
+        let mut it = line.splitn(4, ' ');
+        let (a, s, t, n) = (
+            it.next().unwrap(),
+            it.next().unwrap(),
+            it.next().unwrap(),
+            it.next().unwrap_or(""),
+        );
+        if t.eq_ignore_ascii_case("t") {
+            syms.push((
+                u32::from_str_radix(a, 16).unwrap(),
+                u32::from_str_radix(s, 16).unwrap(),
+                n.to_string(),
+            ));
+        }
+    }
+    let name_of = |pc: u32| -> String {
+        for (a, s, n) in &syms {
+            if pc >= *a && pc < a + s {
+                return n.chars().take(90).collect();
+            }
+        }
+        format!("?{pc:#x}")
+    };
+    let mut kb = Kilobot::load(Path::new(&elf), &EepromImage::calibrated(7)).unwrap();
+    let (entry, size) = kb.function_containing("Runtime8on_frame").unwrap();
+    kb.run_ms(200);
+    let end = kb.inject_frame_now(&ohc(0x88, [0; 9]));
+    kb.run_until(end + 300_000);
+    let mut per: BTreeMap<String, u64> = BTreeMap::new();
+    let mut x = 99u64;
+    let frames = 200;
+    let mut worst = 0;
+    for _ in 0..frames {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        let frame = *QuorumMessage {
+            committed: x & 1 == 1,
+        }
+        .encode()
+        .bytes();
+        let end = kb.inject_frame_now(&frame);
+        let stop = end + 2 * waveform::FRAME_CYCLES;
+        // wait for entry
+        while kb.cycle() < stop && kb.pc() != entry {
+            kb.step();
+        }
+        if kb.pc() != entry {
+            continue;
+        }
+        let start = kb.cycle();
+        let sp0 = kb.read_data(0x5D, 2);
+        let sp0 = u16::from(sp0[0]) | (u16::from(sp0[1]) << 8);
+        loop {
+            let pc = kb.pc();
+            let c = kb.cycle();
+            kb.step();
+            *per.entry(name_of(pc)).or_default() += kb.cycle() - c;
+            let sp = kb.read_data(0x5D, 2);
+            let sp = u16::from(sp[0]) | (u16::from(sp[1]) << 8);
+            // returned from on_frame: SP above the entry SP and pc outside
+            if sp > sp0
+                && !(pc >= entry && pc < entry + size as u32)
+                && (kb.pc() < entry || kb.pc() >= entry + size as u32)
+            {
+                let pcn = kb.pc();
+                if !(syms
+                    .iter()
+                    .any(|(a, s, _)| pcn >= *a && pcn < a + s && name_of(pcn).contains("on_frame")))
+                {
+                    break;
+                }
+            }
+        }
+        worst = worst.max(kb.cycle() - start);
+        kb.run_until(stop);
+    }
+    let mut v: Vec<_> = per.into_iter().collect();
+    v.sort_by_key(|e| std::cmp::Reverse(e.1));
+    let total: u64 = v.iter().map(|e| e.1).sum();
+    println!("total per frame {} worst {}", total / frames, worst);
+    for (n, c) in v.iter().take(25) {
+        println!("{:8} {}", c / frames, n);
+    }
+}
