@@ -113,19 +113,18 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
     // either way.
     let mut y = (normalised >> 9) as u16;
     let mut frac: u16 = 0;
-    let mut i = 0;
+    let mut i: u8 = 0;
     while i < 16 {
         // y^2 in Q2.30, in [2^30, 2^32): at or above 2 (bit 31 set) it is halved, and that
         // halving is the next bit of the logarithm. Either way the new y is y^2's 16 bits
         // from bit 16 or from bit 15.
-        let square = square_u16(y);
-        let high = (square >> 16) as u16;
+        let (high, bit_15) = square_top_u16(y);
         frac <<= 1;
         if high >= 1 << 15 {
             y = high;
             frac |= 1;
         } else {
-            y = (high << 1) | ((square as u16) >> 15);
+            y = (high << 1) | bit_15;
         }
         i += 1;
     }
@@ -138,12 +137,22 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
     U16F16::from_bits((mul_u16(lo, ln_2) >> 16) + mul_u16(hi, ln_2))
 }
 
-/// `y * y` from three byte products (the AVR's `mul` instruction), inlined in the 16 squarings
-/// of [`neg_ln_uniform`].
+/// Bits 16-31 and bit 15 of `y * y`, in `u16` arithmetic from three byte products (the AVR's
+/// `mul`), inlined in the 16 squarings of [`neg_ln_uniform`].
+///
+/// With y = 256 h + l: y^2 = 2^16 h^2 + 2^9 hl + l^2 = 2^16 h^2 + 2^8 (2a + b) + (l^2 mod 2^8),
+/// where a = hl + (l^2 >> 9) (at most 65,152) and b is bit 8 of l^2. 2a + b is odd only through
+/// b, so it crosses no multiple of 2^7 that 2a does not: its bits from 8 on are a >> 7 and its
+/// bit 7 is bit 6 of a. A test checks every y against the 32-bit square.
 #[inline]
-fn square_u16(y: u16) -> u32 {
-    let (h, l) = (y >> 8, y & 0xFF);
-    (((h * h) as u32) << 16) + (((h * l) as u32) << 9) + (l * l) as u32
+fn square_top_u16(y: u16) -> (u16, u16) {
+    let (h, l) = ((y >> 8) as u8, y as u8);
+    let l_squared_high = ((l as u16 * l as u16) >> 8) as u8;
+    let a = h as u16 * l as u16 + (l_squared_high >> 1) as u16;
+    let (a_high, a_low) = ((a >> 8) as u8, a as u8);
+    // a >> 7 from its bytes, and its bit 6.
+    let a_shifted = ((a_high as u16) << 1) | (a_low >> 7) as u16;
+    (h as u16 * h as u16 + a_shifted, ((a_low >> 6) & 1) as u16)
 }
 
 /// A timeout drawn from Exp(mean), rounded to whole units, saturated at `base.max_units()`.
@@ -151,13 +160,13 @@ pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &
     if mean.is_zero() {
         return 0;
     }
-    let e = neg_ln_uniform(rng.next_u32()).to_bits(); // Q16.16
+    let e = neg_ln_uniform(rng.next_u32()).to_bits(); // Q16.16, below 2^21
     let m = mean.0.to_bits(); // Q24.8
-                              // Q40.24 product, rounded to units. Fits: e < 2^21, m < 2^32.
+                              // The Q40.24 product, rounded to units: below 2^53, exact in u64.
     let units = (mul_u32(e, m) + (1 << 23)) >> 24;
-    let max = base.max_units() as u64;
-    if units > max {
-        max as u16
+    let max = base.max_units();
+    if units > max as u64 {
+        max
     } else {
         units as u16
     }
@@ -233,16 +242,26 @@ mod tests {
         }
     }
 
+    #[test]
+    fn square_top_equals_the_32_bit_square() {
+        for y in 1u16 << 15..=u16::MAX {
+            let square = y as u32 * y as u32;
+            let expected = ((square >> 16) as u16, ((square >> 15) & 1) as u16);
+            assert_eq!(square_top_u16(y), expected, "y {y}");
+        }
+    }
+
     /// sample_timeout's product against u64 arithmetic, over draws and means.
     #[test]
     fn timeout_product_equals_u64_arithmetic() {
         let mut rng = XorShiftRng::seed_from_u64(21);
-        for seconds in [1u16, 60, 600, 65_535] {
-            for shift in [0u8, 3, 5] {
-                let base = TimeBase { bits: 15, shift };
+        for seconds in [1u16, 2, 30, 60, 120, 600, 4_000, 65_535] {
+            for (bits, shift) in [(15u8, 0u8), (15, 3), (15, 5), (8, 5), (7, 0), (1, 0)] {
+                let base = TimeBase { bits, shift };
                 let mean = TimeoutMean::from_seconds(seconds, base).unwrap();
-                for _ in 0..20_000 {
-                    let word = rng.next_u32();
+                let extremes = [0u32, 0xFF, 0x100, 0x1FF, 0xFFFF, 1 << 31, u32::MAX];
+                for i in 0..20_000 + extremes.len() {
+                    let word = extremes.get(i).copied().unwrap_or_else(|| rng.next_u32());
                     let e = neg_ln_reference(word).to_bits() as u64;
                     let units = (e * mean.0.to_bits() as u64 + (1 << 23)) >> 24;
                     let expected = units.min(base.max_units() as u64) as u16;
