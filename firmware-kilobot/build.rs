@@ -97,6 +97,47 @@ fn main() {
     };
     writeln!(out, "pub const WALK: WalkParams = {walk_expr};").unwrap();
     writeln!(out, "pub const TX_TIMING: TxTiming = {timing_expr};").unwrap();
+    if env::var_os("CARGO_FEATURE_SEND_MESSAGES").is_some() {
+        write_tx_messages(&mut out);
+    }
     let path = std::path::Path::new(&env::var("OUT_DIR").unwrap()).join("params.rs");
     std::fs::write(path, out).unwrap();
+}
+
+/// Feature `send-messages`: the messages of the file `QS_TX_MESSAGES` as `TX_MESSAGES`.
+fn write_tx_messages(out: &mut String) {
+    println!("cargo:rerun-if-env-changed=QS_TX_MESSAGES");
+    let Ok(path) = env::var("QS_TX_MESSAGES") else {
+        eprintln!("error: feature send-messages needs QS_TX_MESSAGES (a messages file)");
+        std::process::exit(1);
+    };
+    println!("cargo:rerun-if-changed={path}");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        eprintln!("error: QS_TX_MESSAGES={path:?}: {e}");
+        std::process::exit(1);
+    });
+    let mut messages = Vec::new();
+    for line in text.lines() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let bytes: Result<Vec<u8>, _> = line
+            .split_whitespace()
+            .map(|x| u8::from_str_radix(x, 16))
+            .collect();
+        match bytes {
+            Ok(b) if b.len() == 10 => messages.push(b),
+            _ => {
+                eprintln!("error: QS_TX_MESSAGES: {line:?} is not 10 hex bytes");
+                std::process::exit(1);
+            }
+        }
+    }
+    writeln!(
+        out,
+        "pub const TX_MESSAGES: [[u8; 10]; {}] = {messages:?};",
+        messages.len()
+    )
+    .unwrap();
 }

@@ -102,6 +102,8 @@ fn main() -> ! {
         calib_applied: None,
         calib_spin_until: 0,
         run_requested: false,
+        #[cfg(feature = "send-messages")]
+        test_messages_sent: 0,
     };
     probe::boot(
         rt.data.uid,

@@ -49,6 +49,9 @@ pub(crate) struct Runtime {
     /// RUN arrived: start from `step`, not from inside `on_frame`, so that building the
     /// behaviour (the deepest stack of the firmware) does not sit on top of `on_frame`'s frame.
     pub(crate) run_requested: bool,
+    /// Feature `send-messages`: how many of `QS_TX_MESSAGES` went out.
+    #[cfg(feature = "send-messages")]
+    pub(crate) test_messages_sent: u8,
 }
 
 impl Runtime {
@@ -104,11 +107,20 @@ impl Runtime {
         if new_tick {
             robot.on_tick(now);
             if robot.poll_transmit(now) && !self.rx.busy() {
+                #[cfg(not(feature = "send-messages"))]
                 let frame: Frame = robot.message();
+                #[cfg(feature = "send-messages")]
+                let Some(frame) = test_message(self.test_messages_sent) else {
+                    return;
+                };
                 match self.tx.send(frame.bytes()) {
                     Ok(()) => {
                         robot.on_transmitted(now);
                         probe::sent();
+                        #[cfg(feature = "send-messages")]
+                        {
+                            self.test_messages_sent += 1;
+                        }
                     }
                     Err(ir_tx::Busy) => {
                         let delay = robot.on_channel_busy(now);
@@ -205,4 +217,14 @@ impl Runtime {
             System::Ignored => {}
         }
     }
+}
+
+/// Feature `send-messages`: message `index` of `QS_TX_MESSAGES`, CRC computed; `None` once all
+/// went out (the test build then returns before the motors and LED, which it does not need).
+#[cfg(feature = "send-messages")]
+fn test_message(index: u8) -> Option<Frame> {
+    let m = params::TX_MESSAGES.get(index as usize)?;
+    let mut data = [0u8; 9];
+    data.copy_from_slice(&m[..9]);
+    Some(Frame::new(data, m[9]))
 }

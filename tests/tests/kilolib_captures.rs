@@ -2,7 +2,9 @@
 //! program's transmitted edges, checked against this project's model of kilolib's timing and
 //! decoded by the firmware's receiver at random phases.
 
-use integration_tests::firmware::{default_elf, repo_root, TICK_CYCLES};
+use integration_tests::firmware::{
+    boot, build, default_elf, probe, repo_root, start_running, TICK_CYCLES,
+};
 use simavr_kilobot::waveform::{self, decode, frame_pulses};
 use simavr_kilobot::{EepromImage, Kilobot, PinEdge};
 
@@ -107,5 +109,47 @@ fn the_firmware_decodes_every_captured_kilolib_frame_at_50_random_phases() {
                 );
             }
         }
+    }
+}
+
+/// Our transmitter against kilolib's directly: the `send-messages` build broadcasts the
+/// messages of `messages.txt` one per transmit slot, and the edges of each (on PB0, cycles from
+/// its first rising edge) equal kilolib's captured edges of the same message cycle for cycle.
+#[test]
+fn the_firmwares_transmitter_equals_kilolibs_capture_cycle_for_cycle() {
+    let messages = repo_root().join("tests/data/kilolib/messages.txt");
+    let elf = build(
+        "send-messages",
+        &[
+            ("FIRMWARE_FEATURES", "send-messages"),
+            ("QS_TX_MESSAGES", messages.to_str().unwrap()),
+        ],
+    );
+    let caps = captures();
+    let mut kb = boot(&elf, &EepromImage::calibrated(1).tx_mask(0b0000_0001));
+    assert!(start_running(&mut kb), "RUN did not start the robot");
+    // One message per 16-tick slot, and room for a late first one.
+    kb.run_cycles((caps.len() as u64 + 2) * 16 * TICK_CYCLES);
+    assert_eq!(probe(&kb).sent as usize, caps.len(), "messages sent");
+    // Frames are a slot (16 ticks) apart, a frame's edges within 35,000 cycles.
+    let mut frames: Vec<Vec<PinEdge>> = Vec::new();
+    for e in kb.pin_edges('B', 0) {
+        match frames.last_mut() {
+            Some(f) if e.cycle - f.last().unwrap().cycle < 100_000 => f.push(e),
+            _ => frames.push(vec![e]),
+        }
+    }
+    assert_eq!(frames.len(), caps.len(), "frames on PB0");
+    for (i, (ours, theirs)) in frames.iter().zip(&caps).enumerate() {
+        let first = ours.iter().find(|e| e.high).expect("a rising edge").cycle;
+        let relative: Vec<PinEdge> = ours
+            .iter()
+            .map(|e| PinEdge {
+                cycle: e.cycle - first,
+                ..*e
+            })
+            .collect();
+        assert_eq!(relative.len(), theirs.len(), "message {i}: edge count");
+        assert_eq!(&relative, theirs, "message {i}: edges");
     }
 }
