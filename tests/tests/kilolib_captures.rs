@@ -153,3 +153,30 @@ fn the_firmwares_transmitter_equals_kilolibs_capture_cycle_for_cycle() {
         assert_eq!(&relative, theirs, "message {i}: edges");
     }
 }
+
+/// kilolib's receiver against our transmitter: `rx-decodes.csv` records what kilolib's
+/// `kl_rx.c` decoded, in simavr, from the `send-messages` build broadcasting the messages of
+/// `messages.txt` that kilolib hands to a program (types below 0x80; it acts on system messages
+/// itself). Every one arrived, in order, each byte and the CRC as sent.
+#[test]
+fn kilolibs_receiver_decoded_every_frame_of_ours_correctly() {
+    let sent: Vec<[u8; 12]> = messages().into_iter().filter(|m| m[9] < 0x80).collect();
+    assert!(sent.len() >= 9);
+    let text =
+        std::fs::read_to_string(repo_root().join("tests/data/kilolib/rx-decodes.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("message,bytes"));
+    let decoded: Vec<[u8; 12]> = lines
+        .enumerate()
+        .map(|(i, l)| {
+            let (index, bytes) = l.split_once(',').unwrap();
+            assert_eq!(index.parse::<usize>().unwrap(), i);
+            let b: Vec<u8> = bytes
+                .split_whitespace()
+                .map(|x| u8::from_str_radix(x, 16).unwrap())
+                .collect();
+            b.try_into().unwrap()
+        })
+        .collect();
+    assert_eq!(decoded, sent);
+}
