@@ -906,5 +906,8 @@ mod tests {
             Err(ParamError::NotLinked { field: "tx_timing" })
         );
         assert!(Any::new_single(paper, 1, 0).is_ok());
+        // A path naming the sink and tag only takes the default, every variant (the fuzz
+        // target's spelling).
+        assert!(Behaviour::<SingleSensor<u16, 8>, ()>::new_single(paper, 1, 0).is_ok());
     }
 }
