@@ -417,6 +417,14 @@ impl Kilobot {
             .map(|&(_, a, s)| (a, s))
     }
 
+    /// The (mangled) name of the function symbol holding flash byte address `address`.
+    pub fn function_at(&self, address: u32) -> Option<&str> {
+        self.symbols
+            .iter()
+            .find(|(_, a, s)| *a < 0x80_0000 && (*a..*a + *s as u32).contains(&address))
+            .map(|(n, _, _)| n.as_str())
+    }
+
     /// Every pin / LED-DDR change so far.
     pub fn edges(&self) -> &[PinEdge] {
         &self.log

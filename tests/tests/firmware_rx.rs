@@ -108,14 +108,14 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
         }
     }
     // The main loop's interrupt-free sections (not the transmitter's, not interrupt handlers).
-    let longest_main_off = kb
+    let (longest_main_off, longest_off_at) = kb
         .interrupts_off_spans()
         .iter()
         .filter(|&&(_, _, pc)| pc >= 0x68)
-        .map(|&(from, to, _)| to - from)
-        .filter(|&len| len < 2_000)
+        .map(|&(from, to, pc)| (to - from, pc))
+        .filter(|&(len, _)| len < 2_000)
         .max()
-        .unwrap_or(0);
+        .unwrap_or((0, 0));
     let tick_len = tick_handler_length(&kb, &a);
     println!(
         "all-ones frame, each of its {} edges {} ways against the tick interrupt ({measured} frames, {skipped} skipped for the robot's own transmission):",
@@ -123,7 +123,7 @@ fn every_edge_is_serviced_within_200_cycles_with_the_tick_interrupt_at_the_worst
         9
     );
     println!("  edge to TCNT1 read: worst {worst_read} cycles; edge to end of handler: worst {worst_handled} cycles (edge {}, {} cycles after the tick interrupt began)", worst_at.0, worst_at.1);
-    println!("  tick interrupt: {tick_len} cycles; longest interrupt-free section of the main loop: {longest_main_off} cycles");
+    println!("  tick interrupt: {tick_len} cycles; longest interrupt-free section of the main loop: {longest_main_off} cycles (from {longest_off_at:#x}, {})", kb.function_at(longest_off_at).unwrap_or("?"));
     // By kind of edge.
     let last = rises.len() - 1;
     let kind = |i: usize| match i {
