@@ -2,7 +2,9 @@
 //! program's transmitted edges, checked against this project's model of kilolib's timing and
 //! decoded by the firmware's receiver at random phases.
 
-use integration_tests::firmware::{default_elf, repo_root, TICK_CYCLES};
+use integration_tests::firmware::{
+    boot, build, default_elf, probe, repo_root, start_running, TICK_CYCLES,
+};
 use simavr_kilobot::waveform::{self, decode, frame_pulses};
 use simavr_kilobot::{EepromImage, Kilobot, PinEdge};
 
@@ -108,4 +110,73 @@ fn the_firmware_decodes_every_captured_kilolib_frame_at_50_random_phases() {
             }
         }
     }
+}
+
+/// Our transmitter against kilolib's directly: the `send-messages` build broadcasts the
+/// messages of `messages.txt` one per transmit slot, and the edges of each (on PB0, cycles from
+/// its first rising edge) equal kilolib's captured edges of the same message cycle for cycle.
+#[test]
+fn the_firmwares_transmitter_equals_kilolibs_capture_cycle_for_cycle() {
+    let messages = repo_root().join("tests/data/kilolib/messages.txt");
+    let elf = build(
+        "send-messages",
+        &[
+            ("FIRMWARE_FEATURES", "send-messages"),
+            ("QS_TX_MESSAGES", messages.to_str().unwrap()),
+        ],
+    );
+    let caps = captures();
+    let mut kb = boot(&elf, &EepromImage::calibrated(1).tx_mask(0b0000_0001));
+    assert!(start_running(&mut kb), "RUN did not start the robot");
+    // One message per 16-tick slot, and room for a late first one.
+    kb.run_cycles((caps.len() as u64 + 2) * 16 * TICK_CYCLES);
+    assert_eq!(probe(&kb).sent as usize, caps.len(), "messages sent");
+    // Frames are a slot (16 ticks) apart, a frame's edges within 35,000 cycles.
+    let mut frames: Vec<Vec<PinEdge>> = Vec::new();
+    for e in kb.pin_edges('B', 0) {
+        match frames.last_mut() {
+            Some(f) if e.cycle - f.last().unwrap().cycle < 100_000 => f.push(e),
+            _ => frames.push(vec![e]),
+        }
+    }
+    assert_eq!(frames.len(), caps.len(), "frames on PB0");
+    for (i, (ours, theirs)) in frames.iter().zip(&caps).enumerate() {
+        let first = ours.iter().find(|e| e.high).expect("a rising edge").cycle;
+        let relative: Vec<PinEdge> = ours
+            .iter()
+            .map(|e| PinEdge {
+                cycle: e.cycle - first,
+                ..*e
+            })
+            .collect();
+        assert_eq!(relative.len(), theirs.len(), "message {i}: edge count");
+        assert_eq!(&relative, theirs, "message {i}: edges");
+    }
+}
+
+/// kilolib's receiver against our transmitter: `rx-decodes.csv` records what kilolib's
+/// `kl_rx.c` decoded, in simavr, from the `send-messages` build broadcasting the messages of
+/// `messages.txt` that kilolib hands to a program (types below 0x80; it acts on system messages
+/// itself). Every one arrived, in order, each byte and the CRC as sent.
+#[test]
+fn kilolibs_receiver_decoded_every_frame_of_ours_correctly() {
+    let sent: Vec<[u8; 12]> = messages().into_iter().filter(|m| m[9] < 0x80).collect();
+    assert!(sent.len() >= 9);
+    let text =
+        std::fs::read_to_string(repo_root().join("tests/data/kilolib/rx-decodes.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("message,bytes"));
+    let decoded: Vec<[u8; 12]> = lines
+        .enumerate()
+        .map(|(i, l)| {
+            let (index, bytes) = l.split_once(',').unwrap();
+            assert_eq!(index.parse::<usize>().unwrap(), i);
+            let b: Vec<u8> = bytes
+                .split_whitespace()
+                .map(|x| u8::from_str_radix(x, 16).unwrap())
+                .collect();
+            b.try_into().unwrap()
+        })
+        .collect();
+    assert_eq!(decoded, sent);
 }
