@@ -77,11 +77,22 @@ pub struct Channel {
     start: Vec<f64>,
     on_air: Vec<bool>,
     order: Vec<u32>,
-    /// The pending transmitters' positions, packed in `pending` order (ARGoS contention scans
-    /// them once per transmitter: contiguous loads instead of two gathers per pair).
+    /// The pending transmitters' positions, packed in `pending` order (ARGoS contention
+    /// beyond the grid's cell: every pair tested once, contiguous loads).
     pending_xy: Vec<[f64; 2]>,
-    /// Per pending transmitter, the other pending ones within range (each pair tested once).
+    /// Per pending transmitter, the other pending ones within range (beyond the grid's cell).
     contenders: Vec<u32>,
+    /// Which robot each entry of `pending_xy` is.
+    pending_ids: Vec<u32>,
+    /// `pending_xy[..row_end[g]]` lies in rows of cells 0..=g (a single entry, everything, beyond
+    /// the grid's cell).
+    row_end: Vec<u32>,
+    /// Whether each robot is pending (cleared after each step).
+    is_pending: Vec<bool>,
+    /// Each robot's pending transmitters within range, by robot index.
+    contenders_of: Vec<u32>,
+    /// Squared distance of each entry of `deliveries` (its distance estimate's input).
+    delivery_d2: Vec<f64>,
     received_this_step: Vec<u8>,
     /// Deliveries of the last step, in transmitter order then receiver order.
     pub deliveries: Vec<Delivery>,
@@ -99,6 +110,11 @@ impl Channel {
             order: Vec::with_capacity(robots),
             pending_xy: Vec::with_capacity(robots),
             contenders: Vec::with_capacity(robots),
+            pending_ids: Vec::with_capacity(robots),
+            row_end: Vec::new(),
+            is_pending: vec![false; robots],
+            contenders_of: vec![0; robots],
+            delivery_d2: Vec::with_capacity(robots * robots.saturating_sub(1).max(1)),
             received_this_step: vec![0; robots],
             // Every sender reaching every other robot: the list never reallocates.
             deliveries: Vec::with_capacity(robots * robots.saturating_sub(1).max(1)),
@@ -112,8 +128,12 @@ impl Channel {
     }
 
     /// Resolves one step. `pending` lists the robots with a frame to send, ascending;
-    /// `rngs` holds each robot's channel stream. Fills [`Channel::sent`] and
-    /// [`Channel::deliveries`].
+    /// `rngs` holds each robot's channel stream; `grid` is rebuilt at (x, y). Fills
+    /// [`Channel::sent`] and [`Channel::deliveries`].
+    ///
+    /// With a range up to the grid's cell, the robots in range of one lie in its 3 x 3 block
+    /// of cells, and only those are tested; a longer range tests every robot. Either way the
+    /// same pairs are found (squared distances are the same bits either way round).
     pub fn step(
         &mut self,
         grid: &Grid,
@@ -129,6 +149,7 @@ impl Channel {
             return;
         }
         let r2 = self.model.range * self.model.range;
+        let local = self.model.range <= grid.cell();
         let in_range = |a: usize, b: usize| {
             let (dx, dy) = (x[a] - x[b], y[a] - y[b]);
             dx * dx + dy * dy <= r2
@@ -137,6 +158,46 @@ impl Channel {
             self.on_air[i as usize] = false;
         }
         match self.model.contention {
+            Contention::Argos if local => {
+                // The pending transmitters packed in grid order: rows of cells one after the
+                // other, so the partners within range of one in row g are the later ones up to
+                // the end of row g + 1 (each pair tested once, a contiguous run).
+                for &i in pending {
+                    self.is_pending[i as usize] = true;
+                }
+                let (xy, items) = (grid.items_xy(), grid.items());
+                self.pending_xy.clear();
+                self.pending_ids.clear();
+                self.row_end.clear();
+                let mut k0 = 0;
+                for g in 0..grid.rows() {
+                    let k1 = grid.row_end(g);
+                    for k in k0..k1 {
+                        let r = items[k];
+                        if self.is_pending[r as usize] {
+                            self.pending_xy.push(xy[k]);
+                            self.pending_ids.push(r);
+                        }
+                    }
+                    self.row_end.push(self.pending_xy.len() as u32);
+                    k0 = k1;
+                }
+                count_pairs(&self.pending_xy, &self.row_end, r2, &mut self.contenders);
+                for (&r, &c) in self.pending_ids.iter().zip(&self.contenders) {
+                    self.contenders_of[r as usize] = c;
+                }
+                for &i in pending {
+                    let i = i as usize;
+                    self.is_pending[i] = false;
+                    let n = self.contenders_of[i];
+                    // Success with probability 1 / (n + 1).
+                    let ok = n == 0 || (rngs[i].next_u32() as u64 * (n as u64 + 1)) >> 32 == 0;
+                    if ok {
+                        self.on_air[i] = true;
+                        self.sent.push(i as u32);
+                    }
+                }
+            }
             Contention::Argos => {
                 self.pending_xy.clear();
                 self.pending_xy
@@ -144,20 +205,9 @@ impl Channel {
                 // Other pending transmitters within range (`in_range`'s arithmetic; a pair's
                 // squared distance is the same bits either way round, so each pair is
                 // tested once and counted for both).
-                self.contenders.clear();
-                self.contenders.resize(pending.len(), 0);
-                for pi in 0..pending.len() {
-                    let [xi, yi] = self.pending_xy[pi];
-                    let (head, tail) = self.contenders.split_at_mut(pi + 1);
-                    let mut n = 0;
-                    for (c, &[xj, yj]) in tail.iter_mut().zip(&self.pending_xy[pi + 1..]) {
-                        let (dx, dy) = (xi - xj, yi - yj);
-                        let close = (dx * dx + dy * dy <= r2) as u32;
-                        *c += close;
-                        n += close;
-                    }
-                    head[pi] += n;
-                }
+                self.row_end.clear();
+                self.row_end.push(pending.len() as u32);
+                count_pairs(&self.pending_xy, &self.row_end, r2, &mut self.contenders);
                 for (pi, &i) in pending.iter().enumerate() {
                     let i = i as usize;
                     let n = self.contenders[pi];
@@ -199,37 +249,57 @@ impl Channel {
                 }
             }
         }
-        // Deliveries, transmitter by transmitter (ascending), receivers in grid order.
+        // Deliveries, transmitter by transmitter (ascending), receivers in grid order (the
+        // 3 x 3 block's, or every robot's in index order beyond the grid's cell).
+        self.delivery_d2.clear();
+        let xy = grid.items_xy();
         for si in 0..self.sent.len() {
             let s = self.sent[si] as usize;
-            for r in grid.near(s) {
-                let r = r as usize;
-                if r == s {
-                    continue;
-                }
-                let (dx, dy) = (x[r] - x[s], y[r] - y[s]);
-                if dx * dx + dy * dy > r2 {
-                    continue;
-                }
-                if let Contention::Csma { frame_s } = self.model.contention {
-                    // A frame overlapping this one from another transmitter in r's range
-                    // corrupts both at r; and a receiver that is itself sending hears nothing.
-                    if self.on_air[r] && (self.start[r] - self.start[s]).abs() < frame_s {
+            let (xs, ys) = (x[s], y[s]);
+            let spans = if local {
+                grid.row_spans_of(s)
+            } else {
+                [(0, x.len()), (0, 0), (0, 0)]
+            };
+            for (a, b) in spans {
+                for k in a..b {
+                    let (r, [xr, yr]) = if local {
+                        (grid.item(k) as usize, xy[k])
+                    } else {
+                        (k, [x[k], y[k]])
+                    };
+                    if r == s {
                         continue;
                     }
-                    let clash = self.sent.iter().any(|&o| {
-                        let o = o as usize;
-                        o != s && (self.start[o] - self.start[s]).abs() < frame_s && in_range(o, r)
+                    let (dx, dy) = (xr - xs, yr - ys);
+                    let d2 = dx * dx + dy * dy;
+                    if d2 > r2 {
+                        continue;
+                    }
+                    if let Contention::Csma { frame_s } = self.model.contention {
+                        // A frame overlapping this one from another transmitter in r's range
+                        // corrupts both at r; and a receiver that is itself sending hears
+                        // nothing.
+                        if self.on_air[r] && (self.start[r] - self.start[s]).abs() < frame_s {
+                            continue;
+                        }
+                        let clash = self.sent.iter().any(|&o| {
+                            let o = o as usize;
+                            o != s
+                                && (self.start[o] - self.start[s]).abs() < frame_s
+                                && in_range(o, r)
+                        });
+                        if clash {
+                            continue;
+                        }
+                    }
+                    self.deliveries.push(Delivery {
+                        from: s as u32,
+                        to: r as u32,
+                        distance_mm: 0,
                     });
-                    if clash {
-                        continue;
-                    }
+                    self.delivery_d2.push(d2);
                 }
-                self.deliveries.push(Delivery {
-                    from: s as u32,
-                    to: r as u32,
-                    distance_mm: 0,
-                });
             }
         }
         // Drops, distance noise and the per-receiver cap, in delivery order, with the
@@ -238,7 +308,7 @@ impl Channel {
         let mut kept = 0;
         for di in 0..self.deliveries.len() {
             let d = self.deliveries[di];
-            let (s, r) = (d.from as usize, d.to as usize);
+            let r = d.to as usize;
             let rng = &mut rngs[r];
             if model.drop_probability > 0.0 && unit_f64(rng) < model.drop_probability {
                 continue;
@@ -249,8 +319,7 @@ impl Channel {
                     continue;
                 }
             }
-            let (dx, dy) = (x[r] - x[s], y[r] - y[s]);
-            let mut mm = (dx * dx + dy * dy).sqrt() * 1000.0;
+            let mut mm = self.delivery_d2[di].sqrt() * 1000.0;
             if model.distance_noise_mm > 0.0 {
                 mm += model.distance_noise_mm * gaussian(rng);
             }
@@ -265,6 +334,36 @@ impl Channel {
         for d in &self.deliveries {
             self.received_this_step[d.to as usize] = 0;
         }
+    }
+}
+
+/// For each point of `xy`, how many others lie within squared distance `r2`, where the points
+/// of row band g (`xy[row_end[g - 1]..row_end[g]]`) can only be close to those of bands g - 1,
+/// g and g + 1. Each pair is tested once and counted for both (its squared distance is the
+/// same bits either way round).
+fn count_pairs(xy: &[[f64; 2]], row_end: &[u32], r2: f64, counts: &mut Vec<u32>) {
+    counts.clear();
+    counts.resize(xy.len(), 0);
+    let mut band = 0;
+    for a in 0..xy.len() {
+        while row_end.get(band).is_some_and(|&e| a >= e as usize) {
+            band += 1;
+        }
+        let end = row_end
+            .get(band + 1)
+            .or(row_end.last())
+            .map_or(xy.len(), |&e| e as usize)
+            .min(xy.len());
+        let [xa, ya] = xy[a];
+        let (head, tail) = counts.split_at_mut(a + 1);
+        let mut n = 0;
+        for (c, &[xb, yb]) in tail[..end - (a + 1)].iter_mut().zip(&xy[a + 1..end]) {
+            let (dx, dy) = (xa - xb, ya - yb);
+            let close = (dx * dx + dy * dy <= r2) as u32;
+            *c += close;
+            n += close;
+        }
+        head[a] += n;
     }
 }
 

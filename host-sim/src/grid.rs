@@ -17,6 +17,9 @@ pub struct Grid {
     cell_of_robot: Vec<u32>,
     /// Where each robot sits in `items`.
     slot_of_robot: Vec<u32>,
+    /// Each robot's position, stored in `items` order: a scan of a row of cells reads it
+    /// contiguously instead of gathering from the callers' x and y.
+    items_xy: Vec<[f64; 2]>,
     /// The positions of the last rebuild: a rebuild at the same positions (bit for bit) would
     /// give the same buckets, so it is skipped (the step loop rebuilds for the channel after
     /// the moves, then the world at the next step's start, with no move between).
@@ -37,9 +40,15 @@ impl Grid {
             items: vec![0; robots],
             cell_of_robot: vec![0; robots],
             slot_of_robot: vec![0; robots],
+            items_xy: vec![[0.0; 2]; robots],
             built_x: Vec::with_capacity(robots),
             built_y: Vec::with_capacity(robots),
         }
+    }
+
+    /// The cell width, metres: every pair closer than this lies in adjacent cells.
+    pub fn cell(&self) -> f64 {
+        self.cell
     }
 
     /// Cell coordinates of a point (clamped into the grid).
@@ -67,6 +76,7 @@ impl Grid {
             self.items.resize(n, 0);
             self.cell_of_robot.resize(n, 0);
             self.slot_of_robot.resize(n, 0);
+            self.items_xy.resize(n, [0.0; 2]);
         }
         self.start.iter_mut().for_each(|s| *s = 0);
         for i in 0..n {
@@ -83,6 +93,7 @@ impl Grid {
             let c = self.cell_of_robot[i] as usize;
             let at = self.start[c] as usize;
             self.items[at] = i as u32;
+            self.items_xy[at] = [x[i], y[i]];
             self.slot_of_robot[i] = at as u32;
             self.start[c] += 1;
         }
@@ -138,6 +149,39 @@ impl Grid {
         spans
     }
 
+    /// The positions of the last rebuild in item order (`items_xy()[slot_of(i)]` is robot
+    /// `i`'s, the same bits as the x and y it was built from).
+    #[inline]
+    pub fn items_xy(&self) -> &[[f64; 2]] {
+        &self.items_xy
+    }
+
+    /// The robots in item order.
+    #[inline]
+    pub fn items(&self) -> &[u32] {
+        &self.items
+    }
+
+    /// Rows of cells (along y).
+    #[inline]
+    pub fn rows(&self) -> usize {
+        self.ny
+    }
+
+    /// The end of row `gy` in item order: items `row_end(gy - 1)..row_end(gy)` lie in row gy
+    /// (its cells in x order).
+    #[inline]
+    pub fn row_end(&self, gy: usize) -> usize {
+        self.start[((gy + 1) * self.nx).min(self.nx * self.ny)] as usize
+    }
+
+    /// [`Grid::row_spans`] of the block around robot `i`'s cell.
+    #[inline]
+    pub fn row_spans_of(&self, i: usize) -> [(usize, usize); 3] {
+        let c = self.cell_of_robot[i] as usize;
+        self.row_spans(c % self.nx, c / self.nx)
+    }
+
     /// Robots near robot `i` (candidates within one cell width; the caller checks distance).
     #[inline]
     pub fn near(&self, i: usize) -> impl Iterator<Item = u32> + '_ {
@@ -172,6 +216,8 @@ mod tests {
                 .collect();
             let by_cells: Vec<u32> = g.neighbours(cx, cy).collect();
             assert_eq!(by_spans, by_cells, "robot {i}");
+            assert_eq!(g.row_spans_of(i), g.row_spans(cx, cy));
+            assert_eq!(g.items_xy()[g.slot_of(i)], [x[i], y[i]]);
         }
     }
 

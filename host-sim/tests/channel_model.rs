@@ -200,3 +200,78 @@ fn at_most_three_robot_frames_per_step_in_the_default_model() {
         "the cap was reached in only {capped_steps} steps"
     );
 }
+
+/// Random clusters of robots in a 1 m arena, with a random half of them pending.
+fn clustered_step(seed: u64, n: usize) -> (Vec<f64>, Vec<f64>, Vec<u32>) {
+    let mut s = seed;
+    let mut u = || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let centres: Vec<(f64, f64)> = (0..8).map(|_| (u(), u())).collect();
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let (cx, cy) = centres[i % centres.len()];
+        x.push((cx + 0.15 * (u() - 0.5)).clamp(0.0, 1.0));
+        y.push((cy + 0.15 * (u() - 0.5)).clamp(0.0, 1.0));
+    }
+    let pending = (0..n as u32).filter(|_| u() < 0.6).collect();
+    (x, y, pending)
+}
+
+/// Within the grid's cell the ARGoS contention counts only the pending robots of the nearby
+/// rows of cells and delivers to the 3 x 3 block; with 5 cm cells the same 10 cm range takes
+/// the every-pair path. Both give the same transmitters (the same counts, so the same draws)
+/// and the same receptions.
+#[test]
+fn argos_contention_through_the_grid_equals_every_pair() {
+    let n = 120;
+    let model = ChannelModel {
+        max_receptions_per_step: 0,
+        ..ChannelModel::default()
+    };
+    let mut through_grid = Channel::new(model, n);
+    let mut every_pair = Channel::new(model, n);
+    let (mut ra, mut rb) = (rngs(n), rngs(n));
+    let mut sent_total = 0;
+    for seed in 0..200 {
+        let (x, y, pending) = clustered_step(seed, n);
+        let mut coarse = Grid::new(1.0, 1.0, 0.1, n);
+        coarse.rebuild(&x, &y);
+        let mut fine = Grid::new(1.0, 1.0, 0.05, n);
+        fine.rebuild(&x, &y);
+        through_grid.step(&coarse, &x, &y, &pending, 0.1, &mut ra);
+        every_pair.step(&fine, &x, &y, &pending, 0.1, &mut rb);
+        assert_eq!(through_grid.sent, every_pair.sent, "seed {seed}");
+        let key = |d: &host_sim::channel::Delivery| (d.from, d.to, d.distance_mm);
+        let mut a: Vec<_> = through_grid.deliveries.iter().map(key).collect();
+        let mut b: Vec<_> = every_pair.deliveries.iter().map(key).collect();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b, "seed {seed}");
+        sent_total += through_grid.sent.len();
+    }
+    // Contention happened: far from every pending robot got through.
+    assert!(sent_total > 0 && sent_total < 200 * n * 6 / 10 / 2, "{sent_total}");
+}
+
+/// A range beyond the grid's cell reaches every robot within it, not only the 3 x 3 block.
+#[test]
+fn a_range_beyond_the_cell_reaches_far_robots() {
+    let x = [0.2, 0.45, 0.7];
+    let y = [0.5, 0.5, 0.5];
+    let g = grid(&x, &y);
+    let mut ch = Channel::new(
+        ChannelModel {
+            range: 0.3,
+            max_receptions_per_step: 0,
+            ..ChannelModel::default()
+        },
+        3,
+    );
+    ch.step(&g, &x, &y, &[0], 0.1, &mut rngs(3));
+    let got: Vec<(u32, u8)> = ch.deliveries.iter().map(|d| (d.to, d.distance_mm)).collect();
+    assert_eq!(got, vec![(1, 250)]);
+}
