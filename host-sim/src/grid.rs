@@ -78,30 +78,28 @@ impl Grid {
             self.slot_of_robot.resize(n, 0);
             self.items_xy.resize(n, [0.0; 2]);
         }
+        // Counts per cell, then each cell's end, then robots placed from the back with a
+        // falling cursor (so each cell keeps index order and its cursor ends at its start).
+        let cells = self.nx * self.ny;
         self.start.iter_mut().for_each(|s| *s = 0);
         for i in 0..n {
             let (cx, cy) = self.cell_of(x[i], y[i]);
             let c = cy * self.nx + cx;
             self.cell_of_robot[i] = c as u32;
-            self.start[c + 1] += 1;
+            self.start[c] += 1;
         }
-        for c in 0..self.nx * self.ny {
-            self.start[c + 1] += self.start[c];
+        for c in 1..cells {
+            self.start[c] += self.start[c - 1];
         }
-        // Fill using a moving cursor per cell: reuse `start` shifted by one.
-        for i in 0..n {
+        self.start[cells] = n as u32;
+        for i in (0..n).rev() {
             let c = self.cell_of_robot[i] as usize;
+            self.start[c] -= 1;
             let at = self.start[c] as usize;
             self.items[at] = i as u32;
             self.items_xy[at] = [x[i], y[i]];
             self.slot_of_robot[i] = at as u32;
-            self.start[c] += 1;
         }
-        // Restore starts: start[c] now holds the end of cell c = start of c + 1.
-        for c in (1..=self.nx * self.ny).rev() {
-            self.start[c] = self.start[c - 1];
-        }
-        self.start[0] = 0;
     }
 
     /// Robots in the 3 x 3 block of cells around (cx, cy), cell by cell, each in index order.

@@ -414,14 +414,20 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         evicted
     }
 
-    /// Removes and returns the first entry, shifting the rest down.
+    /// Removes and returns the first entry, shifting the rest down (a plain copy loop: a
+    /// slice rotation costs a temporary and three copies).
     fn pop_front(&mut self) -> Option<Entry<W, T>> {
         let s: &mut [Entry<W, T>] = &mut self.entries;
-        if s.is_empty() {
-            return None;
+        let first = *s.first()?;
+        for k in 1..s.len() {
+            if let Some(&e) = s.get(k) {
+                if let Some(d) = s.get_mut(k - 1) {
+                    *d = e;
+                }
+            }
         }
-        s.rotate_left(1);
-        self.entries.pop()
+        self.entries.pop();
+        Some(first)
     }
 
     /// Inserts at index `at` (clamped to the length); does nothing when full.
@@ -429,10 +435,18 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         if self.entries.push(entry).is_err() {
             return;
         }
-        // The new entry is last: rotate it down to `at`.
+        // The new entry is last: shift the entries from `at` up by one and put it at `at`
+        // (nothing to do when it is the tail).
         if let Some(tail) = self.entries.get_mut(at..) {
-            if !tail.is_empty() {
-                tail.rotate_right(1);
+            for k in (1..tail.len()).rev() {
+                if let Some(&e) = tail.get(k - 1) {
+                    if let Some(d) = tail.get_mut(k) {
+                        *d = e;
+                    }
+                }
+            }
+            if let Some(d) = tail.first_mut() {
+                *d = entry;
             }
         }
     }
