@@ -91,6 +91,9 @@ pub struct Channel {
     is_pending: Vec<bool>,
     /// Each robot's pending transmitters within range, by robot index.
     contenders_of: Vec<u32>,
+    /// One sender's receivers in range with their squared distances (scratch; one slot more
+    /// than robots, the compaction writes one past the last kept).
+    candidates: Vec<(u32, f64)>,
     /// Squared distance of each entry of `deliveries` (its distance estimate's input).
     delivery_d2: Vec<f64>,
     received_this_step: Vec<u8>,
@@ -114,6 +117,7 @@ impl Channel {
             row_end: Vec::new(),
             is_pending: vec![false; robots],
             contenders_of: vec![0; robots],
+            candidates: vec![(0, 0.0); robots + 1],
             delivery_d2: Vec::with_capacity(robots * robots.saturating_sub(1).max(1)),
             received_this_step: vec![0; robots],
             // Every sender reaching every other robot: the list never reallocates.
@@ -252,6 +256,9 @@ impl Channel {
         // Deliveries, transmitter by transmitter (ascending), receivers in grid order (the
         // 3 x 3 block's, or every robot's in index order beyond the grid's cell).
         self.delivery_d2.clear();
+        if self.candidates.len() <= x.len() {
+            self.candidates.resize(x.len() + 1, (0, 0.0));
+        }
         let xy = grid.items_xy();
         for si in 0..self.sent.len() {
             let s = self.sent[si] as usize;
@@ -261,45 +268,46 @@ impl Channel {
             } else {
                 [(0, x.len()), (0, 0), (0, 0)]
             };
+            // The block's robots within range but s, compacted without a branch per
+            // candidate (whether one is in range is a coin flip the predictor cannot learn).
+            let mut m = 0;
             for (a, b) in spans {
                 for k in a..b {
                     let (r, [xr, yr]) = if local {
-                        (grid.item(k) as usize, xy[k])
+                        (grid.item(k), xy[k])
                     } else {
-                        (k, [x[k], y[k]])
+                        (k as u32, [x[k], y[k]])
                     };
-                    if r == s {
-                        continue;
-                    }
                     let (dx, dy) = (xr - xs, yr - ys);
                     let d2 = dx * dx + dy * dy;
-                    if d2 > r2 {
+                    self.candidates[m] = (r, d2);
+                    m += (r as usize != s && d2 <= r2) as usize;
+                }
+            }
+            for ci in 0..m {
+                let (r, d2) = self.candidates[ci];
+                let r = r as usize;
+                if let Contention::Csma { frame_s } = self.model.contention {
+                    // A frame overlapping this one from another transmitter in r's range
+                    // corrupts both at r; and a receiver that is itself sending hears
+                    // nothing.
+                    if self.on_air[r] && (self.start[r] - self.start[s]).abs() < frame_s {
                         continue;
                     }
-                    if let Contention::Csma { frame_s } = self.model.contention {
-                        // A frame overlapping this one from another transmitter in r's range
-                        // corrupts both at r; and a receiver that is itself sending hears
-                        // nothing.
-                        if self.on_air[r] && (self.start[r] - self.start[s]).abs() < frame_s {
-                            continue;
-                        }
-                        let clash = self.sent.iter().any(|&o| {
-                            let o = o as usize;
-                            o != s
-                                && (self.start[o] - self.start[s]).abs() < frame_s
-                                && in_range(o, r)
-                        });
-                        if clash {
-                            continue;
-                        }
-                    }
-                    self.deliveries.push(Delivery {
-                        from: s as u32,
-                        to: r as u32,
-                        distance_mm: 0,
+                    let clash = self.sent.iter().any(|&o| {
+                        let o = o as usize;
+                        o != s && (self.start[o] - self.start[s]).abs() < frame_s && in_range(o, r)
                     });
-                    self.delivery_d2.push(d2);
+                    if clash {
+                        continue;
+                    }
                 }
+                self.deliveries.push(Delivery {
+                    from: s as u32,
+                    to: r as u32,
+                    distance_mm: 0,
+                });
+                self.delivery_d2.push(d2);
             }
         }
         // Drops, distance noise and the per-receiver cap, in delivery order, with the

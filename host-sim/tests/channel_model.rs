@@ -254,7 +254,10 @@ fn argos_contention_through_the_grid_equals_every_pair() {
         sent_total += through_grid.sent.len();
     }
     // Contention happened: far from every pending robot got through.
-    assert!(sent_total > 0 && sent_total < 200 * n * 6 / 10 / 2, "{sent_total}");
+    assert!(
+        sent_total > 0 && sent_total < 200 * n * 6 / 10 / 2,
+        "{sent_total}"
+    );
 }
 
 /// A range beyond the grid's cell reaches every robot within it, not only the 3 x 3 block.
@@ -272,6 +275,10 @@ fn a_range_beyond_the_cell_reaches_far_robots() {
         3,
     );
     ch.step(&g, &x, &y, &[0], 0.1, &mut rngs(3));
-    let got: Vec<(u32, u8)> = ch.deliveries.iter().map(|d| (d.to, d.distance_mm)).collect();
+    let got: Vec<(u32, u8)> = ch
+        .deliveries
+        .iter()
+        .map(|d| (d.to, d.distance_mm))
+        .collect();
     assert_eq!(got, vec![(1, 250)]);
 }
