@@ -31,6 +31,10 @@ pub enum Contention {
     },
 }
 
+/// Pending transmitters from which ARGoS contention counts pairs band by band of grid rows
+/// (below it, testing every pair is cheaper than sorting them into bands; both count the same).
+const BANDED_CONTENTION_FROM: usize = 32;
+
 /// Parameters of the IR channel.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ChannelModel {
@@ -162,7 +166,7 @@ impl Channel {
             self.on_air[i as usize] = false;
         }
         match self.model.contention {
-            Contention::Argos if local => {
+            Contention::Argos if local && pending.len() > BANDED_CONTENTION_FROM => {
                 // The pending transmitters packed in grid order: rows of cells one after the
                 // other, so the partners within range of one in row g are the later ones up to
                 // the end of row g + 1 (each pair tested once, a contiguous run).
