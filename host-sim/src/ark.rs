@@ -49,6 +49,9 @@ pub struct ArkModel {
     schedule: ArkSchedule,
     period_us: u64,
     next_us: Vec<u64>,
+    /// The earliest of `next_us` (u64::MAX without robots): before it nothing is due, and a
+    /// step need not scan the robots.
+    earliest_us: u64,
     /// Messages sent to each robot so far (the authors' schedule).
     sent: Vec<u32>,
     tau_percent: u8,
@@ -76,6 +79,7 @@ impl ArkModel {
         ArkModel {
             schedule,
             period_us,
+            earliest_us: next_us.iter().copied().min().unwrap_or(u64::MAX),
             next_us,
             sent: vec![0; n],
             tau_percent: startup.tau_percent,
@@ -90,6 +94,11 @@ impl ArkModel {
         self.period_us
     }
 
+    /// Whether a message is due at `now_us` ([`ArkModel::fixes_due`] builds none before).
+    pub fn any_due(&self, now_us: u64) -> bool {
+        now_us >= self.earliest_us
+    }
+
     /// Builds the frames for every message due up to `now_us`, from the poses (metres,
     /// radians) and commitments. Robots are served in index order (phased: 3 to a frame).
     pub fn fixes_due(
@@ -102,6 +111,9 @@ impl ArkModel {
     ) {
         self.frames.clear();
         self.due.clear();
+        if !self.any_due(now_us) {
+            return;
+        }
         for (i, next) in self.next_us.iter_mut().enumerate() {
             if *next <= now_us {
                 self.due.push(i as u16);
@@ -117,6 +129,7 @@ impl ArkModel {
                 }
             }
         }
+        self.earliest_us = self.next_us.iter().copied().min().unwrap_or(u64::MAX);
         if self.schedule == ArkSchedule::Authors {
             for &i in &self.due {
                 let r = i as usize;

@@ -331,8 +331,10 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
         world.step(&drives, dt, &mut actuator_rngs);
 
         let now_us = step * 1_000_000 / sps;
-        for (c, r) in committed.iter_mut().zip(&robots) {
-            *c = r.committed();
+        if ark.any_due(now_us) {
+            for (c, r) in committed.iter_mut().zip(&robots) {
+                *c = r.committed();
+            }
         }
         ark.fixes_due(now_us, &world.x, &world.y, &world.heading, &committed);
         for (frame, ids, len) in &ark.frames {
