@@ -414,20 +414,14 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         evicted
     }
 
-    /// Removes and returns the first entry, shifting the rest down (a plain copy loop: a
-    /// slice rotation costs a temporary and three copies).
+    /// Removes and returns the first entry, shifting the rest down.
     fn pop_front(&mut self) -> Option<Entry<W, T>> {
         let s: &mut [Entry<W, T>] = &mut self.entries;
-        let first = *s.first()?;
-        for k in 1..s.len() {
-            if let Some(&e) = s.get(k) {
-                if let Some(d) = s.get_mut(k - 1) {
-                    *d = e;
-                }
-            }
+        if s.is_empty() {
+            return None;
         }
-        self.entries.pop();
-        Some(first)
+        s.rotate_left(1);
+        self.entries.pop()
     }
 
     /// Inserts at index `at` (clamped to the length); does nothing when full.
@@ -435,18 +429,11 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         if self.entries.push(entry).is_err() {
             return;
         }
-        // The new entry is last: shift the entries from `at` up by one and put it at `at`
-        // (nothing to do when it is the tail).
+        // The new entry is last: rotate it down to `at` (already there when it is the tail,
+        // as every AN message is).
         if let Some(tail) = self.entries.get_mut(at..) {
-            for k in (1..tail.len()).rev() {
-                if let Some(&e) = tail.get(k - 1) {
-                    if let Some(d) = tail.get_mut(k) {
-                        *d = e;
-                    }
-                }
-            }
-            if let Some(d) = tail.first_mut() {
-                *d = entry;
+            if tail.len() > 1 {
+                tail.rotate_right(1);
             }
         }
     }
