@@ -17,6 +17,9 @@ pub struct Grid {
     cell_of_robot: Vec<u32>,
     /// Where each robot sits in `items`.
     slot_of_robot: Vec<u32>,
+    /// Each robot's position, stored in `items` order: a scan of a row of cells reads it
+    /// contiguously instead of gathering from the callers' x and y.
+    items_xy: Vec<[f64; 2]>,
     /// The positions of the last rebuild: a rebuild at the same positions (bit for bit) would
     /// give the same buckets, so it is skipped (the step loop rebuilds for the channel after
     /// the moves, then the world at the next step's start, with no move between).
@@ -37,9 +40,15 @@ impl Grid {
             items: vec![0; robots],
             cell_of_robot: vec![0; robots],
             slot_of_robot: vec![0; robots],
+            items_xy: vec![[0.0; 2]; robots],
             built_x: Vec::with_capacity(robots),
             built_y: Vec::with_capacity(robots),
         }
+    }
+
+    /// The cell width, metres: every pair closer than this lies in adjacent cells.
+    pub fn cell(&self) -> f64 {
+        self.cell
     }
 
     /// Cell coordinates of a point (clamped into the grid).
@@ -67,30 +76,30 @@ impl Grid {
             self.items.resize(n, 0);
             self.cell_of_robot.resize(n, 0);
             self.slot_of_robot.resize(n, 0);
+            self.items_xy.resize(n, [0.0; 2]);
         }
+        // Counts per cell, then each cell's end, then robots placed from the back with a
+        // falling cursor (so each cell keeps index order and its cursor ends at its start).
+        let cells = self.nx * self.ny;
         self.start.iter_mut().for_each(|s| *s = 0);
         for i in 0..n {
             let (cx, cy) = self.cell_of(x[i], y[i]);
             let c = cy * self.nx + cx;
             self.cell_of_robot[i] = c as u32;
-            self.start[c + 1] += 1;
-        }
-        for c in 0..self.nx * self.ny {
-            self.start[c + 1] += self.start[c];
-        }
-        // Fill using a moving cursor per cell: reuse `start` shifted by one.
-        for i in 0..n {
-            let c = self.cell_of_robot[i] as usize;
-            let at = self.start[c] as usize;
-            self.items[at] = i as u32;
-            self.slot_of_robot[i] = at as u32;
             self.start[c] += 1;
         }
-        // Restore starts: start[c] now holds the end of cell c = start of c + 1.
-        for c in (1..=self.nx * self.ny).rev() {
-            self.start[c] = self.start[c - 1];
+        for c in 1..cells {
+            self.start[c] += self.start[c - 1];
         }
-        self.start[0] = 0;
+        self.start[cells] = n as u32;
+        for i in (0..n).rev() {
+            let c = self.cell_of_robot[i] as usize;
+            self.start[c] -= 1;
+            let at = self.start[c] as usize;
+            self.items[at] = i as u32;
+            self.items_xy[at] = [x[i], y[i]];
+            self.slot_of_robot[i] = at as u32;
+        }
     }
 
     /// Robots in the 3 x 3 block of cells around (cx, cy), cell by cell, each in index order.
@@ -138,6 +147,39 @@ impl Grid {
         spans
     }
 
+    /// The positions of the last rebuild in item order (`items_xy()[slot_of(i)]` is robot
+    /// `i`'s, the same bits as the x and y it was built from).
+    #[inline]
+    pub fn items_xy(&self) -> &[[f64; 2]] {
+        &self.items_xy
+    }
+
+    /// The robots in item order.
+    #[inline]
+    pub fn items(&self) -> &[u32] {
+        &self.items
+    }
+
+    /// Rows of cells (along y).
+    #[inline]
+    pub fn rows(&self) -> usize {
+        self.ny
+    }
+
+    /// The end of row `gy` in item order: items `row_end(gy - 1)..row_end(gy)` lie in row gy
+    /// (its cells in x order).
+    #[inline]
+    pub fn row_end(&self, gy: usize) -> usize {
+        self.start[((gy + 1) * self.nx).min(self.nx * self.ny)] as usize
+    }
+
+    /// [`Grid::row_spans`] of the block around robot `i`'s cell.
+    #[inline]
+    pub fn row_spans_of(&self, i: usize) -> [(usize, usize); 3] {
+        let c = self.cell_of_robot[i] as usize;
+        self.row_spans(c % self.nx, c / self.nx)
+    }
+
     /// Robots near robot `i` (candidates within one cell width; the caller checks distance).
     #[inline]
     pub fn near(&self, i: usize) -> impl Iterator<Item = u32> + '_ {
@@ -172,6 +214,8 @@ mod tests {
                 .collect();
             let by_cells: Vec<u32> = g.neighbours(cx, cy).collect();
             assert_eq!(by_spans, by_cells, "robot {i}");
+            assert_eq!(g.row_spans_of(i), g.row_spans(cx, cy));
+            assert_eq!(g.items_xy()[g.slot_of(i)], [x[i], y[i]]);
         }
     }
 

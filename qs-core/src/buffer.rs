@@ -429,9 +429,10 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         if self.entries.push(entry).is_err() {
             return;
         }
-        // The new entry is last: rotate it down to `at`.
+        // The new entry is last: rotate it down to `at` (already there when it is the tail,
+        // as every AN message is).
         if let Some(tail) = self.entries.get_mut(at..) {
-            if !tail.is_empty() {
+            if tail.len() > 1 {
                 tail.rotate_right(1);
             }
         }
