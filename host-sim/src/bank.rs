@@ -91,6 +91,63 @@ pub fn g_index_of_rank(rank: u16, n: u16, g_percents: &[u8]) -> u8 {
         .unwrap_or(g_percents.len()) as u8
 }
 
+/// `ceil(2^32 / d)` for d = 1..=256 (index 0 unused): `(x * R[d]) >> 32 == x / d` for every
+/// x < 2^32 / d, far above the 100 x 256 a percentage needs.
+const RECIPROCALS: [u64; 257] = {
+    let mut r = [0u64; 257];
+    let mut d = 1;
+    while d < 257 {
+        r[d] = ((1u64 << 32) + d as u64 - 1) / d as u64;
+        d += 1;
+    }
+    r
+};
+
+/// `min(100, floor(100 yes / total))`, and 100 for `total == 0`: what
+/// [`QuorumEstimate::max_percent`] returns once enough messages are stored, by a multiply.
+#[inline]
+pub fn percent_floor(yes: u16, total: u16) -> u8 {
+    if total == 0 {
+        return 100;
+    }
+    match RECIPROCALS.get(usize::from(total)) {
+        Some(&r) => ((u64::from(yes) * 100 * r) >> 32).min(100) as u8,
+        None => ((u32::from(yes) * 100) / u32::from(total)).min(100) as u8,
+    }
+}
+
+/// b_q's `max_percent` for every G-index into `max_percent`, from the buffer's histogram `by_g`
+/// by G-index of the counted entries: what [`QuorumEstimate::max_percent`] gives for each G.
+#[inline]
+fn percents(
+    by_g: &[u8; MAX_G + 1],
+    stored: u8,
+    counted: u8,
+    own_g_index: u8,
+    rule: QuorumRule,
+    max_percent: &mut [Option<u8>],
+) {
+    if stored < rule.min_messages {
+        max_percent.fill(None);
+        return;
+    }
+    let own = usize::from(own_g_index);
+    let mut committed = 0u8;
+    for (j, (out, &here)) in max_percent.iter_mut().zip(by_g.iter()).enumerate() {
+        committed += here;
+        // QuorumEstimate::max_percent's votes, without its division.
+        let (yes, total) = if rule.count_own_state {
+            (
+                u16::from(committed) + u16::from(own <= j),
+                u16::from(counted) + 1,
+            )
+        } else {
+            (u16::from(committed), u16::from(counted))
+        };
+        *out = Some(percent_floor(yes, total));
+    }
+}
+
 /// The configuration whose buffer a configuration's buffer equals: AN_t^k maps to AN_t.
 pub fn family_of(config: &ProtocolConfig) -> ProtocolConfig {
     match config.protocol {
@@ -126,6 +183,10 @@ struct Family<const CAP: usize> {
     sensor: QuorumSensor<u16, SenderTag, CAP>,
     rng: RobotRng,
     tally: SenderTally,
+    /// A message arrived since [`Bank::observe_changed`] last looked (true at first). Nothing
+    /// else changes what an observation reads: the passing of time only moves the expired
+    /// count and the clock, never the entries or their order.
+    changed: bool,
 }
 
 /// Every protocol configuration of one robot, fed the same messages.
@@ -134,6 +195,10 @@ pub struct Bank<const CAP: usize> {
     families: Vec<Family<CAP>>,
     /// Per configuration: (family index, mask).
     views: Vec<(u8, Mask)>,
+    /// Per configuration: distinct senders among the counted entries at its last observation.
+    distinct_seen: Vec<u8>,
+    /// Scratch of [`Bank::observe_changed`]: one family's (masked count, configuration).
+    by_masked: Vec<(u8, u16)>,
     /// G-index of every robot (sender), one copy per bank.
     g_index_of: Box<[u8]>,
     /// This robot's own G-index.
@@ -169,6 +234,7 @@ impl<const CAP: usize> Bank<CAP> {
                     sensor: QuorumSensor::new(c, now)?,
                     rng: rng_for(f),
                     tally: tally.clone(),
+                    changed: true,
                 })
             })
             .collect::<Result<Vec<_>, qs_core::ConfigError>>()?;
@@ -179,6 +245,8 @@ impl<const CAP: usize> Bank<CAP> {
                 .zip(&index)
                 .map(|(c, &f)| (f, c.mask()))
                 .collect(),
+            distinct_seen: vec![0; configs.len()],
+            by_masked: Vec::with_capacity(configs.len()),
             g_index_of: g_index_of.into(),
             own_g_index: g_index_of.get(own).copied().unwrap_or(MAX_G as u8),
         })
@@ -224,17 +292,77 @@ impl<const CAP: usize> Bank<CAP> {
             }
         }
         let counted = stored - masked as u8;
-        let mut committed = 0u8;
-        for (j, out) in max_percent.iter_mut().enumerate() {
-            committed += by_g[j];
-            let e = QuorumEstimate {
-                stored,
-                counted,
-                committed,
-            };
-            *out = e.max_percent(rule, (self.own_g_index as usize) <= j);
-        }
+        percents(&by_g, stored, counted, self.own_g_index, rule, max_percent);
         (stored, distinct)
+    }
+
+    /// Observes every configuration whose family received a message since the last call (all of
+    /// them at the first call) and hands each to `on_change(config, max_percent, stored)`; adds
+    /// every configuration's distinct senders, changed or not, to `diversity[config]`. A
+    /// configuration left out reads exactly as at its last observation.
+    ///
+    /// Gives what [`Bank::observe`] gives for each configuration, but walks each changed family's
+    /// lowest entries once for all its views (in ascending masked count) instead of once per view.
+    pub fn observe_changed(
+        &mut self,
+        rule: QuorumRule,
+        max_percent: &mut [Option<u8>],
+        diversity: &mut [u64],
+        mut on_change: impl FnMut(usize, &[Option<u8>], u8),
+    ) {
+        let Bank {
+            families,
+            views,
+            distinct_seen,
+            by_masked,
+            g_index_of,
+            own_g_index,
+        } = self;
+        for (f, fam) in families.iter_mut().enumerate() {
+            if !fam.changed {
+                continue;
+            }
+            fam.changed = false;
+            let entries = fam.sensor.buffer().entries();
+            let stored = entries.len() as u8;
+            by_masked.clear();
+            for (c, &(vf, mask)) in views.iter().enumerate() {
+                if usize::from(vf) == f {
+                    by_masked.push((mask.masked(stored, CAP as u8), c as u16));
+                }
+            }
+            by_masked.sort_unstable();
+            // The histogram and distinct count without the lowest `walked` entries.
+            let mut by_g = fam.tally.by_g_index;
+            let mut distinct = fam.tally.distinct;
+            let mut walked = 0usize;
+            for &(masked, c) in by_masked.iter() {
+                let masked = usize::from(masked).min(entries.len());
+                for e in &entries[walked..masked] {
+                    let s = usize::from(e.tag);
+                    if let (Some(&g), Some(cnt)) =
+                        (g_index_of.get(s), fam.tally.per_sender.get_mut(s))
+                    {
+                        by_g[usize::from(g)] -= 1;
+                        *cnt -= 1;
+                        distinct -= (*cnt == 0) as u8;
+                    }
+                }
+                walked = walked.max(masked);
+                let counted = stored - masked as u8;
+                percents(&by_g, stored, counted, *own_g_index, rule, max_percent);
+                distinct_seen[usize::from(c)] = distinct;
+                on_change(usize::from(c), max_percent, stored);
+            }
+            for e in &entries[..walked] {
+                if let Some(cnt) = fam.tally.per_sender.get_mut(usize::from(e.tag)) {
+                    *cnt += 1;
+                }
+            }
+        }
+        for (d, &seen) in diversity.iter_mut().zip(distinct_seen.iter()) {
+            *d += u64::from(seen);
+        }
     }
 
     /// This robot's G-index (see [`g_index_of_rank`]).
@@ -302,6 +430,7 @@ impl<const CAP: usize> QuorumSink<SenderTag> for Bank<CAP> {
             };
             fam.sensor
                 .receive(committed, sender, now, &mut fam.rng, &mut view);
+            fam.changed = true;
         }
     }
     #[inline]
@@ -331,6 +460,121 @@ mod tests {
                     .count();
                 let expect = (gs[j] as u32 * n as u32).div_ceil(100);
                 assert_eq!(committed as u32, expect, "n {n} G {}", gs[j]);
+            }
+        }
+    }
+
+    /// `observe_changed` (each changed family walked once, unchanged ones skipped) reads what
+    /// `observe` of every configuration reads, every second, seconds without messages included.
+    #[test]
+    fn observe_changed_equals_observing_everything() {
+        let base = TimeBase { bits: 15, shift: 0 };
+        let m60 = TimeoutMean::from_seconds(60, base).unwrap();
+        let m300 = TimeoutMean::from_seconds(300, base).unwrap();
+        let tk = |mean, k, mask_when_above_k| ProtocolConfig {
+            protocol: Protocol::AnTk {
+                mean,
+                k,
+                mask_when_above_k,
+            },
+            time_base: base,
+        };
+        let configs = [
+            tk(m60, 10, false),
+            ProtocolConfig {
+                protocol: Protocol::An,
+                time_base: base,
+            },
+            tk(m60, 1, false),
+            ProtocolConfig {
+                protocol: Protocol::AnT { mean: m60 },
+                time_base: base,
+            },
+            tk(m300, 5, true),
+            tk(m300, 2, false),
+        ];
+        let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
+        let n = 25u16;
+        let g_of: Vec<u8> = (0..n)
+            .map(|r| g_index_of_rank((r * 11) % n, n, &gs))
+            .collect();
+        for rule in [
+            QuorumRule::PAPER,
+            QuorumRule {
+                min_messages: 3,
+                count_own_state: true,
+            },
+        ] {
+            let seed = |f: usize| RobotRng::seed_from_u64(7 + f as u64);
+            let mut fast = Bank::<24>::new(&configs, seed, &g_of, 4, 0).unwrap();
+            let mut every = fast.clone();
+            let mut seen = vec![[None; 13]; configs.len()];
+            let mut s = 5u64;
+            let mut now = 0u32;
+            let mut changes = 0;
+            for _second in 0..3000 {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+                // 0..3 messages a second, so some seconds have none.
+                for _ in 0..(s >> 62) {
+                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    let sender = ((s >> 33) % 25) as u16;
+                    let on_air = g_of[sender as usize] == 0;
+                    fast.receive(on_air, sender, now);
+                    every.receive(on_air, sender, now);
+                }
+                now += 31;
+                let (mut d_fast, mut d_every) = (vec![0u64; 6], vec![0u64; 6]);
+                let mut mp = [None; 13];
+                fast.observe_changed(rule, &mut mp, &mut d_fast, |c, m, stored| {
+                    seen[c].copy_from_slice(m);
+                    assert_eq!(stored, every.buffer_of(c).0.len() as u8);
+                    changes += 1;
+                });
+                for c in 0..configs.len() {
+                    let (_, distinct) = every.observe(c, rule, &mut mp);
+                    d_every[c] += u64::from(distinct);
+                    assert_eq!(seen[c], mp, "config {c}");
+                }
+                assert_eq!(d_fast, d_every);
+            }
+            assert!(
+                changes > 1000 && changes < 3000 * configs.len(),
+                "{changes}"
+            );
+        }
+    }
+
+    /// The multiply gives qs-core's own `max_percent` for every estimate a buffer can hold,
+    /// under both rules and both own states.
+    #[test]
+    fn percent_floor_equals_max_percent() {
+        for counted in 0..=255u8 {
+            for committed in 0..=counted {
+                for own in [false, true] {
+                    for rule in [
+                        QuorumRule::PAPER,
+                        QuorumRule {
+                            min_messages: 0,
+                            count_own_state: true,
+                        },
+                    ] {
+                        let e = QuorumEstimate {
+                            stored: 255,
+                            counted,
+                            committed,
+                        };
+                        let (yes, total) = if rule.count_own_state {
+                            (committed as u16 + own as u16, counted as u16 + 1)
+                        } else {
+                            (committed as u16, counted as u16)
+                        };
+                        assert_eq!(
+                            Some(percent_floor(yes, total)),
+                            e.max_percent(rule, own),
+                            "{e:?} {rule:?} own {own}"
+                        );
+                    }
+                }
             }
         }
     }

@@ -306,10 +306,7 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     let mut frames: Vec<[u8; 12]> = vec![[0; 12]; n];
     let n_g = g_percents.len();
     let mut max_percent = vec![None; n_g];
-    let n_configs = sc.protocols.len();
-    let mut diversity = vec![0u64; n_configs];
-    let mut observed: Vec<Option<u8>> = vec![None; n_configs * n_g * n];
-    let mut ready = vec![false; n_configs * n];
+    let mut diversity = vec![0u64; sc.protocols.len()];
     let rule: QuorumRule = exp.rule;
     let ticks_at = |step: u64| (step * TICKS_PER_SECOND as u64 / sps) as u32;
     observer.on_step(0, &world, &robots, &[]);
@@ -421,28 +418,19 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
 
         if step % sps == 0 {
             let t = (step / sps) as u32;
-            // Gather every (config, G, robot) first, then feed the accumulator robot-innermost:
-            // its per-robot state is laid out by robot within (config, pair), so this order
-            // walks it sequentially.
+            // Only the configurations whose buffer took a message in this second are evaluated;
+            // the accumulator keeps every other (robot, configuration) at its last state.
+            acc.begin_second(t);
             diversity.iter_mut().for_each(|d| *d = 0);
             for (i, robot) in robots.iter_mut().enumerate() {
-                let bank = robot.sink_mut();
-                for c in 0..n_configs {
-                    let (stored, distinct) = bank.observe(c, rule, &mut max_percent);
-                    ready[c * n + i] = stored >= rule.min_messages;
-                    for (g, &mp) in max_percent.iter().enumerate() {
-                        observed[(c * n_g + g) * n + i] = mp;
-                    }
-                    diversity[c] += distinct as u64;
-                }
-            }
-            for c in 0..n_configs {
-                for g in 0..n_g {
-                    let row = &observed[(c * n_g + g) * n..(c * n_g + g + 1) * n];
-                    for (i, &mp) in row.iter().enumerate() {
-                        acc.observe_second(t, i as u16, c, g, mp, ready[c * n + i]);
-                    }
-                }
+                robot.sink_mut().observe_changed(
+                    rule,
+                    &mut max_percent,
+                    &mut diversity,
+                    |c, mp, stored| {
+                        acc.observe_robot(t, i as u16, c, mp, stored >= rule.min_messages)
+                    },
+                );
             }
             for (c, &d) in diversity.iter().enumerate() {
                 acc.observe_diversity(t, c, d);

@@ -18,6 +18,8 @@ const BINS: usize = 102;
 const BIN_NONE: usize = 101;
 /// A `last_input` value no observation produces (bins are <= 101, the ready flag is bit 7).
 const NO_INPUT: u8 = 0x7f;
+/// Episode lengths (seconds) counted in [`RunAccumulator::closed_short`].
+const SHORT: usize = 128;
 
 /// Everything one run contributes; fed by the simulator, consumed by [`Aggregate::add_run`].
 pub struct RunAccumulator {
@@ -29,7 +31,8 @@ pub struct RunAccumulator {
     duration: usize,
     /// Second whose histograms are being filled; 0 before the first observation.
     current_t: u32,
-    /// [(config * n_g + g) * BINS + bin]: robots per max_percent bin in `current_t`.
+    /// [(config * n_g + g) * BINS + bin]: robots per max_percent bin now (each robot in the bin of its
+    /// last observed state; a robot never observed is in none).
     hist: Vec<u16>,
     /// [(t - 1) * cells + (config * n_g + g) * n_tau + tau]: robots with b_q = 1, second-major so
     /// that each second's flush writes one contiguous block; [`RunAccumulator::finish`] turns it
@@ -42,16 +45,22 @@ pub struct RunAccumulator {
     /// Resilience pairs, G-major; those of G index g are `pairs[pair_start[g]..pair_start[g + 1]]`.
     pairs: Vec<ResiliencePair>,
     pair_start: Vec<usize>,
-    /// [(config * n + robot) * pairs.len() + pair]: second the open error episode began; 0 = none open.
+    /// [(robot * n_configs + config) * pairs.len() + pair]: second the open error episode began; 0 = none
+    /// open. Robot-major, as the simulator observes robot by robot.
     open_since: Vec<u32>,
-    /// [(config * n + robot) * n_g + g]: last (bin | ready << 7) observed; NO_INPUT before the first.
+    /// [(robot * n_configs + config) * n_g + g]: last (bin | ready << 7) observed; NO_INPUT before the first.
     last_input: Vec<u8>,
     /// [g * 256 + input]: bit i set iff the pair `pair_start[g] + i` is in error under that input
     /// (NO_INPUT: none). An input change touches only the pairs whose bit flips; empty when some G
     /// has more than 64 pairs, and then every pair of that G is checked.
     error_masks: Vec<u64>,
-    /// [(config * pairs.len() + pair) * (duration + 1) + d]: finished episodes lasting d seconds.
+    /// [(config * pairs.len() + pair) * (duration + 1) + d]: finished episodes lasting d seconds, but
+    /// those counted in `closed_short` yet.
     closed_hist: Vec<u32>,
+    /// [(config * pairs.len() + pair) * SHORT + d - 1]: finished episodes of d = 1..=SHORT seconds, most
+    /// of them, in a table small enough to stay in cache (`closed_hist` is 10 MB for the paper's grid);
+    /// a full bin moves into `closed_hist`, and [`RunAccumulator::finish`] adds the rest.
+    closed_short: Vec<u16>,
     /// Same layout: episodes still open at the end, observed for d seconds.
     censored_hist: Vec<u32>,
 }
@@ -129,6 +138,7 @@ impl RunAccumulator {
             pairs,
             pair_start,
             closed_hist: vec![0; n_cfg * n_pairs * (duration + 1)],
+            closed_short: vec![0; n_cfg * n_pairs * SHORT],
             censored_hist: vec![0; n_cfg * n_pairs * (duration + 1)],
         }
     }
@@ -136,7 +146,8 @@ impl RunAccumulator {
     /// Robot `robot`'s state at the end of second `t` (1..=duration_s) under configuration `config` and
     /// ground truth `g_index`: `max_percent` is the largest tau percent p with b_q(p/100) = 1 (None when
     /// fewer than B_m messages count), `buffer_ready` whether the buffer holds at least B_m entries.
-    /// Seconds must not decrease; every robot should be observed once per (second, config, G).
+    /// Seconds must not decrease. A robot keeps its last observed state until it is observed again, so a
+    /// caller need only observe what changed; every robot must be observed in the first second.
     #[inline]
     pub fn observe_second(
         &mut self,
@@ -147,17 +158,8 @@ impl RunAccumulator {
         max_percent: Option<u8>,
         buffer_ready: bool,
     ) {
-        if t != self.current_t {
-            if t < self.current_t || t == 0 || t as usize > self.duration {
-                debug_assert!(
-                    false,
-                    "observation at second {t} after {} (duration {})",
-                    self.current_t, self.duration
-                );
-                return;
-            }
-            self.flush();
-            self.current_t = t;
+        if !self.enter_second(t) {
+            return;
         }
         let robot = usize::from(robot);
         if robot >= self.n || config >= self.shape.configs.len() || g_index >= self.n_g {
@@ -167,56 +169,154 @@ impl RunAccumulator {
             );
             return;
         }
-        let bin = match max_percent {
-            Some(m) => usize::from(m.min(100)),
-            None => BIN_NONE,
-        };
-        let cell = config * self.n_g + g_index;
-        self.hist[cell * BINS + bin] += 1;
+        self.set_input(
+            t,
+            robot,
+            config,
+            g_index,
+            input_of(max_percent, buffer_ready),
+        );
+    }
 
-        // Episode states change only when the input does; most seconds repeat the previous one.
-        let input = (bin as u8) | if buffer_ready { 0x80 } else { 0 };
-        let last = &mut self.last_input[(config * self.n + robot) * self.n_g + g_index];
-        if *last == input {
+    /// [`RunAccumulator::observe_second`] for every G at once: `max_percent[g]` for G-index g (exactly
+    /// `n_g` of them). The simulator's path: one robot's view of one configuration per call.
+    #[inline]
+    pub fn observe_robot(
+        &mut self,
+        t: u32,
+        robot: u16,
+        config: usize,
+        max_percent: &[Option<u8>],
+        buffer_ready: bool,
+    ) {
+        if !self.enter_second(t) {
             return;
         }
-        // This robot's episode states for the pairs of this G are contiguous: [config][robot][pair].
+        let robot = usize::from(robot);
+        if robot >= self.n || config >= self.shape.configs.len() || max_percent.len() != self.n_g {
+            debug_assert!(
+                false,
+                "observation out of range: robot {robot}, config {config}, {} G",
+                max_percent.len()
+            );
+            return;
+        }
+        let base = (robot * self.shape.configs.len() + config) * self.n_g;
+        for (g, &mp) in max_percent.iter().enumerate() {
+            let input = input_of(mp, buffer_ready);
+            // Most inputs repeat the previous second's: only a change costs anything.
+            if self.last_input[base + g] != input {
+                self.set_input(t, robot, config, g, input);
+            }
+        }
+    }
+
+    /// Starts second `t` (1..=duration_s, not decreasing): the seconds before it are complete, and a
+    /// second nobody was observed in repeats the state before it. Observations call it themselves; a
+    /// caller that observes only changes calls it every second, as a second may have none.
+    pub fn begin_second(&mut self, t: u32) {
+        self.enter_second(t);
+    }
+
+    /// [`RunAccumulator::begin_second`]; false (and nothing done) for a second out of order.
+    #[inline]
+    fn enter_second(&mut self, t: u32) -> bool {
+        if t != self.current_t {
+            if t < self.current_t || t == 0 || t as usize > self.duration {
+                debug_assert!(
+                    false,
+                    "observation at second {t} after {} (duration {})",
+                    self.current_t, self.duration
+                );
+                return false;
+            }
+            if self.current_t != 0 {
+                for second in self.current_t..t {
+                    self.flush(second);
+                }
+            }
+            self.current_t = t;
+        }
+        true
+    }
+
+    /// Records `input` (see [`input_of`]) as the state of (robot, config, G) from second `t` on: the
+    /// standing histogram moves the robot between bins, and the error episodes whose state flips open or
+    /// close.
+    #[inline]
+    fn set_input(&mut self, t: u32, robot: usize, config: usize, g_index: usize, input: u8) {
+        let n_cfg = self.shape.configs.len();
+        let last = &mut self.last_input[(robot * n_cfg + config) * self.n_g + g_index];
         let previous = *last;
+        if previous == input {
+            return;
+        }
         *last = input;
+        let cell = config * self.n_g + g_index;
+        let hist = &mut self.hist[cell * BINS..][..BINS];
+        if previous != NO_INPUT {
+            hist[usize::from(previous & 0x7f)] -= 1;
+        }
+        hist[usize::from(input & 0x7f)] += 1;
+
+        // This robot's episode states for the pairs of this G are contiguous: [config][robot][pair].
         let (first, last) = (self.pair_start[g_index], self.pair_start[g_index + 1]);
-        let base = (config * self.n + robot) * self.pairs.len();
+        let base = (robot * n_cfg + config) * self.pairs.len();
         if !self.error_masks.is_empty() {
             let masks = &self.error_masks[g_index * 256..][..256];
-            let mut flips = masks[usize::from(previous)] ^ masks[usize::from(input)];
-            let stride = self.duration + 1;
-            while flips != 0 {
-                let i = flips.trailing_zeros() as usize;
-                flips &= flips - 1;
+            let (was, now) = (masks[usize::from(previous)], masks[usize::from(input)]);
+            // Pairs entering error open an episode (no load), pairs leaving it close one.
+            let mut opens = now & !was;
+            while opens != 0 {
+                let i = opens.trailing_zeros() as usize;
+                opens &= opens - 1;
+                self.open_since[base + first + i] = t;
+            }
+            let mut closes = was & !now;
+            while closes != 0 {
+                let i = closes.trailing_zeros() as usize;
+                closes &= closes - 1;
                 let open = &mut self.open_since[base + first + i];
-                if *open == 0 {
-                    *open = t;
-                } else {
-                    let cell = config * self.pairs.len() + first + i;
-                    self.closed_hist[cell * stride + (t - *open) as usize] += 1;
-                    *open = 0;
-                }
+                let length = t - *open;
+                *open = 0;
+                self.close_episode(config * self.pairs.len() + first + i, length);
             }
             return;
         }
-        let states = &mut self.open_since[base + first..base + last];
-        let stride = self.duration + 1;
-        for (i, (open, pair)) in states.iter_mut().zip(&self.pairs[first..last]).enumerate() {
+        let bin = usize::from(input & 0x7f);
+        let max_percent = (bin != BIN_NONE).then_some(bin as u8);
+        let buffer_ready = input & 0x80 != 0;
+        for i in 0..last - first {
+            let pair = &self.pairs[first + i];
             let detects = max_percent.is_some_and(|m| pair.tau_pct <= m);
             let wrong = buffer_ready && detects == pair.error_is_detection();
+            let open = &mut self.open_since[base + first + i];
             if wrong != (*open != 0) {
                 if wrong {
                     *open = t;
                 } else {
-                    let cell = config * self.pairs.len() + first + i;
-                    self.closed_hist[cell * stride + (t - *open) as usize] += 1;
+                    let length = t - *open;
                     *open = 0;
+                    self.close_episode(config * self.pairs.len() + first + i, length);
                 }
             }
+        }
+    }
+
+    /// Counts a finished episode of `length` seconds (>= 1) of episode cell `cell` (config, pair).
+    #[inline]
+    fn close_episode(&mut self, cell: usize, length: u32) {
+        let length = length as usize;
+        let stride = self.duration + 1;
+        if (1..=SHORT).contains(&length) {
+            let short = &mut self.closed_short[cell * SHORT + length - 1];
+            if *short == u16::MAX {
+                self.closed_hist[cell * stride + length] += u32::from(u16::MAX);
+                *short = 0;
+            }
+            *short += 1;
+        } else {
+            self.closed_hist[cell * stride + length] += 1;
         }
     }
 
@@ -232,26 +332,35 @@ impl RunAccumulator {
         self.diversity_sum[config * self.duration + (t as usize - 1)] += distinct_senders_sum;
     }
 
-    /// Turns the histograms of `current_t` into per-tau robot counts and detection times.
-    fn flush(&mut self) {
-        let t = self.current_t;
+    /// Turns the standing histograms (every robot's current state) into the per-tau robot counts and
+    /// detection times of second `t`.
+    fn flush(&mut self, t: u32) {
         if t == 0 {
             return;
         }
         let n4 = 4 * self.n;
         let cells = self.shape.configs.len() * self.n_g;
+        // Bins below the lowest tau never reach a count.
+        let lowest = usize::from(
+            self.shape
+                .tau_percents
+                .iter()
+                .copied()
+                .min()
+                .unwrap_or(0)
+                .min(100),
+        );
         let second =
             &mut self.by_second[(t as usize - 1) * cells * self.n_tau..][..cells * self.n_tau];
         for cell in 0..cells {
-            let hist = &mut self.hist[cell * BINS..(cell + 1) * BINS];
+            let hist = &self.hist[cell * BINS..(cell + 1) * BINS];
             // robots_at_least[p] = robots with max_percent >= p.
             let mut robots_at_least = [0u16; 101];
             let mut running = 0u16;
-            for p in (0..=100).rev() {
+            for p in (lowest..=100).rev() {
                 running += hist[p];
                 robots_at_least[p] = running;
             }
-            hist.fill(0);
             for (tau_index, &tau) in self.shape.tau_percents.iter().enumerate() {
                 let count = robots_at_least[usize::from(tau.min(100))];
                 let index = cell * self.n_tau + tau_index;
@@ -265,16 +374,23 @@ impl RunAccumulator {
 
     /// Closes the last second and the open episodes (right-censored at the end of the run).
     pub fn finish(mut self) -> RunResult {
-        self.flush();
+        self.flush(self.current_t);
         // The second-major copy is freed here, before the episode list is built.
         let quorum_counts = cell_major(&std::mem::take(&mut self.by_second), self.duration);
         let end = self.shape.duration_s + 1;
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
-        for config in 0..self.shape.configs.len() {
-            for robot in 0..self.n {
+        for (cell, short) in self.closed_short.chunks_exact(SHORT).enumerate() {
+            // No episode outlasts the run: bins past the duration are empty.
+            for (d, &count) in short.iter().enumerate().take(self.duration) {
+                self.closed_hist[cell * stride + d + 1] += u32::from(count);
+            }
+        }
+        let n_cfg = self.shape.configs.len();
+        for robot in 0..self.n {
+            for config in 0..n_cfg {
                 for pair in 0..n_pairs {
-                    let open = self.open_since[(config * self.n + robot) * n_pairs + pair];
+                    let open = self.open_since[(robot * n_cfg + config) * n_pairs + pair];
                     if open != 0 {
                         let cell = config * n_pairs + pair;
                         self.censored_hist[cell * stride + (end - open) as usize] += 1;
@@ -326,6 +442,17 @@ impl RunAccumulator {
             episodes,
         }
     }
+}
+
+/// The byte a (robot, config, G) state is kept as: the histogram bin (max_percent 0..=100, or
+/// [`BIN_NONE`]) with the ready flag in bit 7.
+#[inline]
+fn input_of(max_percent: Option<u8>, buffer_ready: bool) -> u8 {
+    let bin = match max_percent {
+        Some(m) => m.min(100),
+        None => BIN_NONE as u8,
+    };
+    bin | if buffer_ready { 0x80 } else { 0 }
 }
 
 /// [`RunAccumulator::error_masks`]: for each G and each input byte, which of that G's pairs are
