@@ -139,17 +139,40 @@ impl ArkModel {
                         continue;
                     }
                 };
-                let mut msg = ArkMessage::new();
-                let _ = msg.push(i, command);
+                let frame = if i < qs_core::ark::EMPTY_ID {
+                    let mut msg = ArkMessage::new();
+                    let _ = msg.push(i, command);
+                    msg.frame()
+                } else {
+                    // Beyond the slots' 10-bit ids: the wide form, one robot a frame.
+                    match qs_core::ark::wide_frame(i, command) {
+                        Ok(frame) => frame,
+                        Err(_) => continue,
+                    }
+                };
                 self.frames.push((
-                    msg.frame(),
+                    frame,
                     [i, qs_core::ark::EMPTY_ID, qs_core::ark::EMPTY_ID],
                     1,
                 ));
             }
             return;
         }
-        for chunk in self.due.chunks(SLOTS) {
+        // Robots the slots cannot address (ids from 1023 on) get a wide frame each.
+        let narrow = self.due.partition_point(|&i| i < qs_core::ark::EMPTY_ID);
+        for &i in &self.due[narrow..] {
+            let r = i as usize;
+            let (x_mm, y_mm, angle) = tracked(x[r], y[r], heading[r]);
+            let fix = PositionFix::quantise(&self.grid, x_mm, y_mm, angle);
+            if let Ok(frame) = qs_core::ark::wide_frame(i, ArkCommand::Position(fix)) {
+                self.frames.push((
+                    frame,
+                    [i, qs_core::ark::EMPTY_ID, qs_core::ark::EMPTY_ID],
+                    1,
+                ));
+            }
+        }
+        for chunk in self.due[..narrow].chunks(SLOTS) {
             let mut msg = ArkMessage::new();
             let mut ids = [qs_core::ark::EMPTY_ID; SLOTS];
             for (s, &i) in chunk.iter().enumerate() {

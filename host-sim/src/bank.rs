@@ -26,6 +26,8 @@
 //! counts and [`QuorumSink::estimate`], follow the reference G (the first one); they serve the
 //! robot's LED only. Every observation uses the ranks.
 
+use std::sync::Arc;
+
 use qs_core::behaviour::QuorumSink;
 use qs_core::{
     Entry, Mask, Protocol, ProtocolConfig, QuorumEstimate, QuorumRule, QuorumSensor, RobotRng,
@@ -44,9 +46,154 @@ pub struct SenderTally {
     /// Entries by the sender's G-index; index `n_g` holds never-committed senders.
     by_g_index: [u8; MAX_G + 1],
     /// Entries per sender.
-    per_sender: Box<[u8]>,
+    per_sender: SenderCounts,
     /// Senders with at least one entry.
     distinct: u8,
+}
+
+/// Senders above which a tally keeps its per-sender counts in a hash table (O(B_M) a sensor)
+/// instead of one byte per robot (O(N) a sensor, O(N^2) a swarm: 600 MB at N = 10,000).
+const DENSE_SENDERS: usize = 2048;
+
+/// Entries per sender of one buffer.
+#[derive(Clone, Debug)]
+enum SenderCounts {
+    /// One count per robot, indexed by the tag.
+    Dense(Box<[u8]>),
+    /// Open addressing with linear probing over the senders present; `tags[i] == NO_TAG` is a
+    /// free slot. At most B_M senders are present, and the table has over twice the slots.
+    Hashed {
+        tags: Box<[SenderTag]>,
+        counts: Box<[u8]>,
+        senders: usize,
+    },
+}
+
+/// The free slot of [`SenderCounts::Hashed`] (no robot has this index).
+const NO_TAG: SenderTag = SenderTag::MAX;
+
+impl SenderCounts {
+    /// Counts for `senders` robots (tags 0..senders) in a buffer of `capacity` entries.
+    fn new(senders: usize, capacity: usize) -> SenderCounts {
+        if senders <= DENSE_SENDERS {
+            return SenderCounts::Dense(vec![0; senders].into_boxed_slice());
+        }
+        let slots = (2 * capacity + 2).next_power_of_two();
+        SenderCounts::Hashed {
+            tags: vec![NO_TAG; slots].into_boxed_slice(),
+            counts: vec![0; slots].into_boxed_slice(),
+            senders,
+        }
+    }
+
+    /// Home slot of `tag` in a table of `slots` (a power of two) slots.
+    #[inline]
+    fn home(tag: SenderTag, slots: usize) -> usize {
+        ((u32::from(tag).wrapping_mul(0x9E37_79B1) >> 16) as usize) & (slots - 1)
+    }
+
+    /// The count of `tag`, if `tag` is a robot's and (hashed) present.
+    #[inline]
+    fn get_mut(&mut self, tag: SenderTag) -> Option<&mut u8> {
+        match self {
+            SenderCounts::Dense(c) => c.get_mut(usize::from(tag)),
+            SenderCounts::Hashed { tags, counts, .. } => {
+                let mask = tags.len() - 1;
+                let mut i = Self::home(tag, tags.len());
+                loop {
+                    match tags[i] {
+                        t if t == tag => return counts.get_mut(i),
+                        NO_TAG => return None,
+                        _ => i = (i + 1) & mask,
+                    }
+                }
+            }
+        }
+    }
+
+    /// One more entry of `tag`; true if it is the sender's first. Tags of no robot are ignored.
+    #[inline]
+    fn add(&mut self, tag: SenderTag) -> bool {
+        match self {
+            SenderCounts::Dense(c) => match c.get_mut(usize::from(tag)) {
+                Some(n) => {
+                    *n += 1;
+                    *n == 1
+                }
+                None => false,
+            },
+            SenderCounts::Hashed {
+                tags,
+                counts,
+                senders,
+            } => {
+                if usize::from(tag) >= *senders {
+                    return false;
+                }
+                let mask = tags.len() - 1;
+                let mut i = Self::home(tag, tags.len());
+                while tags[i] != tag && tags[i] != NO_TAG {
+                    i = (i + 1) & mask;
+                }
+                tags[i] = tag;
+                counts[i] += 1;
+                counts[i] == 1
+            }
+        }
+    }
+
+    /// One entry of `tag` fewer; true if it was the sender's last. Tags not present are ignored.
+    #[inline]
+    fn remove(&mut self, tag: SenderTag) -> bool {
+        match self {
+            SenderCounts::Dense(c) => match c.get_mut(usize::from(tag)) {
+                Some(n) if *n > 0 => {
+                    *n -= 1;
+                    *n == 0
+                }
+                _ => false,
+            },
+            SenderCounts::Hashed { tags, counts, .. } => {
+                let mask = tags.len() - 1;
+                let mut i = Self::home(tag, tags.len());
+                loop {
+                    match tags[i] {
+                        t if t == tag => break,
+                        NO_TAG => return false,
+                        _ => i = (i + 1) & mask,
+                    }
+                }
+                if counts[i] > 1 {
+                    counts[i] -= 1;
+                    return false;
+                }
+                // Backward-shift deletion: pull up every later entry of the run whose home
+                // slot does not lie (cyclically) in (hole, j].
+                let mut hole = i;
+                let mut j = i;
+                loop {
+                    j = (j + 1) & mask;
+                    if tags[j] == NO_TAG {
+                        break;
+                    }
+                    let home = Self::home(tags[j], tags.len());
+                    let stays = if hole <= j {
+                        hole < home && home <= j
+                    } else {
+                        hole < home || home <= j
+                    };
+                    if !stays {
+                        tags[hole] = tags[j];
+                        counts[hole] = counts[j];
+                        hole = j;
+                    }
+                }
+                tags[hole] = NO_TAG;
+                counts[hole] = 0;
+                true
+            }
+        }
+    }
 }
 
 /// A [`SenderTally`] with the sender-to-G-index table it needs.
@@ -58,22 +205,18 @@ struct TallyView<'a> {
 impl Tally<u16, SenderTag> for TallyView<'_> {
     #[inline]
     fn count(&mut self, e: &Entry<u16, SenderTag>) {
-        let s = e.tag as usize;
-        if let (Some(&g), Some(c)) = (self.g_index_of.get(s), self.tally.per_sender.get_mut(s)) {
-            self.tally.by_g_index[g as usize] += 1;
-            if *c == 0 {
+        if let Some(&g) = self.g_index_of.get(usize::from(e.tag)) {
+            self.tally.by_g_index[usize::from(g)] += 1;
+            if self.tally.per_sender.add(e.tag) {
                 self.tally.distinct += 1;
             }
-            *c += 1;
         }
     }
     #[inline]
     fn uncount(&mut self, e: &Entry<u16, SenderTag>) {
-        let s = e.tag as usize;
-        if let (Some(&g), Some(c)) = (self.g_index_of.get(s), self.tally.per_sender.get_mut(s)) {
-            self.tally.by_g_index[g as usize] -= 1;
-            *c -= 1;
-            if *c == 0 {
+        if let Some(&g) = self.g_index_of.get(usize::from(e.tag)) {
+            self.tally.by_g_index[usize::from(g)] -= 1;
+            if self.tally.per_sender.remove(e.tag) {
                 self.tally.distinct -= 1;
             }
         }
@@ -199,8 +342,8 @@ pub struct Bank<const CAP: usize> {
     distinct_seen: Vec<u8>,
     /// Scratch of [`Bank::observe_changed`]: one family's (masked count, configuration).
     by_masked: Vec<(u8, u16)>,
-    /// G-index of every robot (sender), one copy per bank.
-    g_index_of: Box<[u8]>,
+    /// G-index of every robot (sender), one copy per run shared by every bank.
+    g_index_of: Arc<[u8]>,
     /// This robot's own G-index.
     own_g_index: u8,
 }
@@ -211,7 +354,7 @@ impl<const CAP: usize> Bank<CAP> {
     pub fn new(
         configs: &[ProtocolConfig],
         mut rng_for: impl FnMut(usize) -> RobotRng,
-        g_index_of: &[u8],
+        g_index_of: &Arc<[u8]>,
         own: usize,
         now: u32,
     ) -> Result<Self, qs_core::ConfigError> {
@@ -223,7 +366,7 @@ impl<const CAP: usize> Bank<CAP> {
         }
         let tally = SenderTally {
             by_g_index: [0; MAX_G + 1],
-            per_sender: vec![0; n].into_boxed_slice(),
+            per_sender: SenderCounts::new(n, CAP),
             distinct: 0,
         };
         let families = fams
@@ -247,7 +390,7 @@ impl<const CAP: usize> Bank<CAP> {
                 .collect(),
             distinct_seen: vec![0; configs.len()],
             by_masked: Vec::with_capacity(configs.len()),
-            g_index_of: g_index_of.into(),
+            g_index_of: Arc::clone(g_index_of),
             own_g_index: g_index_of.get(own).copied().unwrap_or(MAX_G as u8),
         })
     }
@@ -281,14 +424,19 @@ impl<const CAP: usize> Bank<CAP> {
         if masked > 0 {
             let lowest = entries.get(..masked).unwrap_or(&[]);
             for e in lowest {
-                let s = e.tag as usize;
-                by_g[self.g_index_of[s] as usize] -= 1;
-                let cnt = &mut fam.tally.per_sender[s];
-                *cnt -= 1;
-                distinct -= (*cnt == 0) as u8;
+                let s = usize::from(e.tag);
+                if let (Some(&g), Some(cnt)) =
+                    (self.g_index_of.get(s), fam.tally.per_sender.get_mut(e.tag))
+                {
+                    by_g[usize::from(g)] -= 1;
+                    *cnt -= 1;
+                    distinct -= (*cnt == 0) as u8;
+                }
             }
             for e in lowest {
-                fam.tally.per_sender[e.tag as usize] += 1;
+                if let Some(cnt) = fam.tally.per_sender.get_mut(e.tag) {
+                    *cnt += 1;
+                }
             }
         }
         let counted = stored - masked as u8;
@@ -341,7 +489,7 @@ impl<const CAP: usize> Bank<CAP> {
                 for e in &entries[walked..masked] {
                     let s = usize::from(e.tag);
                     if let (Some(&g), Some(cnt)) =
-                        (g_index_of.get(s), fam.tally.per_sender.get_mut(s))
+                        (g_index_of.get(s), fam.tally.per_sender.get_mut(e.tag))
                     {
                         by_g[usize::from(g)] -= 1;
                         *cnt -= 1;
@@ -355,7 +503,7 @@ impl<const CAP: usize> Bank<CAP> {
                 on_change(usize::from(c), max_percent, stored);
             }
             for e in &entries[..walked] {
-                if let Some(cnt) = fam.tally.per_sender.get_mut(usize::from(e.tag)) {
+                if let Some(cnt) = fam.tally.per_sender.get_mut(e.tag) {
                     *cnt += 1;
                 }
             }
@@ -506,7 +654,7 @@ mod tests {
             },
         ] {
             let seed = |f: usize| RobotRng::seed_from_u64(7 + f as u64);
-            let mut fast = Bank::<24>::new(&configs, seed, &g_of, 4, 0).unwrap();
+            let mut fast = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 4, 0).unwrap();
             let mut every = fast.clone();
             let mut seen = vec![[None; 13]; configs.len()];
             let mut s = 5u64;
@@ -542,6 +690,42 @@ mod tests {
                 "{changes}"
             );
         }
+    }
+
+    /// The hashed per-sender counts (swarms above 2048) agree with one count per robot
+    /// through any sequence of additions and removals a buffer of 24 can make, collisions and
+    /// deletions inside probe runs included.
+    #[test]
+    fn hashed_sender_counts_equal_dense_ones() {
+        let senders = 10_000usize;
+        let mut hashed = SenderCounts::new(senders, 24);
+        assert!(matches!(hashed, SenderCounts::Hashed { .. }));
+        let mut dense = SenderCounts::Dense(vec![0; senders].into_boxed_slice());
+        let mut held: Vec<u16> = Vec::new();
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for step in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            // Few distinct senders, so some are held several times; a full buffer evicts.
+            let tag = (x % 40) as u16 * 250 + (step % 3) as u16;
+            if held.len() < 24 && x & 0x100 != 0 {
+                assert_eq!(hashed.add(tag), dense.add(tag), "add {tag} at {step}");
+                held.push(tag);
+            } else if !held.is_empty() {
+                let t = held.swap_remove((x >> 20) as usize % held.len());
+                assert_eq!(hashed.remove(t), dense.remove(t), "remove {t} at {step}");
+            }
+            let probe = (x >> 40) as u16 % 10_000;
+            assert_eq!(
+                hashed.get_mut(probe).map(|c| *c).unwrap_or(0),
+                dense.get_mut(probe).map(|c| *c).unwrap_or(0),
+                "count of {probe} at {step}"
+            );
+        }
+        // Tags of no robot are ignored by both.
+        assert!(!hashed.add(10_000) && !dense.add(10_000));
+        assert!(!hashed.remove(12_345) && !dense.remove(12_345));
     }
 
     /// The multiply gives qs-core's own `max_percent` for every estimate a buffer can hold,
@@ -636,7 +820,7 @@ mod tests {
             .map(|r| g_index_of_rank((r * 7) % n, n, &gs))
             .collect();
         let seed = |f: usize| RobotRng::seed_from_u64(1000 + f as u64);
-        let mut bank = Bank::<24>::new(&configs, seed, &g_of, 3, 0).unwrap();
+        let mut bank = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 3, 0).unwrap();
         assert_eq!(bank.sensors(), 3);
         let mut alone: Vec<(QuorumSensor<u16, u16, 24>, RobotRng)> = configs
             .iter()

@@ -12,6 +12,10 @@ use crate::channel::{ChannelModel, Contention};
 use crate::metrics::{paper, ConfigId, ProtocolName, ScenarioShape};
 use crate::world::MotionModel;
 
+/// Most robots a scenario may have: the scaling study's largest swarm (ARK's wide frames address
+/// ids up to 65534; each robot's bank is O(B_M), the run's accumulator O(N)).
+pub const MAX_ROBOTS: u16 = 10_000;
+
 /// Buffer capacities (B_M) the simulator is compiled for; the sensors' capacity is a const
 /// generic, so each needs its own instance.
 pub const SUPPORTED_BUFFER_MAX: &[u16] = &[4, 9, 14, 19, 24, 29, 39, 49, 74, 99, 149, 199, 254];
@@ -445,8 +449,11 @@ impl ExperimentFile {
             if f.scenarios[..si].iter().any(|o| o.name == s.name) {
                 return bad(at("name"), format!("{:?} appears twice", s.name));
             }
-            if s.robots < 2 || s.robots > 1000 {
-                return bad(at("robots"), format!("{} must be in 2..=1000", s.robots));
+            if s.robots < 2 || s.robots > MAX_ROBOTS {
+                return bad(
+                    at("robots"),
+                    format!("{} must be in 2..={MAX_ROBOTS}", s.robots),
+                );
             }
             let height = s.height_m.unwrap_or(s.width_m);
             check_range(&at("width_m"), s.width_m, 0.1, 100.0)?;

@@ -5,7 +5,8 @@
 //! by the bank at every (configuration, G, tau), as in the sweep. Each N runs in a child process
 //! of its own on one thread, so its peak memory (the kernel's `VmHWM`) is that N's alone, and
 //! its cost is the child's CPU time (user + system), not the wall time a loaded machine stretches.
-//! The ARK addresses robots by a 10-bit id (1023 = empty), so N is at most 1000 here.
+//! Robots from id 1023 on take ARK's wide frames (`qs_core::ark::wide_frame`, 16-bit ids and
+//! 12-bit cells), so N goes to [`crate::experiment::MAX_ROBOTS`] (10,000: an 11 m arena).
 
 use std::path::Path;
 use std::process::Command;

@@ -205,7 +205,8 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     .map_err(SimError::Placement)?;
     let ranks = permutation(n, &mut seeds.rng(0, Purpose::Ranks as u64));
     let g_percents = &sc.shape.g_percents;
-    let g_index_of: Vec<u8> = ranks
+    // One table for the run, shared by every robot's bank.
+    let g_index_of: std::sync::Arc<[u8]> = ranks
         .iter()
         .map(|&r| g_index_of_rank(r, n as u16, g_percents))
         .collect();

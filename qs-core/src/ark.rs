@@ -6,6 +6,12 @@
 //! bits of data: `b0 = id >> 2; b1 = (id & 3) << 6 | kind << 2 | data >> 8; b2 = data & 0xFF`.
 //! Id 1023 marks an empty slot. A robot reads only the first slot carrying its own id.
 //!
+//! **Wide form** (robots with ids 1023 and above, swarms of more than 1023): bytes 0-2 are
+//! `FF FF FF` (a slot of id 1023, so no narrow reader takes it, and never what the encoder
+//! writes for an empty slot, `FF C0 00`), bytes 3-4 the robot id (little-endian, 0..=65534),
+//! byte 5 the kind, bytes 6-7 the data (little-endian), byte 8 zero: one command, one robot
+//! ([`wide_frame`]). Ids below 1023 are always sent in the narrow form.
+//!
 //! # Commands (this project's use of the 14 bits)
 //! ARK addresses one slot per robot per fix (the authors' model sends a fix at most every
 //! max(1 s, N x 0.05 / 3 s): 3 slots per 50 ms packet), so a fix must fit one slot.
@@ -37,8 +43,10 @@
 //! with the position floored to 2 cm cells in every arena and the heading floored to 24 degree
 //! sectors; the robot takes the cell's lower corner and the sector's lower edge, as their
 //! controller reads `cell * 0.02` and `sector * 24`. [`IndividualFix`] is that message in this
-//! project's layout: data bytes 0-1 the robot id (little-endian, 0..=1022), 2 and 3 the x and y
-//! cells (20 mm each, so up to 5.1 m), 4 the sector (0..=14), 5-8 zero. One robot per frame.
+//! project's layout: data bytes 0-1 the robot id (little-endian, 0..=65534), 2 and 3 the low
+//! bytes of the x and y cells (20 mm each), 4 the sector (0..=14), 5 the cells' high bits (x in
+//! bits 0-3, y in bits 4-7: cells up to 4095, arenas up to 81.9 m; zero below 5.12 m, so a
+//! small arena's frames are what they were), 6-8 zero. One robot per frame.
 //!
 //! # Frame of reference
 //! x along the arena width, y along its height, heading counter-clockwise from +x (see
@@ -52,6 +60,12 @@ use crate::waypoint::{sector_from_binary_angle, Pose, SECTORS};
 
 /// The id of an empty slot.
 pub const EMPTY_ID: u16 = 1023;
+/// The id no frame can address: ids run 0..=65534 in the wide forms.
+pub const NO_ROBOT: u16 = u16::MAX;
+/// The first three bytes of a wide-form ARK frame.
+const WIDE_MARK: [u8; 3] = [0xFF; 3];
+/// Largest cell of an [`IndividualFix`] (12 bits).
+pub const INDIVIDUAL_MAX_CELL: u16 = 0x0FFF;
 /// Slots in one ARK message.
 pub const SLOTS: usize = 3;
 /// Position cells per axis.
@@ -216,21 +230,21 @@ pub const INDIVIDUAL_CELL_MM: u16 = 20;
 /// A position fix for one robot in a frame of its own (type 1): 2 cm cells, floored.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct IndividualFix {
-    /// The robot addressed, 0..=1022.
+    /// The robot addressed, 0..=65534.
     pub id: u16,
-    /// x cell: x = 20 mm * cell.
-    pub x_cell: u8,
-    /// y cell.
-    pub y_cell: u8,
+    /// x cell: x = 20 mm * cell, 0..=4095.
+    pub x_cell: u16,
+    /// y cell, 0..=4095.
+    pub y_cell: u16,
     /// Heading sector, 0..=14 (floored: sector s covers [24 s, 24 s + 24) degrees).
     pub sector: u8,
 }
 
 impl IndividualFix {
     /// Host side: floors a tracked pose, positions in mm, heading as a binary angle (65536 =
-    /// one turn, counter-clockwise from +x). Cells saturate at 255.
+    /// one turn, counter-clockwise from +x). Cells saturate at 4095 (81.9 m).
     pub fn quantise(id: u16, x_mm: u16, y_mm: u16, heading: u16) -> IndividualFix {
-        let cell = |v: u16| (v / INDIVIDUAL_CELL_MM).min(255) as u8;
+        let cell = |v: u16| (v / INDIVIDUAL_CELL_MM).min(INDIVIDUAL_MAX_CELL);
         // floor(heading * 15 / 65536) is 0..=14.
         let sector = ((heading as u32 * SECTORS as u32) >> 16) as u8;
         IndividualFix {
@@ -243,19 +257,22 @@ impl IndividualFix {
 
     /// The frame (type 1, CRC computed); `BadId` or `Malformed` for out-of-range fields.
     pub const fn frame(&self) -> Result<Frame, ArkError> {
-        if self.id >= EMPTY_ID {
+        if self.id == NO_ROBOT {
             return Err(ArkError::BadId(self.id));
         }
-        if self.sector >= SECTORS {
+        if self.sector >= SECTORS
+            || self.x_cell > INDIVIDUAL_MAX_CELL
+            || self.y_cell > INDIVIDUAL_MAX_CELL
+        {
             return Err(ArkError::Malformed);
         }
         let data = [
             self.id as u8,
             (self.id >> 8) as u8,
-            self.x_cell,
-            self.y_cell,
+            self.x_cell as u8,
+            self.y_cell as u8,
             self.sector,
-            0,
+            ((self.x_cell >> 8) as u8) | (((self.y_cell >> 8) as u8) << 4),
             0,
             0,
             0,
@@ -271,7 +288,7 @@ impl IndividualFix {
         }
         let b = frame.bytes();
         let id = b[0] as u16 | (b[1] as u16) << 8;
-        if id >= EMPTY_ID || b[4] >= SECTORS || b[5] | b[6] | b[7] | b[8] != 0 {
+        if id == NO_ROBOT || b[4] >= SECTORS || b[6] | b[7] | b[8] != 0 {
             return Err(ArkError::Malformed);
         }
         if id != uid {
@@ -279,22 +296,22 @@ impl IndividualFix {
         }
         Ok(Some(IndividualFix {
             id,
-            x_cell: b[2],
-            y_cell: b[3],
+            x_cell: b[2] as u16 | ((b[5] & 0x0F) as u16) << 8,
+            y_cell: b[3] as u16 | ((b[5] >> 4) as u16) << 8,
             sector: b[4],
         }))
     }
 
     /// The pose the robot takes: the cell's lower corner, `None` outside `arena`.
     pub const fn pose(&self, arena: Arena) -> Option<Pose> {
-        let x = self.x_cell as u16 * INDIVIDUAL_CELL_MM;
-        let y = self.y_cell as u16 * INDIVIDUAL_CELL_MM;
-        if x > arena.width_mm || y > arena.height_mm || self.sector >= SECTORS {
+        let x = self.x_cell as u32 * INDIVIDUAL_CELL_MM as u32;
+        let y = self.y_cell as u32 * INDIVIDUAL_CELL_MM as u32;
+        if x > arena.width_mm as u32 || y > arena.height_mm as u32 || self.sector >= SECTORS {
             return None;
         }
         Some(Pose {
-            x_mm: x,
-            y_mm: y,
+            x_mm: x as u16,
+            y_mm: y as u16,
             sector: self.sector,
         })
     }
@@ -322,7 +339,7 @@ pub enum ArkError {
     Malformed,
     /// A control operation this robot does not know.
     UnknownOperation(u8),
-    /// Id 1023 (empty) or above cannot be addressed.
+    /// Id 1023 (empty) or above cannot be addressed in a slot, 65535 in no frame.
     BadId(u16),
     /// All 3 slots are taken.
     Full,
@@ -338,7 +355,10 @@ impl core::fmt::Display for ArkError {
                 write!(f, "ARK slot has an out-of-range field or reserved bits set")
             }
             ArkError::UnknownOperation(op) => write!(f, "ARK control operation {op} is unknown"),
-            ArkError::BadId(id) => write!(f, "robot id {id} is not addressable (0..=1022)"),
+            ArkError::BadId(id) => write!(
+                f,
+                "robot id {id} is not addressable (0..=1022 in a slot, 0..=65534 in a wide frame)"
+            ),
             ArkError::Full => write!(f, "ARK message already holds 3 slots"),
             ArkError::OutsideArena => write!(f, "position cell lies outside the arena"),
         }
@@ -466,7 +486,32 @@ impl ArkMessage {
     }
 }
 
-/// Robot side: the command in the first slot addressed to `uid`, `Ok(None)` when no slot is.
+/// Host side: the wide-form frame (type 0) of one command for robot `id`, any id but 65535
+/// (see the module's wire format); for robots the three-in-one slots cannot address.
+pub const fn wide_frame(id: u16, command: ArkCommand) -> Result<Frame, ArkError> {
+    if id == NO_ROBOT {
+        return Err(ArkError::BadId(id));
+    }
+    let (kind, data) = match command.to_kind_data() {
+        Ok(kd) => kd,
+        Err(e) => return Err(e),
+    };
+    let bytes = [
+        WIDE_MARK[0],
+        WIDE_MARK[1],
+        WIDE_MARK[2],
+        id as u8,
+        (id >> 8) as u8,
+        kind,
+        data as u8,
+        (data >> 8) as u8,
+        0,
+    ];
+    Ok(Frame::new(bytes, message_type::ARK))
+}
+
+/// Robot side: the command in the first slot addressed to `uid`, `Ok(None)` when no slot is;
+/// or, for a wide-form frame, its command if it addresses `uid`.
 ///
 /// Only that slot is looked at: a malformed slot for another robot changes nothing here.
 pub fn read_for(frame: &Frame, uid: u16) -> Result<Option<ArkCommand>, ArkError> {
@@ -474,6 +519,17 @@ pub fn read_for(frame: &Frame, uid: u16) -> Result<Option<ArkCommand>, ArkError>
         return Err(ArkError::WrongType(frame.msg_type()));
     }
     let b = frame.bytes();
+    if b[0] == WIDE_MARK[0] && b[1] == WIDE_MARK[1] && b[2] == WIDE_MARK[2] {
+        let id = b[3] as u16 | (b[4] as u16) << 8;
+        let data = b[6] as u16 | (b[7] as u16) << 8;
+        if id == NO_ROBOT || b[8] != 0 {
+            return Err(ArkError::Malformed);
+        }
+        if id != uid {
+            return Ok(None);
+        }
+        return ArkCommand::from_kind_data(b[5], data).map(Some);
+    }
     let mut i = 0;
     while i < SLOTS {
         let slot = Slot::decode([b[3 * i], b[3 * i + 1], b[3 * i + 2]]);
@@ -666,6 +722,69 @@ mod tests {
         }
     }
 
+    proptest! {
+        /// Wide ids: fixes in arenas up to 81.9 m and commands in the wide form round-trip,
+        /// for any id but 65535, and address no other robot.
+        #[test]
+        fn wide_ids_and_cells_round_trip(
+            x: u16, y: u16, heading: u16, id in 0u16..u16::MAX, other in 0u16..u16::MAX,
+            commit: bool, tau in 0u8..=100,
+        ) {
+            let fix = IndividualFix::quantise(id, x, y, heading);
+            let frame = Frame::parse(fix.frame().unwrap().bytes()).unwrap();
+            prop_assert_eq!(IndividualFix::read_for(&frame, id), Ok(Some(fix)));
+            let pose = fix.pose(Arena { width_mm: u16::MAX, height_mm: u16::MAX }).unwrap();
+            prop_assert!(pose.x_mm <= x && x - pose.x_mm < 20);
+            prop_assert!(pose.y_mm <= y && y - pose.y_mm < 20);
+            for command in [ArkCommand::SetCommitment(commit), ArkCommand::SetThreshold(tau)] {
+                let frame = Frame::parse(wide_frame(id, command).unwrap().bytes()).unwrap();
+                prop_assert_eq!(read_for(&frame, id), Ok(Some(command)));
+                if other != id {
+                    prop_assert_eq!(read_for(&frame, other), Ok(None));
+                    prop_assert_eq!(IndividualFix::read_for(
+                        &Frame::parse(fix.frame().unwrap().bytes()).unwrap(), other), Ok(None));
+                }
+            }
+        }
+
+        #[test]
+        fn any_ark_frame_decodes_without_panic(data: [u8; 9], uid: u16) {
+            let _ = read_for(&Frame::new(data, message_type::ARK), uid);
+        }
+    }
+
+    /// Below 1023 robots and 5.12 m the frames are byte for byte the narrow ones of before:
+    /// slots for commands, and an individual fix's byte 5 zero.
+    #[test]
+    fn small_swarms_keep_the_narrow_encoding() {
+        let fix = IndividualFix::quantise(1022, 5110, 4000, 1234);
+        assert_eq!(fix.frame().unwrap().bytes()[5], 0);
+        let mut m = ArkMessage::new();
+        m.push(1022, ArkCommand::SetThreshold(70)).unwrap();
+        let b = m.frame();
+        assert_eq!(&b.bytes()[..3], &[0xFF, 0xBD, 0x46]);
+        assert_eq!(read_for(&b, 1022), Ok(Some(ArkCommand::SetThreshold(70))));
+        // The wide form's marker is never an encoded empty slot.
+        assert_ne!(Slot::EMPTY.encode(), WIDE_MARK);
+        // A reserved byte set or id 65535 is malformed in both wide forms.
+        let frame = wide_frame(2000, ArkCommand::SetCommitment(true)).unwrap();
+        let mut wide = [0u8; DATA_LEN];
+        wide.copy_from_slice(&frame.bytes()[..DATA_LEN]);
+        assert_eq!(
+            read_for(&Frame::new(wide, message_type::ARK), 2000),
+            Ok(Some(ArkCommand::SetCommitment(true)))
+        );
+        wide[8] = 1;
+        assert_eq!(
+            read_for(&Frame::new(wide, message_type::ARK), 2000),
+            Err(ArkError::Malformed)
+        );
+        assert_eq!(
+            wide_frame(u16::MAX, ArkCommand::SetCommitment(true)),
+            Err(ArkError::BadId(u16::MAX))
+        );
+    }
+
     #[test]
     fn individual_fix_refuses_bad_fields() {
         let f = IndividualFix {
@@ -676,8 +795,17 @@ mod tests {
         };
         assert_eq!(f.frame(), Err(ArkError::Malformed));
         assert_eq!(
-            IndividualFix { id: 1023, ..f }.frame(),
-            Err(ArkError::BadId(1023))
+            IndividualFix { id: u16::MAX, ..f }.frame(),
+            Err(ArkError::BadId(u16::MAX))
+        );
+        assert_eq!(
+            IndividualFix {
+                x_cell: 4096,
+                sector: 0,
+                ..f
+            }
+            .frame(),
+            Err(ArkError::Malformed)
         );
         let mut data = [3, 0, 1, 2, 4, 0, 0, 0, 0];
         assert!(IndividualFix::read_for(&Frame::new(data, 1), 3)

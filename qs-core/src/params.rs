@@ -32,8 +32,10 @@ pub struct Arena {
 impl Arena {
     /// Smallest side accepted: the 5 cm wall margin must leave room for waypoints.
     pub const MIN_SIDE_MM: u16 = 200;
-    /// Largest side accepted (ARK covers 2 m x 2 m; 4 m keeps all geometry in i32).
-    pub const MAX_SIDE_MM: u16 = 4000;
+    /// Largest side accepted: 32 m keeps the waypoint geometry in i32 (products of a
+    /// coordinate and a Q14 cosine) and squared distances in u32, and fits the individual fixes'
+    /// 12-bit cells (ARK's own camera covers 2 m x 2 m; larger swarms are host-sim's scaling study).
+    pub const MAX_SIDE_MM: u16 = 32_000;
     /// The paper's small arena, 0.25 m^2 (HD25).
     pub const SMALL: Arena = Arena {
         width_mm: 500,
@@ -301,7 +303,8 @@ impl RobotParams {
     /// EEPROM reads and would hold the motors at full power, which the Kilobot must not do for
     /// more than 50 ms.
     pub const fn validate(self) -> Result<RobotParams, ParamError> {
-        tri!(check("uid", self.uid as u32, 0, 1022));
+        // 65535 is no robot (`ark::NO_ROBOT`); ids from 1023 on take ARK's wide frames.
+        tri!(check("uid", self.uid as u32, 0, 65534));
         tri!(check(
             "arena.width_mm",
             self.arena.width_mm as u32,
@@ -543,7 +546,7 @@ mod tests {
     fn each_bad_field_is_named() {
         type Spoil = fn(&mut RobotParams);
         let cases: [(Spoil, &str); 10] = [
-            (|p| p.uid = 1023, "uid"),
+            (|p| p.uid = u16::MAX, "uid"),
             (|p| p.arena.width_mm = 50, "arena.width_mm"),
             (|p| p.arena.height_mm = 60000, "arena.height_mm"),
             (|p| p.motors.straight_left = 255, "motors.straight_left"),

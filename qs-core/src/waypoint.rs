@@ -148,7 +148,7 @@ pub enum WalkEvent {
 pub fn steer(dx: i32, dy: i32, sector: u8) -> Motion {
     let s = (sector % SECTORS) as usize;
     let (c, sn) = (COS_Q14[s] as i32, SIN_Q14[s] as i32);
-    // |dx|, |dy| <= 4000 and |c|, |s| <= 2^14: both fit i32 with room.
+    // |dx|, |dy| <= 32000 (Arena::MAX_SIDE_MM) and |c|, |s| <= 2^14: both fit i32.
     let dot = dx * c + dy * sn;
     let cross = c * dy - sn * dx;
     if dot > 0 && (cross.unsigned_abs() as i64) * TAN36_DEN <= TAN36_NUM * dot as i64 {
@@ -180,7 +180,8 @@ pub const fn isqrt(n: u32) -> u32 {
     root
 }
 
-/// Euclidean distance in mm, rounded to nearest (inputs within +-4000 mm).
+/// Euclidean distance in mm, rounded to nearest (inputs within +-32000 mm: the squares' sum
+/// fits u32).
 pub const fn distance_mm(dx: i32, dy: i32) -> u16 {
     let ax = dx.unsigned_abs();
     let ay = dy.unsigned_abs();
@@ -678,6 +679,7 @@ mod tests {
             }
         }
         assert_eq!(distance_mm(4000, -4000), 5657);
+        assert_eq!(distance_mm(32000, -32000), 45255);
     }
 
     #[test]

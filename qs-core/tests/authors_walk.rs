@@ -40,8 +40,8 @@ fn robot(seed: u64) -> Robot {
 fn fix(r: &mut Robot, x: u16, y: u16, s: u8, now: u32) -> FrameOutcome {
     let f = IndividualFix {
         id: UID,
-        x_cell: (x / 20) as u8,
-        y_cell: (y / 20) as u8,
+        x_cell: x / 20,
+        y_cell: y / 20,
         sector: s,
     };
     r.on_frame(f.frame().unwrap().bytes(), 0, (), now)
