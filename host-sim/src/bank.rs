@@ -240,7 +240,7 @@ const RECIPROCALS: [u64; 257] = {
     let mut r = [0u64; 257];
     let mut d = 1;
     while d < 257 {
-        r[d] = ((1u64 << 32) + d as u64 - 1) / d as u64;
+        r[d] = (1u64 << 32).div_ceil(d as u64);
         d += 1;
     }
     r

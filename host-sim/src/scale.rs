@@ -5,6 +5,8 @@
 //! by the bank at every (configuration, G, tau), as in the sweep. Each N runs in a child process
 //! of its own on one thread, so its peak memory (the kernel's `VmHWM`) is that N's alone, and
 //! its cost is the child's CPU time (user + system), not the wall time a loaded machine stretches.
+//! ARK fixes every robot as often as in HD100 whatever N is (see [`experiment`]), so every N
+//! walks and talks for the same share of the run.
 //! Robots from id 1023 on take ARK's wide frames (`qs_core::ark::wide_frame`, 16-bit ids and
 //! 12-bit cells), so N goes to [`crate::experiment::MAX_ROBOTS`] (10,000: an 11 m arena).
 
@@ -47,6 +49,10 @@ pub fn experiment(robots: u16, duration_s: u32) -> Result<ExperimentFile> {
     f.scenarios = vec![s];
     f.runs = 1;
     f.duration_s = duration_s;
+    // ARK's period stays HD100's (max(1 s, 100 x 0.05 / 3 s) = 1.67 s) at every N: with the
+    // authors' N x 0.05 / 3 s a 10,000-robot swarm would get its first fix after 500 s and
+    // spend a 300 s run standing still, which measures nothing.
+    f.ark_slot_s = 0.05 / 3.0 * 100.0 / f64::from(robots);
     Ok(f)
 }
 

@@ -176,6 +176,72 @@ pub fn simulate_observed<O: StepObserver>(
     dispatch!(4, 9, 14, 19, 24, 29, 39, 49, 74, 99, 149, 199, 254)
 }
 
+/// The robots, driven only through methods that also record each behaviour input when a trace
+/// is being made ([`crate::trace`]): the step loop's one place that knows about recording.
+struct Robots<'a, const CAP: usize> {
+    all: Vec<Behaviour<Bank<CAP>, u16>>,
+    rec: &'a mut TraceRecorder,
+    /// Some robot is traced (the inputs are only built then).
+    tracing: bool,
+}
+
+impl<const CAP: usize> Robots<'_, CAP> {
+    fn add(&mut self, robot: Behaviour<Bank<CAP>, u16>, header: TraceHeader) {
+        if self.tracing {
+            self.rec.header(self.all.len(), &header);
+        }
+        self.all.push(robot);
+    }
+
+    #[inline]
+    fn tick(&mut self, i: usize, now: u32) {
+        self.all[i].on_tick(now);
+        if self.tracing {
+            self.rec.input(i, TraceInput::Tick { now });
+        }
+    }
+
+    #[inline]
+    fn frame(&mut self, i: usize, bytes: &[u8; 12], distance_mm: u8, from: u16, now: u32) {
+        self.all[i].on_frame(bytes, distance_mm, from, now);
+        if self.tracing {
+            self.rec.input(
+                i,
+                TraceInput::Frame {
+                    now,
+                    distance_mm,
+                    bytes: *bytes,
+                },
+            );
+        }
+    }
+
+    #[inline]
+    fn poll(&mut self, i: usize, now: u32) -> bool {
+        let ready = self.all[i].poll_transmit(now);
+        if self.tracing {
+            self.rec.input(i, TraceInput::Poll { now });
+        }
+        ready
+    }
+
+    #[inline]
+    fn transmitted(&mut self, i: usize, now: u32) {
+        self.all[i].on_transmitted(now);
+        if self.tracing {
+            self.rec.input(i, TraceInput::Transmitted { now });
+        }
+    }
+
+    #[inline]
+    fn busy(&mut self, i: usize, now: u32) {
+        self.all[i].on_channel_busy(now);
+        if self.tracing {
+            self.rec.input(i, TraceInput::ChannelBusy { now });
+        }
+    }
+}
+
 fn simulate_cap<const CAP: usize, O: StepObserver>(
     exp: &Experiment,
     sc: &Scenario,
@@ -183,7 +249,6 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     rec: &mut TraceRecorder,
     observer: &mut O,
 ) -> Result<(RunResult, RunStats), SimError> {
-    let tracing = !rec.is_empty();
     let f = &exp.file;
     let n = sc.shape.n as usize;
     let seeds = RunSeeds {
@@ -227,7 +292,11 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
         Model::Authors => (WalkParams::AUTHORS, TxTiming::Authors),
         Model::PaperText => (WalkParams::PAPER, TxTiming::Kilolib),
     };
-    let mut robots = Vec::with_capacity(n);
+    let mut robots = Robots {
+        all: Vec::with_capacity(n),
+        tracing: !rec.is_empty(),
+        rec,
+    };
     for i in 0..n {
         let rng_for = |family: usize| seeds.rng(i as u32, Purpose::Protocol as u64 + family as u64);
         let bank = Bank::<CAP>::new(&sc.protocols, rng_for, &g_index_of, i, 0)
@@ -259,17 +328,12 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
         );
         let robot: Behaviour<Bank<CAP>, u16> =
             Behaviour::new(params, bank, seed).map_err(SimError::Params)?;
-        if tracing {
-            rec.header(
-                i,
-                &TraceHeader {
-                    params,
-                    seed,
-                    start: 0,
-                },
-            );
-        }
-        robots.push(robot);
+        let header = TraceHeader {
+            params,
+            seed,
+            start: 0,
+        };
+        robots.add(robot, header);
     }
     let mut actuator_rngs: Vec<RobotRng> = (0..n)
         .map(|i| seeds.rng(i as u32, Purpose::Actuators as u64))
@@ -310,52 +374,36 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     let mut diversity = vec![0u64; sc.protocols.len()];
     let rule: QuorumRule = exp.rule;
     let ticks_at = |step: u64| (step * TICKS_PER_SECOND as u64 / sps) as u32;
-    observer.on_step(0, &world, &robots, &[]);
+    observer.on_step(0, &world, &robots.all, &[]);
 
     for step in 1..=(f.duration_s as u64 * sps) {
         let (from, now) = (ticks_at(step - 1), ticks_at(step));
         tx_clock.step();
-        for (i, robot) in robots.iter_mut().enumerate() {
+        for (i, drive) in drives.iter_mut().enumerate() {
             for t in from + 1..=now {
-                robot.on_tick(t);
-                if tracing {
-                    rec.input(i, TraceInput::Tick { now: t });
-                }
+                robots.tick(i, t);
             }
             // The 15 ms spin-up kick at 255 is below the step's resolution and not modelled.
-            let m = robot.motors();
-            drives[i] = Drive::from_motors(m.left, m.right);
+            let m = robots.all[i].motors();
+            *drive = Drive::from_motors(m.left, m.right);
         }
         world.step(&drives, dt, &mut actuator_rngs);
 
         let now_us = step * 1_000_000 / sps;
-        for (c, r) in committed.iter_mut().zip(&robots) {
+        for (c, r) in committed.iter_mut().zip(&robots.all) {
             *c = r.committed();
         }
         ark.fixes_due(now_us, &world.x, &world.y, &world.heading, &committed);
         for (frame, ids, len) in &ark.frames {
             for &id in &ids[..*len as usize] {
-                robots[id as usize].on_frame(frame.bytes(), 0, u16::MAX, now);
-                if tracing {
-                    rec.input(
-                        id as usize,
-                        TraceInput::Frame {
-                            now,
-                            distance_mm: 0,
-                            bytes: *frame.bytes(),
-                        },
-                    );
-                }
+                robots.frame(id as usize, frame.bytes(), 0, u16::MAX, now);
                 stats.fixes += 1;
             }
         }
 
         pending.clear();
-        for (i, robot) in robots.iter_mut().enumerate() {
-            let ready = robot.poll_transmit(now);
-            if tracing {
-                rec.input(i, TraceInput::Poll { now });
-            }
+        for i in 0..n {
+            let ready = robots.poll(i, now);
             if ready && tx_clock.ready(i) {
                 pending.push(i as u32);
             }
@@ -371,25 +419,11 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
                 &mut channel_rngs,
             );
             for &s in &channel.sent {
-                frames[s as usize] = *robots[s as usize].message().bytes();
+                frames[s as usize] = *robots.all[s as usize].message().bytes();
             }
             for d in &channel.deliveries {
-                robots[d.to as usize].on_frame(
-                    &frames[d.from as usize],
-                    d.distance_mm,
-                    d.from as u16,
-                    now,
-                );
-                if tracing {
-                    rec.input(
-                        d.to as usize,
-                        TraceInput::Frame {
-                            now,
-                            distance_mm: d.distance_mm,
-                            bytes: frames[d.from as usize],
-                        },
-                    );
-                }
+                let bytes = &frames[d.from as usize];
+                robots.frame(d.to as usize, bytes, d.distance_mm, d.from as u16, now);
             }
             stats.frames_sent += channel.sent.len() as u64;
             stats.receptions += channel.deliveries.len() as u64;
@@ -400,18 +434,12 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
             let mut k = 0;
             for &i in &pending {
                 if channel.sent.get(k) == Some(&i) {
-                    robots[i as usize].on_transmitted(now);
+                    robots.transmitted(i as usize, now);
                     tx_clock.sent(i as usize);
-                    if tracing {
-                        rec.input(i as usize, TraceInput::Transmitted { now });
-                    }
                     k += 1;
                 } else {
-                    robots[i as usize].on_channel_busy(now);
+                    robots.busy(i as usize, now);
                     tx_clock.busy(i as usize);
-                    if tracing {
-                        rec.input(i as usize, TraceInput::ChannelBusy { now });
-                    }
                     stats.busy += 1;
                 }
             }
@@ -423,7 +451,7 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
             // the accumulator keeps every other (robot, configuration) at its last state.
             acc.begin_second(t);
             diversity.iter_mut().for_each(|d| *d = 0);
-            for (i, robot) in robots.iter_mut().enumerate() {
+            for (i, robot) in robots.all.iter_mut().enumerate() {
                 robot.sink_mut().observe_changed(
                     rule,
                     &mut max_percent,
@@ -441,7 +469,7 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
         observer.on_step(
             step,
             &world,
-            &robots,
+            &robots.all,
             if pending.is_empty() {
                 &[]
             } else {
