@@ -12,15 +12,16 @@
 //! against a stand-alone AN_t^k sensor fed the same messages and the same stream.
 //!
 //! # Every G at once
-//! The sender's index travels as the entry's tag (instrumentation the protocols never read)
-//! and feeds a [`SenderTally`] per family, which keeps, in O(1) per change of the buffer:
-//! - a histogram of entries by the sender's *G-index*, the first ground truth G_j under which
-//!   the sender is committed (robots carry fixed random ranks; under G_j the committed robots
-//!   are those with rank < ceil(G_j N), nested across G). The committed count under G_j is a
-//!   prefix sum of this histogram, so one buffer answers for every G at once;
-//! - per-sender counts, hence the number of distinct senders (message diversity).
-//!
-//! A view with k masked entries subtracts those k entries when observed (once a second).
+//! The sender's index travels as the entry's tag (instrumentation the protocols never read).
+//! Robots carry fixed random ranks; under G_j the committed robots are those with
+//! rank < ceil(G_j N), nested across G, so each sender has a *G-index*, the first G_j under
+//! which it is committed. An observation (once a second, and only for a family whose buffer
+//! took a message since the last one) walks the family's buffer once from its highest entry
+//! down, building the histogram of the counted entries by G-index and the number of distinct
+//! senders (message diversity, with a run-wide scratch of seen senders); at each view's masked
+//! count it reads that view: the committed count under G_j is a prefix sum of the histogram,
+//! so one buffer answers for every G and every mask at once. Nothing is kept per sender, so a
+//! bank is O(B_M) whatever N is.
 //!
 //! The commitment bit each message carries on the air, and hence the sensors' own committed
 //! counts and [`QuorumSink::estimate`], follow the reference G (the first one); they serve the
@@ -31,7 +32,6 @@ use std::sync::Arc;
 use qs_core::behaviour::QuorumSink;
 use qs_core::{
     Entry, Mask, Protocol, ProtocolConfig, QuorumEstimate, QuorumRule, QuorumSensor, RobotRng,
-    Tally,
 };
 
 /// Most G values one experiment can sweep.
@@ -39,189 +39,6 @@ pub const MAX_G: usize = 31;
 
 /// Sender index, the instrumentation tag of every stored entry.
 pub type SenderTag = u16;
-
-/// Buffer statistics of one family's sensor.
-#[derive(Clone, Debug)]
-pub struct SenderTally {
-    /// Entries by the sender's G-index; index `n_g` holds never-committed senders.
-    by_g_index: [u8; MAX_G + 1],
-    /// Entries per sender.
-    per_sender: SenderCounts,
-    /// Senders with at least one entry.
-    distinct: u8,
-}
-
-/// Senders above which a tally keeps its per-sender counts in a hash table (O(B_M) a sensor)
-/// instead of one byte per robot (O(N) a sensor, O(N^2) a swarm: 600 MB at N = 10,000).
-const DENSE_SENDERS: usize = 2048;
-
-/// Entries per sender of one buffer.
-#[derive(Clone, Debug)]
-enum SenderCounts {
-    /// One count per robot, indexed by the tag.
-    Dense(Box<[u8]>),
-    /// Open addressing with linear probing over the senders present; `tags[i] == NO_TAG` is a
-    /// free slot. At most B_M senders are present, and the table has over twice the slots.
-    Hashed {
-        tags: Box<[SenderTag]>,
-        counts: Box<[u8]>,
-        senders: usize,
-    },
-}
-
-/// The free slot of [`SenderCounts::Hashed`] (no robot has this index).
-const NO_TAG: SenderTag = SenderTag::MAX;
-
-impl SenderCounts {
-    /// Counts for `senders` robots (tags 0..senders) in a buffer of `capacity` entries.
-    fn new(senders: usize, capacity: usize) -> SenderCounts {
-        if senders <= DENSE_SENDERS {
-            return SenderCounts::Dense(vec![0; senders].into_boxed_slice());
-        }
-        let slots = (2 * capacity + 2).next_power_of_two();
-        SenderCounts::Hashed {
-            tags: vec![NO_TAG; slots].into_boxed_slice(),
-            counts: vec![0; slots].into_boxed_slice(),
-            senders,
-        }
-    }
-
-    /// Home slot of `tag` in a table of `slots` (a power of two) slots.
-    #[inline]
-    fn home(tag: SenderTag, slots: usize) -> usize {
-        ((u32::from(tag).wrapping_mul(0x9E37_79B1) >> 16) as usize) & (slots - 1)
-    }
-
-    /// The count of `tag`, if `tag` is a robot's and (hashed) present.
-    #[inline]
-    fn get_mut(&mut self, tag: SenderTag) -> Option<&mut u8> {
-        match self {
-            SenderCounts::Dense(c) => c.get_mut(usize::from(tag)),
-            SenderCounts::Hashed { tags, counts, .. } => {
-                let mask = tags.len() - 1;
-                let mut i = Self::home(tag, tags.len());
-                loop {
-                    match tags[i] {
-                        t if t == tag => return counts.get_mut(i),
-                        NO_TAG => return None,
-                        _ => i = (i + 1) & mask,
-                    }
-                }
-            }
-        }
-    }
-
-    /// One more entry of `tag`; true if it is the sender's first. Tags of no robot are ignored.
-    #[inline]
-    fn add(&mut self, tag: SenderTag) -> bool {
-        match self {
-            SenderCounts::Dense(c) => match c.get_mut(usize::from(tag)) {
-                Some(n) => {
-                    *n += 1;
-                    *n == 1
-                }
-                None => false,
-            },
-            SenderCounts::Hashed {
-                tags,
-                counts,
-                senders,
-            } => {
-                if usize::from(tag) >= *senders {
-                    return false;
-                }
-                let mask = tags.len() - 1;
-                let mut i = Self::home(tag, tags.len());
-                while tags[i] != tag && tags[i] != NO_TAG {
-                    i = (i + 1) & mask;
-                }
-                tags[i] = tag;
-                counts[i] += 1;
-                counts[i] == 1
-            }
-        }
-    }
-
-    /// One entry of `tag` fewer; true if it was the sender's last. Tags not present are ignored.
-    #[inline]
-    fn remove(&mut self, tag: SenderTag) -> bool {
-        match self {
-            SenderCounts::Dense(c) => match c.get_mut(usize::from(tag)) {
-                Some(n) if *n > 0 => {
-                    *n -= 1;
-                    *n == 0
-                }
-                _ => false,
-            },
-            SenderCounts::Hashed { tags, counts, .. } => {
-                let mask = tags.len() - 1;
-                let mut i = Self::home(tag, tags.len());
-                loop {
-                    match tags[i] {
-                        t if t == tag => break,
-                        NO_TAG => return false,
-                        _ => i = (i + 1) & mask,
-                    }
-                }
-                if counts[i] > 1 {
-                    counts[i] -= 1;
-                    return false;
-                }
-                // Backward-shift deletion: pull up every later entry of the run whose home
-                // slot does not lie (cyclically) in (hole, j].
-                let mut hole = i;
-                let mut j = i;
-                loop {
-                    j = (j + 1) & mask;
-                    if tags[j] == NO_TAG {
-                        break;
-                    }
-                    let home = Self::home(tags[j], tags.len());
-                    let stays = if hole <= j {
-                        hole < home && home <= j
-                    } else {
-                        hole < home || home <= j
-                    };
-                    if !stays {
-                        tags[hole] = tags[j];
-                        counts[hole] = counts[j];
-                        hole = j;
-                    }
-                }
-                tags[hole] = NO_TAG;
-                counts[hole] = 0;
-                true
-            }
-        }
-    }
-}
-
-/// A [`SenderTally`] with the sender-to-G-index table it needs.
-struct TallyView<'a> {
-    tally: &'a mut SenderTally,
-    g_index_of: &'a [u8],
-}
-
-impl Tally<u16, SenderTag> for TallyView<'_> {
-    #[inline]
-    fn count(&mut self, e: &Entry<u16, SenderTag>) {
-        if let Some(&g) = self.g_index_of.get(usize::from(e.tag)) {
-            self.tally.by_g_index[usize::from(g)] += 1;
-            if self.tally.per_sender.add(e.tag) {
-                self.tally.distinct += 1;
-            }
-        }
-    }
-    #[inline]
-    fn uncount(&mut self, e: &Entry<u16, SenderTag>) {
-        if let Some(&g) = self.g_index_of.get(usize::from(e.tag)) {
-            self.tally.by_g_index[usize::from(g)] -= 1;
-            if self.tally.per_sender.remove(e.tag) {
-                self.tally.distinct -= 1;
-            }
-        }
-    }
-}
 
 /// The G-index of a robot of commitment rank `rank` (0..N): the first j with
 /// rank < ceil(G_j N), G_j = `g_percents[j]` / 100; `g_percents.len()` if committed under none.
@@ -320,12 +137,11 @@ pub fn families(configs: &[ProtocolConfig]) -> (Vec<ProtocolConfig>, Vec<u8>) {
     (fams, index)
 }
 
-/// One sensor and what the bank knows about its buffer.
+/// One sensor and whether the bank has seen its buffer.
 #[derive(Clone, Debug)]
 struct Family<const CAP: usize> {
     sensor: QuorumSensor<u16, SenderTag, CAP>,
     rng: RobotRng,
-    tally: SenderTally,
     /// A message arrived since [`Bank::observe_changed`] last looked (true at first). Nothing
     /// else changes what an observation reads: the passing of time only moves the expired
     /// count and the clock, never the entries or their order.
@@ -340,12 +156,67 @@ pub struct Bank<const CAP: usize> {
     views: Vec<(u8, Mask)>,
     /// Per configuration: distinct senders among the counted entries at its last observation.
     distinct_seen: Vec<u8>,
-    /// Scratch of [`Bank::observe_changed`]: one family's (masked count, configuration).
+    /// Scratch of the observations: one family's (masked count, configuration).
     by_masked: Vec<(u8, u16)>,
-    /// G-index of every robot (sender), one copy per run shared by every bank.
+    /// G-index of every robot (sender), one table per run shared by every bank.
     g_index_of: Arc<[u8]>,
     /// This robot's own G-index.
     own_g_index: u8,
+}
+
+/// Reads one family's buffer for each of its views, given as (masked count, configuration)
+/// in ascending masked count: walks `entries` once from the highest down, keeping the counted
+/// entries' histogram by G-index and their distinct senders (`seen`, one flag per robot, all
+/// false on entry and on return), and at each view's masked count writes `max_percent` and
+/// calls `view(config, max_percent, stored, distinct)`. Tags of no robot count in `stored`
+/// and `counted` only.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn read_views(
+    entries: &[Entry<u16, SenderTag>],
+    by_masked: &[(u8, u16)],
+    g_index_of: &[u8],
+    seen: &mut [bool],
+    own_g_index: u8,
+    rule: QuorumRule,
+    max_percent: &mut [Option<u8>],
+    mut view: impl FnMut(usize, &[Option<u8>], u8, u8),
+) {
+    let stored = entries.len() as u8;
+    let mut by_g = [0u8; MAX_G + 1];
+    let mut distinct = 0u8;
+    // entries[next..] are in `by_g` and `distinct`.
+    let mut next = entries.len();
+    for &(masked, c) in by_masked.iter().rev() {
+        let m = usize::from(masked).min(entries.len());
+        while next > m {
+            next -= 1;
+            let s = usize::from(entries[next].tag);
+            if let Some(&g) = g_index_of.get(s) {
+                if let Some(b) = by_g.get_mut(usize::from(g)) {
+                    *b += 1;
+                }
+                if let Some(was) = seen.get_mut(s) {
+                    distinct += u8::from(!*was);
+                    *was = true;
+                }
+            }
+        }
+        percents(
+            &by_g,
+            stored,
+            stored - m as u8,
+            own_g_index,
+            rule,
+            max_percent,
+        );
+        view(usize::from(c), max_percent, stored, distinct);
+    }
+    for e in &entries[next..] {
+        if let Some(was) = seen.get_mut(usize::from(e.tag)) {
+            *was = false;
+        }
+    }
 }
 
 impl<const CAP: usize> Bank<CAP> {
@@ -358,17 +229,11 @@ impl<const CAP: usize> Bank<CAP> {
         own: usize,
         now: u32,
     ) -> Result<Self, qs_core::ConfigError> {
-        let n = g_index_of.len();
         let (fams, index) = families(configs);
         for c in configs {
             // The views' masks must be valid for this capacity, as the sensors would check.
             c.validate(CAP.min(255) as u8, 15)?;
         }
-        let tally = SenderTally {
-            by_g_index: [0; MAX_G + 1],
-            per_sender: SenderCounts::new(n, CAP),
-            distinct: 0,
-        };
         let families = fams
             .iter()
             .enumerate()
@@ -376,7 +241,6 @@ impl<const CAP: usize> Bank<CAP> {
                 Ok(Family {
                     sensor: QuorumSensor::new(c, now)?,
                     rng: rng_for(f),
-                    tally: tally.clone(),
                     changed: true,
                 })
             })
@@ -406,56 +270,46 @@ impl<const CAP: usize> Bank<CAP> {
     }
 
     /// Observes configuration `c` for every G: writes b_q's `max_percent` for each G-index into
-    /// `max_percent`, and returns (stored, distinct senders among the counted entries).
-    #[inline]
+    /// `max_percent`, and returns (stored, distinct senders among the counted entries). For
+    /// tests and inspection (it allocates); the simulator calls [`Bank::observe_changed`].
     pub fn observe(
         &mut self,
         c: usize,
         rule: QuorumRule,
         max_percent: &mut [Option<u8>],
     ) -> (u8, u8) {
-        let (f, mask) = self.views[c];
-        let fam = &mut self.families[f as usize];
-        let entries = fam.sensor.buffer().entries();
-        let stored = entries.len() as u8;
-        let masked = mask.masked(stored, CAP as u8) as usize;
-        let mut by_g = fam.tally.by_g_index;
-        let mut distinct = fam.tally.distinct;
-        if masked > 0 {
-            let lowest = entries.get(..masked).unwrap_or(&[]);
-            for e in lowest {
-                let s = usize::from(e.tag);
-                if let (Some(&g), Some(cnt)) =
-                    (self.g_index_of.get(s), fam.tally.per_sender.get_mut(e.tag))
-                {
-                    by_g[usize::from(g)] -= 1;
-                    *cnt -= 1;
-                    distinct -= (*cnt == 0) as u8;
-                }
-            }
-            for e in lowest {
-                if let Some(cnt) = fam.tally.per_sender.get_mut(e.tag) {
-                    *cnt += 1;
-                }
-            }
-        }
-        let counted = stored - masked as u8;
-        percents(&by_g, stored, counted, self.own_g_index, rule, max_percent);
-        (stored, distinct)
+        let Some(&(f, mask)) = self.views.get(c) else {
+            max_percent.fill(None);
+            return (0, 0);
+        };
+        let entries = self.families[usize::from(f)].sensor.buffer().entries();
+        let masked = mask.masked(entries.len() as u8, CAP as u8);
+        let mut seen = vec![false; self.g_index_of.len()];
+        let mut out = (entries.len() as u8, 0);
+        read_views(
+            entries,
+            &[(masked, c as u16)],
+            &self.g_index_of,
+            &mut seen,
+            self.own_g_index,
+            rule,
+            max_percent,
+            |_, _, stored, distinct| out = (stored, distinct),
+        );
+        out
     }
 
     /// Observes every configuration whose family received a message since the last call (all of
     /// them at the first call) and hands each to `on_change(config, max_percent, stored)`; adds
     /// every configuration's distinct senders, changed or not, to `diversity[config]`. A
-    /// configuration left out reads exactly as at its last observation.
-    ///
-    /// Gives what [`Bank::observe`] gives for each configuration, but walks each changed family's
-    /// lowest entries once for all its views (in ascending masked count) instead of once per view.
+    /// configuration left out reads exactly as at its last observation. `seen` is a scratch of
+    /// one flag per robot, all false (and left so).
     pub fn observe_changed(
         &mut self,
         rule: QuorumRule,
         max_percent: &mut [Option<u8>],
         diversity: &mut [u64],
+        seen: &mut [bool],
         mut on_change: impl FnMut(usize, &[Option<u8>], u8),
     ) {
         let Bank {
@@ -480,33 +334,19 @@ impl<const CAP: usize> Bank<CAP> {
                 }
             }
             by_masked.sort_unstable();
-            // The histogram and distinct count without the lowest `walked` entries.
-            let mut by_g = fam.tally.by_g_index;
-            let mut distinct = fam.tally.distinct;
-            let mut walked = 0usize;
-            for &(masked, c) in by_masked.iter() {
-                let masked = usize::from(masked).min(entries.len());
-                for e in &entries[walked..masked] {
-                    let s = usize::from(e.tag);
-                    if let (Some(&g), Some(cnt)) =
-                        (g_index_of.get(s), fam.tally.per_sender.get_mut(e.tag))
-                    {
-                        by_g[usize::from(g)] -= 1;
-                        *cnt -= 1;
-                        distinct -= (*cnt == 0) as u8;
-                    }
-                }
-                walked = walked.max(masked);
-                let counted = stored - masked as u8;
-                percents(&by_g, stored, counted, *own_g_index, rule, max_percent);
-                distinct_seen[usize::from(c)] = distinct;
-                on_change(usize::from(c), max_percent, stored);
-            }
-            for e in &entries[..walked] {
-                if let Some(cnt) = fam.tally.per_sender.get_mut(e.tag) {
-                    *cnt += 1;
-                }
-            }
+            read_views(
+                entries,
+                by_masked,
+                g_index_of,
+                seen,
+                *own_g_index,
+                rule,
+                max_percent,
+                |c, mp, stored, distinct| {
+                    distinct_seen[c] = distinct;
+                    on_change(c, mp, stored);
+                },
+            );
         }
         for (d, &seen) in diversity.iter_mut().zip(distinct_seen.iter()) {
             *d += u64::from(seen);
@@ -572,21 +412,18 @@ impl<const CAP: usize> QuorumSink<SenderTag> for Bank<CAP> {
     #[inline]
     fn receive(&mut self, committed: bool, sender: SenderTag, now: u32) {
         for fam in &mut self.families {
-            let mut view = TallyView {
-                tally: &mut fam.tally,
-                g_index_of: &self.g_index_of,
-            };
             fam.sensor
-                .receive(committed, sender, now, &mut fam.rng, &mut view);
+                .receive(committed, sender, now, &mut fam.rng, &mut ());
             fam.changed = true;
         }
     }
+    /// Nothing, on purpose: each sensor brings its clock to `now` itself when it receives
+    /// (`QuorumSensor::receive` advances first, and advancing in one step or many gives the same
+    /// buffer), and nothing the bank reads between receptions (entries, their order, their
+    /// tags) depends on the clock: time only moves the expired count. Advancing every family on
+    /// every kilo-tick touched each robot's sensors 31 times a second for nothing.
     #[inline]
-    fn advance_to(&mut self, now: u32) {
-        for fam in &mut self.families {
-            fam.sensor.advance_to(now);
-        }
-    }
+    fn advance_to(&mut self, _now: u32) {}
     fn estimate(&self) -> QuorumEstimate {
         self.estimate_of(0)
     }
@@ -673,7 +510,8 @@ mod tests {
                 now += 31;
                 let (mut d_fast, mut d_every) = (vec![0u64; 6], vec![0u64; 6]);
                 let mut mp = [None; 13];
-                fast.observe_changed(rule, &mut mp, &mut d_fast, |c, m, stored| {
+                let mut scratch = vec![false; 25];
+                fast.observe_changed(rule, &mut mp, &mut d_fast, &mut scratch, |c, m, stored| {
                     seen[c].copy_from_slice(m);
                     assert_eq!(stored, every.buffer_of(c).0.len() as u8);
                     changes += 1;
@@ -684,48 +522,13 @@ mod tests {
                     assert_eq!(seen[c], mp, "config {c}");
                 }
                 assert_eq!(d_fast, d_every);
+                assert!(scratch.iter().all(|&b| !b), "the scratch is left clear");
             }
             assert!(
                 changes > 1000 && changes < 3000 * configs.len(),
                 "{changes}"
             );
         }
-    }
-
-    /// The hashed per-sender counts (swarms above 2048) agree with one count per robot
-    /// through any sequence of additions and removals a buffer of 24 can make, collisions and
-    /// deletions inside probe runs included.
-    #[test]
-    fn hashed_sender_counts_equal_dense_ones() {
-        let senders = 10_000usize;
-        let mut hashed = SenderCounts::new(senders, 24);
-        assert!(matches!(hashed, SenderCounts::Hashed { .. }));
-        let mut dense = SenderCounts::Dense(vec![0; senders].into_boxed_slice());
-        let mut held: Vec<u16> = Vec::new();
-        let mut x = 0x2545_f491_4f6c_dd1du64;
-        for step in 0..200_000 {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            // Few distinct senders, so some are held several times; a full buffer evicts.
-            let tag = (x % 40) as u16 * 250 + (step % 3) as u16;
-            if held.len() < 24 && x & 0x100 != 0 {
-                assert_eq!(hashed.add(tag), dense.add(tag), "add {tag} at {step}");
-                held.push(tag);
-            } else if !held.is_empty() {
-                let t = held.swap_remove((x >> 20) as usize % held.len());
-                assert_eq!(hashed.remove(t), dense.remove(t), "remove {t} at {step}");
-            }
-            let probe = (x >> 40) as u16 % 10_000;
-            assert_eq!(
-                hashed.get_mut(probe).map(|c| *c).unwrap_or(0),
-                dense.get_mut(probe).map(|c| *c).unwrap_or(0),
-                "count of {probe} at {step}"
-            );
-        }
-        // Tags of no robot are ignored by both.
-        assert!(!hashed.add(10_000) && !dense.add(10_000));
-        assert!(!hashed.remove(12_345) && !dense.remove(12_345));
     }
 
     /// The multiply gives qs-core's own `max_percent` for every estimate a buffer can hold,

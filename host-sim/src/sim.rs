@@ -372,6 +372,8 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     let n_g = g_percents.len();
     let mut max_percent = vec![None; n_g];
     let mut diversity = vec![0u64; sc.protocols.len()];
+    // The banks' scratch of senders seen in one buffer (see Bank::observe_changed).
+    let mut seen_senders = vec![false; n];
     let rule: QuorumRule = exp.rule;
     let ticks_at = |step: u64| (step * TICKS_PER_SECOND as u64 / sps) as u32;
     observer.on_step(0, &world, &robots.all, &[]);
@@ -456,6 +458,7 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
                     rule,
                     &mut max_percent,
                     &mut diversity,
+                    &mut seen_senders,
                     |c, mp, stored| {
                         acc.observe_robot(t, i as u16, c, mp, stored >= rule.min_messages)
                     },
