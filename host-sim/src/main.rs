@@ -140,8 +140,8 @@ enum Command {
     /// Cost of one run against the swarm size at constant density (HD100's), each N in a child
     /// process: robot-seconds per core-second and peak memory; writes scale.csv and fig_scale.
     Scale {
-        /// Swarm sizes (comma-separated; at most 1000, the ARK's ids).
-        #[arg(long, value_delimiter = ',', default_values_t = [25u16, 100, 1000])]
+        /// Swarm sizes (comma-separated; at most 10,000, experiment::MAX_ROBOTS).
+        #[arg(long, value_delimiter = ',', default_values_t = [25u16, 100, 1000, 10_000])]
         robots: Vec<u16>,
         /// Simulated seconds per run.
         #[arg(long, default_value_t = 120)]
