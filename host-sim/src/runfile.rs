@@ -245,7 +245,21 @@ impl<'a> BodyReader<'a> {
         (0..n).map(|_| self.byte()).collect()
     }
 
+    #[inline]
     fn varint(&mut self) -> Result<u64, DecodeError> {
+        // Fast path, the merge's hot loop: the longest varint (10 bytes) is in the buffer, so
+        // no byte needs a refill check. Same value and error as the byte-wise path below.
+        if let Some(b) = self.buf.get(self.pos..self.end).and_then(|b| b.get(..10)) {
+            let mut v = 0u64;
+            for (i, &byte) in b.iter().enumerate() {
+                v |= u64::from(byte & 0x7f) << (7 * i);
+                if byte & 0x80 == 0 {
+                    self.pos += i + 1;
+                    return Ok(v);
+                }
+            }
+            return Err(DecodeError("varint longer than 64 bits"));
+        }
         let mut v = 0u64;
         for shift in (0..64).step_by(7) {
             let byte = self.byte()?;
