@@ -12,24 +12,26 @@
 //! against a stand-alone AN_t^k sensor fed the same messages and the same stream.
 //!
 //! # Every G at once
-//! The sender's index travels as the entry's tag (instrumentation the protocols never read)
-//! and feeds a [`SenderTally`] per family, which keeps, in O(1) per change of the buffer:
-//! - a histogram of entries by the sender's *G-index*, the first ground truth G_j under which
-//!   the sender is committed (robots carry fixed random ranks; under G_j the committed robots
-//!   are those with rank < ceil(G_j N), nested across G). The committed count under G_j is a
-//!   prefix sum of this histogram, so one buffer answers for every G at once;
-//! - per-sender counts, hence the number of distinct senders (message diversity).
-//!
-//! A view with k masked entries subtracts those k entries when observed (once a second).
+//! The sender's index travels as the entry's tag (instrumentation the protocols never read).
+//! Robots carry fixed random ranks; under G_j the committed robots are those with
+//! rank < ceil(G_j N), nested across G, so each sender has a *G-index*, the first G_j under
+//! which it is committed. An observation (once a second, and only for a family whose buffer
+//! took a message since the last one) walks the family's buffer once from its highest entry
+//! down, building the histogram of the counted entries by G-index and the number of distinct
+//! senders (message diversity, with a run-wide scratch of seen senders); at each view's masked
+//! count it reads that view: the committed count under G_j is a prefix sum of the histogram,
+//! so one buffer answers for every G and every mask at once. Nothing is kept per sender, so a
+//! bank is O(B_M) whatever N is.
 //!
 //! The commitment bit each message carries on the air, and hence the sensors' own committed
 //! counts and [`QuorumSink::estimate`], follow the reference G (the first one); they serve the
 //! robot's LED only. Every observation uses the ranks.
 
+use std::sync::Arc;
+
 use qs_core::behaviour::QuorumSink;
 use qs_core::{
     Entry, Mask, Protocol, ProtocolConfig, QuorumEstimate, QuorumRule, QuorumSensor, RobotRng,
-    Tally,
 };
 
 /// Most G values one experiment can sweep.
@@ -37,48 +39,6 @@ pub const MAX_G: usize = 31;
 
 /// Sender index, the instrumentation tag of every stored entry.
 pub type SenderTag = u16;
-
-/// Buffer statistics of one family's sensor.
-#[derive(Clone, Debug)]
-pub struct SenderTally {
-    /// Entries by the sender's G-index; index `n_g` holds never-committed senders.
-    by_g_index: [u8; MAX_G + 1],
-    /// Entries per sender.
-    per_sender: Box<[u8]>,
-    /// Senders with at least one entry.
-    distinct: u8,
-}
-
-/// A [`SenderTally`] with the sender-to-G-index table it needs.
-struct TallyView<'a> {
-    tally: &'a mut SenderTally,
-    g_index_of: &'a [u8],
-}
-
-impl Tally<u16, SenderTag> for TallyView<'_> {
-    #[inline]
-    fn count(&mut self, e: &Entry<u16, SenderTag>) {
-        let s = e.tag as usize;
-        if let (Some(&g), Some(c)) = (self.g_index_of.get(s), self.tally.per_sender.get_mut(s)) {
-            self.tally.by_g_index[g as usize] += 1;
-            if *c == 0 {
-                self.tally.distinct += 1;
-            }
-            *c += 1;
-        }
-    }
-    #[inline]
-    fn uncount(&mut self, e: &Entry<u16, SenderTag>) {
-        let s = e.tag as usize;
-        if let (Some(&g), Some(c)) = (self.g_index_of.get(s), self.tally.per_sender.get_mut(s)) {
-            self.tally.by_g_index[g as usize] -= 1;
-            *c -= 1;
-            if *c == 0 {
-                self.tally.distinct -= 1;
-            }
-        }
-    }
-}
 
 /// The G-index of a robot of commitment rank `rank` (0..N): the first j with
 /// rank < ceil(G_j N), G_j = `g_percents[j]` / 100; `g_percents.len()` if committed under none.
@@ -89,6 +49,63 @@ pub fn g_index_of_rank(rank: u16, n: u16, g_percents: &[u8]) -> u8 {
         .iter()
         .position(|&g| committed_under(g))
         .unwrap_or(g_percents.len()) as u8
+}
+
+/// `ceil(2^32 / d)` for d = 1..=256 (index 0 unused): `(x * R[d]) >> 32 == x / d` for every
+/// x < 2^32 / d, far above the 100 x 256 a percentage needs.
+const RECIPROCALS: [u64; 257] = {
+    let mut r = [0u64; 257];
+    let mut d = 1;
+    while d < 257 {
+        r[d] = (1u64 << 32).div_ceil(d as u64);
+        d += 1;
+    }
+    r
+};
+
+/// `min(100, floor(100 yes / total))`, and 100 for `total == 0`: what
+/// [`QuorumEstimate::max_percent`] returns once enough messages are stored, by a multiply.
+#[inline]
+pub fn percent_floor(yes: u16, total: u16) -> u8 {
+    if total == 0 {
+        return 100;
+    }
+    match RECIPROCALS.get(usize::from(total)) {
+        Some(&r) => ((u64::from(yes) * 100 * r) >> 32).min(100) as u8,
+        None => ((u32::from(yes) * 100) / u32::from(total)).min(100) as u8,
+    }
+}
+
+/// b_q's `max_percent` for every G-index into `max_percent`, from the buffer's histogram `by_g`
+/// by G-index of the counted entries: what [`QuorumEstimate::max_percent`] gives for each G.
+#[inline]
+fn percents(
+    by_g: &[u8; MAX_G + 1],
+    stored: u8,
+    counted: u8,
+    own_g_index: u8,
+    rule: QuorumRule,
+    max_percent: &mut [Option<u8>],
+) {
+    if stored < rule.min_messages {
+        max_percent.fill(None);
+        return;
+    }
+    let own = usize::from(own_g_index);
+    let mut committed = 0u8;
+    for (j, (out, &here)) in max_percent.iter_mut().zip(by_g.iter()).enumerate() {
+        committed += here;
+        // QuorumEstimate::max_percent's votes, without its division.
+        let (yes, total) = if rule.count_own_state {
+            (
+                u16::from(committed) + u16::from(own <= j),
+                u16::from(counted) + 1,
+            )
+        } else {
+            (u16::from(committed), u16::from(counted))
+        };
+        *out = Some(percent_floor(yes, total));
+    }
 }
 
 /// The configuration whose buffer a configuration's buffer equals: AN_t^k maps to AN_t.
@@ -120,12 +137,15 @@ pub fn families(configs: &[ProtocolConfig]) -> (Vec<ProtocolConfig>, Vec<u8>) {
     (fams, index)
 }
 
-/// One sensor and what the bank knows about its buffer.
+/// One sensor and whether the bank has seen its buffer.
 #[derive(Clone, Debug)]
 struct Family<const CAP: usize> {
     sensor: QuorumSensor<u16, SenderTag, CAP>,
     rng: RobotRng,
-    tally: SenderTally,
+    /// A message arrived since [`Bank::observe_changed`] last looked (true at first). Nothing
+    /// else changes what an observation reads: the passing of time only moves the expired
+    /// count and the clock, never the entries or their order.
+    changed: bool,
 }
 
 /// Every protocol configuration of one robot, fed the same messages.
@@ -134,10 +154,69 @@ pub struct Bank<const CAP: usize> {
     families: Vec<Family<CAP>>,
     /// Per configuration: (family index, mask).
     views: Vec<(u8, Mask)>,
-    /// G-index of every robot (sender), one copy per bank.
-    g_index_of: Box<[u8]>,
+    /// Per configuration: distinct senders among the counted entries at its last observation.
+    distinct_seen: Vec<u8>,
+    /// Scratch of the observations: one family's (masked count, configuration).
+    by_masked: Vec<(u8, u16)>,
+    /// G-index of every robot (sender), one table per run shared by every bank.
+    g_index_of: Arc<[u8]>,
     /// This robot's own G-index.
     own_g_index: u8,
+}
+
+/// Reads one family's buffer for each of its views, given as (masked count, configuration)
+/// in ascending masked count: walks `entries` once from the highest down, keeping the counted
+/// entries' histogram by G-index and their distinct senders (`seen`, one flag per robot, all
+/// false on entry and on return), and at each view's masked count writes `max_percent` and
+/// calls `view(config, max_percent, stored, distinct)`. Tags of no robot count in `stored`
+/// and `counted` only.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn read_views(
+    entries: &[Entry<u16, SenderTag>],
+    by_masked: &[(u8, u16)],
+    g_index_of: &[u8],
+    seen: &mut [bool],
+    own_g_index: u8,
+    rule: QuorumRule,
+    max_percent: &mut [Option<u8>],
+    mut view: impl FnMut(usize, &[Option<u8>], u8, u8),
+) {
+    let stored = entries.len() as u8;
+    let mut by_g = [0u8; MAX_G + 1];
+    let mut distinct = 0u8;
+    // entries[next..] are in `by_g` and `distinct`.
+    let mut next = entries.len();
+    for &(masked, c) in by_masked.iter().rev() {
+        let m = usize::from(masked).min(entries.len());
+        while next > m {
+            next -= 1;
+            let s = usize::from(entries[next].tag);
+            if let Some(&g) = g_index_of.get(s) {
+                if let Some(b) = by_g.get_mut(usize::from(g)) {
+                    *b += 1;
+                }
+                if let Some(was) = seen.get_mut(s) {
+                    distinct += u8::from(!*was);
+                    *was = true;
+                }
+            }
+        }
+        percents(
+            &by_g,
+            stored,
+            stored - m as u8,
+            own_g_index,
+            rule,
+            max_percent,
+        );
+        view(usize::from(c), max_percent, stored, distinct);
+    }
+    for e in &entries[next..] {
+        if let Some(was) = seen.get_mut(usize::from(e.tag)) {
+            *was = false;
+        }
+    }
 }
 
 impl<const CAP: usize> Bank<CAP> {
@@ -146,21 +225,15 @@ impl<const CAP: usize> Bank<CAP> {
     pub fn new(
         configs: &[ProtocolConfig],
         mut rng_for: impl FnMut(usize) -> RobotRng,
-        g_index_of: &[u8],
+        g_index_of: &Arc<[u8]>,
         own: usize,
         now: u32,
     ) -> Result<Self, qs_core::ConfigError> {
-        let n = g_index_of.len();
         let (fams, index) = families(configs);
         for c in configs {
             // The views' masks must be valid for this capacity, as the sensors would check.
             c.validate(CAP.min(255) as u8, 15)?;
         }
-        let tally = SenderTally {
-            by_g_index: [0; MAX_G + 1],
-            per_sender: vec![0; n].into_boxed_slice(),
-            distinct: 0,
-        };
         let families = fams
             .iter()
             .enumerate()
@@ -168,7 +241,7 @@ impl<const CAP: usize> Bank<CAP> {
                 Ok(Family {
                     sensor: QuorumSensor::new(c, now)?,
                     rng: rng_for(f),
-                    tally: tally.clone(),
+                    changed: true,
                 })
             })
             .collect::<Result<Vec<_>, qs_core::ConfigError>>()?;
@@ -179,7 +252,9 @@ impl<const CAP: usize> Bank<CAP> {
                 .zip(&index)
                 .map(|(c, &f)| (f, c.mask()))
                 .collect(),
-            g_index_of: g_index_of.into(),
+            distinct_seen: vec![0; configs.len()],
+            by_masked: Vec::with_capacity(configs.len()),
+            g_index_of: Arc::clone(g_index_of),
             own_g_index: g_index_of.get(own).copied().unwrap_or(MAX_G as u8),
         })
     }
@@ -195,46 +270,87 @@ impl<const CAP: usize> Bank<CAP> {
     }
 
     /// Observes configuration `c` for every G: writes b_q's `max_percent` for each G-index into
-    /// `max_percent`, and returns (stored, distinct senders among the counted entries).
-    #[inline]
+    /// `max_percent`, and returns (stored, distinct senders among the counted entries). For
+    /// tests and inspection (it allocates); the simulator calls [`Bank::observe_changed`].
     pub fn observe(
         &mut self,
         c: usize,
         rule: QuorumRule,
         max_percent: &mut [Option<u8>],
     ) -> (u8, u8) {
-        let (f, mask) = self.views[c];
-        let fam = &mut self.families[f as usize];
-        let entries = fam.sensor.buffer().entries();
-        let stored = entries.len() as u8;
-        let masked = mask.masked(stored, CAP as u8) as usize;
-        let mut by_g = fam.tally.by_g_index;
-        let mut distinct = fam.tally.distinct;
-        if masked > 0 {
-            let lowest = entries.get(..masked).unwrap_or(&[]);
-            for e in lowest {
-                let s = e.tag as usize;
-                by_g[self.g_index_of[s] as usize] -= 1;
-                let cnt = &mut fam.tally.per_sender[s];
-                *cnt -= 1;
-                distinct -= (*cnt == 0) as u8;
+        let Some(&(f, mask)) = self.views.get(c) else {
+            max_percent.fill(None);
+            return (0, 0);
+        };
+        let entries = self.families[usize::from(f)].sensor.buffer().entries();
+        let masked = mask.masked(entries.len() as u8, CAP as u8);
+        let mut seen = vec![false; self.g_index_of.len()];
+        let mut out = (entries.len() as u8, 0);
+        read_views(
+            entries,
+            &[(masked, c as u16)],
+            &self.g_index_of,
+            &mut seen,
+            self.own_g_index,
+            rule,
+            max_percent,
+            |_, _, stored, distinct| out = (stored, distinct),
+        );
+        out
+    }
+
+    /// Observes every configuration whose family received a message since the last call (all of
+    /// them at the first call) and hands each to `on_change(config, max_percent, stored)`; adds
+    /// every configuration's distinct senders, changed or not, to `diversity[config]`. A
+    /// configuration left out reads exactly as at its last observation. `seen` is a scratch of
+    /// one flag per robot, all false (and left so).
+    pub fn observe_changed(
+        &mut self,
+        rule: QuorumRule,
+        max_percent: &mut [Option<u8>],
+        diversity: &mut [u64],
+        seen: &mut [bool],
+        mut on_change: impl FnMut(usize, &[Option<u8>], u8),
+    ) {
+        let Bank {
+            families,
+            views,
+            distinct_seen,
+            by_masked,
+            g_index_of,
+            own_g_index,
+        } = self;
+        for (f, fam) in families.iter_mut().enumerate() {
+            if !fam.changed {
+                continue;
             }
-            for e in lowest {
-                fam.tally.per_sender[e.tag as usize] += 1;
+            fam.changed = false;
+            let entries = fam.sensor.buffer().entries();
+            let stored = entries.len() as u8;
+            by_masked.clear();
+            for (c, &(vf, mask)) in views.iter().enumerate() {
+                if usize::from(vf) == f {
+                    by_masked.push((mask.masked(stored, CAP as u8), c as u16));
+                }
             }
+            by_masked.sort_unstable();
+            read_views(
+                entries,
+                by_masked,
+                g_index_of,
+                seen,
+                *own_g_index,
+                rule,
+                max_percent,
+                |c, mp, stored, distinct| {
+                    distinct_seen[c] = distinct;
+                    on_change(c, mp, stored);
+                },
+            );
         }
-        let counted = stored - masked as u8;
-        let mut committed = 0u8;
-        for (j, out) in max_percent.iter_mut().enumerate() {
-            committed += by_g[j];
-            let e = QuorumEstimate {
-                stored,
-                counted,
-                committed,
-            };
-            *out = e.max_percent(rule, (self.own_g_index as usize) <= j);
+        for (d, &seen) in diversity.iter_mut().zip(distinct_seen.iter()) {
+            *d += u64::from(seen);
         }
-        (stored, distinct)
     }
 
     /// This robot's G-index (see [`g_index_of_rank`]).
@@ -296,20 +412,18 @@ impl<const CAP: usize> QuorumSink<SenderTag> for Bank<CAP> {
     #[inline]
     fn receive(&mut self, committed: bool, sender: SenderTag, now: u32) {
         for fam in &mut self.families {
-            let mut view = TallyView {
-                tally: &mut fam.tally,
-                g_index_of: &self.g_index_of,
-            };
             fam.sensor
-                .receive(committed, sender, now, &mut fam.rng, &mut view);
+                .receive(committed, sender, now, &mut fam.rng, &mut ());
+            fam.changed = true;
         }
     }
+    /// Nothing, on purpose: each sensor brings its clock to `now` itself when it receives
+    /// (`QuorumSensor::receive` advances first, and advancing in one step or many gives the same
+    /// buffer), and nothing the bank reads between receptions (entries, their order, their
+    /// tags) depends on the clock: time only moves the expired count. Advancing every family on
+    /// every kilo-tick touched each robot's sensors 31 times a second for nothing.
     #[inline]
-    fn advance_to(&mut self, now: u32) {
-        for fam in &mut self.families {
-            fam.sensor.advance_to(now);
-        }
-    }
+    fn advance_to(&mut self, _now: u32) {}
     fn estimate(&self) -> QuorumEstimate {
         self.estimate_of(0)
     }
@@ -331,6 +445,123 @@ mod tests {
                     .count();
                 let expect = (gs[j] as u32 * n as u32).div_ceil(100);
                 assert_eq!(committed as u32, expect, "n {n} G {}", gs[j]);
+            }
+        }
+    }
+
+    /// `observe_changed` (each changed family walked once, unchanged ones skipped) reads what
+    /// `observe` of every configuration reads, every second, seconds without messages included.
+    #[test]
+    fn observe_changed_equals_observing_everything() {
+        let base = TimeBase { bits: 15, shift: 0 };
+        let m60 = TimeoutMean::from_seconds(60, base).unwrap();
+        let m300 = TimeoutMean::from_seconds(300, base).unwrap();
+        let tk = |mean, k, mask_when_above_k| ProtocolConfig {
+            protocol: Protocol::AnTk {
+                mean,
+                k,
+                mask_when_above_k,
+            },
+            time_base: base,
+        };
+        let configs = [
+            tk(m60, 10, false),
+            ProtocolConfig {
+                protocol: Protocol::An,
+                time_base: base,
+            },
+            tk(m60, 1, false),
+            ProtocolConfig {
+                protocol: Protocol::AnT { mean: m60 },
+                time_base: base,
+            },
+            tk(m300, 5, true),
+            tk(m300, 2, false),
+        ];
+        let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
+        let n = 25u16;
+        let g_of: Vec<u8> = (0..n)
+            .map(|r| g_index_of_rank((r * 11) % n, n, &gs))
+            .collect();
+        for rule in [
+            QuorumRule::PAPER,
+            QuorumRule {
+                min_messages: 3,
+                count_own_state: true,
+            },
+        ] {
+            let seed = |f: usize| RobotRng::seed_from_u64(7 + f as u64);
+            let mut fast = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 4, 0).unwrap();
+            let mut every = fast.clone();
+            let mut seen = vec![[None; 13]; configs.len()];
+            let mut s = 5u64;
+            let mut now = 0u32;
+            let mut changes = 0;
+            for _second in 0..3000 {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+                // 0..3 messages a second, so some seconds have none.
+                for _ in 0..(s >> 62) {
+                    s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    let sender = ((s >> 33) % 25) as u16;
+                    let on_air = g_of[sender as usize] == 0;
+                    fast.receive(on_air, sender, now);
+                    every.receive(on_air, sender, now);
+                }
+                now += 31;
+                let (mut d_fast, mut d_every) = (vec![0u64; 6], vec![0u64; 6]);
+                let mut mp = [None; 13];
+                let mut scratch = vec![false; 25];
+                fast.observe_changed(rule, &mut mp, &mut d_fast, &mut scratch, |c, m, stored| {
+                    seen[c].copy_from_slice(m);
+                    assert_eq!(stored, every.buffer_of(c).0.len() as u8);
+                    changes += 1;
+                });
+                for c in 0..configs.len() {
+                    let (_, distinct) = every.observe(c, rule, &mut mp);
+                    d_every[c] += u64::from(distinct);
+                    assert_eq!(seen[c], mp, "config {c}");
+                }
+                assert_eq!(d_fast, d_every);
+                assert!(scratch.iter().all(|&b| !b), "the scratch is left clear");
+            }
+            assert!(
+                changes > 1000 && changes < 3000 * configs.len(),
+                "{changes}"
+            );
+        }
+    }
+
+    /// The multiply gives qs-core's own `max_percent` for every estimate a buffer can hold,
+    /// under both rules and both own states.
+    #[test]
+    fn percent_floor_equals_max_percent() {
+        for counted in 0..=255u8 {
+            for committed in 0..=counted {
+                for own in [false, true] {
+                    for rule in [
+                        QuorumRule::PAPER,
+                        QuorumRule {
+                            min_messages: 0,
+                            count_own_state: true,
+                        },
+                    ] {
+                        let e = QuorumEstimate {
+                            stored: 255,
+                            counted,
+                            committed,
+                        };
+                        let (yes, total) = if rule.count_own_state {
+                            (committed as u16 + own as u16, counted as u16 + 1)
+                        } else {
+                            (committed as u16, counted as u16)
+                        };
+                        assert_eq!(
+                            Some(percent_floor(yes, total)),
+                            e.max_percent(rule, own),
+                            "{e:?} {rule:?} own {own}"
+                        );
+                    }
+                }
             }
         }
     }
@@ -392,7 +623,7 @@ mod tests {
             .map(|r| g_index_of_rank((r * 7) % n, n, &gs))
             .collect();
         let seed = |f: usize| RobotRng::seed_from_u64(1000 + f as u64);
-        let mut bank = Bank::<24>::new(&configs, seed, &g_of, 3, 0).unwrap();
+        let mut bank = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 3, 0).unwrap();
         assert_eq!(bank.sensors(), 3);
         let mut alone: Vec<(QuorumSensor<u16, u16, 24>, RobotRng)> = configs
             .iter()
