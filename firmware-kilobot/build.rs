@@ -38,6 +38,9 @@ fn main() {
     // When to broadcast: "kilolib" (its schedule, from RUN on; the default) or "authors" (their
     // talk(): nothing before the first ARK fix, the period counted from each preparation).
     let tx_timing: String = var("QS_TX_TIMING", "kilolib");
+    // ARK's robot ids: "narrow" (three-in-one slots and 8-bit fix cells: swarms of up to 1,022
+    // robots in arenas up to 5.1 m; the default) or "wide" (also ARK's wide frames).
+    let ark_ids: String = var("QS_ARK_IDS", "narrow");
 
     // The names are qs-core's (`qs_core::abi`), spelled as in host-sim's TOML.
     let protocol_expr = match qs_core::abi::parse_protocol_name(&protocol.to_ascii_lowercase()) {
@@ -97,6 +100,15 @@ fn main() {
     };
     writeln!(out, "pub const WALK: WalkParams = {walk_expr};").unwrap();
     writeln!(out, "pub const TX_TIMING: TxTiming = {timing_expr};").unwrap();
+    let wide_ark = match ark_ids.to_ascii_lowercase().as_str() {
+        "narrow" => false,
+        "wide" => true,
+        other => {
+            eprintln!("error: QS_ARK_IDS={other:?}: expected narrow or wide");
+            std::process::exit(1);
+        }
+    };
+    writeln!(out, "pub const WIDE_ARK: bool = {wide_ark};").unwrap();
     if env::var_os("CARGO_FEATURE_SEND_MESSAGES").is_some() {
         write_tx_messages(&mut out);
     }

@@ -50,14 +50,16 @@ pub const PARAMS: RobotParams = match (RobotParams {
     Err(_) => panic!("the QS_* build parameters are rejected by RobotParams::validate"),
 };
 
-/// The walk and transmit timing of this build (`QS_WALK`, `QS_TX_TIMING`): the only ones the
-/// firmware links (the other walk and timing cost about 0.9 KB of flash).
+/// The walk, transmit timing and ARK id width of this build (`QS_WALK`, `QS_TX_TIMING`,
+/// `QS_ARK_IDS`): the only ones the firmware links (the other walk and timing cost about 0.9 KB
+/// of flash, ARK's wide frames about 0.2 KB).
 #[allow(dead_code)] // unused by the trace-replay build, which links every variant
 pub struct BuildVariants;
 
 impl Variants for BuildVariants {
     const WALK: Option<WalkParams> = Some(WALK);
     const TX_TIMING: Option<TxTiming> = Some(TX_TIMING);
+    const WIDE_ARK: bool = WIDE_ARK;
 }
 
 /// The stored duty, or the typical one when the EEPROM holds 0 or 255 (blank / uncalibrated).

@@ -283,21 +283,35 @@ impl IndividualFix {
     /// Robot side: the fix if `frame` addresses `uid`, `Ok(None)` if it addresses another
     /// robot. Reserved bytes must be zero.
     pub const fn read_for(frame: &Frame, uid: u16) -> Result<Option<IndividualFix>, ArkError> {
+        IndividualFix::read(frame, uid, true)
+    }
+
+    /// [`IndividualFix::read_for`], with `wide` false for a robot that reads only the narrow
+    /// form (ids below 1023, cells below 256): a fix with cells above 255 is malformed there.
+    pub const fn read(
+        frame: &Frame,
+        uid: u16,
+        wide: bool,
+    ) -> Result<Option<IndividualFix>, ArkError> {
         if frame.msg_type() != INDIVIDUAL_FIX_TYPE {
             return Err(ArkError::WrongType(frame.msg_type()));
         }
         let b = frame.bytes();
         let id = b[0] as u16 | (b[1] as u16) << 8;
-        if id == NO_ROBOT || b[4] >= SECTORS || b[6] | b[7] | b[8] != 0 {
+        // The narrow form has no high nibbles: byte 5 is reserved there, like 6-8.
+        let reserved = if wide { 0 } else { b[5] };
+        if id == NO_ROBOT || b[4] >= SECTORS || b[6] | b[7] | b[8] | reserved != 0 {
             return Err(ArkError::Malformed);
         }
         if id != uid {
             return Ok(None);
         }
+        // The cells' high nibbles (zero in the narrow form).
+        let high = if wide { b[5] } else { 0 };
         Ok(Some(IndividualFix {
             id,
-            x_cell: b[2] as u16 | ((b[5] & 0x0F) as u16) << 8,
-            y_cell: b[3] as u16 | ((b[5] >> 4) as u16) << 8,
+            x_cell: b[2] as u16 | ((high & 0x0F) as u16) << 8,
+            y_cell: b[3] as u16 | ((high >> 4) as u16) << 8,
             sector: b[4],
         }))
     }
@@ -515,30 +529,44 @@ pub const fn wide_frame(id: u16, command: ArkCommand) -> Result<Frame, ArkError>
 ///
 /// Only that slot is looked at: a malformed slot for another robot changes nothing here.
 pub fn read_for(frame: &Frame, uid: u16) -> Result<Option<ArkCommand>, ArkError> {
+    read(frame, uid, true)
+}
+
+/// [`read_for`], with `wide` false for a robot that reads only three-in-one slots (a build for
+/// swarms of up to 1,022 robots, [`crate::Variants::WIDE_ARK`]): a wide-form frame addresses
+/// none of them, so it is `Ok(None)` there.
+pub fn read(frame: &Frame, uid: u16, wide: bool) -> Result<Option<ArkCommand>, ArkError> {
     if frame.msg_type() != message_type::ARK {
         return Err(ArkError::WrongType(frame.msg_type()));
     }
     let b = frame.bytes();
-    if b[0] == WIDE_MARK[0] && b[1] == WIDE_MARK[1] && b[2] == WIDE_MARK[2] {
+    // One (kind, data) pair from either form, decoded in one place.
+    let (kind, data) = if b[0] == WIDE_MARK[0] && b[1] == WIDE_MARK[1] && b[2] == WIDE_MARK[2] {
+        if !wide {
+            return Ok(None);
+        }
         let id = b[3] as u16 | (b[4] as u16) << 8;
-        let data = b[6] as u16 | (b[7] as u16) << 8;
         if id == NO_ROBOT || b[8] != 0 {
             return Err(ArkError::Malformed);
         }
         if id != uid {
             return Ok(None);
         }
-        return ArkCommand::from_kind_data(b[5], data).map(Some);
-    }
-    let mut i = 0;
-    while i < SLOTS {
-        let slot = Slot::decode([b[3 * i], b[3 * i + 1], b[3 * i + 2]]);
-        if slot.id == uid && slot.id != EMPTY_ID {
-            return ArkCommand::from_kind_data(slot.kind, slot.data).map(Some);
+        (b[5], b[6] as u16 | (b[7] as u16) << 8)
+    } else {
+        let mut i = 0;
+        loop {
+            if i == SLOTS {
+                return Ok(None);
+            }
+            let slot = Slot::decode([b[3 * i], b[3 * i + 1], b[3 * i + 2]]);
+            if slot.id == uid && slot.id != EMPTY_ID {
+                break (slot.kind, slot.data);
+            }
+            i += 1;
         }
-        i += 1;
-    }
-    Ok(None)
+    };
+    ArkCommand::from_kind_data(kind, data).map(Some)
 }
 
 impl StateDigest for PositionGrid {
@@ -556,6 +584,35 @@ impl StateDigest for PositionGrid {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_narrow_build_ignores_wide_frames_and_reads_narrow_ones_alike() {
+        let cmd = ArkCommand::SetThreshold(70);
+        let wide = wide_frame(2000, cmd).unwrap();
+        assert_eq!(read(&wide, 2000, true), Ok(Some(cmd)));
+        assert_eq!(read(&wide, 2000, false), Ok(None));
+        let mut m = ArkMessage::new();
+        m.push(5, cmd).unwrap();
+        for uid in [5, 6] {
+            assert_eq!(read(&m.frame(), uid, false), read(&m.frame(), uid, true));
+        }
+        // An individual fix with a cell above 255 exists only in the wide form.
+        let far = IndividualFix {
+            id: 9,
+            x_cell: 300,
+            y_cell: 4,
+            sector: 2,
+        };
+        let frame = far.frame().unwrap();
+        assert_eq!(IndividualFix::read(&frame, 9, true), Ok(Some(far)));
+        assert_eq!(
+            IndividualFix::read(&frame, 9, false),
+            Err(ArkError::Malformed)
+        );
+        let near = IndividualFix { x_cell: 30, ..far };
+        let frame = near.frame().unwrap();
+        assert_eq!(IndividualFix::read(&frame, 9, false), Ok(Some(near)));
+    }
 
     #[test]
     fn slot_layout_is_arks() {

@@ -476,15 +476,17 @@ impl<S: QuorumSink<T>, T, V: Variants> Behaviour<S, T, V> {
                     FrameOutcome::Dropped(DropReason::MalformedQuorum)
                 }
             },
-            message_type::ARK_FIX => match ark::IndividualFix::read_for(&frame, self.params.uid) {
-                Ok(None) => {
-                    bump(&mut self.counters.ark_not_for_me);
-                    FrameOutcome::ArkNotForMe
+            message_type::ARK_FIX => {
+                match ark::IndividualFix::read(&frame, self.params.uid, V::WIDE_ARK) {
+                    Ok(None) => {
+                        bump(&mut self.counters.ark_not_for_me);
+                        FrameOutcome::ArkNotForMe
+                    }
+                    Ok(Some(fix)) => self.apply_ark(ArkCommand::Individual(fix), now),
+                    Err(e) => self.drop_ark(e),
                 }
-                Ok(Some(fix)) => self.apply_ark(ArkCommand::Individual(fix), now),
-                Err(e) => self.drop_ark(e),
-            },
-            message_type::ARK => match ark::read_for(&frame, self.params.uid) {
+            }
+            message_type::ARK => match ark::read(&frame, self.params.uid, V::WIDE_ARK) {
                 Ok(None) => {
                     bump(&mut self.counters.ark_not_for_me);
                     FrameOutcome::ArkNotForMe
@@ -802,6 +804,7 @@ mod tests {
     impl Variants for AuthorsKilolib {
         const WALK: Option<crate::params::WalkParams> = Some(crate::params::WalkParams::AUTHORS);
         const TX_TIMING: Option<TxTiming> = Some(TxTiming::Kilolib);
+        const WIDE_ARK: bool = false;
     }
 
     fn params(walk: crate::params::WalkParams, tx_timing: TxTiming) -> RobotParams {

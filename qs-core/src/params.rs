@@ -193,6 +193,10 @@ pub trait Variants {
     const WALK: Option<WalkParams>;
     /// The transmit timing of every robot of this build; `None`: the parameters' `tx_timing`.
     const TX_TIMING: Option<TxTiming>;
+    /// Whether this build reads ARK's wide frames (robot ids 1023..=65534, fix cells above
+    /// 255: swarms beyond 1,022 robots or arenas beyond 5.1 m); without, it reads the narrow
+    /// forms only (about 0.2 KB less flash) and no wide frame addresses it.
+    const WIDE_ARK: bool;
 }
 
 /// Every walk and timing, as the parameters say (the default).
@@ -202,6 +206,7 @@ pub struct AllVariants;
 impl Variants for AllVariants {
     const WALK: Option<WalkParams> = None;
     const TX_TIMING: Option<TxTiming> = None;
+    const WIDE_ARK: bool = true;
 }
 
 /// `Ok` when a build of variants `V` runs `params` as they say (`const`: the firmware checks its
