@@ -51,6 +51,9 @@ fn main() {
     let mut x = 99u64;
     let frames = 200;
     let mut worst = 0;
+    let mut mem_caller = String::new();
+    let sym = |n: &str| kb.symbol(n).map(|(a, _)| u32::from(a)).ok();
+    let (memmove, memcpy, memset) = (sym("memmove"), sym("memcpy"), sym("memset"));
     for _ in 0..frames {
         x ^= x << 13;
         x ^= x >> 7;
@@ -76,7 +79,28 @@ fn main() {
             let pc = kb.pc();
             let c = kb.cycle();
             kb.step();
-            *per.entry(name_of(pc)).or_default() += kb.cycle() - c;
+            let mut name = name_of(pc);
+            if name.starts_with('?') {
+                // Unnamed assembly (the mem routines): charge it to the caller whose call
+                // brought us here, read from the return address on the stack at entry.
+                if [memmove, memcpy, memset].contains(&Some(pc)) {
+                    let sp = kb.read_data(0x5D, 2);
+                    let sp = u16::from(sp[0]) | (u16::from(sp[1]) << 8);
+                    let ret = kb.read_data(sp + 1, 2);
+                    let ret = ((u32::from(ret[0]) << 8) | u32::from(ret[1])) * 2;
+                    let len = u16::from_le_bytes([kb.data_byte(20), kb.data_byte(21)]);
+                    let which = if Some(pc) == memmove {
+                        "memmove"
+                    } else if Some(pc) == memcpy {
+                        "memcpy"
+                    } else {
+                        "memset"
+                    };
+                    mem_caller = format!("{which} from {ret:#x} ({len} B) in {}", name_of(ret - 4));
+                }
+                name = mem_caller.clone();
+            }
+            *per.entry(name).or_default() += kb.cycle() - c;
             let sp = kb.read_data(0x5D, 2);
             let sp = u16::from(sp[0]) | (u16::from(sp[1]) << 8);
             // returned from on_frame: SP above the entry SP and pc outside

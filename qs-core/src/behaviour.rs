@@ -60,7 +60,7 @@ use core::marker::PhantomData;
 use crate::ark::{self, ArkCommand, ArkError, PositionGrid};
 use crate::buffer::TimeoutWord;
 use crate::digest::{Digest, StateDigest};
-use crate::frame::{message_type, Frame, QuorumMessage, FRAME_LEN};
+use crate::frame::{message_type, Frame, QuorumMessage, DATA_LEN, FRAME_LEN};
 use crate::params::{check_variants, AllVariants, ParamError, RobotParams, TxTiming, Variants};
 use crate::protocol::{ConfigError, ProtocolConfig, QuorumSensor};
 use crate::quorum::{QuorumEstimate, Threshold};
@@ -455,15 +455,14 @@ impl<S: QuorumSink<T>, T, V: Variants> Behaviour<S, T, V> {
         now: u32,
     ) -> FrameOutcome {
         let _ = distance_mm;
-        let frame = match Frame::parse(bytes) {
-            Ok(f) => f,
-            Err(_) => {
-                bump(&mut self.counters.bad_crc);
-                return FrameOutcome::Dropped(DropReason::BadCrc);
-            }
-        };
-        match frame.msg_type() {
-            message_type::QUORUM => match QuorumMessage::decode(&frame) {
+        if Frame::check(bytes).is_err() {
+            bump(&mut self.counters.bad_crc);
+            return FrameOutcome::Dropped(DropReason::BadCrc);
+        }
+        // A quorum message is decoded from `bytes` in place; only the ARK paths copy them.
+        let frame = || Frame::from_checked(bytes);
+        match bytes[DATA_LEN] {
+            message_type::QUORUM => match QuorumMessage::decode_checked(bytes) {
                 Ok(m) => {
                     self.sink.receive(m.committed, tag, now);
                     bump(&mut self.counters.quorum);
@@ -476,15 +475,17 @@ impl<S: QuorumSink<T>, T, V: Variants> Behaviour<S, T, V> {
                     FrameOutcome::Dropped(DropReason::MalformedQuorum)
                 }
             },
-            message_type::ARK_FIX => match ark::IndividualFix::read_for(&frame, self.params.uid) {
-                Ok(None) => {
-                    bump(&mut self.counters.ark_not_for_me);
-                    FrameOutcome::ArkNotForMe
+            message_type::ARK_FIX => {
+                match ark::IndividualFix::read_for(&frame(), self.params.uid) {
+                    Ok(None) => {
+                        bump(&mut self.counters.ark_not_for_me);
+                        FrameOutcome::ArkNotForMe
+                    }
+                    Ok(Some(fix)) => self.apply_ark(ArkCommand::Individual(fix), now),
+                    Err(e) => self.drop_ark(e),
                 }
-                Ok(Some(fix)) => self.apply_ark(ArkCommand::Individual(fix), now),
-                Err(e) => self.drop_ark(e),
-            },
-            message_type::ARK => match ark::read_for(&frame, self.params.uid) {
+            }
+            message_type::ARK => match ark::read_for(&frame(), self.params.uid) {
                 Ok(None) => {
                     bump(&mut self.counters.ark_not_for_me);
                     FrameOutcome::ArkNotForMe

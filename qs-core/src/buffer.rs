@@ -405,23 +405,31 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         }
         // Mutate, with shifts written out so no bounds-check panic is linked (heapless's
         // `remove` and `insert` carry one each).
-        let evicted = if evict { self.pop_front() } else { None };
+        let evicted = if evict {
+            self.replace_front(p_new, entry)
+        } else {
+            self.insert_at(p_new, entry);
+            None
+        };
         if evicted.is_some() && self.expired > 0 {
             self.expired -= 1;
         }
-        self.insert_at(p_new, entry);
         self.expired = (self.expired + expired_add).min(self.len());
         evicted
     }
 
-    /// Removes and returns the first entry, shifting the rest down.
-    fn pop_front(&mut self) -> Option<Entry<W, T>> {
-        let s: &mut [Entry<W, T>] = &mut self.entries;
-        if s.is_empty() {
-            return None;
+    /// Evicts the first entry and puts `entry` at index `at` of the result: only the entries
+    /// before `at` move (down one), not the whole buffer twice (a shift out and a shift back
+    /// in), which on the robot was most of a reception's copying. Returns the evicted entry;
+    /// does nothing when `at` is out of range.
+    fn replace_front(&mut self, at: usize, entry: Entry<W, T>) -> Option<Entry<W, T>> {
+        let moved = self.entries.get_mut(..=at)?;
+        let evicted = moved.first().copied();
+        moved.rotate_left(1);
+        if let Some(last) = moved.last_mut() {
+            *last = entry;
         }
-        s.rotate_left(1);
-        self.entries.pop()
+        evicted
     }
 
     /// Inserts at index `at` (clamped to the length); does nothing when full.

@@ -74,11 +74,23 @@ impl Frame {
 
     /// Checks the CRC of 12 received bytes. Never panics.
     pub fn parse(bytes: &[u8; FRAME_LEN]) -> Result<Frame, FrameError> {
+        Frame::check(bytes)?;
+        Ok(Frame { bytes: *bytes })
+    }
+
+    /// Checks the CRC of 12 received bytes without copying them into a `Frame` (a reception
+    /// decodes a quorum message straight from the received bytes). Never panics.
+    pub fn check(bytes: &[u8; FRAME_LEN]) -> Result<(), FrameError> {
         let crc = crc16(&bytes[..10]);
         if bytes[10] != crc as u8 || bytes[11] != (crc >> 8) as u8 {
             return Err(FrameError::BadCrc);
         }
-        Ok(Frame { bytes: *bytes })
+        Ok(())
+    }
+
+    /// The frame of 12 bytes whose CRC [`Frame::check`] accepted.
+    pub(crate) fn from_checked(bytes: &[u8; FRAME_LEN]) -> Frame {
+        Frame { bytes: *bytes }
     }
 
     /// The 12 bytes as sent.
@@ -125,10 +137,15 @@ impl QuorumMessage {
 
     /// Decodes a CRC-checked frame.
     pub fn decode(frame: &Frame) -> Result<QuorumMessage, FrameError> {
-        if frame.msg_type() != message_type::QUORUM {
-            return Err(FrameError::WrongType(frame.msg_type()));
+        Self::decode_checked(frame.bytes())
+    }
+
+    /// Decodes 12 bytes whose CRC [`Frame::check`] accepted.
+    pub fn decode_checked(b: &[u8; FRAME_LEN]) -> Result<QuorumMessage, FrameError> {
+        let msg_type = b[DATA_LEN];
+        if msg_type != message_type::QUORUM {
+            return Err(FrameError::WrongType(msg_type));
         }
-        let b = frame.bytes();
         if b[0] > 1 || b[1..DATA_LEN].iter().any(|&x| x != 0) {
             return Err(FrameError::Malformed);
         }
@@ -139,7 +156,8 @@ impl QuorumMessage {
 
     /// Checks and decodes 12 raw bytes in one step.
     pub fn from_bytes(bytes: &[u8; FRAME_LEN]) -> Result<QuorumMessage, FrameError> {
-        Self::decode(&Frame::parse(bytes)?)
+        Frame::check(bytes)?;
+        Self::decode_checked(bytes)
     }
 }
 
