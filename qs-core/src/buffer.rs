@@ -156,6 +156,9 @@ pub struct MessageBuffer<W, T, const CAP: usize> {
     /// Unit clock modulo 2^B_t.
     clock: u16,
     base: TimeBase,
+    /// `base.max_units()`, kept because computing it is a loop of B_t shifts on the robot
+    /// (no barrel shifter), and a reception needs it several times.
+    max: u16,
     mask: Mask,
 }
 
@@ -173,14 +176,16 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         } else {
             base.bits
         };
+        let base = TimeBase {
+            bits,
+            shift: base.shift,
+        };
         MessageBuffer {
             entries: Vec::new(),
             expired: 0,
             clock: 0,
-            base: TimeBase {
-                bits,
-                shift: base.shift,
-            },
+            base,
+            max: base.max_units(),
             mask: Self::clamp_mask(mask),
         }
     }
@@ -214,6 +219,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
             },
             shift: base.shift,
         };
+        self.max = self.base.max_units();
         self.mask = Self::clamp_mask(mask);
     }
 
@@ -280,7 +286,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
 
     #[inline]
     fn remaining_of(&self, e: &Entry<W, T>) -> u16 {
-        e.word.stamp().wrapping_sub(self.clock) & self.base.max_units()
+        e.word.stamp().wrapping_sub(self.clock) & self.max
     }
 
     /// Lets `units` timeout units pass. Touches only the entries that expire.
@@ -296,7 +302,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
             i += 1;
         }
         self.expired = i as u8;
-        self.clock = (self.clock.wrapping_add(units as u16)) & self.base.max_units();
+        self.clock = (self.clock.wrapping_add(units as u16)) & self.max;
     }
 
     /// Stores a message with remaining timeout `timeout` (units, saturated at the B_t maximum),
@@ -309,7 +315,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         timeout: u16,
         tally: &mut Y,
     ) -> Option<Entry<W, T>> {
-        let max = self.base.max_units();
+        let max = self.max;
         let timeout = if timeout > max { max } else { timeout };
         let stamp = self.clock.wrapping_add(timeout) & max;
         let entry = Entry {
@@ -481,6 +487,7 @@ impl<W: TimeoutWord, T: StateDigest, const CAP: usize> StateDigest for MessageBu
             expired,
             clock,
             base,
+            max: _,
             mask,
         } = self;
         d.put(&(entries.len() as u8));

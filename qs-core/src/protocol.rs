@@ -10,7 +10,7 @@ use rand_core::Rng;
 use crate::buffer::{Entry, Mask, MessageBuffer, Tally, TimeoutWord};
 use crate::digest::{Digest, StateDigest};
 use crate::quorum::QuorumEstimate;
-use crate::timeout::{sample_timeout, TimeBase, TimeoutMean};
+use crate::timeout::{sample_timeout_units, TimeBase, TimeoutMean};
 
 /// Which protocol, with its parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -221,7 +221,8 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> QuorumSensor<W, T, CAP> {
                 self.buffer.push_newest(committed, tag, &mut count);
             }
             Protocol::AnT { mean } | Protocol::AnTk { mean, .. } => {
-                let timeout = sample_timeout(mean, self.buffer.time_base(), rng);
+                // `insert` saturates the draw at B_t's maximum.
+                let timeout = sample_timeout_units(mean, rng);
                 self.buffer.insert(committed, tag, timeout, &mut count);
             }
         }

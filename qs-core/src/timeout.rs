@@ -157,6 +157,19 @@ fn square_top_u16(y: u16) -> (u16, u16) {
 
 /// A timeout drawn from Exp(mean), rounded to whole units, saturated at `base.max_units()`.
 pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &mut R) -> u16 {
+    let units = sample_timeout_units(mean, rng);
+    let max = base.max_units();
+    if units > max {
+        max
+    } else {
+        units
+    }
+}
+
+/// [`sample_timeout`] saturated at `u16::MAX` instead, above every B_t's maximum: for a caller
+/// that saturates at B_t itself (`MessageBuffer::insert` does), without computing the maximum
+/// again.
+pub fn sample_timeout_units<R: Rng + ?Sized>(mean: TimeoutMean, rng: &mut R) -> u16 {
     if mean.is_zero() {
         return 0;
     }
@@ -164,9 +177,8 @@ pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &
     let m = mean.0.to_bits(); // Q24.8
                               // The Q40.24 product, rounded to units: below 2^53, exact in u64.
     let units = (mul_u32(e, m) + (1 << 23)) >> 24;
-    let max = base.max_units();
-    if units > max as u64 {
-        max
+    if units > u16::MAX as u64 {
+        u16::MAX
     } else {
         units as u16
     }

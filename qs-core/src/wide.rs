@@ -10,10 +10,16 @@
 pub const fn mul_u32(a: u32, b: u32) -> u64 {
     let (a0, a1) = ((a & 0xFFFF) as u16, (a >> 16) as u16);
     let (b0, b1) = ((b & 0xFFFF) as u16, (b >> 16) as u16);
-    // Each partial product is below 2^32; the two middle ones sum below 2^33.
+    // Each partial product is below 2^32; the two middle ones sum below 2^33. A zero high
+    // half skips its products (a timeout's mean is below 2^16 in most builds: half the work).
     let lo = mul_u16(a0, b0);
-    let mid = mul_u16(a0, b1) as u64 + mul_u16(a1, b0) as u64;
-    let hi = mul_u16(a1, b1);
+    let mid = if b1 == 0 { 0 } else { mul_u16(a0, b1) as u64 }
+        + if a1 == 0 { 0 } else { mul_u16(a1, b0) as u64 };
+    let hi = if a1 == 0 || b1 == 0 {
+        0
+    } else {
+        mul_u16(a1, b1)
+    };
     ((hi as u64) << 32) + (mid << 16) + lo as u64
 }
 

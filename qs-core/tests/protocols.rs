@@ -410,8 +410,9 @@ fn buffer_sizes() {
     println!(
         "MessageBuffer sizes: 24x7 {s24_7} B, 24x15 {s24_15} B, 99x7 {s99_7} B, 99x15 {s99_15} B"
     );
-    // Entries plus at most 10 bytes of bookkeeping (length, expired count, clock, time base, mask,
-    // alignment padding on the host; AVR has no padding).
-    assert!(s24_7 <= 24 + 10 && s24_15 <= 48 + 10, "{s24_7} {s24_15}");
-    assert!(s99_7 <= 99 + 10 && s99_15 <= 198 + 10, "{s99_7} {s99_15}");
+    // Entries plus at most 12 bytes of bookkeeping (length, expired count, clock, time base, the
+    // time base's largest timeout, mask: 10 on AVR, which has no padding; alignment padding on
+    // the host).
+    assert!(s24_7 <= 24 + 12 && s24_15 <= 48 + 12, "{s24_7} {s24_15}");
+    assert!(s99_7 <= 99 + 12 && s99_15 <= 198 + 12, "{s99_7} {s99_15}");
 }
