@@ -384,30 +384,42 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
                 Some(i + 1)
             }
         };
-        // Only old indices in [min(m) - 1, max(m) + 1) can change status: below it an entry
-        // is masked before and after (its index moves by at most one), above it counted
-        // before and after. The evicted entry (old index 0) falls inside whenever it was
-        // counted (m_old == 0); when it was masked its eviction changes nothing.
-        let lo = if m_old < m_new { m_old } else { m_new }.saturating_sub(1);
-        let hi = (if m_old > m_new { m_old } else { m_new } + 1).min(n_old as usize);
-        for i in lo..hi {
-            let before = i >= m_old;
-            let after = match new_index(i) {
-                Some(j) => j >= m_new,
-                None => false,
-            };
-            if before != after {
-                if let Some(e) = self.entries.get(i) {
-                    if after {
-                        tally.count(e);
-                    } else {
-                        tally.uncount(e);
+        if let Mask::None = self.mask {
+            // Everything counts (AN, AN_t): the evicted entry leaves the count, the new one
+            // joins it. What the loop below does with m_old = m_new = 0, in a third of the
+            // cycles on the robot.
+            if evict {
+                if let Some(e) = self.entries.first() {
+                    tally.uncount(e);
+                }
+            }
+            tally.count(&entry);
+        } else {
+            // Only old indices in [min(m) - 1, max(m) + 1) can change status: below it an entry
+            // is masked before and after (its index moves by at most one), above it counted
+            // before and after. The evicted entry (old index 0) falls inside whenever it was
+            // counted (m_old == 0); when it was masked its eviction changes nothing.
+            let lo = if m_old < m_new { m_old } else { m_new }.saturating_sub(1);
+            let hi = (if m_old > m_new { m_old } else { m_new } + 1).min(n_old as usize);
+            for i in lo..hi {
+                let before = i >= m_old;
+                let after = match new_index(i) {
+                    Some(j) => j >= m_new,
+                    None => false,
+                };
+                if before != after {
+                    if let Some(e) = self.entries.get(i) {
+                        if after {
+                            tally.count(e);
+                        } else {
+                            tally.uncount(e);
+                        }
                     }
                 }
             }
-        }
-        if p_new >= m_new {
-            tally.count(&entry);
+            if p_new >= m_new {
+                tally.count(&entry);
+            }
         }
         // Mutate, with shifts written out so no bounds-check panic is linked (heapless's
         // `remove` and `insert` carry one each).

@@ -50,7 +50,17 @@ impl TimeBase {
     pub const fn units_between(self, from: u32, to: u32) -> u32 {
         // A valid base has shift <= 15; clamp so that no input can overflow the shift.
         let shift = if self.shift > 31 { 31 } else { self.shift };
-        (to >> shift).wrapping_sub(from >> shift) & (u32::MAX >> shift)
+        // The three shifts by `shift` in one loop: the AVR has no barrel shifter, so each
+        // variable shift would be a loop of its own.
+        let (mut to_units, mut from_units, mut mask) = (to, from, u32::MAX);
+        let mut i = 0;
+        while i < shift {
+            to_units >>= 1;
+            from_units >>= 1;
+            mask >>= 1;
+            i += 1;
+        }
+        to_units.wrapping_sub(from_units) & mask
     }
 
     /// Whether the fields are in range.
