@@ -1,6 +1,7 @@
 //! Where `Runtime::on_frame`'s cycles go: runs the ELF in simavr, injects 200 quorum frames
 //! and attributes every instruction's cycles inside each `on_frame` run to the function whose
-//! symbol holds its address (unnamed assembly shows as `?address`); prints the mean per frame.
+//! symbol holds its address (the mem routines to their caller, other unnamed assembly as
+//! `?address`); prints the mean per frame and the worst frame's cycles.
 //! A development aid behind the README's breakdown, not a test.
 //!
 //!     cargo run --release -p memory-budget --example profile_reception -- ELF
@@ -51,6 +52,7 @@ fn main() {
     let mut x = 99u64;
     let frames = 200;
     let mut worst = 0;
+    let mut worst_frame = BTreeMap::new();
     let mut mem_caller = String::new();
     let sym = |n: &str| kb.symbol(n).map(|(a, _)| u32::from(a)).ok();
     let (memmove, memcpy, memset) = (sym("memmove"), sym("memcpy"), sym("memset"));
@@ -73,6 +75,7 @@ fn main() {
             continue;
         }
         let start = kb.cycle();
+        let mut this: BTreeMap<String, u64> = BTreeMap::new();
         let sp0 = kb.read_data(0x5D, 2);
         let sp0 = u16::from(sp0[0]) | (u16::from(sp0[1]) << 8);
         loop {
@@ -100,7 +103,7 @@ fn main() {
                 }
                 name = mem_caller.clone();
             }
-            *per.entry(name).or_default() += kb.cycle() - c;
+            *this.entry(name).or_default() += kb.cycle() - c;
             let sp = kb.read_data(0x5D, 2);
             let sp = u16::from(sp[0]) | (u16::from(sp[1]) << 8);
             // returned from on_frame: SP above the entry SP and pc outside
@@ -117,7 +120,13 @@ fn main() {
                 }
             }
         }
-        worst = worst.max(kb.cycle() - start);
+        if kb.cycle() - start > worst {
+            worst = kb.cycle() - start;
+            worst_frame = this.clone();
+        }
+        for (n, c) in this {
+            *per.entry(n).or_default() += c;
+        }
         kb.run_until(stop);
     }
     let mut v: Vec<_> = per.into_iter().collect();
@@ -126,5 +135,11 @@ fn main() {
     println!("total per frame {} worst {}", total / frames, worst);
     for (n, c) in v.iter().take(25) {
         println!("{:8} {}", c / frames, n);
+    }
+    let mut v: Vec<_> = worst_frame.into_iter().collect();
+    v.sort_by_key(|e| std::cmp::Reverse(e.1));
+    println!("the worst frame:");
+    for (n, c) in v.iter().take(12) {
+        println!("{c:8} {n}");
     }
 }
