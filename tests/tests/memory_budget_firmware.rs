@@ -162,6 +162,8 @@ fn cycles_per_reception_are_measured_on_the_default_image() {
     let r = memory_budget::measure_cycles_per_reception(&elf, 7, 100, 0x5EED).expect("measured");
     assert!(r.frames >= 90, "{r:?}");
     assert!(r.mean > 1_000 && r.mean <= r.worst, "{r:?}");
-    // Measured 9,520 for the default build (target 3,500, not met: see firmware-kilobot/README.md).
-    assert!(r.worst < 12_000, "{r:?}");
+    // The default build's worst of these 100 frames was 9,520 before the reception work, now
+    // 3,563 (target 3,500, not met: see firmware-kilobot/README.md); a regression past 4,000
+    // fails.
+    assert!(r.worst < 4_000, "{r:?}");
 }
