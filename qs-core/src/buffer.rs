@@ -156,6 +156,9 @@ pub struct MessageBuffer<W, T, const CAP: usize> {
     /// Unit clock modulo 2^B_t.
     clock: u16,
     base: TimeBase,
+    /// `base.max_units()`, kept because computing it is a loop of B_t shifts on the robot
+    /// (no barrel shifter), and a reception needs it several times.
+    max: u16,
     mask: Mask,
 }
 
@@ -173,14 +176,16 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         } else {
             base.bits
         };
+        let base = TimeBase {
+            bits,
+            shift: base.shift,
+        };
         MessageBuffer {
             entries: Vec::new(),
             expired: 0,
             clock: 0,
-            base: TimeBase {
-                bits,
-                shift: base.shift,
-            },
+            base,
+            max: base.max_units(),
             mask: Self::clamp_mask(mask),
         }
     }
@@ -214,6 +219,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
             },
             shift: base.shift,
         };
+        self.max = self.base.max_units();
         self.mask = Self::clamp_mask(mask);
     }
 
@@ -280,7 +286,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
 
     #[inline]
     fn remaining_of(&self, e: &Entry<W, T>) -> u16 {
-        e.word.stamp().wrapping_sub(self.clock) & self.base.max_units()
+        e.word.stamp().wrapping_sub(self.clock) & self.max
     }
 
     /// Lets `units` timeout units pass. Touches only the entries that expire.
@@ -296,7 +302,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
             i += 1;
         }
         self.expired = i as u8;
-        self.clock = (self.clock.wrapping_add(units as u16)) & self.base.max_units();
+        self.clock = (self.clock.wrapping_add(units as u16)) & self.max;
     }
 
     /// Stores a message with remaining timeout `timeout` (units, saturated at the B_t maximum),
@@ -309,7 +315,7 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
         timeout: u16,
         tally: &mut Y,
     ) -> Option<Entry<W, T>> {
-        let max = self.base.max_units();
+        let max = self.max;
         let timeout = if timeout > max { max } else { timeout };
         let stamp = self.clock.wrapping_add(timeout) & max;
         let entry = Entry {
@@ -378,50 +384,70 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
                 Some(i + 1)
             }
         };
-        // Only old indices in [min(m) - 1, max(m) + 1) can change status: below it an entry
-        // is masked before and after (its index moves by at most one), above it counted
-        // before and after. The evicted entry (old index 0) falls inside whenever it was
-        // counted (m_old == 0); when it was masked its eviction changes nothing.
-        let lo = if m_old < m_new { m_old } else { m_new }.saturating_sub(1);
-        let hi = (if m_old > m_new { m_old } else { m_new } + 1).min(n_old as usize);
-        for i in lo..hi {
-            let before = i >= m_old;
-            let after = match new_index(i) {
-                Some(j) => j >= m_new,
-                None => false,
-            };
-            if before != after {
-                if let Some(e) = self.entries.get(i) {
-                    if after {
-                        tally.count(e);
-                    } else {
-                        tally.uncount(e);
+        if let Mask::None = self.mask {
+            // Everything counts (AN, AN_t): the evicted entry leaves the count, the new one
+            // joins it. What the loop below does with m_old = m_new = 0, in a third of the
+            // cycles on the robot.
+            if evict {
+                if let Some(e) = self.entries.first() {
+                    tally.uncount(e);
+                }
+            }
+            tally.count(&entry);
+        } else {
+            // Only old indices in [min(m) - 1, max(m) + 1) can change status: below it an entry
+            // is masked before and after (its index moves by at most one), above it counted
+            // before and after. The evicted entry (old index 0) falls inside whenever it was
+            // counted (m_old == 0); when it was masked its eviction changes nothing.
+            let lo = if m_old < m_new { m_old } else { m_new }.saturating_sub(1);
+            let hi = (if m_old > m_new { m_old } else { m_new } + 1).min(n_old as usize);
+            for i in lo..hi {
+                let before = i >= m_old;
+                let after = match new_index(i) {
+                    Some(j) => j >= m_new,
+                    None => false,
+                };
+                if before != after {
+                    if let Some(e) = self.entries.get(i) {
+                        if after {
+                            tally.count(e);
+                        } else {
+                            tally.uncount(e);
+                        }
                     }
                 }
             }
-        }
-        if p_new >= m_new {
-            tally.count(&entry);
+            if p_new >= m_new {
+                tally.count(&entry);
+            }
         }
         // Mutate, with shifts written out so no bounds-check panic is linked (heapless's
         // `remove` and `insert` carry one each).
-        let evicted = if evict { self.pop_front() } else { None };
+        let evicted = if evict {
+            self.replace_front(p_new, entry)
+        } else {
+            self.insert_at(p_new, entry);
+            None
+        };
         if evicted.is_some() && self.expired > 0 {
             self.expired -= 1;
         }
-        self.insert_at(p_new, entry);
         self.expired = (self.expired + expired_add).min(self.len());
         evicted
     }
 
-    /// Removes and returns the first entry, shifting the rest down.
-    fn pop_front(&mut self) -> Option<Entry<W, T>> {
-        let s: &mut [Entry<W, T>] = &mut self.entries;
-        if s.is_empty() {
-            return None;
+    /// Evicts the first entry and puts `entry` at index `at` of the result: only the entries
+    /// before `at` move (down one), not the whole buffer twice (a shift out and a shift back
+    /// in), which on the robot was most of a reception's copying. Returns the evicted entry;
+    /// does nothing when `at` is out of range.
+    fn replace_front(&mut self, at: usize, entry: Entry<W, T>) -> Option<Entry<W, T>> {
+        let moved = self.entries.get_mut(..=at)?;
+        let evicted = moved.first().copied();
+        moved.rotate_left(1);
+        if let Some(last) = moved.last_mut() {
+            *last = entry;
         }
-        s.rotate_left(1);
-        self.entries.pop()
+        evicted
     }
 
     /// Inserts at index `at` (clamped to the length); does nothing when full.
@@ -474,6 +500,7 @@ impl<W: TimeoutWord, T: StateDigest, const CAP: usize> StateDigest for MessageBu
             expired,
             clock,
             base,
+            max: _,
             mask,
         } = self;
         d.put(&(entries.len() as u8));

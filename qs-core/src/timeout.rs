@@ -50,7 +50,17 @@ impl TimeBase {
     pub const fn units_between(self, from: u32, to: u32) -> u32 {
         // A valid base has shift <= 15; clamp so that no input can overflow the shift.
         let shift = if self.shift > 31 { 31 } else { self.shift };
-        (to >> shift).wrapping_sub(from >> shift) & (u32::MAX >> shift)
+        // The three shifts by `shift` in one loop: the AVR has no barrel shifter, so each
+        // variable shift would be a loop of its own.
+        let (mut to_units, mut from_units, mut mask) = (to, from, u32::MAX);
+        let mut i = 0;
+        while i < shift {
+            to_units >>= 1;
+            from_units >>= 1;
+            mask >>= 1;
+            i += 1;
+        }
+        to_units.wrapping_sub(from_units) & mask
     }
 
     /// Whether the fields are in range.
@@ -157,16 +167,42 @@ fn square_top_u16(y: u16) -> (u16, u16) {
 
 /// A timeout drawn from Exp(mean), rounded to whole units, saturated at `base.max_units()`.
 pub fn sample_timeout<R: Rng + ?Sized>(mean: TimeoutMean, base: TimeBase, rng: &mut R) -> u16 {
+    let units = sample_timeout_units(mean, rng);
+    let max = base.max_units();
+    if units > max {
+        max
+    } else {
+        units
+    }
+}
+
+/// [`sample_timeout`] saturated at `u16::MAX` instead, above every B_t's maximum: for a caller
+/// that saturates at B_t itself (`MessageBuffer::insert` does), without computing the maximum
+/// again.
+pub fn sample_timeout_units<R: Rng + ?Sized>(mean: TimeoutMean, rng: &mut R) -> u16 {
     if mean.is_zero() {
         return 0;
     }
     let e = neg_ln_uniform(rng.next_u32()).to_bits(); // Q16.16, below 2^21
     let m = mean.0.to_bits(); // Q24.8
-                              // The Q40.24 product, rounded to units: below 2^53, exact in u64.
-    let units = (mul_u32(e, m) + (1 << 23)) >> 24;
-    let max = base.max_units();
-    if units > max as u64 {
-        max
+    let units = if m < 1 << 16 {
+        // A mean below 256 units (the default builds'): with e = e0 + 2^16 e1, the rounded
+        // product (e0 m + 2^16 e1 m + 2^23) >> 24 is ((e0 m >> 16) + e1 m + 2^7) >> 8, since
+        // the low 16 bits of e0 m cannot carry past bit 16. Two 16-bit products and `u32`
+        // sums (e1 m < 2^21) instead of the 64-bit product; the same bits.
+        let (e0, e1, m) = (e as u16, (e >> 16) as u16, m as u16);
+        ((mul_u16(e0, m) >> 16) + mul_u16(e1, m) + (1 << 7)) >> 8
+    } else {
+        // The Q40.24 product, rounded to units: below 2^53, exact in u64.
+        let units = (mul_u32(e, m) + (1 << 23)) >> 24;
+        if units > u16::MAX as u64 {
+            u16::MAX as u32
+        } else {
+            units as u32
+        }
+    };
+    if units > u16::MAX as u32 {
+        u16::MAX
     } else {
         units as u16
     }
