@@ -316,6 +316,21 @@ impl IndividualFix {
         }))
     }
 
+    /// [`IndividualFix::pose`] of a fix read in the narrow form (cells below 256, which
+    /// [`IndividualFix::read`] guarantees without `wide`): the same pose in 16-bit arithmetic.
+    pub const fn pose_narrow(&self, arena: Arena) -> Option<Pose> {
+        let x = (self.x_cell as u8) as u16 * INDIVIDUAL_CELL_MM;
+        let y = (self.y_cell as u8) as u16 * INDIVIDUAL_CELL_MM;
+        if x > arena.width_mm || y > arena.height_mm || self.sector >= SECTORS {
+            return None;
+        }
+        Some(Pose {
+            x_mm: x,
+            y_mm: y,
+            sector: self.sector,
+        })
+    }
+
     /// The pose the robot takes: the cell's lower corner, `None` outside `arena`.
     pub const fn pose(&self, arena: Arena) -> Option<Pose> {
         let x = self.x_cell as u32 * INDIVIDUAL_CELL_MM as u32;
@@ -612,6 +627,14 @@ mod tests {
         let near = IndividualFix { x_cell: 30, ..far };
         let frame = near.frame().unwrap();
         assert_eq!(IndividualFix::read(&frame, 9, false), Ok(Some(near)));
+        let arena = Arena {
+            width_mm: 600,
+            height_mm: 600,
+        };
+        for x_cell in [0u16, 1, 29, 30, 31, 255] {
+            let f = IndividualFix { x_cell, ..near };
+            assert_eq!(f.pose_narrow(arena), f.pose(arena), "cell {x_cell}");
+        }
     }
 
     #[test]

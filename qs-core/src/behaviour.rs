@@ -520,7 +520,12 @@ impl<S: QuorumSink<T>, T, V: Variants> Behaviour<S, T, V> {
                 event
             }
             ArkCommand::Individual(fix) => {
-                let Some(pose) = fix.pose(self.params.arena) else {
+                let pose = if V::WIDE_ARK {
+                    fix.pose(self.params.arena)
+                } else {
+                    fix.pose_narrow(self.params.arena)
+                };
+                let Some(pose) = pose else {
                     return self.drop_ark(ArkError::OutsideArena);
                 };
                 let event = self.walk.on_fix(pose, now, &mut self.rng);
