@@ -26,8 +26,8 @@ pub enum Configurations {
     Single,
 }
 
-/// The experiment timed for `scenario`.
-fn timed_experiment(
+/// The experiment `bench` times for `scenario` (the calibration test runs the same one).
+pub fn timed_experiment(
     scenario: &str,
     runs: u32,
     duration: u32,

@@ -324,8 +324,6 @@ impl Dynamics {
         }
 
         // Robots that may touch something: sub-step by sub-step.
-        self.cs.resize(n, [0.0; 2]);
-        self.touching.resize(n, false);
         for &k in &self.active_list {
             self.cs[k as usize] = heading_cs[k as usize];
         }

@@ -4,23 +4,16 @@
 //! The runs are seeded, so this is exact and repeatable: it fails when a model change moves
 //! the world away from theirs (`host-sim bench --single --runs 8` prints the same figures).
 
-use host_sim::experiment::{ExperimentFile, ProtocolEntry};
+use host_sim::bench::{timed_experiment, Configurations};
+use host_sim::metrics::paper;
 use host_sim::sim::simulate;
 
 const RUNS: u32 = 8;
 
 /// (frames received, own successful sends) per robot-second after t = 100 s, over `RUNS` runs.
 fn rates(scenario: &str) -> (f64, f64) {
-    let mut f = ExperimentFile::paper(&[scenario.to_string()]).unwrap();
-    f.runs = RUNS;
-    f.g_percents = vec![76];
-    f.tau_percents = vec![70];
-    f.scenarios[0].protocols = Some(vec![ProtocolEntry {
-        protocol: "an".into(),
-        t_m_s: 0,
-        k: 0,
-        mask_when_above_k: false,
-    }]);
+    // `bench --single`'s experiment: AN, G = 0.76, tau = 0.70, the paper's 900 s.
+    let f = timed_experiment(scenario, RUNS, paper::DURATION_S, Configurations::Single).unwrap();
     let exp = f.resolve().unwrap();
     let exp = &exp;
     let stats: Vec<_> = std::thread::scope(|s| {

@@ -8,7 +8,6 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use qs_core::frame::QuorumMessage;
 use simavr_kilobot::waveform::{self, ohc};
 use simavr_kilobot::{EepromImage, Kilobot};
 
@@ -57,14 +56,7 @@ fn main() {
     let sym = |n: &str| kb.symbol(n).map(|(a, _)| u32::from(a)).ok();
     let (memmove, memcpy, memset) = (sym("memmove"), sym("memcpy"), sym("memset"));
     for _ in 0..frames {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        let frame = *QuorumMessage {
-            committed: x & 1 == 1,
-        }
-        .encode()
-        .bytes();
+        let frame = memory_budget::next_quorum_frame(&mut x);
         let end = kb.inject_frame_now(&frame);
         let stop = end + 2 * waveform::FRAME_CYCLES;
         // wait for entry

@@ -17,6 +17,6 @@ pub use budget::{Breach, Budget, Usage};
 pub use buffer::{BufferReport, BufferShape};
 pub use elf::{ElfMemory, RamSymbol, SectionSizes};
 pub use error::Error;
-pub use reception::{measure_cycles_per_reception, ReceptionCycles};
+pub use reception::{measure_cycles_per_reception, next_quorum_frame, ReceptionCycles};
 pub use report::{Options, Report};
 pub use stack::{measure_peak_stack, Scenario, StackReport, StackWatch, RAMEND};

@@ -77,14 +77,7 @@ pub fn measure_cycles_per_reception(
     let mut total = 0u64;
     let mut timed = 0u32;
     for _ in 0..frames {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        let frame = *QuorumMessage {
-            committed: x & 1 == 1,
-        }
-        .encode()
-        .bytes();
+        let frame = next_quorum_frame(&mut x);
         kb.clear_pc_hits();
         let end = kb.inject_frame_now(&frame);
         // Room for the main loop to take it, and for a broadcast of its own before that.
@@ -114,4 +107,17 @@ pub fn measure_cycles_per_reception(
         worst,
         mean: total / u64::from(timed.max(1)),
     })
+}
+
+/// The next of a xorshift64 stream of quorum frames (`x` nonzero): committed or not at random,
+/// as the timing tools inject them.
+pub fn next_quorum_frame(x: &mut u64) -> [u8; 12] {
+    *x ^= *x << 13;
+    *x ^= *x >> 7;
+    *x ^= *x << 17;
+    *QuorumMessage {
+        committed: *x & 1 == 1,
+    }
+    .encode()
+    .bytes()
 }
