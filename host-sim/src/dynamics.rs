@@ -110,6 +110,10 @@ pub struct Dynamics {
     island_start: Vec<u32>,
     island_cstart: Vec<u32>,
     fill: Vec<u32>,
+    /// The island being solved: its robots and contacts, and each robot's place in it.
+    nodes: Vec<Node>,
+    links: Vec<Link>,
+    local_of: Vec<u32>,
     /// Touching contacts, summed over sub-steps (a diagnostic).
     pub contact_substeps: u64,
     /// Solver iterations run, summed over sub-steps (a diagnostic).
@@ -173,6 +177,9 @@ impl Dynamics {
             island_start: Vec::with_capacity(n + 1),
             island_cstart: Vec::with_capacity(n + 1),
             fill: Vec::with_capacity(n),
+            nodes: Vec::with_capacity(n),
+            links: Vec::with_capacity(6 * n),
+            local_of: vec![0; n],
             ..Dynamics::default()
         }
     }
@@ -334,7 +341,8 @@ impl Dynamics {
                 y[i] += self.v[i][1] * h;
                 if self.w[i] != 0.0 {
                     heading[i] += self.w[i] * h;
-                    self.cs[i] = [libm::cos(heading[i]), libm::sin(heading[i])];
+                    let (sin, cos) = libm::sincos(heading[i]);
+                    self.cs[i] = [cos, sin];
                 }
                 self.touching[i] = false;
             }
@@ -459,34 +467,90 @@ impl Dynamics {
         for k in 0..islands as usize {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
             let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
-            for q in contacts.clone() {
-                let c = &self.contacts[self.island_contacts[q] as usize];
-                let t = [-c.n[1], c.n[0]];
-                let jv = [c.n[0] * c.jn + t[0] * c.jt, c.n[1] * c.jn + t[1] * c.jt];
-                apply(&mut self.v, &mut self.w, c, jv, caps);
+            self.solve_island(robots, contacts, target, caps);
+        }
+    }
+
+    /// One island: its robots and contacts copied into compact local arrays (the solver's
+    /// hot loop then touches two short arrays instead of five indexed by robot), solved there,
+    /// and copied back. The arithmetic and its order are those of the global arrays.
+    fn solve_island(
+        &mut self,
+        robots: core::ops::Range<usize>,
+        contacts: core::ops::Range<usize>,
+        target: &impl Fn(usize) -> ([f64; 2], f64),
+        caps: Caps,
+    ) {
+        self.nodes.clear();
+        for q in robots.clone() {
+            let i = self.island_robots[q] as usize;
+            self.local_of[i] = self.nodes.len() as u32;
+            let (vc, wc) = target(i);
+            self.nodes.push(Node {
+                v: self.v[i],
+                w: self.w[i],
+                j_lin: self.j_lin[i],
+                j_ang: self.j_ang[i],
+                vc,
+                wc,
+            });
+        }
+        self.links.clear();
+        for q in contacts.clone() {
+            let c = &self.contacts[self.island_contacts[q] as usize];
+            self.links.push(Link {
+                a: self.local_of[c.i as usize],
+                b: if c.j < WALL {
+                    self.local_of[c.j as usize]
+                } else {
+                    NO_NODE
+                },
+                jn: c.jn,
+                jt: c.jt,
+                n: c.n,
+                r1: c.r1,
+                r2: c.r2,
+                n_mass: c.n_mass,
+                t_mass: c.t_mass,
+                friction: c.friction,
+            });
+        }
+        let nodes = &mut self.nodes[..];
+        // Warm start: the previous sub-step's contact impulses, then the drives'.
+        for l in self.links.iter() {
+            let t = [-l.n[1], l.n[0]];
+            let jv = [l.n[0] * l.jn + t[0] * l.jt, l.n[1] * l.jn + t[1] * l.jt];
+            l.apply(nodes, jv, caps);
+        }
+        for b in nodes.iter_mut() {
+            b.v[0] -= b.j_lin[0] * caps.inv_m;
+            b.v[1] -= b.j_lin[1] * caps.inv_m;
+            b.w -= b.j_ang * caps.inv_i;
+        }
+        for _ in 0..SOLVER_ITERATIONS {
+            let mut changed = false;
+            for l in self.links.iter_mut() {
+                changed |= l.solve(nodes, caps);
             }
-            for q in robots.clone() {
-                let i = self.island_robots[q] as usize;
-                self.v[i][0] -= self.j_lin[i][0] * caps.inv_m;
-                self.v[i][1] -= self.j_lin[i][1] * caps.inv_m;
-                self.w[i] -= self.j_ang[i] * caps.inv_i;
+            for b in nodes.iter_mut() {
+                changed |= b.drive_iteration(caps);
             }
-            for _ in 0..SOLVER_ITERATIONS {
-                let mut changed = false;
-                for q in contacts.clone() {
-                    let c = &mut self.contacts[self.island_contacts[q] as usize];
-                    changed |= c.solve(&mut self.v, &mut self.w, caps);
-                }
-                for q in robots.clone() {
-                    let i = self.island_robots[q] as usize;
-                    let (vc, wc) = target(i);
-                    changed |= self.drive_iteration(i, vc, wc, caps);
-                }
-                self.solver_iterations += 1;
-                if !changed {
-                    break;
-                }
+            self.solver_iterations += 1;
+            if !changed {
+                break;
             }
+        }
+        for (q, b) in robots.zip(self.nodes.iter()) {
+            let i = self.island_robots[q] as usize;
+            self.v[i] = b.v;
+            self.w[i] = b.w;
+            self.j_lin[i] = b.j_lin;
+            self.j_ang[i] = b.j_ang;
+        }
+        for (q, l) in contacts.zip(self.links.iter()) {
+            let c = &mut self.contacts[self.island_contacts[q] as usize];
+            c.jn = l.jn;
+            c.jt = l.jt;
         }
     }
 
@@ -513,30 +577,103 @@ impl Dynamics {
         self.j_lin[i] = jl;
         self.j_ang[i] = ja;
     }
+}
 
-    /// One solver iteration of robot `i`'s pivot and gear joints (Chipmunk's accumulated,
-    /// clamped impulses).
+/// A robot of the island being solved: its velocity, drive impulses and drive target.
+#[derive(Clone, Copy, Debug, Default)]
+struct Node {
+    v: [f64; 2],
+    w: f64,
+    j_lin: [f64; 2],
+    j_ang: f64,
+    vc: [f64; 2],
+    wc: f64,
+}
+
+/// A contact of the island being solved, between nodes `a` and `b` (or a wall: [`NO_NODE`]).
+#[derive(Clone, Copy, Debug, Default)]
+struct Link {
+    a: u32,
+    b: u32,
+    jn: f64,
+    jt: f64,
+    n: [f64; 2],
+    r1: [f64; 2],
+    r2: [f64; 2],
+    n_mass: f64,
+    t_mass: f64,
+    friction: f64,
+}
+
+/// A link's `b` when the contact is with a wall.
+const NO_NODE: u32 = u32::MAX;
+
+impl Node {
+    /// One solver iteration of the robot's pivot and gear joints (Chipmunk's accumulated,
+    /// clamped impulses). Returns whether either impulse changed.
     #[inline]
-    fn drive_iteration(&mut self, i: usize, vc: [f64; 2], wc: f64, caps: Caps) -> bool {
-        let v = self.v[i];
-        let old = self.j_lin[i];
-        let old_lin = old;
+    fn drive_iteration(&mut self, caps: Caps) -> bool {
+        let v = self.v;
+        let old = self.j_lin;
         let acc = clamp_len(
             [
-                old[0] + MASS * (v[0] - vc[0]),
-                old[1] + MASS * (v[1] - vc[1]),
+                old[0] + MASS * (v[0] - self.vc[0]),
+                old[1] + MASS * (v[1] - self.vc[1]),
             ],
             caps.lin,
         );
-        self.v[i][0] -= (acc[0] - old[0]) * caps.inv_m;
-        self.v[i][1] -= (acc[1] - old[1]) * caps.inv_m;
-        self.j_lin[i] = acc;
-        let old = self.j_ang[i];
-        let acc = (old + caps.moment * (self.w[i] - wc)).clamp(-caps.ang, caps.ang);
-        let changed = acc != old || self.j_lin[i] != old_lin;
-        self.w[i] -= (acc - old) * caps.inv_i;
-        self.j_ang[i] = acc;
-        changed
+        self.v[0] -= (acc[0] - old[0]) * caps.inv_m;
+        self.v[1] -= (acc[1] - old[1]) * caps.inv_m;
+        self.j_lin = acc;
+        let old_ang = self.j_ang;
+        let acc_ang = (old_ang + caps.moment * (self.w - self.wc)).clamp(-caps.ang, caps.ang);
+        self.w -= (acc_ang - old_ang) * caps.inv_i;
+        self.j_ang = acc_ang;
+        acc_ang != old_ang || acc != old
+    }
+}
+
+impl Link {
+    /// One solver iteration of this contact: inelastic normal impulse, then Coulomb friction
+    /// bounded by the accumulated normal impulse, both from the same relative velocity
+    /// (Chipmunk 6's order). Returns whether either impulse changed.
+    #[inline]
+    fn solve(&mut self, nodes: &mut [Node], caps: Caps) -> bool {
+        let (vi, wi) = (nodes[self.a as usize].v, nodes[self.a as usize].w);
+        let mut vr = [-(vi[0] - wi * self.r1[1]), -(vi[1] + wi * self.r1[0])];
+        if self.b != NO_NODE {
+            let o = &nodes[self.b as usize];
+            vr[0] += o.v[0] - o.w * self.r2[1];
+            vr[1] += o.v[1] + o.w * self.r2[0];
+        }
+        let n = self.n;
+        let t = [-n[1], n[0]];
+        let vrn = vr[0] * n[0] + vr[1] * n[1];
+        let vrt = vr[0] * t[0] + vr[1] * t[1];
+        let jn_old = self.jn;
+        self.jn = (jn_old - vrn * self.n_mass).max(0.0);
+        let jt_max = self.friction * self.jn;
+        let jt_old = self.jt;
+        self.jt = (jt_old - vrt * self.t_mass).clamp(-jt_max, jt_max);
+        let (djn, djt) = (self.jn - jn_old, self.jt - jt_old);
+        let jv = [n[0] * djn + t[0] * djt, n[1] * djn + t[1] * djt];
+        self.apply(nodes, jv, caps);
+        djn != 0.0 || djt != 0.0
+    }
+
+    /// Applies impulse `jv`: -jv to node `a`, +jv to node `b` (walls are fixed).
+    #[inline]
+    fn apply(&self, nodes: &mut [Node], jv: [f64; 2], caps: Caps) {
+        let a = &mut nodes[self.a as usize];
+        a.v[0] -= jv[0] * caps.inv_m;
+        a.v[1] -= jv[1] * caps.inv_m;
+        a.w -= cross(self.r1, jv) * caps.inv_i;
+        if self.b != NO_NODE {
+            let b = &mut nodes[self.b as usize];
+            b.v[0] += jv[0] * caps.inv_m;
+            b.v[1] += jv[1] * caps.inv_m;
+            b.w += cross(self.r2, jv) * caps.inv_i;
+        }
     }
 }
 
@@ -628,50 +765,6 @@ impl Contact {
         self.touching = true;
         true
     }
-
-    /// One solver iteration of this contact: inelastic normal impulse, then Coulomb friction
-    /// bounded by the accumulated normal impulse, both from the same relative velocity
-    /// (Chipmunk 6's order).
-    #[inline]
-    fn solve(&mut self, v: &mut [[f64; 2]], w: &mut [f64], caps: Caps) -> bool {
-        let i = self.i as usize;
-        let (vi, wi) = (v[i], w[i]);
-        let mut vr = [-(vi[0] - wi * self.r1[1]), -(vi[1] + wi * self.r1[0])];
-        if self.j < WALL {
-            let j = self.j as usize;
-            let (vj, wj) = (v[j], w[j]);
-            vr[0] += vj[0] - wj * self.r2[1];
-            vr[1] += vj[1] + wj * self.r2[0];
-        }
-        let n = self.n;
-        let t = [-n[1], n[0]];
-        let vrn = vr[0] * n[0] + vr[1] * n[1];
-        let vrt = vr[0] * t[0] + vr[1] * t[1];
-        let jn_old = self.jn;
-        self.jn = (jn_old - vrn * self.n_mass).max(0.0);
-        let jt_max = self.friction * self.jn;
-        let jt_old = self.jt;
-        self.jt = (jt_old - vrt * self.t_mass).clamp(-jt_max, jt_max);
-        let (djn, djt) = (self.jn - jn_old, self.jt - jt_old);
-        let jv = [n[0] * djn + t[0] * djt, n[1] * djn + t[1] * djt];
-        apply(v, w, self, jv, caps);
-        djn != 0.0 || djt != 0.0
-    }
-}
-
-/// Applies impulse `jv` at contact `c`: -jv to robot i, +jv to the other (walls are fixed).
-#[inline]
-fn apply(v: &mut [[f64; 2]], w: &mut [f64], c: &Contact, jv: [f64; 2], caps: Caps) {
-    let i = c.i as usize;
-    v[i][0] -= jv[0] * caps.inv_m;
-    v[i][1] -= jv[1] * caps.inv_m;
-    w[i] -= cross(c.r1, jv) * caps.inv_i;
-    if c.j < WALL {
-        let j = c.j as usize;
-        v[j][0] += jv[0] * caps.inv_m;
-        v[j][1] += jv[1] * caps.inv_m;
-        w[j] += cross(c.r2, jv) * caps.inv_i;
-    }
 }
 
 /// `v` scaled down to length `cap` if longer (Chipmunk's `cpvclamp`).
@@ -683,5 +776,47 @@ fn clamp_len(v: [f64; 2], cap: f64) -> [f64; 2] {
         [v[0] * s, v[1] * s]
     } else {
         v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// `libm::sincos` gives exactly `libm::sin` and `libm::cos`, which the model is defined by:
+    /// on a sweep of headings, around every quadrant boundary, and through the tiny-angle
+    /// ranges where the three functions take their shortcuts.
+    #[test]
+    fn sincos_is_sin_and_cos_bit_for_bit() {
+        let mut xs: Vec<f64> = Vec::new();
+        let mut r: u64 = 0x9E37_79B9_7F4A_7C15;
+        for _ in 0..2_000_000 {
+            r ^= r << 13;
+            r ^= r >> 7;
+            r ^= r << 17;
+            xs.push(
+                (r >> 11) as f64 / (1u64 << 53) as f64 * 8.0 * core::f64::consts::PI
+                    - 4.0 * core::f64::consts::PI,
+            );
+        }
+        for k in -8..=8 {
+            let b = k as f64 * core::f64::consts::FRAC_PI_4;
+            let mut x = b;
+            for _ in 0..200 {
+                xs.push(x);
+                x = f64::from_bits(x.to_bits() + 1);
+            }
+        }
+        for e in -60..-20 {
+            let x = 2f64.powi(e);
+            for m in [1.0, 1.1, 1.3, 1.41, 1.5, 1.7, 1.9] {
+                xs.push(x * m);
+                xs.push(-x * m);
+            }
+        }
+        xs.extend([0.0, -0.0]);
+        for x in xs {
+            let (s, c) = libm::sincos(x);
+            assert_eq!(s.to_bits(), libm::sin(x).to_bits(), "sin {x:e}");
+            assert_eq!(c.to_bits(), libm::cos(x).to_bits(), "cos {x:e}");
+        }
     }
 }

@@ -187,15 +187,13 @@ impl HeadingTrig {
     };
 
     /// `(cos a, sin a)`, recomputed only when `a` is not the cached angle (bit for bit, so the
-    /// result is always exactly `libm`'s).
+    /// result is always exactly `libm`'s). `libm::sincos` shares one argument reduction and
+    /// gives the bits of `libm::cos` and `libm::sin` (a test in dynamics.rs checks it).
     #[inline]
     fn of(&mut self, a: f64) -> (f64, f64) {
         if self.angle.to_bits() != a.to_bits() {
-            *self = HeadingTrig {
-                angle: a,
-                cos: libm::cos(a),
-                sin: libm::sin(a),
-            };
+            let (sin, cos) = libm::sincos(a);
+            *self = HeadingTrig { angle: a, cos, sin };
         }
         (self.cos, self.sin)
     }
@@ -342,7 +340,8 @@ impl World {
         if off == 0.0 {
             (x, y)
         } else {
-            (x + off * libm::cos(h), y + off * libm::sin(h))
+            let (sin, cos) = libm::sincos(h);
+            (x + off * cos, y + off * sin)
         }
     }
 
