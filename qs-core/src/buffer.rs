@@ -443,7 +443,11 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
     fn replace_front(&mut self, at: usize, entry: Entry<W, T>) -> Option<Entry<W, T>> {
         let moved = self.entries.get_mut(..=at)?;
         let evicted = moved.first().copied();
-        moved.rotate_left(1);
+        // Each down one in one `memmove`: `rotate_left(1)` copies the first one aside and back
+        // as well, about 150 cycles more on the robot.
+        if moved.len() > 1 {
+            moved.copy_within(1.., 0);
+        }
         if let Some(last) = moved.last_mut() {
             *last = entry;
         }
