@@ -14,7 +14,7 @@ use crate::digest::{Digest, StateDigest};
 use fixed::types::{U16F16, U24F8};
 use rand_core::Rng;
 
-use crate::wide::{mul_u16, mul_u32};
+use crate::wide::{mul_u16, mul_u32, mul_u8_u16};
 
 /// Kilo-ticks per second, as kilolib's `TICKS_PER_SEC` and the authors' simulations count.
 pub const TICKS_PER_SECOND: u32 = 31;
@@ -141,10 +141,11 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
     // -log2(U) = 25 - log2(x), in Q16.16 (below 2^21).
     let neg_log2_u = (25u32 << 16) - ((n << 16) | frac as u32);
     // Times ln 2, truncated as `fixed` multiplies; below 2^21, so it never saturates. In two
-    // 16-bit halves: (lo + hi 2^16) ln2 >> 16 = (lo ln2 >> 16) + hi ln2, exactly.
-    let (lo, hi) = (neg_log2_u as u16, (neg_log2_u >> 16) as u16);
+    // 16-bit halves: (lo + hi 2^16) ln2 >> 16 = (lo ln2 >> 16) + hi ln2, exactly; hi is at
+    // most 25, a byte.
+    let (lo, hi) = (neg_log2_u as u16, (neg_log2_u >> 16) as u8);
     let ln_2 = LN_2_Q16 as u16;
-    U16F16::from_bits((mul_u16(lo, ln_2) >> 16) + mul_u16(hi, ln_2))
+    U16F16::from_bits((mul_u16(lo, ln_2) >> 16) + mul_u8_u16(hi, ln_2))
 }
 
 /// Bits 16-31 and bit 15 of `y * y`, in `u16` arithmetic from three byte products (the AVR's
@@ -190,8 +191,9 @@ pub fn sample_timeout_units<R: Rng + ?Sized>(mean: TimeoutMean, rng: &mut R) -> 
         // product (e0 m + 2^16 e1 m + 2^23) >> 24 is ((e0 m >> 16) + e1 m + 2^7) >> 8, since
         // the low 16 bits of e0 m cannot carry past bit 16. Two 16-bit products and `u32`
         // sums (e1 m < 2^21) instead of the 64-bit product; the same bits.
-        let (e0, e1, m) = (e as u16, (e >> 16) as u16, m as u16);
-        ((mul_u16(e0, m) >> 16) + mul_u16(e1, m) + (1 << 7)) >> 8
+        // e1 is at most 16 (e below 2^21): a byte.
+        let (e0, e1, m) = (e as u16, (e >> 16) as u8, m as u16);
+        ((mul_u16(e0, m) >> 16) + mul_u8_u16(e1, m) + (1 << 7)) >> 8
     } else {
         // The Q40.24 product, rounded to units: below 2^53, exact in u64.
         let units = (mul_u32(e, m) + (1 << 23)) >> 24;

@@ -33,6 +33,14 @@ pub const fn mul_u16(a: u16, b: u16) -> u32 {
     (((a1 * b1) as u32) << 16) + (mid << 8) + (a0 * b0) as u32
 }
 
+/// `a * b` from two byte products, for a factor known to fit a byte (half of [`mul_u16`]'s
+/// products and its 32-bit sums).
+#[inline]
+pub const fn mul_u8_u16(a: u8, b: u16) -> u32 {
+    let (b0, b1) = ((b & 0xFF) as u8, (b >> 8) as u8);
+    (((a as u16 * b1 as u16) as u32) << 8) + (a as u16 * b0 as u16) as u32
+}
+
 /// `(a * b) >> 32`: a draw `a` (uniform u32) scaled into `0..b` by multiply-shift.
 #[inline]
 pub const fn mul_hi_u32(a: u32, b: u32) -> u32 {
@@ -81,6 +89,12 @@ mod tests {
                 assert_eq!(mul_u32(a, b), a as u64 * b as u64, "{a} * {b}");
                 let (ha, hb) = (a as u16, (b >> 7) as u16);
                 assert_eq!(mul_u16(ha, hb), ha as u32 * hb as u32, "{ha} * {hb}");
+                let byte = (a >> 11) as u8;
+                assert_eq!(
+                    mul_u8_u16(byte, hb),
+                    byte as u32 * hb as u32,
+                    "{byte} * {hb}"
+                );
                 assert_eq!(mul_hi_u32(a, b), ((a as u64 * b as u64) >> 32) as u32);
                 let (wa, wb) = (((a as u64) << 32) | b as u64, ((b as u64) << 29) ^ a as u64);
                 assert_eq!(wrapping_mul_u64(wa, wb), wa.wrapping_mul(wb), "{wa} * {wb}");
