@@ -104,10 +104,10 @@ const _: () = assert!(LN_2_Q16 < 1 << 16);
 /// log2 by repeated squaring of the mantissa (16 fractional bits), then times ln 2.
 /// Range: [~2^-25, 16.64]; error below 2^-14.
 ///
-/// The mantissa stays in [2^15, 2^16), so each squaring is one 16 x 16 -> 32-bit product (the
-/// ATmega328P's `__umulhisi3`) and the product by ln 2 is [`mul_u32`]: about 1,000 cycles on
-/// the robot instead of 4,950 with 32- and 64-bit multiplies, and the same bits for every input
-/// (a test compares all 2^24 of them with the 32-bit formulation).
+/// The mantissa stays in [2^15, 2^16), so each squaring is three byte products (the
+/// ATmega328P's `mul`, [`square_parts`]) and the product by ln 2 is 16-bit partial products:
+/// about 1,150 cycles on the robot instead of 4,950 with 32- and 64-bit multiplies, and the
+/// same bits for every input (a test compares all 2^24 of them with the 32-bit formulation).
 pub fn neg_ln_uniform(word: u32) -> U16F16 {
     // U in (0, 1): numerator x = 2m + 1 over 2^25, so U is never 0 or 1.
     let x: u32 = ((word >> 8) << 1) | 1;
@@ -123,19 +123,25 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
     // either way.
     let mut y = (normalised >> 9) as u16;
     let mut frac: u16 = 0;
+    // The fraction's next bit, set in place: shifting the fraction and moving the bit in from
+    // the comparison cost ~10 cycles a pass on the robot.
+    let mut bit: u16 = 1 << 15;
     let mut i: u8 = 0;
     while i < 16 {
         // y^2 in Q2.30, in [2^30, 2^32): at or above 2 (bit 31 set) it is halved, and that
         // halving is the next bit of the logarithm. Either way the new y is y^2's 16 bits
         // from bit 16 or from bit 15.
-        let (high, bit_15) = square_top_u16(y);
-        frac <<= 1;
+        let (h_squared, low) = square_parts(y);
+        let high = h_squared + (low >> 8) as u16;
         if high >= 1 << 15 {
             y = high;
-            frac |= 1;
+            frac |= bit;
         } else {
-            y = (high << 1) | bit_15;
+            // (2^8 h^2 + low) >> 7, below 2^16 here; the shift by 7 in `u32`, which the AVR
+            // does as one left shift and byte moves (in `u16` it is a dozen instructions).
+            y = (h_squared << 1) + (low >> 7) as u16;
         }
+        bit >>= 1;
         i += 1;
     }
     // -log2(U) = 25 - log2(x), in Q16.16 (below 2^21).
@@ -148,22 +154,16 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
     U16F16::from_bits((mul_u16(lo, ln_2) >> 16) + mul_u8_u16(hi, ln_2))
 }
 
-/// Bits 16-31 and bit 15 of `y * y`, in `u16` arithmetic from three byte products (the AVR's
-/// `mul`), inlined in the 16 squarings of [`neg_ln_uniform`].
-///
-/// With y = 256 h + l: y^2 = 2^16 h^2 + 2^9 hl + l^2 = 2^16 h^2 + 2^8 (2a + b) + (l^2 mod 2^8),
-/// where a = hl + (l^2 >> 9) (at most 65,152) and b is bit 8 of l^2. 2a + b is odd only through
-/// b, so it crosses no multiple of 2^7 that 2a does not: its bits from 8 on are a >> 7 and its
-/// bit 7 is bit 6 of a. A test checks every y against the 32-bit square.
+/// `y * y >> 8` as `(h^2, low)` with the sum `2^8 h^2 + low`, where y = 256 h + l:
+/// y^2 >> 8 = 2^8 h^2 + 2hl + (l^2 >> 8), and `low` = 2hl + (l^2 >> 8) is below 2^17. Three
+/// byte products (the AVR's `mul`); `low` in `u32` so that its shifts by 7 and 8 are byte
+/// moves. A test checks every y against the 32-bit square.
 #[inline]
-fn square_top_u16(y: u16) -> (u16, u16) {
+fn square_parts(y: u16) -> (u16, u32) {
     let (h, l) = ((y >> 8) as u8, y as u8);
-    let l_squared_high = ((l as u16 * l as u16) >> 8) as u8;
-    let a = h as u16 * l as u16 + (l_squared_high >> 1) as u16;
-    let (a_high, a_low) = ((a >> 8) as u8, a as u8);
-    // a >> 7 from its bytes, and its bit 6.
-    let a_shifted = ((a_high as u16) << 1) | (a_low >> 7) as u16;
-    (h as u16 * h as u16 + a_shifted, ((a_low >> 6) & 1) as u16)
+    let l_squared_high = (l as u16 * l as u16) >> 8;
+    let low = ((h as u16 * l as u16) as u32) * 2 + l_squared_high as u32;
+    (h as u16 * h as u16, low)
 }
 
 /// A timeout drawn from Exp(mean), rounded to whole units, saturated at `base.max_units()`.
@@ -281,11 +281,12 @@ mod tests {
     }
 
     #[test]
-    fn square_top_equals_the_32_bit_square() {
-        for y in 1u16 << 15..=u16::MAX {
+    fn square_parts_equal_the_32_bit_square() {
+        for y in 0..=u16::MAX {
+            let (h_squared, low) = square_parts(y);
             let square = y as u32 * y as u32;
-            let expected = ((square >> 16) as u16, ((square >> 15) & 1) as u16);
-            assert_eq!(square_top_u16(y), expected, "y {y}");
+            assert_eq!(((h_squared as u32) << 8) + low, square >> 8, "y {y}");
+            assert!(low < 1 << 17, "y {y}");
         }
     }
 
