@@ -113,7 +113,7 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
     let x: u32 = ((word >> 8) << 1) | 1;
     // log2(x) = n + log2(y), y = x / 2^n in [1, 2): x shifted up until its top bit is bit 24
     // (a loop of constant shifts: AVR has no barrel shifter, and this is short for most x).
-    let mut n: u32 = 24;
+    let mut n: u8 = 24;
     let mut normalised = x;
     while normalised < 1 << 24 {
         normalised <<= 1;
@@ -145,7 +145,7 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
         i += 1;
     }
     // -log2(U) = 25 - log2(x), in Q16.16 (below 2^21).
-    let neg_log2_u = (25u32 << 16) - ((n << 16) | frac as u32);
+    let neg_log2_u = (25u32 << 16) - (((n as u32) << 16) | frac as u32);
     // Times ln 2, truncated as `fixed` multiplies; below 2^21, so it never saturates. In two
     // 16-bit halves: (lo + hi 2^16) ln2 >> 16 = (lo ln2 >> 16) + hi ln2, exactly; hi is at
     // most 25, a byte.
