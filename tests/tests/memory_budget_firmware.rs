@@ -159,11 +159,14 @@ fn the_buffer_static_costs_one_word_per_entry() {
 #[test]
 fn cycles_per_reception_are_measured_on_the_default_image() {
     let elf = integration_tests::firmware::default_elf();
-    let r = memory_budget::measure_cycles_per_reception(&elf, 7, 100, 0x5EED).expect("measured");
-    assert!(r.frames >= 90, "{r:?}");
+    // The measure: the worst of 1,000 random quorum frames (about 2 s in simavr).
+    let r = memory_budget::measure_cycles_per_reception(&elf, 7, 1_000, 0x5EED).expect("measured");
+    assert!(r.frames >= 900, "{r:?}");
     assert!(r.mean > 1_000 && r.mean <= r.worst, "{r:?}");
-    // The default build's worst of these 100 frames was 9,520 before the reception work, now
-    // 3,563 (target 3,500, not met: see firmware-kilobot/README.md); a regression past 4,000
-    // fails.
-    assert!(r.worst < 4_000, "{r:?}");
+    // The default build's worst was 9,646 before the reception work, 3,686 before the last
+    // round, now 3,325 (firmware-kilobot/README.md): the target holds.
+    assert!(
+        r.worst <= memory_budget::reception::TARGET_CYCLES,
+        "{r:?} above the target"
+    );
 }
