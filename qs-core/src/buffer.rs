@@ -394,6 +394,21 @@ impl<W: TimeoutWord, T: Copy, const CAP: usize> MessageBuffer<W, T, CAP> {
                 }
             }
             tally.count(&entry);
+        } else if evict && m_old == m_new && m_new > 0 {
+            // A full buffer that stays full (AN_t^k's steady state): of the loop below only
+            // two things remain. Old index m - 1 moves to m - 2 or stays masked at m - 1;
+            // old index m (counted) becomes masked exactly when it moves down, i.e. when the
+            // new entry goes above it. The same calls in the same order, in a third of the
+            // cycles on the robot.
+            let m = m_new;
+            if m - 1 < p_new {
+                if let Some(e) = self.entries.get(m) {
+                    tally.uncount(e);
+                }
+            }
+            if p_new >= m {
+                tally.count(&entry);
+            }
         } else {
             // Only old indices in [min(m) - 1, max(m) + 1) can change status: below it an entry
             // is masked before and after (its index moves by at most one), above it counted
