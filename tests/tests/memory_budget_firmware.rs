@@ -164,7 +164,7 @@ fn cycles_per_reception_are_measured_on_the_default_image() {
     assert!(r.frames >= 900, "{r:?}");
     assert!(r.mean > 1_000 && r.mean <= r.worst, "{r:?}");
     // The default build's worst was 9,646 before the reception work, 3,686 before the last
-    // round, now 3,325 (firmware-kilobot/README.md): the target holds.
+    // round, now 3,343 (firmware-kilobot/README.md): the target holds.
     assert!(
         r.worst <= memory_budget::reception::TARGET_CYCLES,
         "{r:?} above the target"
