@@ -1,9 +1,10 @@
 //! Exact 32 x 32 -> 64-bit products from four 16 x 16 -> 32-bit ones.
 //!
 //! Why: a `u64` product compiles to `__muldi3` (64 x 64 bits) on the ATmega328P, about 600
-//! cycles and 270 bytes of flash, while the 16-bit partial products are the hardware's
-//! `__umulhisi3` (about 30 cycles each). Every result equals the `u64` product's bits (tests
-//! below check it against `u64` arithmetic), so AVR and host still agree.
+//! cycles and 270 bytes of flash, while the 16-bit partial products are byte products (the
+//! hardware's `mul`; [`mul_u16`] takes about 60 cycles with its call). Every result equals the
+//! `u64` product's bits (tests below check it against `u64` arithmetic), so AVR and host still
+//! agree.
 
 /// `a * b`, exact. One copy (not inlined): each inlined copy costs about 100 bytes of flash.
 #[inline(never)]
