@@ -105,7 +105,7 @@ const _: () = assert!(LN_2_Q16 < 1 << 16);
 /// Range: [~2^-25, 16.64]; error below 2^-14.
 ///
 /// The mantissa stays in [2^15, 2^16), so each squaring is three byte products (the
-/// ATmega328P's `mul`, [`square_parts`]) and the product by ln 2 is 16-bit partial products:
+/// ATmega328P's `mul`, `square_parts`) and the product by ln 2 is 16-bit partial products:
 /// about 1,400 cycles on the robot instead of 4,950 with 32- and 64-bit multiplies, and the
 /// same bits for every input (a test compares all 2^24 of them with the 32-bit formulation).
 pub fn neg_ln_uniform(word: u32) -> U16F16 {
