@@ -68,6 +68,12 @@ fn main() -> ! {
         None => halt(),
     };
     avr_device::interrupt::disable();
+    // Test-only (feature `mem-selftest`): check the mem routines, then stop.
+    #[cfg(feature = "mem-selftest")]
+    mem::selftest::run();
+    if cfg!(feature = "mem-selftest") {
+        halt();
+    }
     // Watchdog off after a reset (kilolib's wdt_init).
     dp.CPU.mcusr().reset();
     dp.WDT

@@ -91,3 +91,81 @@ core::arch::global_asm!(
     "brcc 1b",
     "ret",
 );
+
+/// Test-only (feature `mem-selftest`): `memcpy` and `memmove` (both directions, overlapping by
+/// 1, 2 and 5 bytes) at every length 0..=40 and four alignments, each checked byte for byte
+/// (inside and around the destination) against the pattern it must leave; the result goes to
+/// `MEM_SELFTEST` for `tests/tests/firmware_mem.rs`.
+#[cfg(feature = "mem-selftest")]
+pub(crate) mod selftest {
+    /// `[done (1), failed cases, length of the first failure, case of the first failure]`.
+    #[no_mangle]
+    pub static mut MEM_SELFTEST: [u8; 4] = [0; 4];
+
+    const LEN: usize = 96;
+    static mut BUF: [u8; LEN] = [0; LEN];
+
+    fn pattern(i: usize) -> u8 {
+        (i as u8).wrapping_mul(37).wrapping_add(11)
+    }
+
+    /// Case 0: `memcpy`; 1-3: `memmove` downwards by 1, 2, 5; 4-6: upwards by 1, 2, 5.
+    fn places(case: u8, offset: usize) -> (usize, usize) {
+        let shift = [1, 2, 5][(case as usize + 2) % 3];
+        match case {
+            0 => (offset, 48 + (3 - offset)),
+            1..=3 => (offset + shift, offset),
+            _ => (offset, offset + shift),
+        }
+    }
+
+    pub(crate) fn run() {
+        let buf = core::ptr::addr_of_mut!(BUF) as *mut u8;
+        let (mut failed, mut first_len, mut first_case) = (0u8, 0u8, 0u8);
+        for case in 0..7u8 {
+            for len in 0..=40usize {
+                for offset in 0..4usize {
+                    let (src, dst) = places(case, offset);
+                    for i in 0..LEN {
+                        // SAFETY: i < LEN, inside BUF, which only this test touches.
+                        unsafe { buf.add(i).write_volatile(pattern(i)) };
+                    }
+                    // Hidden from the optimiser, so that every copy is a call.
+                    let n = core::hint::black_box(len);
+                    // SAFETY: src + n and dst + n stay below LEN (at most 51 + 40); case 0's
+                    // ranges are disjoint, the others may overlap, as `copy` allows.
+                    unsafe {
+                        if case == 0 {
+                            core::ptr::copy_nonoverlapping(buf.add(src), buf.add(dst), n);
+                        } else {
+                            core::ptr::copy(buf.add(src), buf.add(dst), n);
+                        }
+                    }
+                    let ok = (0..LEN).all(|i| {
+                        let want = if i >= dst && i < dst + len {
+                            pattern(src + i - dst)
+                        } else {
+                            pattern(i)
+                        };
+                        // SAFETY: i < LEN, inside BUF.
+                        unsafe { buf.add(i).read_volatile() == want }
+                    });
+                    if !ok {
+                        if failed == 0 {
+                            (first_len, first_case) = (len as u8, case);
+                        }
+                        failed = failed.saturating_add(1);
+                    }
+                }
+            }
+        }
+        let result = core::ptr::addr_of_mut!(MEM_SELFTEST) as *mut u8;
+        // SAFETY: four bytes of MEM_SELFTEST, read only by the simulator; the done flag last.
+        unsafe {
+            result.add(1).write_volatile(failed);
+            result.add(2).write_volatile(first_len);
+            result.add(3).write_volatile(first_case);
+            result.write_volatile(1);
+        }
+    }
+}
