@@ -40,6 +40,44 @@ pub const MAX_G: usize = 31;
 /// Sender index, the instrumentation tag of every stored entry.
 pub type SenderTag = u16;
 
+/// The observations' per-sender scratch, one word per robot: its G-index (low 8 bits) and the
+/// stamp of the last buffer walk that met it (high 24 bits). One load and one store per entry
+/// walked find both the G-index and whether the sender is new to this walk, and a new walk
+/// forgets every mark by taking a new stamp instead of clearing the last walk's.
+#[derive(Clone, Debug)]
+pub struct SenderMarks {
+    words: Vec<u32>,
+    /// Stamp of the walk in progress (1..STAMP_LIMIT).
+    stamp: u32,
+}
+
+/// Stamps are 24 bits; at the limit every mark is cleared and they start again.
+const STAMP_LIMIT: u32 = 1 << 24;
+
+impl SenderMarks {
+    /// Marks for the senders whose G-indices `g_index_of` lists (each at most [`MAX_G`]).
+    pub fn new(g_index_of: &[u8]) -> Self {
+        SenderMarks {
+            words: g_index_of
+                .iter()
+                .map(|&g| u32::from(g.min(MAX_G as u8)))
+                .collect(),
+            stamp: 0,
+        }
+    }
+
+    /// Starts a walk: no sender is marked in it yet.
+    #[inline]
+    fn next_walk(&mut self) -> u32 {
+        self.stamp += 1;
+        if self.stamp == STAMP_LIMIT {
+            self.words.iter_mut().for_each(|w| *w &= 0xff);
+            self.stamp = 1;
+        }
+        self.stamp
+    }
+}
+
 /// The G-index of a robot of commitment rank `rank` (0..N): the first j with
 /// rank < ceil(G_j N), G_j = `g_percents[j]` / 100; `g_percents.len()` if committed under none.
 pub fn g_index_of_rank(rank: u16, n: u16, g_percents: &[u8]) -> u8 {
@@ -154,6 +192,8 @@ pub struct Bank<const CAP: usize> {
     families: Vec<Family<CAP>>,
     /// Per configuration: (family index, mask).
     views: Vec<(u8, Mask)>,
+    /// Per family: its views as (mask, configuration), in configuration order.
+    family_views: Vec<Vec<(Mask, u16)>>,
     /// Per configuration: distinct senders among the counted entries at its last observation.
     distinct_seen: Vec<u8>,
     /// Scratch of the observations: one family's (masked count, configuration).
@@ -166,17 +206,14 @@ pub struct Bank<const CAP: usize> {
 
 /// Reads one family's buffer for each of its views, given as (masked count, configuration)
 /// in ascending masked count: walks `entries` once from the highest down, keeping the counted
-/// entries' histogram by G-index and their distinct senders (`seen`, one flag per robot, all
-/// false on entry and on return), and at each view's masked count writes `max_percent` and
-/// calls `view(config, max_percent, stored, distinct)`. Tags of no robot count in `stored`
-/// and `counted` only.
-#[allow(clippy::too_many_arguments)]
+/// entries' histogram by G-index and their distinct senders (`marks`), and at each view's
+/// masked count writes `max_percent` and calls `view(config, max_percent, stored, distinct)`.
+/// Tags of no robot count in `stored` and `counted` only.
 #[inline]
 fn read_views(
     entries: &[Entry<u16, SenderTag>],
     by_masked: &[(u8, u16)],
-    g_index_of: &[u8],
-    seen: &mut [bool],
+    marks: &mut SenderMarks,
     own_g_index: u8,
     rule: QuorumRule,
     max_percent: &mut [Option<u8>],
@@ -185,23 +222,21 @@ fn read_views(
     let stored = entries.len() as u8;
     let mut by_g = [0u8; MAX_G + 1];
     let mut distinct = 0u8;
+    let stamp = marks.next_walk();
+    let stamped = stamp << 8;
     // entries[next..] are in `by_g` and `distinct`.
     let mut next = entries.len();
     for &(masked, c) in by_masked.iter().rev() {
-        let m = usize::from(masked).min(entries.len());
-        while next > m {
-            next -= 1;
-            let s = usize::from(entries[next].tag);
-            if let Some(&g) = g_index_of.get(s) {
-                if let Some(b) = by_g.get_mut(usize::from(g)) {
-                    *b += 1;
-                }
-                if let Some(was) = seen.get_mut(s) {
-                    distinct += u8::from(!*was);
-                    *was = true;
-                }
+        let m = usize::from(masked).min(next);
+        for e in entries[m..next].iter().rev() {
+            if let Some(w) = marks.words.get_mut(usize::from(e.tag)) {
+                let g = *w & 0xff;
+                by_g[g as usize & MAX_G] += 1;
+                distinct += u8::from(*w >> 8 != stamp);
+                *w = stamped | g;
             }
         }
+        next = m;
         percents(
             &by_g,
             stored,
@@ -211,11 +246,6 @@ fn read_views(
             max_percent,
         );
         view(usize::from(c), max_percent, stored, distinct);
-    }
-    for e in &entries[next..] {
-        if let Some(was) = seen.get_mut(usize::from(e.tag)) {
-            *was = false;
-        }
     }
 }
 
@@ -245,8 +275,13 @@ impl<const CAP: usize> Bank<CAP> {
                 })
             })
             .collect::<Result<Vec<_>, qs_core::ConfigError>>()?;
+        let mut family_views = vec![Vec::new(); families.len()];
+        for (c, (config, &f)) in configs.iter().zip(&index).enumerate() {
+            family_views[usize::from(f)].push((config.mask(), c as u16));
+        }
         Ok(Bank {
             families,
+            family_views,
             views: configs
                 .iter()
                 .zip(&index)
@@ -284,13 +319,12 @@ impl<const CAP: usize> Bank<CAP> {
         };
         let entries = self.families[usize::from(f)].sensor.buffer().entries();
         let masked = mask.masked(entries.len() as u8, CAP as u8);
-        let mut seen = vec![false; self.g_index_of.len()];
+        let mut marks = SenderMarks::new(&self.g_index_of);
         let mut out = (entries.len() as u8, 0);
         read_views(
             entries,
             &[(masked, c as u16)],
-            &self.g_index_of,
-            &mut seen,
+            &mut marks,
             self.own_g_index,
             rule,
             max_percent,
@@ -302,25 +336,25 @@ impl<const CAP: usize> Bank<CAP> {
     /// Observes every configuration whose family received a message since the last call (all of
     /// them at the first call) and hands each to `on_change(config, max_percent, stored)`; adds
     /// every configuration's distinct senders, changed or not, to `diversity[config]`. A
-    /// configuration left out reads exactly as at its last observation. `seen` is a scratch of
-    /// one flag per robot, all false (and left so).
+    /// configuration left out reads exactly as at its last observation. `marks` is the run's
+    /// scratch of senders ([`SenderMarks::new`] of the G-indices this bank was built with).
     pub fn observe_changed(
         &mut self,
         rule: QuorumRule,
         max_percent: &mut [Option<u8>],
         diversity: &mut [u64],
-        seen: &mut [bool],
+        marks: &mut SenderMarks,
         mut on_change: impl FnMut(usize, &[Option<u8>], u8),
     ) {
         let Bank {
             families,
-            views,
+            family_views,
             distinct_seen,
             by_masked,
-            g_index_of,
             own_g_index,
+            ..
         } = self;
-        for (f, fam) in families.iter_mut().enumerate() {
+        for (fam, views) in families.iter_mut().zip(family_views.iter()) {
             if !fam.changed {
                 continue;
             }
@@ -328,17 +362,16 @@ impl<const CAP: usize> Bank<CAP> {
             let entries = fam.sensor.buffer().entries();
             let stored = entries.len() as u8;
             by_masked.clear();
-            for (c, &(vf, mask)) in views.iter().enumerate() {
-                if usize::from(vf) == f {
-                    by_masked.push((mask.masked(stored, CAP as u8), c as u16));
-                }
-            }
+            by_masked.extend(
+                views
+                    .iter()
+                    .map(|&(mask, c)| (mask.masked(stored, CAP as u8), c)),
+            );
             by_masked.sort_unstable();
             read_views(
                 entries,
                 by_masked,
-                g_index_of,
-                seen,
+                marks,
                 *own_g_index,
                 rule,
                 max_percent,
@@ -493,6 +526,7 @@ mod tests {
             let seed = |f: usize| RobotRng::seed_from_u64(7 + f as u64);
             let mut fast = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 4, 0).unwrap();
             let mut every = fast.clone();
+            let mut marks = SenderMarks::new(&g_of);
             let mut seen = vec![[None; 13]; configs.len()];
             let mut s = 5u64;
             let mut now = 0u32;
@@ -510,8 +544,7 @@ mod tests {
                 now += 31;
                 let (mut d_fast, mut d_every) = (vec![0u64; 6], vec![0u64; 6]);
                 let mut mp = [None; 13];
-                let mut scratch = vec![false; 25];
-                fast.observe_changed(rule, &mut mp, &mut d_fast, &mut scratch, |c, m, stored| {
+                fast.observe_changed(rule, &mut mp, &mut d_fast, &mut marks, |c, m, stored| {
                     seen[c].copy_from_slice(m);
                     assert_eq!(stored, every.buffer_of(c).0.len() as u8);
                     changes += 1;
@@ -522,13 +555,63 @@ mod tests {
                     assert_eq!(seen[c], mp, "config {c}");
                 }
                 assert_eq!(d_fast, d_every);
-                assert!(scratch.iter().all(|&b| !b), "the scratch is left clear");
             }
             assert!(
                 changes > 1000 && changes < 3000 * configs.len(),
                 "{changes}"
             );
         }
+    }
+
+    /// A walk counts each sender once, the next walk forgets the last one's marks, and so
+    /// does the walk after the 24-bit stamps run out (the G-indices survive the reset).
+    #[test]
+    fn sender_marks_forget_between_walks_and_across_the_stamp_limit() {
+        let g_of = [0u8, 3, 12, 31];
+        let mut marks = SenderMarks::new(&g_of);
+        let entries: Vec<Entry<u16, SenderTag>> = {
+            let mut sensor = QuorumSensor::<u16, SenderTag, 8>::new(
+                ProtocolConfig {
+                    protocol: Protocol::An,
+                    time_base: TimeBase { bits: 15, shift: 0 },
+                },
+                0,
+            )
+            .unwrap();
+            let mut rng = RobotRng::seed_from_u64(1);
+            for sender in [1u16, 2, 1, 3, 1, 9] {
+                sensor.receive(false, sender, 0, &mut rng, &mut ());
+            }
+            sensor.buffer().entries().to_vec()
+        };
+        let rule = QuorumRule {
+            min_messages: 0,
+            count_own_state: false,
+        };
+        let walk = |marks: &mut SenderMarks| {
+            let mut mp = [None; 13];
+            let mut got = (0, 0);
+            read_views(
+                &entries,
+                &[(0, 0)],
+                marks,
+                0,
+                rule,
+                &mut mp,
+                |_, _, stored, distinct| got = (stored, distinct),
+            );
+            got
+        };
+        // Senders 1, 2 and 3 are robots (9 is not): 3 distinct among 6 stored.
+        assert_eq!(walk(&mut marks), (6, 3));
+        assert_eq!(walk(&mut marks), (6, 3));
+        marks.stamp = STAMP_LIMIT - 2;
+        for _ in 0..4 {
+            assert_eq!(walk(&mut marks), (6, 3));
+        }
+        assert!(marks.stamp < 4, "the stamps started again");
+        let g_kept: Vec<u8> = marks.words.iter().map(|&w| (w & 0xff) as u8).collect();
+        assert_eq!(g_kept, g_of);
     }
 
     /// The multiply gives qs-core's own `max_percent` for every estimate a buffer can hold,

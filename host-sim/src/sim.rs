@@ -20,7 +20,7 @@ use qs_core::{QuorumRule, RobotRng, Threshold, TICKS_PER_SECOND};
 use rand_core::Rng;
 
 use crate::ark::{fix_period_us, ArkModel, ArkSchedule, ArkStartup};
-use crate::bank::{g_index_of_rank, Bank};
+use crate::bank::{g_index_of_rank, Bank, SenderMarks};
 use crate::channel::{Channel, Delivery};
 use crate::experiment::Model;
 use crate::experiment::{Experiment, Scenario};
@@ -374,7 +374,7 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     let mut max_percent = vec![None; n_g];
     let mut diversity = vec![0u64; sc.protocols.len()];
     // The banks' scratch of senders seen in one buffer (see Bank::observe_changed).
-    let mut seen_senders = vec![false; n];
+    let mut sender_marks = SenderMarks::new(&g_index_of);
     let rule: QuorumRule = exp.rule;
     let ticks_at = |step: u64| (step * TICKS_PER_SECOND as u64 / sps) as u32;
     observer.on_step(0, &world, &robots.all, &[]);
@@ -461,7 +461,7 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
                     rule,
                     &mut max_percent,
                     &mut diversity,
-                    &mut seen_senders,
+                    &mut sender_marks,
                     |c, mp, stored| {
                         acc.observe_robot(t, i as u16, c, mp, stored >= rule.min_messages)
                     },

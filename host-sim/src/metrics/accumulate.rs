@@ -40,6 +40,13 @@ pub struct RunAccumulator {
     by_second: Vec<u16>,
     /// [(config * n_g + g) * n_tau + tau]: first second with >= 0.8 N robots at b_q = 1; 0 = not yet.
     first_detect_s: Vec<u32>,
+    /// [config * n_g + g]: how many of the lowest taus have been detected (their `first_detect_s`
+    /// set); the detected taus are always a prefix, as the counts fall with tau.
+    detected: Vec<u8>,
+    /// Per tau index: its histogram bin (tau percent, at most 100).
+    tau_bins: Vec<u8>,
+    /// The lowest tau's bin when the taus are every percent from it to 100.
+    tau_bin_run: Option<usize>,
     /// [config * duration + (t - 1)]: distinct senders summed over robots.
     diversity_sum: Vec<u64>,
     /// Resilience pairs, G-major; those of G index g are `pairs[pair_start[g]..pair_start[g + 1]]`.
@@ -131,6 +138,13 @@ impl RunAccumulator {
             hist: vec![0; n_cfg * n_g * BINS],
             by_second: vec![0; n_cfg * n_g * n_tau * duration],
             first_detect_s: vec![0; n_cfg * n_g * n_tau],
+            detected: vec![0; n_cfg * n_g],
+            tau_bins: shape.tau_percents.iter().map(|&p| p.min(100)).collect(),
+            tau_bin_run: shape
+                .tau_percents
+                .first()
+                .map(|&lo| usize::from(lo))
+                .filter(|&lo| shape.tau_percents.iter().copied().eq(lo as u8..=100)),
             diversity_sum: vec![0; n_cfg * duration],
             open_since: vec![0; n_cfg * n_pairs * n],
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
@@ -338,36 +352,43 @@ impl RunAccumulator {
         if t == 0 {
             return;
         }
-        let n4 = 4 * self.n;
+        let n_tau = self.n_tau;
         let cells = self.shape.configs.len() * self.n_g;
-        // Bins below the lowest tau never reach a count.
-        let lowest = usize::from(
-            self.shape
-                .tau_percents
-                .iter()
-                .copied()
-                .min()
-                .unwrap_or(0)
-                .min(100),
-        );
-        let second =
-            &mut self.by_second[(t as usize - 1) * cells * self.n_tau..][..cells * self.n_tau];
-        for cell in 0..cells {
-            let hist = &self.hist[cell * BINS..(cell + 1) * BINS];
-            // robots_at_least[p] = robots with max_percent >= p.
-            let mut robots_at_least = [0u16; 101];
+        let second = &mut self.by_second[(t as usize - 1) * cells * n_tau..][..cells * n_tau];
+        let threshold = 4 * self.n;
+        for (cell, ((counts, hist), detected)) in second
+            .chunks_exact_mut(n_tau)
+            .zip(self.hist.chunks_exact(BINS))
+            .zip(self.detected.iter_mut())
+            .enumerate()
+        {
+            // Robots with max_percent >= tau, for every tau from the highest down: one running
+            // sum over the bins from 100 down to the lowest tau's.
             let mut running = 0u16;
-            for p in (lowest..=100).rev() {
-                running += hist[p];
-                robots_at_least[p] = running;
-            }
-            for (tau_index, &tau) in self.shape.tau_percents.iter().enumerate() {
-                let count = robots_at_least[usize::from(tau.min(100))];
-                let index = cell * self.n_tau + tau_index;
-                second[index] = count;
-                if self.first_detect_s[index] == 0 && 5 * usize::from(count) >= n4 {
-                    self.first_detect_s[index] = t;
+            if let Some(bins) = self.tau_bin_run.and_then(|lo| hist.get(lo..BIN_NONE)) {
+                // Every percent from the lowest tau to 100 is a tau (the paper's grid).
+                for (count, &robots) in counts.iter_mut().rev().zip(bins.iter().rev()) {
+                    running += robots;
+                    *count = running;
                 }
+            } else {
+                let mut bin = BIN_NONE;
+                for (count, &tau_bin) in counts.iter_mut().zip(&self.tau_bins).rev() {
+                    while bin > usize::from(tau_bin) {
+                        bin -= 1;
+                        running += hist[bin];
+                    }
+                    *count = running;
+                }
+            }
+            // The counts fall as tau rises, so the taus ever detected are a prefix of the
+            // ascending list: only the first undetected one can be detected now.
+            while let Some(&count) = counts.get(usize::from(*detected)) {
+                if 5 * usize::from(count) < threshold {
+                    break;
+                }
+                self.first_detect_s[cell * n_tau + usize::from(*detected)] = t;
+                *detected += 1;
             }
         }
     }
