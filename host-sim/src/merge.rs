@@ -125,7 +125,7 @@ pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
                     }
                     // Once a run is missing nothing is written; the rest are only checked.
                     Ok(_) if missing.is_empty() => {
-                        match runfile::decode_adding(&bytes, &mut agg.quorum_sum) {
+                        match runfile::decode_adding_changes(&bytes, &mut agg.quorum_sum) {
                             Err(e) => Some(Some(e.to_string())),
                             Ok((_, r)) => {
                                 agg.add_run_counted(&r)
@@ -146,7 +146,11 @@ pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
                 });
             }
         }
-        all.extend(agg.tables());
+        if missing.is_empty() {
+            // `quorum_sum` holds the runs' summed changes until here.
+            runfile::integrate_changes(&mut agg.quorum_sum, sc.shape.duration_s);
+            all.extend(agg.tables());
+        }
     }
     if !missing.is_empty() {
         let total = exp.scenarios.len() as u64 * u64::from(exp.file.runs);

@@ -4,11 +4,15 @@
 //! u32 length and UTF-8, the model source hash and the experiment hash as u64); the body's
 //! length as u64; the body compressed with zstd; an FNV-1a-64 checksum of everything before it.
 //! The body holds the scalar fields of [`RunResult`], then each array as a varint length and
-//! its elements as LEB128 varints: `quorum_counts` row by row (one (config, G, tau) over time),
-//! each value as the zigzag difference from the previous second's; `diversity_sum` as zigzag
-//! differences too; each episode bin as (cell difference, length or its difference within a
-//! cell, closed, censored). Most per-second counts repeat the previous second's, so the body
-//! is mostly zero bytes and compresses about 20-fold. A file that is truncated, corrupted or of
+//! its elements as LEB128 varints: `quorum_counts` row by row (one (config, G, tau) over time,
+//! starting from 0), as the changes from one second to the next: the number of seconds that
+//! repeat the previous count, then the zigzag difference of the next one that does not, and so
+//! on to the row's end (a row ending in repeats ends with their number); `diversity_sum` as
+//! zigzag differences; each episode bin as (cell difference, length or its difference within a
+//! cell, closed, censored). Only 12-27 % of the paper grid's per-second counts differ from the
+//! previous second's, so a body is a few MB and reading it costs per change, not per second:
+//! the merge adds each run's changes ([`decode_adding_changes`]) and turns their sums into the
+//! counts' sums once per scenario ([`integrate_changes`]). A file that is truncated, corrupted or of
 //! another version reads as an error, and `--resume` simulates that run again; one of another
 //! build or experiment reads back with its fingerprint, and is stale ([`ModelFingerprint`]).
 //!
@@ -21,12 +25,14 @@ use std::path::Path;
 
 use crate::metrics::{EpisodeBin, RunResult};
 
-/// Version 3: the fingerprint, and the body delta- and varint-coded and zstd-compressed.
-const MAGIC: &[u8; 8] = b"QSRUN\0\0\x03";
+/// Version 4: the fingerprint, and the body change-, varint-coded and zstd-compressed.
+const MAGIC: &[u8; 8] = b"QSRUN\0\0\x04";
 /// zstd level: the body is mostly zero bytes already, so a fast level loses little.
 const ZSTD_LEVEL: i32 = 3;
-/// A body longer than this is refused before decompressing (the paper's grid needs ~25 MB).
+/// A body longer than this is refused before decompressing (the paper's grid needs a few MB).
 const MAX_BODY: u64 = 1 << 31;
+/// More quorum counts than this are refused before any is read (the paper's grid has 12.5 M).
+const MAX_QUORUM_COUNTS: u64 = 1 << 28;
 
 fn fnv(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -88,7 +94,7 @@ fn unzigzag(z: u64) -> i64 {
 
 /// The uncompressed body.
 fn encode_body(r: &RunResult) -> Vec<u8> {
-    let mut b = Vec::with_capacity(r.quorum_counts.len() + 4 * r.episodes.len() + 1024);
+    let mut b = Vec::with_capacity(r.quorum_counts.len() / 2 + 4 * r.episodes.len() + 1024);
     put_varint(&mut b, r.scenario.len() as u64);
     b.extend_from_slice(r.scenario.as_bytes());
     for v in [
@@ -104,10 +110,18 @@ fn encode_body(r: &RunResult) -> Vec<u8> {
     put_varint(&mut b, r.quorum_counts.len() as u64);
     let row = (r.duration_s as usize).max(1);
     for counts in r.quorum_counts.chunks(row) {
-        let mut prev = 0i64;
+        let (mut prev, mut repeats) = (0u16, 0u64);
         for &c in counts {
-            put_varint(&mut b, zigzag(i64::from(c) - prev));
-            prev = i64::from(c);
+            if c == prev {
+                repeats += 1;
+                continue;
+            }
+            put_varint(&mut b, repeats);
+            put_varint(&mut b, zigzag(i64::from(c) - i64::from(prev)));
+            (prev, repeats) = (c, 0);
+        }
+        if repeats > 0 {
+            put_varint(&mut b, repeats);
         }
     }
     put_varint(&mut b, r.latency_s.len() as u64);
@@ -300,8 +314,10 @@ impl<'a> BodyReader<'a> {
 enum QuorumSink<'s> {
     /// Into the returned run.
     Keep,
-    /// Added into these sums (the merge's); the returned run's `quorum_counts` stays empty.
-    Add(&'s mut [u32]),
+    /// Each change from one second to the next added (mod 2^32) into these sums at its second,
+    /// the first second's count as its change from 0 (the merge's); the returned run's
+    /// `quorum_counts` stays empty.
+    AddChanges(&'s mut [u32]),
 }
 
 fn decode_body(mut r: BodyReader<'_>, mut sink: QuorumSink<'_>) -> Result<RunResult, DecodeError> {
@@ -319,28 +335,57 @@ fn decode_body(mut r: BodyReader<'_>, mut sink: QuorumSink<'_>) -> Result<RunRes
     if n > u32::from(u16::MAX) {
         return Err(DecodeError("robot count out of range"));
     }
-    let len = r.len()?;
+    // A row of repeats takes one byte whatever its length, so the length is checked against
+    // the shape instead of the bytes left.
+    let len = r.varint()?;
+    let shape_len = [n_configs, n_g, n_tau]
+        .iter()
+        .try_fold(u64::from(duration_s), |a, &b| a.checked_mul(u64::from(b)));
+    if shape_len != Some(len) || len > MAX_QUORUM_COUNTS {
+        return Err(DecodeError("quorum counts do not match the run's shape"));
+    }
+    let len = len as usize;
     let row = (duration_s as usize).max(1);
     let mut q = Vec::new();
     match &sink {
         QuorumSink::Keep => q.reserve_exact(len),
-        QuorumSink::Add(sums) if sums.len() != len => {
+        QuorumSink::AddChanges(sums) if sums.len() != len => {
             return Err(DecodeError("quorum counts do not match the scenario"))
         }
-        QuorumSink::Add(_) => {}
+        QuorumSink::AddChanges(_) => {}
     }
-    let mut prev = 0i64;
-    for i in 0..len {
-        if i % row == 0 {
-            prev = 0;
+    for start in (0..len).step_by(row) {
+        let row_len = row.min(len - start);
+        let (mut at, mut count) = (0usize, 0u16);
+        while at < row_len {
+            let repeats = r.varint()?;
+            let end = usize::try_from(repeats)
+                .ok()
+                .and_then(|k| at.checked_add(k))
+                .filter(|&e| e <= row_len)
+                .ok_or(DecodeError("quorum counts run past their row"))?;
+            if let QuorumSink::Keep = sink {
+                q.resize(start + end, count);
+            }
+            at = end;
+            if at == row_len {
+                break;
+            }
+            let change = unzigzag(r.varint()?);
+            count = i64::from(count)
+                .checked_add(change)
+                .and_then(|c| u16::try_from(c).ok())
+                .ok_or(DecodeError("quorum count out of range"))?;
+            match &mut sink {
+                QuorumSink::Keep => q.push(count),
+                QuorumSink::AddChanges(sums) => {
+                    if let Some(s) = sums.get_mut(start + at) {
+                        *s = s.wrapping_add(change as u32);
+                    }
+                }
+            }
+            at += 1;
         }
-        let v = prev.wrapping_add(unzigzag(r.varint()?));
-        let c = u16::try_from(v).map_err(|_| DecodeError("quorum count out of range"))?;
-        match &mut sink {
-            QuorumSink::Keep => q.push(c),
-            QuorumSink::Add(sums) => sums[i] += u32::from(c),
-        }
-        prev = v;
     }
     let len = r.len()?;
     let latency_s = (0..len)
@@ -428,21 +473,37 @@ pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError
     Ok((fingerprint, run))
 }
 
-/// Decodes a run, adding its quorum counts into `quorum_sum` (same layout, same length, or an
-/// error) instead of keeping them: the returned run's `quorum_counts` is empty. The merge uses
-/// it so that no run's counts are ever held whole. An error after the counts were added (only a
-/// file with a valid checksum but a bad body) leaves `quorum_sum` partly added: the merge then
-/// writes nothing. Never panics on any bytes.
-pub fn decode_adding(
+/// Decodes a run, adding the changes of its quorum counts into `changes` (the layout of
+/// [`RunResult::quorum_counts`], same length, or an error) instead of keeping the counts: at
+/// each second, the count minus the previous second's (the first second's minus 0), mod 2^32.
+/// The returned run's `quorum_counts` is empty. Once every run is added,
+/// [`integrate_changes`] turns `changes` into the sums of the runs' counts. The merge uses it so
+/// that no run's counts are ever held whole and a run costs per change, not per second. An
+/// error after some changes were added (only a file with a valid checksum but a bad body)
+/// leaves `changes` partly added: the merge then writes nothing. Never panics on any bytes.
+pub fn decode_adding_changes(
     bytes: &[u8],
-    quorum_sum: &mut [u32],
+    changes: &mut [u32],
 ) -> Result<(ModelFingerprint, RunResult), DecodeError> {
     let (fingerprint, packed, body_len) = open(bytes)?;
     let run = decode_body(
         BodyReader::new(packed, body_len)?,
-        QuorumSink::Add(quorum_sum),
+        QuorumSink::AddChanges(changes),
     )?;
     Ok((fingerprint, run))
+}
+
+/// Turns summed changes ([`decode_adding_changes`]) into summed counts, in place: a running
+/// sum along each row of `duration_s` seconds. Exact in u32 arithmetic mod 2^32, hence exact
+/// whenever the true sums fit in a u32 (runs x N < 2^32).
+pub fn integrate_changes(changes: &mut [u32], duration_s: u32) {
+    for row in changes.chunks_mut((duration_s as usize).max(1)) {
+        let mut sum = 0u32;
+        for c in row {
+            sum = sum.wrapping_add(*c);
+            *c = sum;
+        }
+    }
 }
 
 /// Writes `bytes` to `path` atomically (temporary file, sync, rename).
@@ -573,26 +634,49 @@ mod tests {
     }
 
     #[test]
-    fn decode_adding_adds_the_counts_it_does_not_keep() {
-        let r = sample(25);
-        let bytes = encode(&r, &fp());
-        let mut sums: Vec<u32> = (0..12).collect();
-        let (_, back) = decode_adding(&bytes, &mut sums).unwrap();
-        assert!(back.quorum_counts.is_empty());
+    fn added_changes_integrate_to_the_sums_of_the_counts() {
+        let mut runs = vec![sample(25), sample(u16::MAX)];
+        runs[1].quorum_counts = vec![u16::MAX, 0, u16::MAX, 7, 7, 0, 1, u16::MAX, 2, 0, 0, 0];
+        let mut changes = vec![0u32; 12];
+        for r in &runs {
+            let (_, back) = decode_adding_changes(&encode(r, &fp()), &mut changes).unwrap();
+            assert!(back.quorum_counts.is_empty());
+            assert_eq!(
+                RunResult {
+                    quorum_counts: r.quorum_counts.clone(),
+                    ..back
+                },
+                *r
+            );
+        }
+        integrate_changes(&mut changes, 3);
         let want: Vec<u32> = (0..12)
-            .zip(&r.quorum_counts)
-            .map(|(i, &c)| i + u32::from(c))
+            .map(|i| runs.iter().map(|r| u32::from(r.quorum_counts[i])).sum())
             .collect();
-        assert_eq!(sums, want);
-        assert_eq!(
-            RunResult {
-                quorum_counts: r.quorum_counts.clone(),
-                ..back
-            },
-            r
-        );
+        assert_eq!(changes, want);
         let mut short = vec![0u32; 11];
-        assert!(decode_adding(&bytes, &mut short).is_err());
+        assert!(decode_adding_changes(&encode(&runs[0], &fp()), &mut short).is_err());
+    }
+
+    /// Rows of repeats, of changes every second, and of both, each with a count returning to a
+    /// previous one, read back; so do rows of one second.
+    #[test]
+    fn change_coding_round_trips_every_row_shape() {
+        let mut r = sample(25);
+        r.duration_s = 5;
+        r.quorum_counts = vec![
+            0, 0, 0, 0, 0, // all repeats of the start
+            3, 3, 3, 3, 3, // one change, then repeats to the end
+            1, 2, 3, 4, 5, // a change every second, ending on one
+            9, 9, 0, 0, 9, // back to 0 and up again
+        ];
+        r.latency_s = vec![5; 4];
+        r.diversity_sum = vec![0; 10];
+        assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
+        r.duration_s = 1;
+        r.quorum_counts = vec![0, 5, 0, 7];
+        r.diversity_sum = vec![0; 2];
+        assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
     }
 
     #[test]

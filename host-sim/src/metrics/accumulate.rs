@@ -568,8 +568,9 @@ impl Aggregate {
         Ok(())
     }
 
-    /// Adds one run whose quorum counts were already added into [`Aggregate::quorum_sum`] (by
-    /// [`crate::runfile::decode_adding`], so that no run's counts are held whole); `run`'s own
+    /// Adds one run whose quorum counts the caller adds into [`Aggregate::quorum_sum`] itself
+    /// (the merge adds their changes by [`crate::runfile::decode_adding_changes`], so that no
+    /// run's counts are held whole, and integrates them once all runs are in); `run`'s own
     /// `quorum_counts` are ignored. The same checks as [`Aggregate::add_run`] otherwise.
     pub fn add_run_counted(&mut self, run: &RunResult) -> Result<(), MetricsError> {
         self.check(run)?;
