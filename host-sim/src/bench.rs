@@ -109,7 +109,8 @@ pub fn run(
                 .into_par_iter()
                 .map(|r| {
                     let cpu = thread_cpu_s();
-                    let (_, stats) = simulate(&exp, sc, r)?;
+                    let (result, stats) = simulate(&exp, sc, r)?;
+                    crate::metrics::recycle(result);
                     Ok((thread_cpu_s() - cpu, stats))
                 })
                 .collect()

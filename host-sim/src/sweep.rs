@@ -26,6 +26,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 
 use crate::experiment::{Experiment, ExperimentFile};
+use crate::metrics;
 use crate::runfile;
 use crate::shard::{self, Shard};
 use crate::sim::{simulate_traced, RunStats};
@@ -262,12 +263,15 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
                 let path = run_path(out, &sc.shape.scenario, run);
                 runfile::write_atomic(&path, &runfile::encode(&result, &fingerprint))
                     .with_context(|| format!("writing {}", path.display()))?;
+                metrics::recycle(result);
                 bar.inc(1);
                 Ok(Some(stats))
             })
             .collect()
     });
     bar.finish_and_clear();
+    // The merge needs the memory the runs' buffers took.
+    metrics::release_spare_buffers();
     report.simulate_s = t0.elapsed().as_secs_f64();
     for r in results {
         if let Some(s) = r? {

@@ -20,6 +20,9 @@ const BIN_NONE: usize = 101;
 const NO_INPUT: u8 = 0x7f;
 /// Episode lengths (seconds) counted in [`RunAccumulator::closed_short`].
 const SHORT: usize = 128;
+/// Seconds of counts kept second-major before they are moved into the cell-major result:
+/// 64 x 13,923 counts (1.8 MB) for the paper's grid, instead of a whole run's 25 MB.
+const BLOCK_S: usize = 64;
 
 /// Everything one run contributes; fed by the simulator, consumed by [`Aggregate::add_run`].
 pub struct RunAccumulator {
@@ -34,10 +37,14 @@ pub struct RunAccumulator {
     /// [(config * n_g + g) * BINS + bin]: robots per max_percent bin now (each robot in the bin of its
     /// last observed state; a robot never observed is in none).
     hist: Vec<u16>,
-    /// [(t - 1) * cells + (config * n_g + g) * n_tau + tau]: robots with b_q = 1, second-major so
-    /// that each second's flush writes one contiguous block; [`RunAccumulator::finish`] turns it
-    /// into [`RunResult::quorum_counts`]' cell-major layout.
-    by_second: Vec<u16>,
+    /// [((t - 1) % BLOCK_S) * rows + (config * n_g + g) * n_tau + tau]: robots with b_q = 1 in
+    /// the last seconds, second-major so that each second's flush writes one contiguous row;
+    /// every [`BLOCK_S`] seconds (and at the end) they are moved into `quorum_counts`.
+    block: Vec<u16>,
+    /// First second in `block` not yet moved into `quorum_counts`.
+    block_from: u32,
+    /// [`RunResult::quorum_counts`], filled a block of seconds at a time.
+    quorum_counts: Vec<u16>,
     /// [(config * n_g + g) * n_tau + tau]: first second with >= 0.8 N robots at b_q = 1; 0 = not yet.
     first_detect_s: Vec<u32>,
     /// [config * n_g + g]: how many of the lowest taus have been detected (their `first_detect_s`
@@ -136,7 +143,11 @@ impl RunAccumulator {
             duration,
             current_t: 0,
             hist: vec![0; n_cfg * n_g * BINS],
-            by_second: vec![0; n_cfg * n_g * n_tau * duration],
+            // Neither needs zeroing: every second's counts are written before they are read,
+            // and `finish` zeroes the seconds a run never reached.
+            block: spare::BLOCKS.take(n_cfg * n_g * n_tau * BLOCK_S.min(duration), false),
+            block_from: 1,
+            quorum_counts: spare::COUNTS.take(n_cfg * n_g * n_tau * duration, false),
             first_detect_s: vec![0; n_cfg * n_g * n_tau],
             detected: vec![0; n_cfg * n_g],
             tau_bins: shape.tau_percents.iter().map(|&p| p.min(100)).collect(),
@@ -151,9 +162,9 @@ impl RunAccumulator {
             error_masks: error_masks(&pairs, &pair_start),
             pairs,
             pair_start,
-            closed_hist: vec![0; n_cfg * n_pairs * (duration + 1)],
+            closed_hist: spare::EPISODE_HISTS.take(n_cfg * n_pairs * (duration + 1), true),
             closed_short: vec![0; n_cfg * n_pairs * SHORT],
-            censored_hist: vec![0; n_cfg * n_pairs * (duration + 1)],
+            censored_hist: spare::EPISODE_HISTS.take(n_cfg * n_pairs * (duration + 1), true),
         }
     }
 
@@ -354,7 +365,9 @@ impl RunAccumulator {
         }
         let n_tau = self.n_tau;
         let cells = self.shape.configs.len() * self.n_g;
-        let second = &mut self.by_second[(t as usize - 1) * cells * n_tau..][..cells * n_tau];
+        let rows = cells * n_tau;
+        let slot = (t as usize - 1) % BLOCK_S;
+        let second = &mut self.block[slot * rows..][..rows];
         let threshold = 4 * self.n;
         for (cell, ((counts, hist), detected)) in second
             .chunks_exact_mut(n_tau)
@@ -391,13 +404,50 @@ impl RunAccumulator {
                 *detected += 1;
             }
         }
+        if slot + 1 == BLOCK_S || t as usize == self.duration {
+            self.move_block(t);
+        }
+    }
+
+    /// Moves the block's seconds `block_from..=last` into the cell-major `quorum_counts`, 64
+    /// rows at a time: the 64 output rows being filled stay in L1 while each second's 64 counts
+    /// are read as two contiguous cache lines.
+    fn move_block(&mut self, last: u32) {
+        const ROWS: usize = 64;
+        let (duration, first) = (self.duration, self.block_from as usize);
+        let rows = self.quorum_counts.len() / duration.max(1);
+        let seconds = self
+            .block
+            .chunks_exact(rows)
+            .take(last as usize + 1 - first);
+        for (group, out) in self
+            .quorum_counts
+            .chunks_mut(ROWS * duration.max(1))
+            .enumerate()
+        {
+            let r0 = group * ROWS;
+            for (k, second) in seconds.clone().enumerate() {
+                for (row, &c) in out.chunks_exact_mut(duration).zip(&second[r0..]) {
+                    row[first - 1 + k] = c;
+                }
+            }
+        }
+        self.block_from = last + 1;
     }
 
     /// Closes the last second and the open episodes (right-censored at the end of the run).
     pub fn finish(mut self) -> RunResult {
         self.flush(self.current_t);
-        // The second-major copy is freed here, before the episode list is built.
-        let quorum_counts = cell_major(&std::mem::take(&mut self.by_second), self.duration);
+        if self.block_from <= self.current_t {
+            self.move_block(self.current_t);
+        }
+        // Seconds the run never reached count no robot.
+        let reached = self.current_t as usize;
+        for row in self.quorum_counts.chunks_exact_mut(self.duration) {
+            row[reached..].fill(0);
+        }
+        spare::BLOCKS.give(std::mem::take(&mut self.block));
+        let quorum_counts = std::mem::take(&mut self.quorum_counts);
         let end = self.shape.duration_s + 1;
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
@@ -419,31 +469,9 @@ impl RunAccumulator {
                 }
             }
         }
-        // Counted first, so the list is one allocation whatever the run's length.
-        let occupied = self
-            .closed_hist
-            .iter()
-            .zip(&self.censored_hist)
-            .filter(|&(&c, &z)| c + z > 0)
-            .count();
-        let mut episodes = Vec::with_capacity(occupied);
-        for (cell, (closed, censored)) in self
-            .closed_hist
-            .chunks_exact(stride)
-            .zip(self.censored_hist.chunks_exact(stride))
-            .enumerate()
-        {
-            for (length, (&c, &z)) in closed.iter().zip(censored).enumerate() {
-                if c + z > 0 {
-                    episodes.push(EpisodeBin {
-                        cell: cell as u32,
-                        length_s: length as u32,
-                        closed: c,
-                        censored: z,
-                    });
-                }
-            }
-        }
+        let episodes = occupied_bins(&self.closed_hist, &self.censored_hist, stride);
+        spare::EPISODE_HISTS.give(std::mem::take(&mut self.closed_hist));
+        spare::EPISODE_HISTS.give(std::mem::take(&mut self.censored_hist));
         let duration_s = self.shape.duration_s;
         RunResult {
             scenario: self.shape.scenario.clone(),
@@ -502,23 +530,34 @@ fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
     masks
 }
 
-/// `by_second` ([second][row], `duration` seconds) as [row][second]: a transpose in square tiles,
-/// so that both sides are walked a cache line at a time.
-fn cell_major(by_second: &[u16], duration: usize) -> Vec<u16> {
-    const TILE: usize = 64;
-    let rows = by_second.len() / duration.max(1);
-    let mut out = vec![0u16; rows * duration];
-    for t0 in (0..duration).step_by(TILE) {
-        for r0 in (0..rows).step_by(TILE) {
-            for t in t0..(t0 + TILE).min(duration) {
-                let from = &by_second[t * rows..][r0..(r0 + TILE).min(rows)];
-                for (i, &c) in from.iter().enumerate() {
-                    out[(r0 + i) * duration + t] = c;
+/// The episode bins of a run: every (cell, length) with a closed or censored episode, from the
+/// dense per-cell histograms (`stride` = duration + 1 lengths each), ascending. Most long
+/// lengths are empty, so eight at a time are skipped with one test.
+fn occupied_bins(closed: &[u32], censored: &[u32], stride: usize) -> Vec<EpisodeBin> {
+    const SPAN: usize = 8;
+    let mut episodes = Vec::new();
+    for (cell, (closed, censored)) in closed
+        .chunks_exact(stride)
+        .zip(censored.chunks_exact(stride))
+        .enumerate()
+    {
+        for (span, (c8, z8)) in closed.chunks(SPAN).zip(censored.chunks(SPAN)).enumerate() {
+            if c8.iter().zip(z8).fold(0, |any, (&c, &z)| any | c | z) == 0 {
+                continue;
+            }
+            for (i, (&c, &z)) in c8.iter().zip(z8).enumerate() {
+                if c | z != 0 {
+                    episodes.push(EpisodeBin {
+                        cell: cell as u32,
+                        length_s: (span * SPAN + i) as u32,
+                        closed: c,
+                        censored: z,
+                    });
                 }
             }
         }
     }
-    out
+    episodes
 }
 
 /// Sums over runs of one scenario; serialisable so a runner can checkpoint it instead of every run.
@@ -652,9 +691,118 @@ impl Aggregate {
     }
 }
 
+/// Hands a finished run's counts back for the next run's accumulator to fill (the largest
+/// buffer of a run, 25 MB for the paper's grid): a worker that simulates run after run then
+/// touches no fresh pages. Optional: a run not recycled is simply freed.
+pub fn recycle(run: RunResult) {
+    spare::COUNTS.give(run.quorum_counts);
+}
+
+/// Frees every buffer kept for later runs ([`recycle`]); the sweep calls it before the merge.
+pub fn release_spare_buffers() {
+    spare::COUNTS.clear();
+    spare::BLOCKS.clear();
+    spare::EPISODE_HISTS.clear();
+}
+
+/// Run-sized buffers kept between the runs of a process, so that each run does not map and
+/// fault in tens of MB of fresh zeroed pages (host-sim returns large blocks to the system at
+/// once, see `main.rs`).
+mod spare {
+    use std::sync::Mutex;
+
+    /// At most this many buffers of a kind are kept (two per worker of a 4-thread sweep).
+    const KEEP: usize = 8;
+
+    /// Spare buffers of one kind.
+    pub struct Spare<T>(Mutex<Vec<Vec<T>>>);
+
+    pub static COUNTS: Spare<u16> = Spare(Mutex::new(Vec::new()));
+    pub static BLOCKS: Spare<u16> = Spare(Mutex::new(Vec::new()));
+    pub static EPISODE_HISTS: Spare<u32> = Spare(Mutex::new(Vec::new()));
+
+    impl<T: Copy + Default> Spare<T> {
+        /// A buffer of `len` elements: all zero if `zeroed`, else of unspecified values.
+        pub fn take(&self, len: usize, zeroed: bool) -> Vec<T> {
+            let kept = self.0.lock().ok().and_then(|mut v| v.pop());
+            let mut v = kept.unwrap_or_default();
+            if zeroed {
+                v.clear();
+            } else {
+                v.truncate(len);
+            }
+            v.resize(len, T::default());
+            v
+        }
+
+        /// Keeps `v` for a later [`Spare::take`] (if fewer than `KEEP` are kept).
+        pub fn give(&self, v: Vec<T>) {
+            if v.capacity() == 0 {
+                return;
+            }
+            if let Ok(mut kept) = self.0.lock() {
+                if kept.len() < KEEP {
+                    kept.push(v);
+                }
+            }
+        }
+
+        /// Frees every kept buffer.
+        pub fn clear(&self) {
+            if let Ok(mut kept) = self.0.lock() {
+                kept.clear();
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Counts written a block of seconds at a time into a recycled buffer full of stale values
+    /// come out as written: every second reached, zeros after a run that stopped early.
+    #[test]
+    fn recycled_buffers_hold_no_stale_count() {
+        let shape = ScenarioShape::paper("hd25", 25, 200);
+        let (n_g, n_tau) = (shape.g_percents.len(), shape.tau_percents.len());
+        let run = |reached: u32| {
+            let mut acc = RunAccumulator::new(&shape, 0);
+            for t in 1..=reached {
+                for robot in 0..25u16 {
+                    for config in 0..shape.configs.len() {
+                        // Robot r reads r + t percent (capped), so counts change every second.
+                        let m = (u32::from(robot) + t).min(100) as u8;
+                        acc.observe_robot(t, robot, config, &vec![Some(m); n_g], true);
+                    }
+                }
+            }
+            acc.finish()
+        };
+        for reached in [200, 150, 64, 1] {
+            let stale = RunResult {
+                quorum_counts: vec![u16::MAX; 21 * n_g * n_tau * 200],
+                ..run(1)
+            };
+            recycle(stale);
+            let r = run(reached);
+            for (i, &tau) in shape.tau_percents.iter().enumerate() {
+                for t in 1..=200u32 {
+                    let want = if t <= reached {
+                        (0..25u32)
+                            .filter(|&robot| (robot + t).min(100) >= u32::from(tau))
+                            .count()
+                    } else {
+                        0
+                    };
+                    for cell in [0, 21 * n_g - 1] {
+                        let at = (cell * n_tau + i) * 200 + t as usize - 1;
+                        assert_eq!(usize::from(r.quorum_counts[at]), want, "tau {tau} t {t}");
+                    }
+                }
+            }
+        }
+    }
 
     /// The per-G error masks give the same episodes as checking every pair of the G.
     #[test]

@@ -43,7 +43,9 @@ pub mod stats;
 pub mod summary;
 pub mod tables;
 
-pub use accumulate::{Aggregate, EpisodeBin, RunAccumulator, RunResult};
+pub use accumulate::{
+    recycle, release_spare_buffers, Aggregate, EpisodeBin, RunAccumulator, RunResult,
+};
 pub use tables::Tables;
 
 use serde::{Deserialize, Serialize};
