@@ -59,11 +59,16 @@ pub struct RunAccumulator {
     /// Resilience pairs, G-major; those of G index g are `pairs[pair_start[g]..pair_start[g + 1]]`.
     pairs: Vec<ResiliencePair>,
     pair_start: Vec<usize>,
-    /// [(robot * n_configs + config) * pairs.len() + pair]: second the open error episode began; 0 = none
-    /// open. Robot-major, as the simulator observes robot by robot.
+    /// [(config * n + robot) * pairs.len() + pair]: second the open error episode began; 0 = none
+    /// open. Configuration-major, as the changes are applied: one configuration's episode
+    /// tables (`open_since`, `closed_short`) stay in cache while its robots are applied.
     open_since: Vec<u32>,
-    /// [(robot * n_configs + config) * n_g + g]: last (bin | ready << 7) observed; NO_INPUT before the first.
+    /// [(config * n + robot) * n_g + g]: the (bin | ready << 7) in force (applied); NO_INPUT before
+    /// the first.
     last_input: Vec<u8>,
+    /// Same layout: the last observed, applied at the end of the second
+    /// ([`RunAccumulator::apply_inputs`]).
+    next_input: Vec<u8>,
     /// [g * 256 + input]: bit i set iff the pair `pair_start[g] + i` is in error under that input
     /// (NO_INPUT: none). An input change touches only the pairs whose bit flips; empty when some G
     /// has more than 64 pairs, and then every pair of that G is checked.
@@ -159,6 +164,7 @@ impl RunAccumulator {
             diversity_sum: vec![0; n_cfg * duration],
             open_since: vec![0; n_cfg * n_pairs * n],
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
+            next_input: vec![NO_INPUT; n_cfg * n * n_g],
             error_masks: error_masks(&pairs, &pair_start),
             pairs,
             pair_start,
@@ -194,13 +200,8 @@ impl RunAccumulator {
             );
             return;
         }
-        self.set_input(
-            t,
-            robot,
-            config,
-            g_index,
-            input_of(max_percent, buffer_ready),
-        );
+        self.next_input[(config * self.n + robot) * self.n_g + g_index] =
+            input_of(max_percent, buffer_ready);
     }
 
     /// [`RunAccumulator::observe_second`] for every G at once: `max_percent[g]` for G-index g (exactly
@@ -226,12 +227,29 @@ impl RunAccumulator {
             );
             return;
         }
-        let base = (robot * self.shape.configs.len() + config) * self.n_g;
-        for (g, &mp) in max_percent.iter().enumerate() {
-            let input = input_of(mp, buffer_ready);
-            // Most inputs repeat the previous second's: only a change costs anything.
-            if self.last_input[base + g] != input {
-                self.set_input(t, robot, config, g, input);
+        let next = &mut self.next_input[(config * self.n + robot) * self.n_g..][..self.n_g];
+        for (input, &mp) in next.iter_mut().zip(max_percent) {
+            *input = input_of(mp, buffer_ready);
+        }
+    }
+
+    /// Applies second `t`'s observations (the last of each (robot, configuration, G)) that
+    /// differ from the state in force, configuration by configuration. Most repeat it: only a
+    /// change costs anything.
+    fn apply_inputs(&mut self, t: u32) {
+        let (n, n_g) = (self.n, self.n_g);
+        for config in 0..self.shape.configs.len() {
+            for robot in 0..n {
+                let at = (config * n + robot) * n_g;
+                if self.next_input[at..at + n_g] == self.last_input[at..at + n_g] {
+                    continue;
+                }
+                for g in 0..n_g {
+                    let input = self.next_input[at + g];
+                    if self.last_input[at + g] != input {
+                        self.set_input(t, robot, config, g, input);
+                    }
+                }
             }
         }
     }
@@ -270,8 +288,7 @@ impl RunAccumulator {
     /// close.
     #[inline]
     fn set_input(&mut self, t: u32, robot: usize, config: usize, g_index: usize, input: u8) {
-        let n_cfg = self.shape.configs.len();
-        let last = &mut self.last_input[(robot * n_cfg + config) * self.n_g + g_index];
+        let last = &mut self.last_input[(config * self.n + robot) * self.n_g + g_index];
         let previous = *last;
         if previous == input {
             return;
@@ -286,7 +303,7 @@ impl RunAccumulator {
 
         // This robot's episode states for the pairs of this G are contiguous: [config][robot][pair].
         let (first, last) = (self.pair_start[g_index], self.pair_start[g_index + 1]);
-        let base = (robot * n_cfg + config) * self.pairs.len();
+        let base = (config * self.n + robot) * self.pairs.len();
         if !self.error_masks.is_empty() {
             let masks = &self.error_masks[g_index * 256..][..256];
             let (was, now) = (masks[usize::from(previous)], masks[usize::from(input)]);
@@ -363,6 +380,7 @@ impl RunAccumulator {
         if t == 0 {
             return;
         }
+        self.apply_inputs(t);
         let n_tau = self.n_tau;
         let cells = self.shape.configs.len() * self.n_g;
         let rows = cells * n_tau;
@@ -461,7 +479,7 @@ impl RunAccumulator {
         for robot in 0..self.n {
             for config in 0..n_cfg {
                 for pair in 0..n_pairs {
-                    let open = self.open_since[(robot * n_cfg + config) * n_pairs + pair];
+                    let open = self.open_since[(config * self.n + robot) * n_pairs + pair];
                     if open != 0 {
                         let cell = config * n_pairs + pair;
                         self.censored_hist[cell * stride + (end - open) as usize] += 1;
