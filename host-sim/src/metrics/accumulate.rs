@@ -550,28 +550,42 @@ fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
 
 /// The episode bins of a run: every (cell, length) with a closed or censored episode, from the
 /// dense per-cell histograms (`stride` = duration + 1 lengths each), ascending. Most long
-/// lengths are empty, so eight at a time are skipped with one test.
+/// lengths are empty, so eight at a time are skipped with one test; the bins are counted
+/// first, so the list is one allocation whatever the run's length.
 fn occupied_bins(closed: &[u32], censored: &[u32], stride: usize) -> Vec<EpisodeBin> {
     const SPAN: usize = 8;
-    let mut episodes = Vec::new();
-    for (cell, (closed, censored)) in closed
-        .chunks_exact(stride)
-        .zip(censored.chunks_exact(stride))
-        .enumerate()
-    {
-        for (span, (c8, z8)) in closed.chunks(SPAN).zip(censored.chunks(SPAN)).enumerate() {
-            if c8.iter().zip(z8).fold(0, |any, (&c, &z)| any | c | z) == 0 {
-                continue;
-            }
-            for (i, (&c, &z)) in c8.iter().zip(z8).enumerate() {
-                if c | z != 0 {
-                    episodes.push(EpisodeBin {
-                        cell: cell as u32,
-                        length_s: (span * SPAN + i) as u32,
-                        closed: c,
-                        censored: z,
-                    });
-                }
+    let spans = || {
+        closed
+            .chunks_exact(stride)
+            .zip(censored.chunks_exact(stride))
+            .enumerate()
+            .flat_map(|(cell, (closed, censored))| {
+                closed
+                    .chunks(SPAN)
+                    .zip(censored.chunks(SPAN))
+                    .enumerate()
+                    .filter(|(_, (c8, z8))| {
+                        c8.iter()
+                            .zip(z8.iter())
+                            .fold(0, |any, (&c, &z)| any | c | z)
+                            != 0
+                    })
+                    .map(move |(span, (c8, z8))| (cell, span * SPAN, c8, z8))
+            })
+    };
+    let occupied = spans()
+        .map(|(_, _, c8, z8)| c8.iter().zip(z8).filter(|&(&c, &z)| c | z != 0).count())
+        .sum();
+    let mut episodes = Vec::with_capacity(occupied);
+    for (cell, from, c8, z8) in spans() {
+        for (i, (&c, &z)) in c8.iter().zip(z8).enumerate() {
+            if c | z != 0 {
+                episodes.push(EpisodeBin {
+                    cell: cell as u32,
+                    length_s: (from + i) as u32,
+                    closed: c,
+                    censored: z,
+                });
             }
         }
     }

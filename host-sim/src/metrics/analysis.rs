@@ -1,5 +1,7 @@
 //! The analysis: every output table of a scenario from its merged runs (CSV formatting is in [`super::tables`]).
 
+use rayon::prelude::*;
+
 use super::accumulate::Aggregate;
 use super::stats::median_u32;
 use super::tables::{DiversityRow, IsolineRow, LatencyRow, QuorumMapRow, ScenarioMeta, Tables};
@@ -82,17 +84,24 @@ impl Aggregate {
             }
             let stride = duration + 1;
             let first_row = t.resilience.len();
-            for (pi, &pair) in pairs.iter().enumerate() {
-                let at = (ci * pairs.len() + pi) * stride;
-                t.resilience.push(resilience::row(
-                    &s.scenario,
-                    config,
-                    pair,
-                    &self.episodes_closed[at..at + stride],
-                    &self.episodes_censored[at..at + stride],
-                    r_n,
-                ));
-            }
+            // The pairs' Weibull fits (most of the merge's time) are independent: fitted in
+            // parallel, collected in pair order, the same bits on any number of threads.
+            let fitted: Vec<_> = pairs
+                .par_iter()
+                .enumerate()
+                .map(|(pi, &pair)| {
+                    let at = (ci * pairs.len() + pi) * stride;
+                    resilience::row(
+                        &s.scenario,
+                        config,
+                        pair,
+                        &self.episodes_closed[at..at + stride],
+                        &self.episodes_censored[at..at + stride],
+                        r_n,
+                    )
+                })
+                .collect();
+            t.resilience.extend(fitted);
             // Only the check pair's Kaplan-Meier curve is drawn and written; the others would hold up to
             // duration steps for each of the grid's thousands of rows.
             let rows = &mut t.resilience[first_row..];
