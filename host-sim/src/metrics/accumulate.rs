@@ -80,7 +80,8 @@ pub struct RunAccumulator {
     /// of them, in a table small enough to stay in cache (`closed_hist` is 10 MB for the paper's grid);
     /// a full bin moves into `closed_hist`, and [`RunAccumulator::finish`] adds the rest.
     closed_short: Vec<u16>,
-    /// Same layout: episodes still open at the end, observed for d seconds.
+    /// Same layout as `closed_hist`: episodes still open at the end, observed for d seconds.
+    /// Only `finish` fills it, so it is only taken there (10 MB less held during a run).
     censored_hist: Vec<u32>,
 }
 
@@ -170,7 +171,7 @@ impl RunAccumulator {
             pair_start,
             closed_hist: spare::EPISODE_HISTS.take(n_cfg * n_pairs * (duration + 1), true),
             closed_short: vec![0; n_cfg * n_pairs * SHORT],
-            censored_hist: spare::EPISODE_HISTS.take(n_cfg * n_pairs * (duration + 1), true),
+            censored_hist: Vec::new(),
         }
     }
 
@@ -476,6 +477,7 @@ impl RunAccumulator {
             }
         }
         let n_cfg = self.shape.configs.len();
+        self.censored_hist = spare::EPISODE_HISTS.take(self.closed_hist.len(), true);
         for robot in 0..self.n {
             for config in 0..n_cfg {
                 for pair in 0..n_pairs {
