@@ -81,7 +81,7 @@ pub struct RunAccumulator {
     /// a full bin moves into `closed_hist`, and [`RunAccumulator::finish`] adds the rest.
     closed_short: Vec<u16>,
     /// Same layout as `closed_hist`: episodes still open at the end, observed for d seconds.
-    /// Only `finish` fills it, so it is only taken there (10 MB less held during a run).
+    /// Only `finish` fills it, so it is only allocated there (10 MB less held during a run).
     censored_hist: Vec<u32>,
 }
 
@@ -477,7 +477,7 @@ impl RunAccumulator {
             }
         }
         let n_cfg = self.shape.configs.len();
-        self.censored_hist = spare::EPISODE_HISTS.take(self.closed_hist.len(), true);
+        self.censored_hist = vec![0; self.closed_hist.len()];
         for robot in 0..self.n {
             for config in 0..n_cfg {
                 for pair in 0..n_pairs {
@@ -491,7 +491,7 @@ impl RunAccumulator {
         }
         let episodes = occupied_bins(&self.closed_hist, &self.censored_hist, stride);
         spare::EPISODE_HISTS.give(std::mem::take(&mut self.closed_hist));
-        spare::EPISODE_HISTS.give(std::mem::take(&mut self.censored_hist));
+        // The censored histogram is not kept: kept, it would sit idle through the next run.
         let duration_s = self.shape.duration_s;
         RunResult {
             scenario: self.shape.scenario.clone(),
