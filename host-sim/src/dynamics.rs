@@ -69,11 +69,20 @@ struct Contact {
     /// Accumulated normal and tangent impulses (warm start), N s.
     jn: f64,
     jt: f64,
-    // This sub-step's geometry (valid while `touching`).
+    /// Whether the bodies touch this sub-step (`at` is valid only then).
     touching: bool,
+    at: ContactPoint,
+}
+
+/// A touching contact's geometry and effective masses for one sub-step.
+#[derive(Clone, Copy, Debug, Default)]
+struct ContactPoint {
+    /// Unit normal from body `i` toward the other.
     n: [f64; 2],
+    /// The contact point relative to each reference point.
     r1: [f64; 2],
     r2: [f64; 2],
+    /// Effective masses along the normal and the tangent.
     n_mass: f64,
     t_mass: f64,
     friction: f64,
@@ -237,12 +246,7 @@ impl Dynamics {
             jn: 0.0,
             jt: 0.0,
             touching: false,
-            n: [0.0; 2],
-            r1: [0.0; 2],
-            r2: [0.0; 2],
-            n_mass: 0.0,
-            t_mass: 0.0,
-            friction: 0.0,
+            at: ContactPoint::default(),
         };
         for i in 0..n {
             let c = body_of(i);
@@ -507,19 +511,15 @@ impl Dynamics {
                 },
                 jn: c.jn,
                 jt: c.jt,
-                n: c.n,
-                r1: c.r1,
-                r2: c.r2,
-                n_mass: c.n_mass,
-                t_mass: c.t_mass,
-                friction: c.friction,
+                at: c.at,
             });
         }
         let nodes = &mut self.nodes[..];
         // Warm start: the previous sub-step's contact impulses, then the drives'.
         for l in self.links.iter() {
-            let t = [-l.n[1], l.n[0]];
-            let jv = [l.n[0] * l.jn + t[0] * l.jt, l.n[1] * l.jn + t[1] * l.jt];
+            let n = l.at.n;
+            let t = [-n[1], n[0]];
+            let jv = [n[0] * l.jn + t[0] * l.jt, n[1] * l.jn + t[1] * l.jt];
             l.apply(nodes, jv, caps);
         }
         for b in nodes.iter_mut() {
@@ -597,12 +597,7 @@ struct Link {
     b: u32,
     jn: f64,
     jt: f64,
-    n: [f64; 2],
-    r1: [f64; 2],
-    r2: [f64; 2],
-    n_mass: f64,
-    t_mass: f64,
-    friction: f64,
+    at: ContactPoint,
 }
 
 /// A link's `b` when the contact is with a wall.
@@ -640,21 +635,21 @@ impl Link {
     #[inline]
     fn solve(&mut self, nodes: &mut [Node], caps: Caps) -> bool {
         let (vi, wi) = (nodes[self.a as usize].v, nodes[self.a as usize].w);
-        let mut vr = [-(vi[0] - wi * self.r1[1]), -(vi[1] + wi * self.r1[0])];
+        let mut vr = [-(vi[0] - wi * self.at.r1[1]), -(vi[1] + wi * self.at.r1[0])];
         if self.b != NO_NODE {
             let o = &nodes[self.b as usize];
-            vr[0] += o.v[0] - o.w * self.r2[1];
-            vr[1] += o.v[1] + o.w * self.r2[0];
+            vr[0] += o.v[0] - o.w * self.at.r2[1];
+            vr[1] += o.v[1] + o.w * self.at.r2[0];
         }
-        let n = self.n;
+        let n = self.at.n;
         let t = [-n[1], n[0]];
         let vrn = vr[0] * n[0] + vr[1] * n[1];
         let vrt = vr[0] * t[0] + vr[1] * t[1];
         let jn_old = self.jn;
-        self.jn = (jn_old - vrn * self.n_mass).max(0.0);
-        let jt_max = self.friction * self.jn;
+        self.jn = (jn_old - vrn * self.at.n_mass).max(0.0);
+        let jt_max = self.at.friction * self.jn;
         let jt_old = self.jt;
-        self.jt = (jt_old - vrt * self.t_mass).clamp(-jt_max, jt_max);
+        self.jt = (jt_old - vrt * self.at.t_mass).clamp(-jt_max, jt_max);
         let (djn, djt) = (self.jn - jn_old, self.jt - jt_old);
         let jv = [n[0] * djn + t[0] * djt, n[1] * djn + t[1] * djt];
         self.apply(nodes, jv, caps);
@@ -667,12 +662,12 @@ impl Link {
         let a = &mut nodes[self.a as usize];
         a.v[0] -= jv[0] * caps.inv_m;
         a.v[1] -= jv[1] * caps.inv_m;
-        a.w -= cross(self.r1, jv) * caps.inv_i;
+        a.w -= cross(self.at.r1, jv) * caps.inv_i;
         if self.b != NO_NODE {
             let b = &mut nodes[self.b as usize];
             b.v[0] += jv[0] * caps.inv_m;
             b.v[1] += jv[1] * caps.inv_m;
-            b.w += cross(self.r2, jv) * caps.inv_i;
+            b.w += cross(self.at.r2, jv) * caps.inv_i;
         }
     }
 }
@@ -724,17 +719,17 @@ impl Contact {
             };
             // Chipmunk's point for equal circles: halfway between the centres.
             let p = [ci[0] + 0.5 * d[0], ci[1] + 0.5 * d[1]];
-            self.n = nrm;
-            self.r1 = [p[0] - x[i], p[1] - y[i]];
-            self.r2 = [p[0] - x[j], p[1] - y[j]];
+            self.at.n = nrm;
+            self.at.r1 = [p[0] - x[i], p[1] - y[i]];
+            self.at.r2 = [p[0] - x[j], p[1] - y[j]];
             let t = [-nrm[1], nrm[0]];
             let kn = 2.0 * caps.inv_m
-                + caps.inv_i * (cross(self.r1, nrm).powi(2) + cross(self.r2, nrm).powi(2));
+                + caps.inv_i * (cross(self.at.r1, nrm).powi(2) + cross(self.at.r2, nrm).powi(2));
             let kt = 2.0 * caps.inv_m
-                + caps.inv_i * (cross(self.r1, t).powi(2) + cross(self.r2, t).powi(2));
-            self.n_mass = 1.0 / kn;
-            self.t_mass = 1.0 / kt;
-            self.friction = ROBOT_FRICTION;
+                + caps.inv_i * (cross(self.at.r1, t).powi(2) + cross(self.at.r2, t).powi(2));
+            self.at.n_mass = 1.0 / kn;
+            self.at.t_mass = 1.0 / kt;
+            self.at.friction = ROBOT_FRICTION;
         } else {
             let (nrm, gap) = match self.j - WALL {
                 0 => ([-1.0, 0.0], ci[0] - walls.faces[0]),
@@ -751,12 +746,12 @@ impl Contact {
             // Halfway through the overlap, on the line through the body centre.
             let reach = body.radius + 0.5 * sep;
             let p = [ci[0] + nrm[0] * reach, ci[1] + nrm[1] * reach];
-            self.n = nrm;
-            self.r1 = [p[0] - x[i], p[1] - y[i]];
+            self.at.n = nrm;
+            self.at.r1 = [p[0] - x[i], p[1] - y[i]];
             let t = [-nrm[1], nrm[0]];
-            self.n_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.r1, nrm).powi(2));
-            self.t_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.r1, t).powi(2));
-            self.friction = WALL_FRICTION;
+            self.at.n_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.at.r1, nrm).powi(2));
+            self.at.t_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.at.r1, t).powi(2));
+            self.at.friction = WALL_FRICTION;
         }
         if !was {
             self.jn = 0.0;
