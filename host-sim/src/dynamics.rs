@@ -172,8 +172,8 @@ impl Dynamics {
             j_lin: vec![[0.0; 2]; n],
             j_ang: vec![0.0; n],
             active: vec![false; n],
-            // A body has at most 6 neighbours within reach (each pair listed once) and 2
-            // walls: the step loop never grows these.
+            // Without overlap a body has at most 6 neighbours within reach (each pair listed
+            // once) and 2 walls: the step loop grows these only for a crowd packed deeper.
             contacts: Vec::with_capacity(6 * n),
             previous: Vec::with_capacity(6 * n),
             active_list: Vec::with_capacity(n),

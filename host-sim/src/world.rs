@@ -71,6 +71,18 @@ pub struct MotionModel {
 }
 
 impl MotionModel {
+    /// One actuator draw, uniform in [-1, 1): the jitter of a speed or turn rate and the
+    /// drift. Without noise and drift every draw would be multiplied by zero (jitter exactly 1,
+    /// drift exactly +-0), and the actuator streams feed nothing else: none is made.
+    #[inline]
+    fn actuator_draw(&self, rng: &mut RobotRng) -> f64 {
+        if self.noise == 0.0 && self.drift == 0.0 {
+            0.0
+        } else {
+            2.0 * unit_f64(rng) - 1.0
+        }
+    }
+
     /// The authors' ARGoS Kilobot: 1 cm/s, 45 deg/s about a leg, no actuator noise (their
     /// differential steering has none configured), dynamics2d contacts, offset body, 5 mm walls.
     pub fn authors() -> MotionModel {
@@ -364,16 +376,7 @@ impl World {
     #[inline]
     fn drive_one(&mut self, i: usize, drive: Drive, dt: f64, rng: &mut RobotRng) {
         let m = self.motion;
-        // Without noise and drift every draw would be multiplied by zero (jitter exactly 1,
-        // drift exactly +-0), and the actuator streams feed nothing else: skip them.
-        let noiseless = m.noise == 0.0 && m.drift == 0.0;
-        let draw = |rng: &mut RobotRng| {
-            if noiseless {
-                0.0
-            } else {
-                2.0 * unit_f64(rng) - 1.0
-            }
-        };
+        let draw = |rng: &mut RobotRng| m.actuator_draw(rng);
         match drive {
             Drive::Stop => {}
             Drive::Straight => {
@@ -427,18 +430,11 @@ impl World {
     fn step_dynamics(&mut self, drives: &[Drive], dt: f64, actuator_rngs: &mut [RobotRng]) {
         let m = self.motion;
         let n = self.len();
-        let noiseless = m.noise == 0.0 && m.drift == 0.0;
         self.grid.rebuild(&self.x, &self.y);
         self.commands.clear();
         self.heading_cs.clear();
         for i in 0..n {
-            let mut draw = || {
-                if noiseless {
-                    0.0
-                } else {
-                    2.0 * unit_f64(&mut actuator_rngs[i]) - 1.0
-                }
-            };
+            let mut draw = || m.actuator_draw(&mut actuator_rngs[i]);
             let cmd = match drives[i] {
                 Drive::Stop => Command::default(),
                 Drive::Straight => {
