@@ -1,4 +1,5 @@
-//! `memcpy`, `memmove` and `memset` as short loops in assembly (100 bytes together).
+//! `memcpy`, `memmove` and `memset` as short loops in assembly (about 60 instructions, 120 bytes,
+//! together).
 //!
 //! Why: compiler-builtins' Rust versions, which `build-std` links otherwise, take 1.2 KB of
 //! flash (word-at-a-time copies that buy nothing on an 8-bit core). Its symbols are weak, so
@@ -7,9 +8,9 @@
 //! untouched); r18-r27, r30-r31 and r0 may be clobbered, r1 stays zero.
 
 // One section: memmove branches into memcpy, and a conditional branch reaches only 63 words.
-// memmove and memcpy copy two bytes per loop pass (6 cycles a byte instead of 8: the main loop
-// copies about 100 bytes per received frame, the buffer's shift and the frame's copies), after
-// one single byte when the length is odd.
+// memcpy (and memmove forwards, through it) copies the odd byte, then an odd pair, then four
+// bytes per loop pass; memmove backwards copies the odd byte, then two bytes per pass. The main
+// loop copies about 100 bytes per received frame (the buffer's shift and the frame's copies).
 core::arch::global_asm!(
     ".section .text.mem_routines,\"ax\",@progbits",
     ".global memmove",

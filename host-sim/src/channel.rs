@@ -81,15 +81,16 @@ pub struct Channel {
     start: Vec<f64>,
     on_air: Vec<bool>,
     order: Vec<u32>,
-    /// The pending transmitters' positions, packed in `pending` order (ARGoS contention
-    /// beyond the grid's cell: every pair tested once, contiguous loads).
+    /// ARGoS contention: the pending transmitters' positions, packed in grid order (banded:
+    /// a range within the cell, more than `BANDED_CONTENTION_FROM` pending) or in `pending` order (otherwise), so each
+    /// pair is tested once over contiguous loads.
     pending_xy: Vec<[f64; 2]>,
-    /// Per pending transmitter, the other pending ones within range (beyond the grid's cell).
+    /// Per entry of `pending_xy`, the other pending transmitters within range.
     contenders: Vec<u32>,
     /// Which robot each entry of `pending_xy` is.
     pending_ids: Vec<u32>,
-    /// `pending_xy[..row_end[g]]` lies in rows of cells 0..=g (a single entry, everything, beyond
-    /// the grid's cell).
+    /// `pending_xy[..row_end[g]]` lies in rows of cells 0..=g (banded); a single entry,
+    /// everything, otherwise.
     row_end: Vec<u32>,
     /// Whether each robot is pending (cleared after each step).
     is_pending: Vec<bool>,

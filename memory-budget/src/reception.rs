@@ -4,7 +4,7 @@
 //! before the next one can come (a frame lasts 34,977 cycles); the target is 10 % of that.
 //! What is timed: each run of the firmware's `Runtime::on_frame` (found by name in the ELF)
 //! for a quorum frame, from its first instruction to its `ret`: the CRC check, the distance
-//! estimate and the behaviour's reception (buffer placement, protocol and estimate update).
+//! estimate (probe-frames builds only) and the behaviour's reception (buffer placement, protocol and estimate update).
 //! Interrupts that land inside (the tick, the next frame's edges) are included; frames are
 //! spaced so that at most the tick can.
 

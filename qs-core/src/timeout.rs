@@ -186,27 +186,23 @@ pub fn sample_timeout_units<R: Rng + ?Sized>(mean: TimeoutMean, rng: &mut R) -> 
     }
     let e = neg_ln_uniform(rng.next_u32()).to_bits(); // Q16.16, below 2^21
     let m = mean.0.to_bits(); // Q24.8
-    let units = if m < 1 << 16 {
+    if m < 1 << 16 {
         // A mean below 256 units (the default builds'): with e = e0 + 2^16 e1, the rounded
         // product (e0 m + 2^16 e1 m + 2^23) >> 24 is ((e0 m >> 16) + e1 m + 2^7) >> 8, since
         // the low 16 bits of e0 m cannot carry past bit 16. Two 16-bit products and `u32`
         // sums (e1 m < 2^21) instead of the 64-bit product; the same bits.
         // e1 is at most 16 (e below 2^21): a byte.
+        // The sum is below 2^22, so the units are below 2^14: a `u16`.
         let (e0, e1, m) = (e as u16, (e >> 16) as u8, m as u16);
-        ((mul_u16(e0, m) >> 16) + mul_u8_u16(e1, m) + (1 << 7)) >> 8
+        (((mul_u16(e0, m) >> 16) + mul_u8_u16(e1, m) + (1 << 7)) >> 8) as u16
     } else {
         // The Q40.24 product, rounded to units: below 2^53, exact in u64.
         let units = (mul_u32(e, m) + (1 << 23)) >> 24;
         if units > u16::MAX as u64 {
-            u16::MAX as u32
+            u16::MAX
         } else {
-            units as u32
+            units as u16
         }
-    };
-    if units > u16::MAX as u32 {
-        u16::MAX
-    } else {
-        units as u16
     }
 }
 

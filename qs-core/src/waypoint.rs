@@ -378,12 +378,8 @@ impl<V: Variants> RandomWaypoint<V> {
             WalkStyle::Paper => d_mm,
             WalkStyle::Authors => d_mm / 10 * 10,
         };
-        let t = (mul_u32(d_mm as u32, self.k.give_up_q16) + 0x8000) >> 16;
-        if t > u32::MAX as u64 {
-            u32::MAX
-        } else {
-            t as u32
-        }
+        // d_mm < 2^16 and the factor < 2^32: the rounded product >> 16 is below 2^32.
+        ((mul_u32(d_mm as u32, self.k.give_up_q16) + 0x8000) >> 16) as u32
     }
 
     fn goal_vector(&self, pose: Pose) -> (i32, i32) {

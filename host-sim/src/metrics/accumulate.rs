@@ -80,9 +80,6 @@ pub struct RunAccumulator {
     /// of them, in a table small enough to stay in cache (`closed_hist` is 10 MB for the paper's grid);
     /// a full bin moves into `closed_hist`, and [`RunAccumulator::finish`] adds the rest.
     closed_short: Vec<u16>,
-    /// Same layout as `closed_hist`: episodes still open at the end, observed for d seconds.
-    /// Only `finish` fills it, so it is only allocated there (10 MB less held during a run).
-    censored_hist: Vec<u32>,
 }
 
 /// Error episodes of one (configuration, resilience pair) and one length, as a run file keeps them: only
@@ -171,7 +168,6 @@ impl RunAccumulator {
             pair_start,
             closed_hist: spare::EPISODE_HISTS.take(n_cfg * n_pairs * (duration + 1), true),
             closed_short: vec![0; n_cfg * n_pairs * SHORT],
-            censored_hist: Vec::new(),
         }
     }
 
@@ -274,10 +270,10 @@ impl RunAccumulator {
                 );
                 return false;
             }
-            if self.current_t != 0 {
-                for second in self.current_t..t {
-                    self.flush(second);
-                }
+            // From second 1 even when the first observation comes later: every second's
+            // counts must be written (the buffers may come recycled, holding another run's).
+            for second in self.current_t.max(1)..t {
+                self.flush(second);
             }
             self.current_t = t;
         }
@@ -477,21 +473,22 @@ impl RunAccumulator {
             }
         }
         let n_cfg = self.shape.configs.len();
-        self.censored_hist = vec![0; self.closed_hist.len()];
-        for robot in 0..self.n {
-            for config in 0..n_cfg {
+        // Same layout as `closed_hist`: episodes still open at the end, observed for d
+        // seconds. Made here only (10 MB not held during the run) and not kept after.
+        let mut censored_hist = vec![0u32; self.closed_hist.len()];
+        for config in 0..n_cfg {
+            for robot in 0..self.n {
                 for pair in 0..n_pairs {
                     let open = self.open_since[(config * self.n + robot) * n_pairs + pair];
                     if open != 0 {
                         let cell = config * n_pairs + pair;
-                        self.censored_hist[cell * stride + (end - open) as usize] += 1;
+                        censored_hist[cell * stride + (end - open) as usize] += 1;
                     }
                 }
             }
         }
-        let episodes = occupied_bins(&self.closed_hist, &self.censored_hist, stride);
+        let episodes = occupied_bins(&self.closed_hist, &censored_hist, stride);
         spare::EPISODE_HISTS.give(std::mem::take(&mut self.closed_hist));
-        // The censored histogram is not kept: kept, it would sit idle through the next run.
         let duration_s = self.shape.duration_s;
         RunResult {
             scenario: self.shape.scenario.clone(),
@@ -600,7 +597,9 @@ pub struct Aggregate {
     pub shape: ScenarioShape,
     /// Run indices merged, ascending.
     pub run_indices: Vec<u32>,
-    /// Same layout as [`RunResult::quorum_counts`], summed over runs.
+    /// Same layout as [`RunResult::quorum_counts`], summed over runs. While a merge adds run
+    /// files' coded changes into it, it holds summed changes until the merge integrates them
+    /// along time once (`runfile::integrate_changes`).
     pub quorum_sum: Vec<u32>,
     /// [run][cell]: each run's T_c per (config, G, tau), in run order.
     pub latency_by_run: Vec<Vec<u32>>,
@@ -814,12 +813,23 @@ mod tests {
             acc.finish()
         };
         for reached in [200, 150, 64, 1] {
-            let stale = RunResult {
-                quorum_counts: vec![u16::MAX; 21 * n_g * n_tau * 200],
-                ..run(1)
-            };
-            recycle(stale);
-            let r = run(reached);
+            // The spare pool is the process's: a test running alongside may take the stale
+            // buffer first, so try until this run got it, and fail if it never did.
+            let mut got_stale = None;
+            for _ in 0..100 {
+                let stale = RunResult {
+                    quorum_counts: vec![u16::MAX; 21 * n_g * n_tau * 200],
+                    ..run(1)
+                };
+                let stale_at = stale.quorum_counts.as_ptr();
+                recycle(stale);
+                let r = run(reached);
+                if r.quorum_counts.as_ptr() == stale_at {
+                    got_stale = Some(r);
+                    break;
+                }
+            }
+            let r = got_stale.expect("a run took the recycled stale buffer");
             for (i, &tau) in shape.tau_percents.iter().enumerate() {
                 for t in 1..=200u32 {
                     let want = if t <= reached {
