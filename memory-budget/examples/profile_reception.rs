@@ -68,8 +68,7 @@ fn main() {
         }
         let start = kb.cycle();
         let mut this: BTreeMap<String, u64> = BTreeMap::new();
-        let sp0 = kb.read_data(0x5D, 2);
-        let sp0 = u16::from(sp0[0]) | (u16::from(sp0[1]) << 8);
+        let sp0 = kb.stack_pointer();
         loop {
             let pc = kb.pc();
             let c = kb.cycle();
@@ -79,9 +78,7 @@ fn main() {
                 // Unnamed assembly (the mem routines): charge it to the caller whose call
                 // brought us here, read from the return address on the stack at entry.
                 if [memmove, memcpy, memset].contains(&Some(pc)) {
-                    let sp = kb.read_data(0x5D, 2);
-                    let sp = u16::from(sp[0]) | (u16::from(sp[1]) << 8);
-                    let ret = kb.read_data(sp + 1, 2);
+                    let ret = kb.read_data(kb.stack_pointer() + 1, 2);
                     let ret = ((u32::from(ret[0]) << 8) | u32::from(ret[1])) * 2;
                     let len = u16::from_le_bytes([kb.data_byte(20), kb.data_byte(21)]);
                     let which = if Some(pc) == memmove {
@@ -96,20 +93,13 @@ fn main() {
                 name = mem_caller.clone();
             }
             *this.entry(name).or_default() += kb.cycle() - c;
-            let sp = kb.read_data(0x5D, 2);
-            let sp = u16::from(sp[0]) | (u16::from(sp[1]) << 8);
             // returned from on_frame: SP above the entry SP and pc outside
-            if sp > sp0
+            if kb.stack_pointer() > sp0
                 && !(pc >= entry && pc < entry + size as u32)
                 && (kb.pc() < entry || kb.pc() >= entry + size as u32)
+                && !name_of(kb.pc()).contains("on_frame")
             {
-                let pcn = kb.pc();
-                if !(syms
-                    .iter()
-                    .any(|(a, s, _)| pcn >= *a && pcn < a + s && name_of(pcn).contains("on_frame")))
-                {
-                    break;
-                }
+                break;
             }
         }
         if kb.cycle() - start > worst {

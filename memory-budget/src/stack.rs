@@ -28,8 +28,6 @@ use crate::error::Error;
 /// Top of SRAM on the ATmega328P, where the stack starts.
 pub const RAMEND: u16 = 0x08FF;
 
-/// Data-space address of SPL (SPH follows).
-const SPL: u16 = 0x5D;
 /// The OHC's RUN message type.
 const RUN: u8 = 0x88;
 /// Cycles per millisecond at the Kilobot's 8 MHz.
@@ -386,7 +384,7 @@ impl StackWatch {
             }
             // The watermark is monotonic; the current SP is what this instruction left. Between
             // the writes of SP's two bytes it is neither the old nor the new value: no depth.
-            let now = u16::from(kb.data_byte(SPL)) | u16::from(kb.data_byte(SPL + 1)) << 8;
+            let now = kb.stack_pointer();
             if !kb.stack_pointer_settled() {
                 continue;
             }

@@ -11,12 +11,9 @@
 //! in order.
 
 use simavr_kilobot::waveform::ohc;
-use simavr_kilobot::{run_linked, EepromImage, Kilobot};
+use simavr_kilobot::{run_linked, EepromImage, Kilobot, TICK_CYCLES};
 use std::fmt::Write as _;
 use std::path::Path;
-
-/// Cycles per kilo-tick (Timer0: 256 counts of 1024 cycles).
-const TICK_CYCLES: u64 = 256 * 1024;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

@@ -21,6 +21,8 @@ pub use eeprom::EepromImage;
 
 /// Kilobot clock.
 pub const FREQUENCY_HZ: u32 = 8_000_000;
+/// Cycles in one kilo-tick (Timer0: 256 counts of 1024 cycles).
+pub const TICK_CYCLES: u64 = 256 * 1024;
 /// Comparator reference (AIN1) and pulse level (AIN0) in millivolts.
 pub const AIN1_REFERENCE_MV: u32 = 250;
 pub const AIN0_PULSE_MV: u32 = 500;
@@ -488,6 +490,13 @@ impl Kilobot {
     /// Reads data memory (SRAM 0x100.., or I/O registers below).
     pub fn read_data(&self, address: u16, len: usize) -> Vec<u8> {
         unsafe { std::slice::from_raw_parts((*self.avr).data.add(address as usize), len).to_vec() }
+    }
+
+    /// The stack pointer (SPL and SPH; see [`Kilobot::stack_pointer_settled`] for when it is
+    /// half written).
+    pub fn stack_pointer(&self) -> u16 {
+        u16::from(self.data_byte(SP_ADDR as u16))
+            | (u16::from(self.data_byte(SP_ADDR as u16 + 1)) << 8)
     }
 
     /// One data byte.

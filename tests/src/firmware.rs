@@ -7,8 +7,7 @@ use std::sync::{Mutex, OnceLock};
 use qs_core::abi::{self, Probe};
 use simavr_kilobot::{EepromImage, Kilobot};
 
-/// Cycles in one kilo-tick (Timer0: 256 counts of 1024 cycles).
-pub const TICK_CYCLES: u64 = 256 * 1024;
+pub use simavr_kilobot::TICK_CYCLES;
 
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

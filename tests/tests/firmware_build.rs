@@ -36,7 +36,7 @@ fn no_panic_path_is_linked() {
 
 /// The default image's flash bound: issue 12's 16 KiB. The build links only its own walk and
 /// transmit timing (`qs_core::Variants`) and estimates distances only in the probe-frames build
-/// (16,190 B when last measured: firmware-kilobot/README.md).
+/// (16,134 B when last measured: firmware-kilobot/README.md).
 const DEFAULT_IMAGE_TARGET: u64 = 16 * 1024;
 
 #[test]

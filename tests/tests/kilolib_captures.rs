@@ -157,7 +157,9 @@ fn the_firmwares_transmitter_equals_kilolibs_capture_cycle_for_cycle() {
 /// kilolib's receiver against our transmitter: `rx-decodes.csv` records what kilolib's
 /// `kl_rx.c` decoded, in simavr, from the `send-messages` build broadcasting the messages of
 /// `messages.txt` that kilolib hands to a program (types below 0x80; it acts on system messages
-/// itself). Every one arrived, in order, each byte and the CRC as sent.
+/// itself). Every one arrived, in order, each byte and the CRC as sent. This checks the recorded
+/// capture (CI has no kilolib to run); that today's transmitter still sends those frames is the
+/// `the_firmwares_transmitter_equals_kilolibs_capture_cycle_for_cycle`, so the two together hold our frames to kilolib's receiver.
 #[test]
 fn kilolibs_receiver_decoded_every_frame_of_ours_correctly() {
     let sent: Vec<[u8; 12]> = messages().into_iter().filter(|m| m[9] < 0x80).collect();
