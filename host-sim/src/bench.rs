@@ -120,6 +120,7 @@ pub fn run(
         let mut receptions = 0;
         let mut driven_mm = 0;
         let (mut late_rx, mut late_tx, mut late_s) = (0u64, 0u64, 0u64);
+        let mut work = crate::dynamics::SolverWork::default();
         for p in per_run {
             let (s, st) = p?;
             core_s += s;
@@ -128,6 +129,13 @@ pub fn run(
             late_rx += st.late_receptions;
             late_tx += st.late_frames_sent;
             late_s += st.late_robot_s;
+            work.steps += st.solver.steps;
+            work.active_robot_steps += st.solver.active_robot_steps;
+            work.contact_substeps += st.solver.contact_substeps;
+            work.islands += st.solver.islands;
+            work.iterations += st.solver.iterations;
+            work.drive_solves += st.solver.drive_solves;
+            work.contact_solves += st.solver.contact_solves;
         }
         let per_late = |v: u64| {
             if late_s == 0 {
@@ -154,6 +162,20 @@ pub fn run(
             per_late(late_rx),
             per_late(late_tx)
         );
+        if work.steps > 0 {
+            // The contact solver's own work, whatever its implementation: what an estimate of
+            // the fastest possible run starts from (host-sim/README.md, "Speed floor").
+            let per = |v: u64| v as f64 / robot_s;
+            println!(
+                "{name:>6}: contact solver per robot-s: {:.1} robot sub-steps within reach, {:.1} contact geometries, {:.1} islands, {:.1} drive solves, {:.1} contact solves ({:.2} iterations per island)",
+                per(work.active_robot_steps * u64::from(crate::dynamics::SUBSTEPS)),
+                per(work.contact_substeps),
+                per(work.islands),
+                per(work.drive_solves),
+                per(work.contact_solves),
+                work.iterations as f64 / work.islands.max(1) as f64
+            );
+        }
     }
     if what == Configurations::Single {
         return Ok(());

@@ -123,14 +123,28 @@ pub struct Dynamics {
     nodes: Vec<Node>,
     links: Vec<Link>,
     local_of: Vec<u32>,
-    /// Touching contacts, summed over sub-steps (a diagnostic).
-    pub contact_substeps: u64,
-    /// Solver iterations run, summed over sub-steps (a diagnostic).
-    pub solver_iterations: u64,
-    /// Control steps, and robots solved sub-step by sub-step summed over them (diagnostics).
+    /// How much solving the run has needed so far.
+    pub work: SolverWork,
+}
+
+/// The contact solver's workload, summed over a run: what any implementation of this model
+/// has to compute, whatever its speed (`host-sim bench` divides it by robot-seconds).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SolverWork {
+    /// Control steps.
     pub steps: u64,
-    /// See [`Dynamics::steps`].
+    /// Robots integrated sub-step by sub-step (within reach of something), summed over steps.
     pub active_robot_steps: u64,
+    /// Touching contacts whose geometry was computed, summed over sub-steps.
+    pub contact_substeps: u64,
+    /// Islands solved, summed over sub-steps.
+    pub islands: u64,
+    /// Solver iterations, summed over islands.
+    pub iterations: u64,
+    /// Drive (pivot and gear joint) solves: robots times iterations, summed over islands.
+    pub drive_solves: u64,
+    /// Contact solves: touching contacts times iterations, summed over islands.
+    pub contact_solves: u64,
 }
 
 /// The arena's walls as the solver needs them.
@@ -303,8 +317,8 @@ impl Dynamics {
             }
         }
         self.active_list.sort_unstable();
-        self.steps += 1;
-        self.active_robot_steps += self.active_list.len() as u64;
+        self.work.steps += 1;
+        self.work.active_robot_steps += self.active_list.len() as u64;
 
         // The control bodies' velocities for this step.
         let target = |i: usize| -> ([f64; 2], f64) {
@@ -359,7 +373,7 @@ impl Dynamics {
                         self.touching[c.j as usize] = true;
                     }
                     any = true;
-                    self.contact_substeps += 1;
+                    self.work.contact_substeps += 1;
                 }
             }
             // Robots touching nothing now: the closed form, as free robots.
@@ -527,6 +541,7 @@ impl Dynamics {
             b.v[1] -= b.j_lin[1] * caps.inv_m;
             b.w -= b.j_ang * caps.inv_i;
         }
+        let mut iterations = 0u64;
         for _ in 0..SOLVER_ITERATIONS {
             let mut changed = false;
             for l in self.links.iter_mut() {
@@ -535,11 +550,15 @@ impl Dynamics {
             for b in nodes.iter_mut() {
                 changed |= b.drive_iteration(caps);
             }
-            self.solver_iterations += 1;
+            iterations += 1;
             if !changed {
                 break;
             }
         }
+        self.work.islands += 1;
+        self.work.iterations += iterations;
+        self.work.drive_solves += iterations * nodes.len() as u64;
+        self.work.contact_solves += iterations * self.links.len() as u64;
         for (q, b) in robots.zip(self.nodes.iter()) {
             let i = self.island_robots[q] as usize;
             self.v[i] = b.v;

@@ -94,6 +94,8 @@ pub struct RunStats {
     pub late_frames_sent: u64,
     /// Robot-seconds from [`CALIBRATION_FROM_S`] on.
     pub late_robot_s: u64,
+    /// The contact solver's workload (dynamics contacts; zero otherwise).
+    pub solver: crate::dynamics::SolverWork,
 }
 
 /// Start of the window the calibration rates are measured in (the authors measured
@@ -486,5 +488,6 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
     stats.late_robot_s = n as u64 * (f.duration_s as u64).saturating_sub(CALIBRATION_FROM_S);
     stats.driven_mm = (world.driven_m * 1000.0) as u64;
     stats.pushes = world.pushes;
+    stats.solver = world.solver_work();
     Ok((acc.finish(), stats))
 }

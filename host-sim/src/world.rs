@@ -20,7 +20,7 @@
 
 use qs_core::RobotRng;
 
-use crate::dynamics::{Body, Command, Dynamics, Walls};
+use crate::dynamics::{Body, Command, Dynamics, SolverWork, Walls};
 use crate::grid::Grid;
 use crate::seeds::unit_f64;
 
@@ -484,19 +484,12 @@ impl World {
         for h in self.heading.iter_mut() {
             *h = wrap_heading(*h);
         }
-        self.pushes = self.dynamics.contact_substeps;
+        self.pushes = self.dynamics.work.contact_substeps;
     }
 
-    /// The contact solver's counters: control steps, robots solved sub-step by sub-step,
-    /// touching contacts and solver iterations, each summed over sub-steps.
-    pub fn contact_counters(&self) -> (u64, u64, u64, u64) {
-        let d = &self.dynamics;
-        (
-            d.steps,
-            d.active_robot_steps,
-            d.contact_substeps,
-            d.solver_iterations,
-        )
+    /// The contact solver's workload so far (zero under the kinematic contact models).
+    pub fn solver_work(&self) -> SolverWork {
+        self.dynamics.work
     }
 
     /// Robot `i`'s velocity (m/s) and turn rate (rad/s) under dynamics contacts.

@@ -219,9 +219,12 @@ fn a_crowd_stays_inside_and_apart() {
     }
     assert!(into_wall < 5e-4, "{} mm into a wall", into_wall * 1000.0);
     assert!(worst < 5e-4, "worst overlap {} mm", worst * 1000.0);
-    let (steps, active, touching, iterations) = w.contact_counters();
-    assert_eq!(steps, 600);
-    assert!(active > 0 && touching > 0 && iterations > 0);
+    let work = w.solver_work();
+    assert_eq!(work.steps, 600);
+    assert!(work.active_robot_steps > 0 && work.contact_substeps > 0);
+    // Every island runs at least one iteration and at most ten, each over its robots' drives.
+    assert!(work.islands <= work.iterations && work.iterations <= 10 * work.islands);
+    assert!(work.drive_solves >= work.iterations && work.contact_solves >= work.iterations);
 }
 
 #[test]
