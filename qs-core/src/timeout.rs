@@ -102,13 +102,46 @@ const _: () = assert!(LN_2_Q16 < 1 << 16);
 /// -ln(U) for U = (m + 1/2) / 2^24, where m is the top 24 bits of a random word.
 ///
 /// log2 by repeated squaring of the mantissa (16 fractional bits), then times ln 2.
-/// Range: [~2^-25, 16.64]; error below 2^-14.
-///
-/// The mantissa stays in [2^15, 2^16), so each squaring is three byte products (the
-/// ATmega328P's `mul`, `square_parts`) and the product by ln 2 is 16-bit partial products:
-/// about 1,400 cycles on the robot instead of 4,950 with 32- and 64-bit multiplies, and the
-/// same bits for every input (a test compares all 2^24 of them with the 32-bit formulation).
+/// Range: [~2^-25, 16.64]; error below 2^-14. On the robot this is
+/// [`neg_ln_uniform_bytewise`]; elsewhere the same squarings as whole `u32` products, without
+/// a branch (the simulator draws one for every AN_t family of every reception, and the byte
+/// version's data-dependent branch mispredicted half the time). Both give the same bits for
+/// every input (a test compares all 2^24 of them with the reference formulation).
+#[cfg(target_arch = "avr")]
 pub fn neg_ln_uniform(word: u32) -> U16F16 {
+    neg_ln_uniform_bytewise(word)
+}
+
+/// [`neg_ln_uniform`] off the AVR: one `u32` square a fraction bit, its top bit both the bit
+/// and the shift that renormalises the mantissa.
+#[cfg(not(target_arch = "avr"))]
+#[inline]
+pub fn neg_ln_uniform(word: u32) -> U16F16 {
+    let x: u32 = ((word >> 8) << 1) | 1;
+    // log2(x) = n + log2(y), y = x / 2^n in [1, 2), in Q1.15.
+    let n = 31 - x.leading_zeros(); // 0..=24
+    let mut y = (x << (24 - n)) >> 9;
+    let mut frac = 0u32;
+    for _ in 0..16 {
+        // y^2 in Q2.30, below 2^32: at or above 2 (bit 31) it is halved, and that halving
+        // is the next bit of the logarithm.
+        let square = y * y;
+        let top = square >> 31;
+        y = square >> (15 + top);
+        frac = (frac << 1) | top;
+    }
+    // -log2(U) = 25 - log2(x), in Q16.16 (below 2^21); times ln 2, truncated as `fixed`
+    // multiplies (below 2^21 again: no saturation).
+    let neg_log2_u = (25u32 << 16) - ((n << 16) | frac);
+    U16F16::from_bits(((u64::from(neg_log2_u) * u64::from(LN_2_Q16)) >> 16) as u32)
+}
+
+/// [`neg_ln_uniform`] as the robot computes it. The mantissa stays in [2^15, 2^16), so each
+/// squaring is three byte products (the ATmega328P's `mul`, `square_parts`) and the product
+/// by ln 2 is 16-bit partial products: about 1,400 cycles on the robot instead of 4,950 with
+/// 32- and 64-bit multiplies.
+#[cfg_attr(target_arch = "avr", inline(always))]
+pub fn neg_ln_uniform_bytewise(word: u32) -> U16F16 {
     // U in (0, 1): numerator x = 2m + 1 over 2^25, so U is never 0 or 1.
     let x: u32 = ((word >> 8) << 1) | 1;
     // log2(x) = n + log2(y), y = x / 2^n in [1, 2): x shifted up until its top bit is bit 24
@@ -263,15 +296,17 @@ mod tests {
     }
 
     /// Every one of the 2^24 inputs (the low 8 bits of the word are ignored) gives the
-    /// reference's bits.
+    /// reference's bits, in the host's formulation and in the robot's.
     #[test]
     fn neg_ln_equals_the_reference_everywhere() {
         for m in 0..1u32 << 24 {
             let word = (m << 8) | (m & 0xFF);
+            let reference = neg_ln_reference(word);
+            assert_eq!(neg_ln_uniform(word), reference, "word {word:#x}");
             assert_eq!(
-                neg_ln_uniform(word),
-                neg_ln_reference(word),
-                "word {word:#x}"
+                neg_ln_uniform_bytewise(word),
+                reference,
+                "bytewise, word {word:#x}"
             );
         }
     }

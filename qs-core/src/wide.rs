@@ -6,8 +6,10 @@
 //! `u64` product's bits (tests below check it against `u64` arithmetic), so AVR and host still
 //! agree.
 
-/// `a * b`, exact. One copy (not inlined): each inlined copy costs about 100 bytes of flash.
-#[inline(never)]
+/// `a * b`, exact. One copy on the robot (not inlined): each inlined copy costs about 100 bytes
+/// of flash. Elsewhere inlined, where the simulator calls it for every timeout drawn.
+#[cfg_attr(target_arch = "avr", inline(never))]
+#[cfg_attr(not(target_arch = "avr"), inline)]
 pub const fn mul_u32(a: u32, b: u32) -> u64 {
     let (a0, a1) = ((a & 0xFFFF) as u16, (a >> 16) as u16);
     let (b0, b1) = ((b & 0xFFFF) as u16, (b >> 16) as u16);
@@ -25,8 +27,9 @@ pub const fn mul_u32(a: u32, b: u32) -> u64 {
 }
 
 /// `a * b` from four byte products: the AVR's `mul` instruction, where a `u32` product of
-/// the same values would call `__mulsi3` (32 x 32 bits). One copy, for flash.
-#[inline(never)]
+/// the same values would call `__mulsi3` (32 x 32 bits). One copy on the robot, for flash.
+#[cfg_attr(target_arch = "avr", inline(never))]
+#[cfg_attr(not(target_arch = "avr"), inline)]
 pub const fn mul_u16(a: u16, b: u16) -> u32 {
     let (a0, a1) = (a & 0xFF, a >> 8);
     let (b0, b1) = (b & 0xFF, b >> 8);
