@@ -62,7 +62,7 @@ pub struct RunAccumulator {
     /// [(config * n + robot) * pairs.len() + pair]: second the open error episode began; 0 = none
     /// open. Configuration-major, as the changes are applied: one configuration's episode
     /// tables (`open_since`, `closed_short`) stay in cache while its robots are applied.
-    open_since: Vec<u32>,
+    open_since: OpenSince,
     /// [(config * n + robot) * n_g + g]: the (bin | ready << 7) in force (applied); NO_INPUT before
     /// the first.
     last_input: Vec<u8>,
@@ -77,9 +77,10 @@ pub struct RunAccumulator {
     /// those counted in `closed_short` yet.
     closed_hist: Vec<u32>,
     /// [(config * pairs.len() + pair) * SHORT + d - 1]: finished episodes of d = 1..=SHORT seconds, most
-    /// of them, in a table small enough to stay in cache (`closed_hist` is 10 MB for the paper's grid);
-    /// a full bin moves into `closed_hist`, and [`RunAccumulator::finish`] adds the rest.
-    closed_short: Vec<u16>,
+    /// of them, in a table small enough to stay in cache (`closed_hist` is 10 MB for the paper's grid,
+    /// this 360 KB); a full bin (255) moves into `closed_hist`, and [`RunAccumulator::finish`] adds the
+    /// rest.
+    closed_short: Vec<u8>,
 }
 
 /// Error episodes of one (configuration, resilience pair) and one length, as a run file keeps them: only
@@ -160,7 +161,7 @@ impl RunAccumulator {
                 .map(|&lo| usize::from(lo))
                 .filter(|&lo| shape.tau_percents.iter().copied().eq(lo as u8..=100)),
             diversity_sum: vec![0; n_cfg * duration],
-            open_since: vec![0; n_cfg * n_pairs * n],
+            open_since: OpenSince::new(n_cfg * n_pairs * n, shape.duration_s),
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
             next_input: vec![NO_INPUT; n_cfg * n * n_g],
             error_masks: error_masks(&pairs, &pair_start),
@@ -309,15 +310,14 @@ impl RunAccumulator {
             while opens != 0 {
                 let i = opens.trailing_zeros() as usize;
                 opens &= opens - 1;
-                self.open_since[base + first + i] = t;
+                self.open_since.set(base + first + i, t);
             }
             let mut closes = was & !now;
             while closes != 0 {
                 let i = closes.trailing_zeros() as usize;
                 closes &= closes - 1;
-                let open = &mut self.open_since[base + first + i];
-                let length = t - *open;
-                *open = 0;
+                let length = t - self.open_since.get(base + first + i);
+                self.open_since.set(base + first + i, 0);
                 self.close_episode(config * self.pairs.len() + first + i, length);
             }
             return;
@@ -329,14 +329,13 @@ impl RunAccumulator {
             let pair = &self.pairs[first + i];
             let detects = max_percent.is_some_and(|m| pair.tau_pct <= m);
             let wrong = buffer_ready && detects == pair.error_is_detection();
-            let open = &mut self.open_since[base + first + i];
-            if wrong != (*open != 0) {
+            let open = self.open_since.get(base + first + i);
+            if wrong != (open != 0) {
                 if wrong {
-                    *open = t;
+                    self.open_since.set(base + first + i, t);
                 } else {
-                    let length = t - *open;
-                    *open = 0;
-                    self.close_episode(config * self.pairs.len() + first + i, length);
+                    self.open_since.set(base + first + i, 0);
+                    self.close_episode(config * self.pairs.len() + first + i, t - open);
                 }
             }
         }
@@ -349,8 +348,8 @@ impl RunAccumulator {
         let stride = self.duration + 1;
         if (1..=SHORT).contains(&length) {
             let short = &mut self.closed_short[cell * SHORT + length - 1];
-            if *short == u16::MAX {
-                self.closed_hist[cell * stride + length] += u32::from(u16::MAX);
+            if *short == u8::MAX {
+                self.closed_hist[cell * stride + length] += u32::from(u8::MAX);
                 *short = 0;
             }
             *short += 1;
@@ -479,7 +478,9 @@ impl RunAccumulator {
         for config in 0..n_cfg {
             for robot in 0..self.n {
                 for pair in 0..n_pairs {
-                    let open = self.open_since[(config * self.n + robot) * n_pairs + pair];
+                    let open = self
+                        .open_since
+                        .get((config * self.n + robot) * n_pairs + pair);
                     if open != 0 {
                         let cell = config * n_pairs + pair;
                         censored_hist[cell * stride + (end - open) as usize] += 1;
@@ -506,6 +507,42 @@ impl RunAccumulator {
                 .collect(),
             diversity_sum: self.diversity_sum,
             episodes,
+        }
+    }
+}
+
+/// [`RunAccumulator::open_since`] in the narrowest width that holds every second of the run:
+/// `u16` up to 65,535 s (the paper's 900 s), which halves the table that most episode updates
+/// miss the cache in (1.1 MB for the paper's HD100 grid); `u32` for longer runs.
+enum OpenSince {
+    Narrow(Vec<u16>),
+    Wide(Vec<u32>),
+}
+
+impl OpenSince {
+    /// `len` seconds, all 0 (no episode open), narrow if every second up to `duration_s` fits.
+    fn new(len: usize, duration_s: u32) -> Self {
+        if u16::try_from(duration_s).is_ok() {
+            OpenSince::Narrow(vec![0; len])
+        } else {
+            OpenSince::Wide(vec![0; len])
+        }
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> u32 {
+        match self {
+            OpenSince::Narrow(v) => u32::from(v[i]),
+            OpenSince::Wide(v) => v[i],
+        }
+    }
+
+    /// Sets entry `i` to second `t` (at most the duration the table was made for).
+    #[inline]
+    fn set(&mut self, i: usize, t: u32) {
+        match self {
+            OpenSince::Narrow(v) => v[i] = t as u16,
+            OpenSince::Wide(v) => v[i] = t,
         }
     }
 }
@@ -848,7 +885,41 @@ mod tests {
         }
     }
 
-    /// The per-G error masks give the same episodes as checking every pair of the G.
+    /// Hundreds of episodes of one length in one cell (more than a short bin holds) are all
+    /// counted: one robot in and out of error every second for 1,200 s.
+    #[test]
+    fn short_bins_overflow_into_the_histogram() {
+        let shape = ScenarioShape::paper("hd25", 25, 1200);
+        let n_g = shape.g_percents.len();
+        let mut acc = RunAccumulator::new(&shape, 0);
+        assert!(matches!(acc.open_since, OpenSince::Narrow(_)));
+        for t in 1..=1200u32 {
+            for robot in 0..25u16 {
+                for config in 0..shape.configs.len() {
+                    // Robot 0 of configuration 0 swings between 0 % and 100 %: under every
+                    // pair, one of the two is the error.
+                    let m = if robot == 0 && config == 0 && t % 2 == 0 {
+                        100
+                    } else {
+                        0
+                    };
+                    acc.observe_robot(t, robot, config, &vec![Some(m); n_g], true);
+                }
+            }
+        }
+        let r = acc.finish();
+        let pairs = resilience::pairs(&shape);
+        for (p, _) in pairs.iter().enumerate() {
+            let one_second = |b: &&EpisodeBin| b.cell as usize == p && b.length_s == 1;
+            let bin = r.episodes.iter().find(one_second).expect("episodes of 1 s");
+            // 600 episodes: 600 closed, or 599 closed and the last one censored.
+            assert_eq!(bin.closed + bin.censored, 600, "pair {p}");
+            assert!(bin.closed >= 599, "pair {p}");
+        }
+    }
+
+    /// The per-G error masks give the same episodes as checking every pair of the G, and the
+    /// narrow episode starts the same as the wide ones.
     #[test]
     fn error_masks_change_no_episode() {
         let shape = ScenarioShape::paper("hd25", 25, 60);
@@ -856,6 +927,10 @@ mod tests {
         let mut plain = RunAccumulator::new(&shape, 0);
         assert!(!fast.error_masks.is_empty());
         plain.error_masks.clear();
+        let OpenSince::Narrow(narrow) = &plain.open_since else {
+            panic!("a 60 s run keeps its episode starts narrow");
+        };
+        plain.open_since = OpenSince::Wide(vec![0; narrow.len()]);
         // A fixed xorshift stream of inputs that stay put for a while, as buffers do.
         let mut x: u32 = 0x9e37_79b9;
         let mut next = || {
