@@ -105,8 +105,8 @@ const _: () = assert!(LN_2_Q16 < 1 << 16);
 /// Range: [~2^-25, 16.64]; error below 2^-14. On the robot this is
 /// [`neg_ln_uniform_bytewise`]; elsewhere the same squarings as whole `u32` products, without
 /// a branch (the simulator draws one for every AN_t family of every reception, and the byte
-/// version's data-dependent branch mispredicted half the time). Both give the same bits for
-/// every input (a test compares all 2^24 of them with the reference formulation).
+/// version branches on the data at each of its 16 steps). Both give the same bits for every
+/// input (a test compares all 2^24 of them with the reference formulation).
 #[cfg(target_arch = "avr")]
 pub fn neg_ln_uniform(word: u32) -> U16F16 {
     neg_ln_uniform_bytewise(word)
