@@ -335,14 +335,18 @@ impl Dynamics {
                 continue;
             }
             let (vc, wc) = target(i);
-            let mut a = heading[i];
+            let (mut xi, mut yi, mut a) = (x[i], y[i], heading[i]);
+            let (mut v, mut w) = (self.v[i], self.w[i]);
+            let mut j = (self.j_lin[i], self.j_ang[i]);
             for _ in 0..SUBSTEPS {
-                x[i] += self.v[i][0] * h;
-                y[i] += self.v[i][1] * h;
-                a += self.w[i] * h;
-                self.drive_alone(i, vc, wc, caps);
+                xi += v[0] * h;
+                yi += v[1] * h;
+                a += w * h;
+                j = drive_alone(&mut v, &mut w, vc, wc, caps);
             }
-            heading[i] = a;
+            (x[i], y[i], heading[i]) = (xi, yi, a);
+            (self.v[i], self.w[i]) = (v, w);
+            (self.j_lin[i], self.j_ang[i]) = j;
         }
         if self.active_list.is_empty() {
             return;
@@ -381,7 +385,8 @@ impl Dynamics {
                 let i = self.active_list[a] as usize;
                 if !self.touching[i] {
                     let (vc, wc) = target(i);
-                    self.drive_alone(i, vc, wc, caps);
+                    (self.j_lin[i], self.j_ang[i]) =
+                        drive_alone(&mut self.v[i], &mut self.w[i], vc, wc, caps);
                 }
             }
             if !any {
@@ -572,30 +577,40 @@ impl Dynamics {
             c.jt = l.jt;
         }
     }
+}
 
-    /// A robot touching nothing: its drive's sub-step solve in closed form. Warm start and
-    /// iterations add up to one clamped impulse toward the target; within the cap it reaches
-    /// the target exactly (v - m (v - vc) / m, as the algebra says).
-    #[inline]
-    fn drive_alone(&mut self, i: usize, vc: [f64; 2], wc: f64, caps: Caps) {
-        let v = self.v[i];
-        let want = [MASS * (v[0] - vc[0]), MASS * (v[1] - vc[1])];
-        let jl = clamp_len(want, caps.lin);
-        self.v[i] = if jl == want {
-            vc
-        } else {
-            [v[0] - jl[0] * caps.inv_m, v[1] - jl[1] * caps.inv_m]
-        };
-        let want = caps.moment * (self.w[i] - wc);
-        let ja = want.clamp(-caps.ang, caps.ang);
-        self.w[i] = if ja == want {
-            wc
-        } else {
-            self.w[i] - ja * caps.inv_i
-        };
-        self.j_lin[i] = jl;
-        self.j_ang[i] = ja;
+/// A robot touching nothing: its drive's sub-step solve in closed form, on its velocity `v`
+/// and turn rate `w`; returns the drive impulses (pivot, gear). Warm start and iterations add
+/// up to one clamped impulse toward the target; within the cap it reaches the target exactly
+/// (v - m (v - vc) / m, as the algebra says).
+#[inline]
+fn drive_alone(
+    v: &mut [f64; 2],
+    w: &mut f64,
+    vc: [f64; 2],
+    wc: f64,
+    caps: Caps,
+) -> ([f64; 2], f64) {
+    let d = [v[0] - vc[0], v[1] - vc[1]];
+    let dw = *w - wc;
+    // At the target already (the common case after the first sub-step): every impulse below is
+    // m x +0 = +0, within the caps, so the robot takes the target's bits.
+    if (d[0].to_bits() | d[1].to_bits() | dw.to_bits()) == 0 {
+        *v = vc;
+        *w = wc;
+        return ([0.0, 0.0], 0.0);
     }
+    let want = [MASS * d[0], MASS * d[1]];
+    let jl = clamp_len(want, caps.lin);
+    *v = if jl == want {
+        vc
+    } else {
+        [v[0] - jl[0] * caps.inv_m, v[1] - jl[1] * caps.inv_m]
+    };
+    let want = caps.moment * dw;
+    let ja = want.clamp(-caps.ang, caps.ang);
+    *w = if ja == want { wc } else { *w - ja * caps.inv_i };
+    (jl, ja)
 }
 
 /// A robot of the island being solved: its velocity, drive impulses and drive target.
