@@ -490,7 +490,16 @@ impl Dynamics {
         for k in 0..islands as usize {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
             let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
-            self.solve_island(robots, contacts, target, caps);
+            if robots.len() == 2 && contacts.len() == 1 {
+                self.solve_pair(
+                    robots.start,
+                    self.island_contacts[contacts.start] as usize,
+                    target,
+                    caps,
+                );
+            } else {
+                self.solve_island(robots, contacts, target, caps);
+            }
         }
     }
 
@@ -536,15 +545,10 @@ impl Dynamics {
         let nodes = &mut self.nodes[..];
         // Warm start: the previous sub-step's contact impulses, then the drives'.
         for l in self.links.iter() {
-            let n = l.at.n;
-            let t = [-n[1], n[0]];
-            let jv = [n[0] * l.jn + t[0] * l.jt, n[1] * l.jn + t[1] * l.jt];
-            l.apply(nodes, jv, caps);
+            l.apply(nodes, l.warm_impulse(), caps);
         }
         for b in nodes.iter_mut() {
-            b.v[0] -= b.j_lin[0] * caps.inv_m;
-            b.v[1] -= b.j_lin[1] * caps.inv_m;
-            b.w -= b.j_ang * caps.inv_i;
+            b.warm_start(caps);
         }
         let mut iterations = 0u64;
         for _ in 0..SOLVER_ITERATIONS {
@@ -577,6 +581,71 @@ impl Dynamics {
             c.jt = l.jt;
         }
     }
+
+    /// An island of two robots and the one contact between them (two thirds of all islands):
+    /// the arithmetic of [`Dynamics::solve_island`] in the same order, on locals the optimiser
+    /// keeps in registers, with no index to check. `q` is the island's first robot in
+    /// `island_robots`, `k` its contact in `contacts`.
+    fn solve_pair(
+        &mut self,
+        q: usize,
+        k: usize,
+        target: &impl Fn(usize) -> ([f64; 2], f64),
+        caps: Caps,
+    ) {
+        let (i, j) = (
+            self.island_robots[q] as usize,
+            self.island_robots[q + 1] as usize,
+        );
+        let node = |i: usize| {
+            let (vc, wc) = target(i);
+            Node {
+                v: self.v[i],
+                w: self.w[i],
+                j_lin: self.j_lin[i],
+                j_ang: self.j_ang[i],
+                vc,
+                wc,
+            }
+        };
+        let (mut a, mut b) = (node(i), node(j));
+        let c = &self.contacts[k];
+        // The contact's `i` is the island's lower robot: its `a`.
+        debug_assert!(c.i as usize == i && c.j as usize == j);
+        let mut l = Link {
+            a: 0,
+            b: 1,
+            jn: c.jn,
+            jt: c.jt,
+            at: c.at,
+        };
+        l.apply_between(&mut a, Some(&mut b), l.warm_impulse(), caps);
+        a.warm_start(caps);
+        b.warm_start(caps);
+        let mut iterations = 0u64;
+        for _ in 0..SOLVER_ITERATIONS {
+            let mut changed = l.solve_between(&mut a, Some(&mut b), caps);
+            changed |= a.drive_iteration(caps);
+            changed |= b.drive_iteration(caps);
+            iterations += 1;
+            if !changed {
+                break;
+            }
+        }
+        self.work.islands += 1;
+        self.work.iterations += iterations;
+        self.work.drive_solves += iterations * 2;
+        self.work.contact_solves += iterations;
+        for (i, n) in [(i, a), (j, b)] {
+            self.v[i] = n.v;
+            self.w[i] = n.w;
+            self.j_lin[i] = n.j_lin;
+            self.j_ang[i] = n.j_ang;
+        }
+        let c = &mut self.contacts[k];
+        c.jn = l.jn;
+        c.jt = l.jt;
+    }
 }
 
 /// A robot touching nothing: its drive's sub-step solve in closed form, on its velocity `v`
@@ -608,7 +677,7 @@ fn drive_alone(
         [v[0] - jl[0] * caps.inv_m, v[1] - jl[1] * caps.inv_m]
     };
     let want = caps.moment * dw;
-    let ja = want.clamp(-caps.ang, caps.ang);
+    let ja = clamp_within(want, caps.ang);
     *w = if ja == want { wc } else { *w - ja * caps.inv_i };
     (jl, ja)
 }
@@ -638,6 +707,14 @@ struct Link {
 const NO_NODE: u32 = u32::MAX;
 
 impl Node {
+    /// The warm start of the robot's drive: the previous sub-step's impulses, applied again.
+    #[inline]
+    fn warm_start(&mut self, caps: Caps) {
+        self.v[0] -= self.j_lin[0] * caps.inv_m;
+        self.v[1] -= self.j_lin[1] * caps.inv_m;
+        self.w -= self.j_ang * caps.inv_i;
+    }
+
     /// One solver iteration of the robot's pivot and gear joints (Chipmunk's accumulated,
     /// clamped impulses). Returns whether either impulse changed.
     #[inline]
@@ -655,7 +732,7 @@ impl Node {
         self.v[1] -= (acc[1] - old[1]) * caps.inv_m;
         self.j_lin = acc;
         let old_ang = self.j_ang;
-        let acc_ang = (old_ang + caps.moment * (self.w - self.wc)).clamp(-caps.ang, caps.ang);
+        let acc_ang = clamp_within(old_ang + caps.moment * (self.w - self.wc), caps.ang);
         self.w -= (acc_ang - old_ang) * caps.inv_i;
         self.j_ang = acc_ang;
         acc_ang != old_ang || acc != old
@@ -663,15 +740,48 @@ impl Node {
 }
 
 impl Link {
-    /// One solver iteration of this contact: inelastic normal impulse, then Coulomb friction
-    /// bounded by the accumulated normal impulse, both from the same relative velocity
-    /// (Chipmunk 6's order). Returns whether either impulse changed.
+    /// The accumulated impulses as a vector: the warm start's impulse.
+    #[inline]
+    fn warm_impulse(&self) -> [f64; 2] {
+        let n = self.at.n;
+        let t = [-n[1], n[0]];
+        [
+            n[0] * self.jn + t[0] * self.jt,
+            n[1] * self.jn + t[1] * self.jt,
+        ]
+    }
+
+    /// [`Link::solve_between`] on the island's nodes `a` and `b`.
     #[inline]
     fn solve(&mut self, nodes: &mut [Node], caps: Caps) -> bool {
-        let (vi, wi) = (nodes[self.a as usize].v, nodes[self.a as usize].w);
+        if self.b == NO_NODE {
+            self.solve_between(&mut nodes[self.a as usize], None, caps)
+        } else {
+            let (a, b) = two_nodes(nodes, self.a, self.b);
+            self.solve_between(a, Some(b), caps)
+        }
+    }
+
+    /// [`Link::apply_between`] on the island's nodes `a` and `b`.
+    #[inline]
+    fn apply(&self, nodes: &mut [Node], jv: [f64; 2], caps: Caps) {
+        if self.b == NO_NODE {
+            self.apply_between(&mut nodes[self.a as usize], None, jv, caps);
+        } else {
+            let (a, b) = two_nodes(nodes, self.a, self.b);
+            self.apply_between(a, Some(b), jv, caps);
+        }
+    }
+
+    /// One solver iteration of this contact between robot `a` and robot `b` (`None`: a
+    /// wall): inelastic normal impulse, then Coulomb friction bounded by the accumulated
+    /// normal impulse, both from the same relative velocity (Chipmunk 6's order). Returns
+    /// whether either impulse changed.
+    #[inline(always)]
+    fn solve_between(&mut self, a: &mut Node, b: Option<&mut Node>, caps: Caps) -> bool {
+        let (vi, wi) = (a.v, a.w);
         let mut vr = [-(vi[0] - wi * self.at.r1[1]), -(vi[1] + wi * self.at.r1[0])];
-        if self.b != NO_NODE {
-            let o = &nodes[self.b as usize];
+        if let Some(o) = &b {
             vr[0] += o.v[0] - o.w * self.at.r2[1];
             vr[1] += o.v[1] + o.w * self.at.r2[0];
         }
@@ -683,27 +793,33 @@ impl Link {
         self.jn = (jn_old - vrn * self.at.n_mass).max(0.0);
         let jt_max = self.at.friction * self.jn;
         let jt_old = self.jt;
-        self.jt = (jt_old - vrt * self.at.t_mass).clamp(-jt_max, jt_max);
+        self.jt = clamp_within(jt_old - vrt * self.at.t_mass, jt_max);
         let (djn, djt) = (self.jn - jn_old, self.jt - jt_old);
         let jv = [n[0] * djn + t[0] * djt, n[1] * djn + t[1] * djt];
-        self.apply(nodes, jv, caps);
+        self.apply_between(a, b, jv, caps);
         djn != 0.0 || djt != 0.0
     }
 
-    /// Applies impulse `jv`: -jv to node `a`, +jv to node `b` (walls are fixed).
-    #[inline]
-    fn apply(&self, nodes: &mut [Node], jv: [f64; 2], caps: Caps) {
-        let a = &mut nodes[self.a as usize];
+    /// Applies impulse `jv`: -jv to robot `a`, +jv to robot `b` (`None`: walls are fixed).
+    #[inline(always)]
+    fn apply_between(&self, a: &mut Node, b: Option<&mut Node>, jv: [f64; 2], caps: Caps) {
         a.v[0] -= jv[0] * caps.inv_m;
         a.v[1] -= jv[1] * caps.inv_m;
         a.w -= cross(self.at.r1, jv) * caps.inv_i;
-        if self.b != NO_NODE {
-            let b = &mut nodes[self.b as usize];
+        if let Some(b) = b {
             b.v[0] += jv[0] * caps.inv_m;
             b.v[1] += jv[1] * caps.inv_m;
             b.w += cross(self.at.r2, jv) * caps.inv_i;
         }
     }
+}
+
+/// Nodes `a` and `b` of an island, both mutable: a link's `a` is always below its `b` (the
+/// contact's `i` below its `j`, and the island's robots keep the global order).
+#[inline]
+fn two_nodes(nodes: &mut [Node], a: u32, b: u32) -> (&mut Node, &mut Node) {
+    let (low, high) = nodes.split_at_mut(b as usize);
+    (&mut low[a as usize], &mut high[0])
 }
 
 /// A sub-step's constants.
@@ -796,16 +912,29 @@ impl Contact {
     }
 }
 
-/// `v` scaled down to length `cap` if longer (Chipmunk's `cpvclamp`).
+/// `v` scaled down to length `cap` if longer (Chipmunk's `cpvclamp`). Within the cap the
+/// scale is 1.0, and `x * 1.0` is `x`: the same bits as returning `v`, with one select of a
+/// scalar instead of two of the components.
 #[inline]
 fn clamp_len(v: [f64; 2], cap: f64) -> [f64; 2] {
     let l2 = v[0] * v[0] + v[1] * v[1];
-    if l2 > cap * cap {
-        let s = cap / l2.sqrt();
-        [v[0] * s, v[1] * s]
-    } else {
-        v
+    let s = if l2 > cap * cap { cap / l2.sqrt() } else { 1.0 };
+    [v[0] * s, v[1] * s]
+}
+
+/// `x.clamp(-cap, cap)`, the same comparisons in the same order, without `f64::clamp`'s check
+/// that its bounds are ordered, which the solver's loops would repeat: every `cap` here is a
+/// drive cap or a friction coefficient times a normal impulse clamped to be non-negative.
+#[inline]
+fn clamp_within(x: f64, cap: f64) -> f64 {
+    let mut x = x;
+    if x < -cap {
+        x = -cap;
     }
+    if x > cap {
+        x = cap;
+    }
+    x
 }
 
 #[cfg(test)]
