@@ -79,9 +79,12 @@ struct Contact {
 struct ContactPoint {
     /// Unit normal from body `i` toward the other.
     n: [f64; 2],
-    /// The contact point relative to each reference point.
-    r1: [f64; 2],
-    r2: [f64; 2],
+    /// The contact point relative to each reference point, turned a quarter turn
+    /// counter-clockwise, (-r_y, r_x): a turn rate times it is the point's velocity, and its
+    /// dot product with an impulse is the impulse's moment, with the same bits as the cross
+    /// product (`a - b` is `a + (-b)` and `x (-y)` is `-(x y)` in IEEE arithmetic).
+    r1_perp: [f64; 2],
+    r2_perp: [f64; 2],
     /// Effective masses along the normal and the tangent.
     n_mass: f64,
     t_mass: f64,
@@ -780,10 +783,11 @@ impl Link {
     #[inline(always)]
     fn solve_between(&mut self, a: &mut Node, b: Option<&mut Node>, caps: Caps) -> bool {
         let (vi, wi) = (a.v, a.w);
-        let mut vr = [-(vi[0] - wi * self.at.r1[1]), -(vi[1] + wi * self.at.r1[0])];
+        let (p1, p2) = (self.at.r1_perp, self.at.r2_perp);
+        let mut vr = [-(vi[0] + wi * p1[0]), -(vi[1] + wi * p1[1])];
         if let Some(o) = &b {
-            vr[0] += o.v[0] - o.w * self.at.r2[1];
-            vr[1] += o.v[1] + o.w * self.at.r2[0];
+            vr[0] += o.v[0] + o.w * p2[0];
+            vr[1] += o.v[1] + o.w * p2[1];
         }
         let n = self.at.n;
         let t = [-n[1], n[0]];
@@ -805,11 +809,13 @@ impl Link {
     fn apply_between(&self, a: &mut Node, b: Option<&mut Node>, jv: [f64; 2], caps: Caps) {
         a.v[0] -= jv[0] * caps.inv_m;
         a.v[1] -= jv[1] * caps.inv_m;
-        a.w -= cross(self.at.r1, jv) * caps.inv_i;
+        let p1 = self.at.r1_perp;
+        a.w -= (p1[1] * jv[1] + p1[0] * jv[0]) * caps.inv_i;
         if let Some(b) = b {
             b.v[0] += jv[0] * caps.inv_m;
             b.v[1] += jv[1] * caps.inv_m;
-            b.w += cross(self.at.r2, jv) * caps.inv_i;
+            let p2 = self.at.r2_perp;
+            b.w += (p2[1] * jv[1] + p2[0] * jv[0]) * caps.inv_i;
         }
     }
 }
@@ -870,13 +876,14 @@ impl Contact {
             // Chipmunk's point for equal circles: halfway between the centres.
             let p = [ci[0] + 0.5 * d[0], ci[1] + 0.5 * d[1]];
             self.at.n = nrm;
-            self.at.r1 = [p[0] - x[i], p[1] - y[i]];
-            self.at.r2 = [p[0] - x[j], p[1] - y[j]];
+            let r1 = [p[0] - x[i], p[1] - y[i]];
+            let r2 = [p[0] - x[j], p[1] - y[j]];
+            self.at.r1_perp = [-r1[1], r1[0]];
+            self.at.r2_perp = [-r2[1], r2[0]];
             let t = [-nrm[1], nrm[0]];
-            let kn = 2.0 * caps.inv_m
-                + caps.inv_i * (cross(self.at.r1, nrm).powi(2) + cross(self.at.r2, nrm).powi(2));
-            let kt = 2.0 * caps.inv_m
-                + caps.inv_i * (cross(self.at.r1, t).powi(2) + cross(self.at.r2, t).powi(2));
+            let kn =
+                2.0 * caps.inv_m + caps.inv_i * (cross(r1, nrm).powi(2) + cross(r2, nrm).powi(2));
+            let kt = 2.0 * caps.inv_m + caps.inv_i * (cross(r1, t).powi(2) + cross(r2, t).powi(2));
             self.at.n_mass = 1.0 / kn;
             self.at.t_mass = 1.0 / kt;
             self.at.friction = ROBOT_FRICTION;
@@ -897,10 +904,11 @@ impl Contact {
             let reach = body.radius + 0.5 * sep;
             let p = [ci[0] + nrm[0] * reach, ci[1] + nrm[1] * reach];
             self.at.n = nrm;
-            self.at.r1 = [p[0] - x[i], p[1] - y[i]];
+            let r1 = [p[0] - x[i], p[1] - y[i]];
+            self.at.r1_perp = [-r1[1], r1[0]];
             let t = [-nrm[1], nrm[0]];
-            self.at.n_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.at.r1, nrm).powi(2));
-            self.at.t_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.at.r1, t).powi(2));
+            self.at.n_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(r1, nrm).powi(2));
+            self.at.t_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(r1, t).powi(2));
             self.at.friction = WALL_FRICTION;
         }
         if !was {
