@@ -359,6 +359,9 @@ impl Dynamics {
         for &k in &self.active_list {
             self.cs[k as usize] = heading_cs[k as usize];
         }
+        // The islands depend only on which contacts touch: built again when that changes (and
+        // for the step's new candidate list), not every sub-step.
+        let mut islands_stale = true;
         for _ in 0..SUBSTEPS {
             for &k in &self.active_list {
                 let i = k as usize;
@@ -374,7 +377,10 @@ impl Dynamics {
             // Contacts at the new positions.
             let mut any = false;
             for c in self.contacts.iter_mut() {
-                if c.detect(x, y, &self.cs, body, walls, caps) {
+                let was = c.touching;
+                let now = c.detect(x, y, &self.cs, body, walls, caps);
+                islands_stale |= now != was;
+                if now {
                     self.touching[c.i as usize] = true;
                     if c.j < WALL {
                         self.touching[c.j as usize] = true;
@@ -395,17 +401,18 @@ impl Dynamics {
             if !any {
                 continue;
             }
+            if islands_stale {
+                self.build_islands();
+                islands_stale = false;
+            }
             self.solve_islands(&target, caps);
         }
     }
 
-    /// The touching robots, island by island (robots linked by touching contacts; walls link
-    /// nothing): warm start with the previous sub-step's impulses, then the iterations over the
-    /// island's contacts and drives. Islands share no body, so solving them one after another,
-    /// each in the global order, is the same as solving them together; and an iteration that
-    /// changes no impulse leaves the velocities as it found them (up to the sign of a zero),
-    /// so an island stops there.
-    fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
+    /// Groups the touching robots into islands (robots linked by touching contacts; walls
+    /// link nothing), numbered in order of their lowest robot, each with its robots and
+    /// contacts in the global order.
+    fn build_islands(&mut self) {
         // Union-find over the touching robots.
         for &k in &self.active_list {
             self.root[k as usize] = k;
@@ -490,7 +497,15 @@ impl Dynamics {
                 self.fill[k] += 1;
             }
         }
-        for k in 0..islands as usize {
+    }
+
+    /// The touching robots, island by island: warm start with the previous sub-step's
+    /// impulses, then the iterations over the island's contacts and drives. Islands share no
+    /// body, so solving them one after another, each in the global order, is the same as
+    /// solving them together; and an iteration that changes no impulse leaves the velocities
+    /// as it found them (up to the sign of a zero), so an island stops there.
+    fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
+        for k in 0..self.island_start.len() - 1 {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
             let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
             if robots.len() == 2 && contacts.len() == 1 {
