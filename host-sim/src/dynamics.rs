@@ -109,6 +109,8 @@ pub struct Dynamics {
     /// Robots in at least one candidate this step.
     active: Vec<bool>,
     active_list: Vec<u32>,
+    /// Scratch: body centres at the step's start, for finding the candidates.
+    centre: Vec<[f64; 2]>,
     /// Scratch: heading cosines and sines of active robots this sub-step.
     cs: Vec<[f64; 2]>,
     /// Scratch: whether each active robot touches something this sub-step.
@@ -194,6 +196,7 @@ impl Dynamics {
             contacts: Vec::with_capacity(6 * n),
             previous: Vec::with_capacity(6 * n),
             active_list: Vec::with_capacity(n),
+            centre: Vec::with_capacity(n),
             cs: vec![[0.0; 2]; n],
             touching: vec![false; n],
             root: vec![0; n],
@@ -251,12 +254,13 @@ impl Dynamics {
         self.active.iter_mut().for_each(|a| *a = false);
         self.active_list.clear();
         let reach = diameter + CANDIDATE_MARGIN;
-        let body_of = |i: usize| {
+        self.centre.clear();
+        self.centre.extend((0..n).map(|i| {
             [
                 x[i] + body.offset * heading_cs[i][0],
                 y[i] + body.offset * heading_cs[i][1],
             ]
-        };
+        }));
         let blank = |i: usize, j: u32| Contact {
             i: i as u32,
             j,
@@ -265,17 +269,21 @@ impl Dynamics {
             touching: false,
             at: ContactPoint::default(),
         };
+        let items = grid.items();
         for i in 0..n {
-            let c = body_of(i);
+            let c = self.centre[i];
             let first = self.contacts.len();
-            for j in grid.near(i) {
-                if (j as usize) <= i {
-                    continue;
-                }
-                let o = body_of(j as usize);
-                let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
-                if dx * dx + dy * dy < reach * reach {
-                    self.contacts.push(blank(i, j));
+            // The 3 x 3 block of cells around robot i, row by row (`Grid::near`'s order).
+            for (start, end) in grid.row_spans_of(i) {
+                for &j in &items[start..end] {
+                    if (j as usize) <= i {
+                        continue;
+                    }
+                    let o = self.centre[j as usize];
+                    let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
+                    if dx * dx + dy * dy < reach * reach {
+                        self.contacts.push(blank(i, j));
+                    }
                 }
             }
             let near_wall = [
