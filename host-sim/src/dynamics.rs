@@ -513,19 +513,28 @@ impl Dynamics {
     /// solving them together; and an iteration that changes no impulse leaves the velocities
     /// as it found them (up to the sign of a zero), so an island stops there.
     fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
+        // A two-robot island waits for the next, to be solved with it.
+        let mut waiting: Option<PairIsland> = None;
         for k in 0..self.island_start.len() - 1 {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
             let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
             if robots.len() == 2 && contacts.len() == 1 {
-                self.solve_pair(
+                let p = self.load_pair(
                     robots.start,
                     self.island_contacts[contacts.start] as usize,
                     target,
                     caps,
                 );
+                match waiting.take() {
+                    None => waiting = Some(p),
+                    Some(first) => self.solve_pairs(first, p, caps),
+                }
             } else {
                 self.solve_island(robots, contacts, target, caps);
             }
+        }
+        if let Some(p) = waiting {
+            self.solve_pair(p, caps);
         }
     }
 
@@ -608,17 +617,16 @@ impl Dynamics {
         }
     }
 
-    /// An island of two robots and the one contact between them (two thirds of all islands):
-    /// the arithmetic of [`Dynamics::solve_island`] in the same order, on locals the optimiser
-    /// keeps in registers, with no index to check. `q` is the island's first robot in
+    /// An island of two robots and the one contact between them (two thirds of all islands),
+    /// loaded into a [`PairIsland`] and warm-started. `q` is the island's first robot in
     /// `island_robots`, `k` its contact in `contacts`.
-    fn solve_pair(
-        &mut self,
+    fn load_pair(
+        &self,
         q: usize,
         k: usize,
         target: &impl Fn(usize) -> ([f64; 2], f64),
         caps: Caps,
-    ) {
+    ) -> PairIsland {
         let (i, j) = (
             self.island_robots[q] as usize,
             self.island_robots[q + 1] as usize,
@@ -638,7 +646,7 @@ impl Dynamics {
         let c = &self.contacts[k];
         // The contact's `i` is the island's lower robot: its `a`.
         debug_assert!(c.i as usize == i && c.j as usize == j);
-        let mut l = Link {
+        let l = Link {
             a: 0,
             b: 1,
             jn: c.jn,
@@ -648,29 +656,88 @@ impl Dynamics {
         l.apply_between(&mut a, Some(&mut b), l.warm_impulse(), caps);
         a.warm_start(caps);
         b.warm_start(caps);
-        let mut iterations = 0u64;
+        PairIsland {
+            i,
+            j,
+            k,
+            a,
+            b,
+            l,
+            iterations: 0,
+            live: true,
+        }
+    }
+
+    /// Two two-robot islands iterated side by side: they share no body, so each gets the
+    /// arithmetic it would get alone, and the processor can overlap their two dependency
+    /// chains (each iteration's contact waits on the previous drives, whose square root and
+    /// division wait on the contact).
+    fn solve_pairs(&mut self, mut p: PairIsland, mut r: PairIsland, caps: Caps) {
         for _ in 0..SOLVER_ITERATIONS {
-            let mut changed = l.solve_between(&mut a, Some(&mut b), caps);
-            changed |= a.drive_iteration(caps);
-            changed |= b.drive_iteration(caps);
-            iterations += 1;
-            if !changed {
+            if p.live {
+                p.iterate(caps);
+            }
+            if r.live {
+                r.iterate(caps);
+            }
+            if !p.live && !r.live {
                 break;
             }
         }
+        self.store_pair(&p);
+        self.store_pair(&r);
+    }
+
+    /// A two-robot island on its own.
+    fn solve_pair(&mut self, mut p: PairIsland, caps: Caps) {
+        while p.live && p.iterations < SOLVER_ITERATIONS as u64 {
+            p.iterate(caps);
+        }
+        self.store_pair(&p);
+    }
+
+    /// A solved two-robot island's velocities and impulses back in place, its work counted.
+    fn store_pair(&mut self, p: &PairIsland) {
         self.work.islands += 1;
-        self.work.iterations += iterations;
-        self.work.drive_solves += iterations * 2;
-        self.work.contact_solves += iterations;
-        for (i, n) in [(i, a), (j, b)] {
+        self.work.iterations += p.iterations;
+        self.work.drive_solves += p.iterations * 2;
+        self.work.contact_solves += p.iterations;
+        for (i, n) in [(p.i, p.a), (p.j, p.b)] {
             self.v[i] = n.v;
             self.w[i] = n.w;
             self.j_lin[i] = n.j_lin;
             self.j_ang[i] = n.j_ang;
         }
-        let c = &mut self.contacts[k];
-        c.jn = l.jn;
-        c.jt = l.jt;
+        let c = &mut self.contacts[p.k];
+        c.jn = p.l.jn;
+        c.jt = p.l.jt;
+    }
+}
+
+/// An island of two robots `i` and `j` and their contact `k`, on locals the optimiser keeps
+/// in registers, with no index to check: [`Dynamics::solve_island`]'s arithmetic in the same
+/// order.
+struct PairIsland {
+    i: usize,
+    j: usize,
+    k: usize,
+    a: Node,
+    b: Node,
+    l: Link,
+    /// Iterations so far, and whether the last one changed an impulse.
+    iterations: u64,
+    live: bool,
+}
+
+impl PairIsland {
+    /// One solver iteration: the contact, then both drives.
+    #[inline(always)]
+    fn iterate(&mut self, caps: Caps) {
+        let mut changed = self.l.solve_between(&mut self.a, Some(&mut self.b), caps);
+        changed |= self.a.drive_iteration(caps);
+        changed |= self.b.drive_iteration(caps);
+        self.iterations += 1;
+        self.live = changed;
     }
 }
 
