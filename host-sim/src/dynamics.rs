@@ -124,9 +124,8 @@ pub struct Dynamics {
     island_start: Vec<u32>,
     island_cstart: Vec<u32>,
     fill: Vec<u32>,
-    /// The island being solved: its robots and contacts, and each robot's place in it.
-    nodes: Vec<Node>,
-    links: Vec<Link>,
+    /// The (at most two) general islands being solved, and each robot's place in its island.
+    local: [LocalIsland; 2],
     local_of: Vec<u32>,
     /// How much solving the run has needed so far.
     pub work: SolverWork,
@@ -206,8 +205,11 @@ impl Dynamics {
             island_start: Vec::with_capacity(n + 1),
             island_cstart: Vec::with_capacity(n + 1),
             fill: Vec::with_capacity(n),
-            nodes: Vec::with_capacity(n),
-            links: Vec::with_capacity(6 * n),
+            local: core::array::from_fn(|_| LocalIsland {
+                nodes: Vec::with_capacity(n),
+                links: Vec::with_capacity(6 * n),
+                ..LocalIsland::default()
+            }),
             local_of: vec![0; n],
             ..Dynamics::default()
         }
@@ -513,8 +515,10 @@ impl Dynamics {
     /// solving them together; and an iteration that changes no impulse leaves the velocities
     /// as it found them (up to the sign of a zero), so an island stops there.
     fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
-        // A two-robot island waits for the next, to be solved with it.
+        // A two-robot island waits for the next, to be solved with it; so does a larger one.
         let mut waiting: Option<PairIsland> = None;
+        let [mut first, mut second] = core::mem::take(&mut self.local);
+        let mut first_waiting = false;
         for k in 0..self.island_start.len() - 1 {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
             let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
@@ -529,31 +533,43 @@ impl Dynamics {
                     None => waiting = Some(p),
                     Some(first) => self.solve_pairs(first, p, caps),
                 }
+            } else if !first_waiting {
+                self.load_island(&mut first, robots, contacts, target, caps);
+                first_waiting = true;
             } else {
-                self.solve_island(robots, contacts, target, caps);
+                self.load_island(&mut second, robots, contacts, target, caps);
+                self.solve_local_islands(&mut first, &mut second, caps);
+                first_waiting = false;
             }
         }
         if let Some(p) = waiting {
             self.solve_pair(p, caps);
         }
+        if first_waiting {
+            while first.live && first.iterations < SOLVER_ITERATIONS as u64 {
+                first.iterate(caps);
+            }
+            self.store_island(&first);
+        }
+        self.local = [first, second];
     }
 
-    /// One island: its robots and contacts copied into compact local arrays (the solver's
-    /// hot loop then touches two short arrays instead of five indexed by robot), solved there,
-    /// and copied back. The arithmetic and its order are those of the global arrays.
-    fn solve_island(
+    /// Copies an island's robots and contacts into `s` and warm-starts it with the previous
+    /// sub-step's contact impulses, then the drives'.
+    fn load_island(
         &mut self,
+        s: &mut LocalIsland,
         robots: core::ops::Range<usize>,
         contacts: core::ops::Range<usize>,
         target: &impl Fn(usize) -> ([f64; 2], f64),
         caps: Caps,
     ) {
-        self.nodes.clear();
+        s.nodes.clear();
         for q in robots.clone() {
             let i = self.island_robots[q] as usize;
-            self.local_of[i] = self.nodes.len() as u32;
+            self.local_of[i] = s.nodes.len() as u32;
             let (vc, wc) = target(i);
-            self.nodes.push(Node {
+            s.nodes.push(Node {
                 v: self.v[i],
                 w: self.w[i],
                 j_lin: self.j_lin[i],
@@ -562,10 +578,10 @@ impl Dynamics {
                 wc,
             });
         }
-        self.links.clear();
+        s.links.clear();
         for q in contacts.clone() {
             let c = &self.contacts[self.island_contacts[q] as usize];
-            self.links.push(Link {
+            s.links.push(Link {
                 a: self.local_of[c.i as usize],
                 b: if c.j < WALL {
                     self.local_of[c.j as usize]
@@ -577,40 +593,48 @@ impl Dynamics {
                 at: c.at,
             });
         }
-        let nodes = &mut self.nodes[..];
-        // Warm start: the previous sub-step's contact impulses, then the drives'.
-        for l in self.links.iter() {
+        let nodes = &mut s.nodes[..];
+        for l in s.links.iter() {
             l.apply(nodes, l.warm_impulse(), caps);
         }
         for b in nodes.iter_mut() {
             b.warm_start(caps);
         }
-        let mut iterations = 0u64;
+        (s.robots, s.contacts) = (robots, contacts);
+        (s.iterations, s.live) = (0, true);
+    }
+
+    /// Two general islands iterated side by side, as [`Dynamics::solve_pairs`] does.
+    fn solve_local_islands(&mut self, a: &mut LocalIsland, b: &mut LocalIsland, caps: Caps) {
         for _ in 0..SOLVER_ITERATIONS {
-            let mut changed = false;
-            for l in self.links.iter_mut() {
-                changed |= l.solve(nodes, caps);
+            if a.live {
+                a.iterate(caps);
             }
-            for b in nodes.iter_mut() {
-                changed |= b.drive_iteration(caps);
+            if b.live {
+                b.iterate(caps);
             }
-            iterations += 1;
-            if !changed {
+            if !a.live && !b.live {
                 break;
             }
         }
+        self.store_island(a);
+        self.store_island(b);
+    }
+
+    /// A solved island's velocities and impulses back in place, its work counted.
+    fn store_island(&mut self, s: &LocalIsland) {
         self.work.islands += 1;
-        self.work.iterations += iterations;
-        self.work.drive_solves += iterations * nodes.len() as u64;
-        self.work.contact_solves += iterations * self.links.len() as u64;
-        for (q, b) in robots.zip(self.nodes.iter()) {
+        self.work.iterations += s.iterations;
+        self.work.drive_solves += s.iterations * s.nodes.len() as u64;
+        self.work.contact_solves += s.iterations * s.links.len() as u64;
+        for (q, b) in s.robots.clone().zip(s.nodes.iter()) {
             let i = self.island_robots[q] as usize;
             self.v[i] = b.v;
             self.w[i] = b.w;
             self.j_lin[i] = b.j_lin;
             self.j_ang[i] = b.j_ang;
         }
-        for (q, l) in contacts.zip(self.links.iter()) {
+        for (q, l) in s.contacts.clone().zip(s.links.iter()) {
             let c = &mut self.contacts[self.island_contacts[q] as usize];
             c.jn = l.jn;
             c.jt = l.jt;
@@ -714,8 +738,40 @@ impl Dynamics {
     }
 }
 
+/// A general island being solved: its robots (`island_robots[robots]`) and contacts
+/// (`contacts[island_contacts[contacts]]`) copied into compact local arrays, so that the hot
+/// loop touches two short arrays instead of five indexed by robot; the arithmetic and its
+/// order are those of the global arrays.
+#[derive(Clone, Debug, Default)]
+struct LocalIsland {
+    robots: core::ops::Range<usize>,
+    contacts: core::ops::Range<usize>,
+    nodes: Vec<Node>,
+    links: Vec<Link>,
+    /// Iterations so far, and whether the last one changed an impulse.
+    iterations: u64,
+    live: bool,
+}
+
+impl LocalIsland {
+    /// One solver iteration: the contacts in order, then the drives.
+    #[inline]
+    fn iterate(&mut self, caps: Caps) {
+        let mut changed = false;
+        let nodes = &mut self.nodes[..];
+        for l in self.links.iter_mut() {
+            changed |= l.solve(nodes, caps);
+        }
+        for b in nodes.iter_mut() {
+            changed |= b.drive_iteration(caps);
+        }
+        self.iterations += 1;
+        self.live = changed;
+    }
+}
+
 /// An island of two robots `i` and `j` and their contact `k`, on locals the optimiser keeps
-/// in registers, with no index to check: [`Dynamics::solve_island`]'s arithmetic in the same
+/// in registers, with no index to check: [`LocalIsland`]'s arithmetic in the same
 /// order.
 struct PairIsland {
     i: usize,
