@@ -47,6 +47,10 @@ pub const WALL_FRICTION: f64 = 0.7 * 0.1;
 /// for the whole step: no body centre moves 2.5 mm in 100 ms (1 cm/s plus 9.2 mm x 45 deg/s).
 const CANDIDATE_MARGIN: f64 = 0.005;
 
+/// Two-robot islands solved side by side (see [`Dynamics::solve_pairs`]): four overlap
+/// better than two or three, eight no better than four (alternated timings, README).
+const PAIRS_TOGETHER: usize = 4;
+
 /// A wall, as the `j` of a contact: `WALL + side` (left, right, bottom, top).
 const WALL: u32 = u32::MAX - 3;
 
@@ -515,8 +519,9 @@ impl Dynamics {
     /// solving them together; and an iteration that changes no impulse leaves the velocities
     /// as it found them (up to the sign of a zero), so an island stops there.
     fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
-        // A two-robot island waits for the next, to be solved with it; so does a larger one.
-        let mut waiting: Option<PairIsland> = None;
+        // Two-robot islands wait to be solved four together; a larger one waits for the next.
+        let mut pairs: [PairIsland; PAIRS_TOGETHER] = Default::default();
+        let mut waiting = 0;
         let [mut first, mut second] = core::mem::take(&mut self.local);
         let mut first_waiting = false;
         for k in 0..self.island_start.len() - 1 {
@@ -529,9 +534,11 @@ impl Dynamics {
                     target,
                     caps,
                 );
-                match waiting.take() {
-                    None => waiting = Some(p),
-                    Some(first) => self.solve_pairs(first, p, caps),
+                pairs[waiting] = p;
+                waiting += 1;
+                if waiting == PAIRS_TOGETHER {
+                    self.solve_pairs(&mut pairs, caps);
+                    waiting = 0;
                 }
             } else if !first_waiting {
                 self.load_island(&mut first, robots, contacts, target, caps);
@@ -542,8 +549,8 @@ impl Dynamics {
                 first_waiting = false;
             }
         }
-        if let Some(p) = waiting {
-            self.solve_pair(p, caps);
+        if waiting > 0 {
+            self.solve_pairs(&mut pairs[..waiting], caps);
         }
         if first_waiting {
             while first.live && first.iterations < SOLVER_ITERATIONS as u64 {
@@ -692,32 +699,26 @@ impl Dynamics {
         }
     }
 
-    /// Two two-robot islands iterated side by side: they share no body, so each gets the
-    /// arithmetic it would get alone, and the processor can overlap their two dependency
-    /// chains (each iteration's contact waits on the previous drives, whose square root and
+    /// Two-robot islands iterated side by side: they share no body, so each gets the
+    /// arithmetic it would get alone, and the processor can overlap their dependency chains
+    /// (each iteration's contact waits on the previous drives, whose square root and
     /// division wait on the contact).
-    fn solve_pairs(&mut self, mut p: PairIsland, mut r: PairIsland, caps: Caps) {
+    fn solve_pairs(&mut self, pairs: &mut [PairIsland], caps: Caps) {
         for _ in 0..SOLVER_ITERATIONS {
-            if p.live {
-                p.iterate(caps);
+            let mut any = false;
+            for p in pairs.iter_mut() {
+                if p.live {
+                    p.iterate(caps);
+                    any |= p.live;
+                }
             }
-            if r.live {
-                r.iterate(caps);
-            }
-            if !p.live && !r.live {
+            if !any {
                 break;
             }
         }
-        self.store_pair(&p);
-        self.store_pair(&r);
-    }
-
-    /// A two-robot island on its own.
-    fn solve_pair(&mut self, mut p: PairIsland, caps: Caps) {
-        while p.live && p.iterations < SOLVER_ITERATIONS as u64 {
-            p.iterate(caps);
+        for p in pairs.iter() {
+            self.store_pair(p);
         }
-        self.store_pair(&p);
     }
 
     /// A solved two-robot island's velocities and impulses back in place, its work counted.
@@ -773,6 +774,7 @@ impl LocalIsland {
 /// An island of two robots `i` and `j` and their contact `k`, on locals the optimiser keeps
 /// in registers, with no index to check: [`LocalIsland`]'s arithmetic in the same
 /// order.
+#[derive(Clone, Copy, Debug, Default)]
 struct PairIsland {
     i: usize,
     j: usize,
