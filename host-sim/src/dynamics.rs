@@ -614,14 +614,11 @@ impl Dynamics {
     /// Two general islands iterated side by side, as [`Dynamics::solve_pairs`] does.
     fn solve_local_islands(&mut self, a: &mut LocalIsland, b: &mut LocalIsland, caps: Caps) {
         for _ in 0..SOLVER_ITERATIONS {
-            if a.live {
-                a.iterate(caps);
-            }
-            if b.live {
-                b.iterate(caps);
-            }
-            if !a.live && !b.live {
-                break;
+            match (a.live, b.live) {
+                (true, true) => LocalIsland::iterate_two(a, b, caps),
+                (true, false) => a.iterate(caps),
+                (false, true) => b.iterate(caps),
+                (false, false) => break,
             }
         }
         self.store_island(a);
@@ -755,6 +752,37 @@ struct LocalIsland {
 }
 
 impl LocalIsland {
+    /// One iteration of two islands, contact by contact in turn (each island's own contacts
+    /// in their order), then drive by drive: the two islands' chains of contacts, each
+    /// waiting on the one before, are then close enough in the instruction stream for the
+    /// processor to overlap them.
+    #[inline]
+    fn iterate_two(a: &mut LocalIsland, b: &mut LocalIsland, caps: Caps) {
+        let (mut changed_a, mut changed_b) = (false, false);
+        let (nodes_a, nodes_b) = (&mut a.nodes[..], &mut b.nodes[..]);
+        let common = a.links.len().min(b.links.len());
+        let (links_a, rest_a) = a.links.split_at_mut(common);
+        let (links_b, rest_b) = b.links.split_at_mut(common);
+        for (la, lb) in links_a.iter_mut().zip(links_b.iter_mut()) {
+            changed_a |= la.solve(nodes_a, caps);
+            changed_b |= lb.solve(nodes_b, caps);
+        }
+        for l in rest_a.iter_mut() {
+            changed_a |= l.solve(nodes_a, caps);
+        }
+        for l in rest_b.iter_mut() {
+            changed_b |= l.solve(nodes_b, caps);
+        }
+        for n in nodes_a.iter_mut() {
+            changed_a |= n.drive_iteration(caps);
+        }
+        for n in nodes_b.iter_mut() {
+            changed_b |= n.drive_iteration(caps);
+        }
+        (a.iterations, a.live) = (a.iterations + 1, changed_a);
+        (b.iterations, b.live) = (b.iterations + 1, changed_b);
+    }
+
     /// One solver iteration: the contacts in order, then the drives.
     #[inline]
     fn iterate(&mut self, caps: Caps) {
