@@ -702,11 +702,22 @@ impl Dynamics {
     /// division wait on the contact).
     fn solve_pairs(&mut self, pairs: &mut [PairIsland], caps: Caps) {
         for _ in 0..SOLVER_ITERATIONS {
-            let mut any = false;
-            for p in pairs.iter_mut() {
+            // The contacts of all, then the drives of all: one iteration each, in its order.
+            let mut changed = [false; PAIRS_TOGETHER];
+            for (p, c) in pairs.iter_mut().zip(changed.iter_mut()) {
                 if p.live {
-                    p.iterate(caps);
-                    any |= p.live;
+                    *c = p.l.solve_between(&mut p.a, Some(&mut p.b), caps);
+                }
+            }
+            let mut any = false;
+            for (p, c) in pairs.iter_mut().zip(changed) {
+                if p.live {
+                    let mut c = c;
+                    c |= p.a.drive_iteration(caps);
+                    c |= p.b.drive_iteration(caps);
+                    p.iterations += 1;
+                    p.live = c;
+                    any |= c;
                 }
             }
             if !any {
@@ -813,18 +824,6 @@ struct PairIsland {
     /// Iterations so far, and whether the last one changed an impulse.
     iterations: u64,
     live: bool,
-}
-
-impl PairIsland {
-    /// One solver iteration: the contact, then both drives.
-    #[inline(always)]
-    fn iterate(&mut self, caps: Caps) {
-        let mut changed = self.l.solve_between(&mut self.a, Some(&mut self.b), caps);
-        changed |= self.a.drive_iteration(caps);
-        changed |= self.b.drive_iteration(caps);
-        self.iterations += 1;
-        self.live = changed;
-    }
 }
 
 /// A robot touching nothing: its drive's sub-step solve in closed form, on its velocity `v`
