@@ -47,9 +47,9 @@ pub const WALL_FRICTION: f64 = 0.7 * 0.1;
 /// for the whole step: no body centre moves 2.5 mm in 100 ms (1 cm/s plus 9.2 mm x 45 deg/s).
 const CANDIDATE_MARGIN: f64 = 0.005;
 
-/// Two-robot islands solved side by side (see [`Dynamics::solve_pairs`]): four overlap
-/// better than two or three, eight no better than four (alternated timings, README).
-const PAIRS_TOGETHER: usize = 4;
+/// Two-robot islands solved side by side (see [`Dynamics::solve_pairs`]): six overlap
+/// better than two, three or four, eight no better than six (alternated timings, README).
+const PAIRS_TOGETHER: usize = 6;
 
 /// A wall, as the `j` of a contact: `WALL + side` (left, right, bottom, top).
 const WALL: u32 = u32::MAX - 3;
@@ -519,7 +519,7 @@ impl Dynamics {
     /// solving them together; and an iteration that changes no impulse leaves the velocities
     /// as it found them (up to the sign of a zero), so an island stops there.
     fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
-        // Two-robot islands wait to be solved four together; a larger one waits for the next.
+        // Two-robot islands wait to be solved six together; a larger one waits for the next.
         let mut pairs: [PairIsland; PAIRS_TOGETHER] = Default::default();
         let mut waiting = 0;
         let [mut first, mut second] = core::mem::take(&mut self.local);
