@@ -51,6 +51,10 @@ const CANDIDATE_MARGIN: f64 = 0.005;
 /// better than two, three or four, eight no better than six (alternated timings, README).
 const PAIRS_TOGETHER: usize = 6;
 
+/// General islands solved side by side (see [`Dynamics::solve_local_islands`]): eight
+/// overlap better than two, three or four (alternated timings, README).
+const LOCAL_TOGETHER: usize = 8;
+
 /// A wall, as the `j` of a contact: `WALL + side` (left, right, bottom, top).
 const WALL: u32 = u32::MAX - 3;
 
@@ -128,8 +132,11 @@ pub struct Dynamics {
     island_start: Vec<u32>,
     island_cstart: Vec<u32>,
     fill: Vec<u32>,
-    /// The (at most two) general islands being solved, and each robot's place in its island.
-    local: [LocalIsland; 2],
+    /// The general islands being solved side by side, their robots and contacts one island
+    /// after another, and each robot's place in its island.
+    local: [LocalIsland; LOCAL_TOGETHER],
+    nodes: Vec<Node>,
+    links: Vec<Link>,
     local_of: Vec<u32>,
     /// How much solving the run has needed so far.
     pub work: SolverWork,
@@ -209,11 +216,9 @@ impl Dynamics {
             island_start: Vec::with_capacity(n + 1),
             island_cstart: Vec::with_capacity(n + 1),
             fill: Vec::with_capacity(n),
-            local: core::array::from_fn(|_| LocalIsland {
-                nodes: Vec::with_capacity(n),
-                links: Vec::with_capacity(6 * n),
-                ..LocalIsland::default()
-            }),
+            local: Default::default(),
+            nodes: Vec::with_capacity(n),
+            links: Vec::with_capacity(6 * n),
             local_of: vec![0; n],
             ..Dynamics::default()
         }
@@ -519,11 +524,11 @@ impl Dynamics {
     /// solving them together; and an iteration that changes no impulse leaves the velocities
     /// as it found them (up to the sign of a zero), so an island stops there.
     fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
-        // Two-robot islands wait to be solved six together; a larger one waits for the next.
+        // Two-robot islands wait to be solved six together, larger ones eight together.
         let mut pairs: [PairIsland; PAIRS_TOGETHER] = Default::default();
         let mut waiting = 0;
-        let [mut first, mut second] = core::mem::take(&mut self.local);
-        let mut first_waiting = false;
+        let mut local = core::mem::take(&mut self.local);
+        let mut local_waiting = 0;
         for k in 0..self.island_start.len() - 1 {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
             let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
@@ -540,25 +545,22 @@ impl Dynamics {
                     self.solve_pairs(&mut pairs, caps);
                     waiting = 0;
                 }
-            } else if !first_waiting {
-                self.load_island(&mut first, robots, contacts, target, caps);
-                first_waiting = true;
             } else {
-                self.load_island(&mut second, robots, contacts, target, caps);
-                self.solve_local_islands(&mut first, &mut second, caps);
-                first_waiting = false;
+                self.load_island(&mut local[local_waiting], robots, contacts, target, caps);
+                local_waiting += 1;
+                if local_waiting == LOCAL_TOGETHER {
+                    self.solve_local_islands(&mut local, caps);
+                    local_waiting = 0;
+                }
             }
         }
         if waiting > 0 {
             self.solve_pairs(&mut pairs[..waiting], caps);
         }
-        if first_waiting {
-            while first.live && first.iterations < SOLVER_ITERATIONS as u64 {
-                first.iterate(caps);
-            }
-            self.store_island(&first);
+        if local_waiting > 0 {
+            self.solve_local_islands(&mut local[..local_waiting], caps);
         }
-        self.local = [first, second];
+        self.local = local;
     }
 
     /// Copies an island's robots and contacts into `s` and warm-starts it with the previous
@@ -571,12 +573,12 @@ impl Dynamics {
         target: &impl Fn(usize) -> ([f64; 2], f64),
         caps: Caps,
     ) {
-        s.nodes.clear();
+        let first_node = self.nodes.len();
         for q in robots.clone() {
             let i = self.island_robots[q] as usize;
-            self.local_of[i] = s.nodes.len() as u32;
+            self.local_of[i] = (self.nodes.len() - first_node) as u32;
             let (vc, wc) = target(i);
-            s.nodes.push(Node {
+            self.nodes.push(Node {
                 v: self.v[i],
                 w: self.w[i],
                 j_lin: self.j_lin[i],
@@ -585,10 +587,10 @@ impl Dynamics {
                 wc,
             });
         }
-        s.links.clear();
+        let first_link = self.links.len();
         for q in contacts.clone() {
             let c = &self.contacts[self.island_contacts[q] as usize];
-            s.links.push(Link {
+            self.links.push(Link {
                 a: self.local_of[c.i as usize],
                 b: if c.j < WALL {
                     self.local_of[c.j as usize]
@@ -600,29 +602,65 @@ impl Dynamics {
                 at: c.at,
             });
         }
-        let nodes = &mut s.nodes[..];
-        for l in s.links.iter() {
+        let nodes = &mut self.nodes[first_node..];
+        for l in self.links[first_link..].iter() {
             l.apply(nodes, l.warm_impulse(), caps);
         }
         for b in nodes.iter_mut() {
             b.warm_start(caps);
         }
         (s.robots, s.contacts) = (robots, contacts);
+        (s.nodes, s.links) = (first_node..self.nodes.len(), first_link..self.links.len());
         (s.iterations, s.live) = (0, true);
     }
 
-    /// Two general islands iterated side by side, as [`Dynamics::solve_pairs`] does.
-    fn solve_local_islands(&mut self, a: &mut LocalIsland, b: &mut LocalIsland, caps: Caps) {
+    /// General islands iterated side by side, as [`Dynamics::solve_pairs`] does.
+    fn solve_local_islands(&mut self, islands: &mut [LocalIsland], caps: Caps) {
+        // Each island's own slices of the shared arrays (they lie one after another).
+        let mut nodes: [&mut [Node]; LOCAL_TOGETHER] = Default::default();
+        let mut links: [&mut [Link]; LOCAL_TOGETHER] = Default::default();
+        let (mut node_rest, mut link_rest) = (&mut self.nodes[..], &mut self.links[..]);
+        for (k, s) in islands.iter().enumerate() {
+            let (mine, rest) = core::mem::take(&mut node_rest).split_at_mut(s.nodes.len());
+            (nodes[k], node_rest) = (mine, rest);
+            let (mine, rest) = core::mem::take(&mut link_rest).split_at_mut(s.links.len());
+            (links[k], link_rest) = (mine, rest);
+        }
         for _ in 0..SOLVER_ITERATIONS {
-            match (a.live, b.live) {
-                (true, true) => LocalIsland::iterate_two(a, b, caps),
-                (true, false) => a.iterate(caps),
-                (false, true) => b.iterate(caps),
-                (false, false) => break,
+            let Some(longest) = islands
+                .iter()
+                .filter(|s| s.live)
+                .map(|s| s.links.len())
+                .max()
+            else {
+                break;
+            };
+            // Contact q of every island in turn, then the drives: each island's iteration in
+            // its order, the islands' chains of contacts close together.
+            let mut changed = [false; LOCAL_TOGETHER];
+            for q in 0..longest {
+                for k in 0..islands.len() {
+                    if islands[k].live && q < links[k].len() {
+                        changed[k] |= links[k][q].solve(nodes[k], caps);
+                    }
+                }
+            }
+            for (k, s) in islands.iter_mut().enumerate() {
+                if s.live {
+                    let mut c = changed[k];
+                    for n in nodes[k].iter_mut() {
+                        c |= n.drive_iteration(caps);
+                    }
+                    s.iterations += 1;
+                    s.live = c;
+                }
             }
         }
-        self.store_island(a);
-        self.store_island(b);
+        for s in islands.iter() {
+            self.store_island(s);
+        }
+        self.nodes.clear();
+        self.links.clear();
     }
 
     /// A solved island's velocities and impulses back in place, its work counted.
@@ -631,14 +669,14 @@ impl Dynamics {
         self.work.iterations += s.iterations;
         self.work.drive_solves += s.iterations * s.nodes.len() as u64;
         self.work.contact_solves += s.iterations * s.links.len() as u64;
-        for (q, b) in s.robots.clone().zip(s.nodes.iter()) {
+        for (q, b) in s.robots.clone().zip(&self.nodes[s.nodes.clone()]) {
             let i = self.island_robots[q] as usize;
             self.v[i] = b.v;
             self.w[i] = b.w;
             self.j_lin[i] = b.j_lin;
             self.j_ang[i] = b.j_ang;
         }
-        for (q, l) in s.contacts.clone().zip(s.links.iter()) {
+        for (q, l) in s.contacts.clone().zip(&self.links[s.links.clone()]) {
             let c = &mut self.contacts[self.island_contacts[q] as usize];
             c.jn = l.jn;
             c.jt = l.jt;
@@ -748,66 +786,19 @@ impl Dynamics {
 }
 
 /// A general island being solved: its robots (`island_robots[robots]`) and contacts
-/// (`contacts[island_contacts[contacts]]`) copied into compact local arrays, so that the hot
+/// (`contacts[island_contacts[contacts]]`) copied into compact arrays, so that the hot
 /// loop touches two short arrays instead of five indexed by robot; the arithmetic and its
 /// order are those of the global arrays.
 #[derive(Clone, Debug, Default)]
 struct LocalIsland {
     robots: core::ops::Range<usize>,
     contacts: core::ops::Range<usize>,
-    nodes: Vec<Node>,
-    links: Vec<Link>,
+    /// Its robots' and contacts' places in [`Dynamics`]'s `nodes` and `links`.
+    nodes: core::ops::Range<usize>,
+    links: core::ops::Range<usize>,
     /// Iterations so far, and whether the last one changed an impulse.
     iterations: u64,
     live: bool,
-}
-
-impl LocalIsland {
-    /// One iteration of two islands, contact by contact in turn (each island's own contacts
-    /// in their order), then drive by drive: the two islands' chains of contacts, each
-    /// waiting on the one before, are then close enough in the instruction stream for the
-    /// processor to overlap them.
-    #[inline]
-    fn iterate_two(a: &mut LocalIsland, b: &mut LocalIsland, caps: Caps) {
-        let (mut changed_a, mut changed_b) = (false, false);
-        let (nodes_a, nodes_b) = (&mut a.nodes[..], &mut b.nodes[..]);
-        let common = a.links.len().min(b.links.len());
-        let (links_a, rest_a) = a.links.split_at_mut(common);
-        let (links_b, rest_b) = b.links.split_at_mut(common);
-        for (la, lb) in links_a.iter_mut().zip(links_b.iter_mut()) {
-            changed_a |= la.solve(nodes_a, caps);
-            changed_b |= lb.solve(nodes_b, caps);
-        }
-        for l in rest_a.iter_mut() {
-            changed_a |= l.solve(nodes_a, caps);
-        }
-        for l in rest_b.iter_mut() {
-            changed_b |= l.solve(nodes_b, caps);
-        }
-        for n in nodes_a.iter_mut() {
-            changed_a |= n.drive_iteration(caps);
-        }
-        for n in nodes_b.iter_mut() {
-            changed_b |= n.drive_iteration(caps);
-        }
-        (a.iterations, a.live) = (a.iterations + 1, changed_a);
-        (b.iterations, b.live) = (b.iterations + 1, changed_b);
-    }
-
-    /// One solver iteration: the contacts in order, then the drives.
-    #[inline]
-    fn iterate(&mut self, caps: Caps) {
-        let mut changed = false;
-        let nodes = &mut self.nodes[..];
-        for l in self.links.iter_mut() {
-            changed |= l.solve(nodes, caps);
-        }
-        for b in nodes.iter_mut() {
-            changed |= b.drive_iteration(caps);
-        }
-        self.iterations += 1;
-        self.live = changed;
-    }
 }
 
 /// An island of two robots `i` and `j` and their contact `k`, on locals the optimiser keeps
