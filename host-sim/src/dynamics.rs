@@ -454,10 +454,13 @@ impl Dynamics {
                 }
             }
         }
-        // Number the islands in order of their lowest robot; count robots and contacts.
+        // Number the islands in order of their lowest robot, which is their root (a union
+        // keeps the lower root) and comes first in the sorted active list; count robots and
+        // contacts.
         self.island_robots.clear();
         self.island_contacts.clear();
         self.island_start.clear();
+        self.island_start.push(0);
         let mut islands = 0u32;
         for a in 0..self.active_list.len() {
             let i = self.active_list[a];
@@ -465,22 +468,18 @@ impl Dynamics {
                 continue;
             }
             let r = find(&mut self.root, i);
-            if r == i {
-                self.island_of[i as usize] = islands;
+            let k = if r == i {
+                self.island_start.push(0);
                 islands += 1;
-            }
+                islands - 1
+            } else {
+                self.island_of[r as usize]
+            };
+            self.island_of[i as usize] = k;
+            self.island_start[k as usize + 1] += 1;
         }
-        self.island_start.resize(islands as usize + 1, 0);
         self.island_cstart.clear();
         self.island_cstart.resize(islands as usize + 1, 0);
-        for a in 0..self.active_list.len() {
-            let i = self.active_list[a];
-            if self.touching[i as usize] {
-                let r = find(&mut self.root, i);
-                self.island_of[i as usize] = self.island_of[r as usize];
-                self.island_start[self.island_of[i as usize] as usize + 1] += 1;
-            }
-        }
         for c in &self.contacts {
             if c.touching {
                 self.island_cstart[self.island_of[c.i as usize] as usize + 1] += 1;
