@@ -132,9 +132,8 @@ pub struct Dynamics {
     island_start: Vec<u32>,
     island_cstart: Vec<u32>,
     fill: Vec<u32>,
-    /// The general islands being solved side by side, their robots and contacts one island
+    /// The general islands being solved side by side: their robots and contacts one island
     /// after another, and each robot's place in its island.
-    local: [LocalIsland; LOCAL_TOGETHER],
     nodes: Vec<Node>,
     links: Vec<Link>,
     local_of: Vec<u32>,
@@ -216,7 +215,6 @@ impl Dynamics {
             island_start: Vec::with_capacity(n + 1),
             island_cstart: Vec::with_capacity(n + 1),
             fill: Vec::with_capacity(n),
-            local: Default::default(),
             nodes: Vec::with_capacity(n),
             links: Vec::with_capacity(6 * n),
             local_of: vec![0; n],
@@ -526,7 +524,7 @@ impl Dynamics {
         // Two-robot islands wait to be solved six together, larger ones eight together.
         let mut pairs: [PairIsland; PAIRS_TOGETHER] = Default::default();
         let mut waiting = 0;
-        let mut local = core::mem::take(&mut self.local);
+        let mut local: [LocalIsland; LOCAL_TOGETHER] = Default::default();
         let mut local_waiting = 0;
         for k in 0..self.island_start.len() - 1 {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
@@ -559,7 +557,6 @@ impl Dynamics {
         if local_waiting > 0 {
             self.solve_local_islands(&mut local[..local_waiting], caps);
         }
-        self.local = local;
     }
 
     /// Copies an island's robots and contacts into `s` and warm-starts it with the previous
