@@ -47,6 +47,14 @@ pub const WALL_FRICTION: f64 = 0.7 * 0.1;
 /// for the whole step: no body centre moves 2.5 mm in 100 ms (1 cm/s plus 9.2 mm x 45 deg/s).
 const CANDIDATE_MARGIN: f64 = 0.005;
 
+/// Two-robot islands solved side by side (see [`Dynamics::solve_pairs`]): six overlap
+/// better than two, three or four, eight no better than six (alternated timings, README).
+const PAIRS_TOGETHER: usize = 6;
+
+/// General islands solved side by side (see [`Dynamics::solve_local_islands`]): eight
+/// overlap better than two, three or four (alternated timings, README).
+const LOCAL_TOGETHER: usize = 8;
+
 /// A wall, as the `j` of a contact: `WALL + side` (left, right, bottom, top).
 const WALL: u32 = u32::MAX - 3;
 
@@ -79,9 +87,12 @@ struct Contact {
 struct ContactPoint {
     /// Unit normal from body `i` toward the other.
     n: [f64; 2],
-    /// The contact point relative to each reference point.
-    r1: [f64; 2],
-    r2: [f64; 2],
+    /// The contact point relative to each reference point, turned a quarter turn
+    /// counter-clockwise, (-r_y, r_x): a turn rate times it is the point's velocity, and its
+    /// dot product with an impulse is the impulse's moment, with the same bits as the cross
+    /// product (`a - b` is `a + (-b)` and `x (-y)` is `-(x y)` in IEEE arithmetic).
+    r1_perp: [f64; 2],
+    r2_perp: [f64; 2],
     /// Effective masses along the normal and the tangent.
     n_mass: f64,
     t_mass: f64,
@@ -106,6 +117,8 @@ pub struct Dynamics {
     /// Robots in at least one candidate this step.
     active: Vec<bool>,
     active_list: Vec<u32>,
+    /// Scratch: body centres at the step's start, for finding the candidates.
+    centre: Vec<[f64; 2]>,
     /// Scratch: heading cosines and sines of active robots this sub-step.
     cs: Vec<[f64; 2]>,
     /// Scratch: whether each active robot touches something this sub-step.
@@ -119,7 +132,8 @@ pub struct Dynamics {
     island_start: Vec<u32>,
     island_cstart: Vec<u32>,
     fill: Vec<u32>,
-    /// The island being solved: its robots and contacts, and each robot's place in it.
+    /// The general islands being solved side by side: their robots and contacts one island
+    /// after another, and each robot's place in its island.
     nodes: Vec<Node>,
     links: Vec<Link>,
     local_of: Vec<u32>,
@@ -191,6 +205,7 @@ impl Dynamics {
             contacts: Vec::with_capacity(6 * n),
             previous: Vec::with_capacity(6 * n),
             active_list: Vec::with_capacity(n),
+            centre: Vec::with_capacity(n),
             cs: vec![[0.0; 2]; n],
             touching: vec![false; n],
             root: vec![0; n],
@@ -248,12 +263,13 @@ impl Dynamics {
         self.active.iter_mut().for_each(|a| *a = false);
         self.active_list.clear();
         let reach = diameter + CANDIDATE_MARGIN;
-        let body_of = |i: usize| {
+        self.centre.clear();
+        self.centre.extend((0..n).map(|i| {
             [
                 x[i] + body.offset * heading_cs[i][0],
                 y[i] + body.offset * heading_cs[i][1],
             ]
-        };
+        }));
         let blank = |i: usize, j: u32| Contact {
             i: i as u32,
             j,
@@ -262,17 +278,21 @@ impl Dynamics {
             touching: false,
             at: ContactPoint::default(),
         };
+        let items = grid.items();
         for i in 0..n {
-            let c = body_of(i);
+            let c = self.centre[i];
             let first = self.contacts.len();
-            for j in grid.near(i) {
-                if (j as usize) <= i {
-                    continue;
-                }
-                let o = body_of(j as usize);
-                let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
-                if dx * dx + dy * dy < reach * reach {
-                    self.contacts.push(blank(i, j));
+            // The 3 x 3 block of cells around robot i, row by row (`Grid::near`'s order).
+            for (start, end) in grid.row_spans_of(i) {
+                for &j in &items[start..end] {
+                    if (j as usize) <= i {
+                        continue;
+                    }
+                    let o = self.centre[j as usize];
+                    let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
+                    if dx * dx + dy * dy < reach * reach {
+                        self.contacts.push(blank(i, j));
+                    }
                 }
             }
             let near_wall = [
@@ -335,14 +355,18 @@ impl Dynamics {
                 continue;
             }
             let (vc, wc) = target(i);
-            let mut a = heading[i];
+            let (mut xi, mut yi, mut a) = (x[i], y[i], heading[i]);
+            let (mut v, mut w) = (self.v[i], self.w[i]);
+            let mut j = (self.j_lin[i], self.j_ang[i]);
             for _ in 0..SUBSTEPS {
-                x[i] += self.v[i][0] * h;
-                y[i] += self.v[i][1] * h;
-                a += self.w[i] * h;
-                self.drive_alone(i, vc, wc, caps);
+                xi += v[0] * h;
+                yi += v[1] * h;
+                a += w * h;
+                j = drive_alone(&mut v, &mut w, vc, wc, caps);
             }
-            heading[i] = a;
+            (x[i], y[i], heading[i]) = (xi, yi, a);
+            (self.v[i], self.w[i]) = (v, w);
+            (self.j_lin[i], self.j_ang[i]) = j;
         }
         if self.active_list.is_empty() {
             return;
@@ -352,6 +376,9 @@ impl Dynamics {
         for &k in &self.active_list {
             self.cs[k as usize] = heading_cs[k as usize];
         }
+        // The islands depend only on which contacts touch: built again when that changes (and
+        // for the step's new candidate list), not every sub-step.
+        let mut islands_stale = true;
         for _ in 0..SUBSTEPS {
             for &k in &self.active_list {
                 let i = k as usize;
@@ -367,7 +394,10 @@ impl Dynamics {
             // Contacts at the new positions.
             let mut any = false;
             for c in self.contacts.iter_mut() {
-                if c.detect(x, y, &self.cs, body, walls, caps) {
+                let was = c.touching;
+                let now = c.detect(x, y, &self.cs, body, walls, caps);
+                islands_stale |= now != was;
+                if now {
                     self.touching[c.i as usize] = true;
                     if c.j < WALL {
                         self.touching[c.j as usize] = true;
@@ -381,23 +411,25 @@ impl Dynamics {
                 let i = self.active_list[a] as usize;
                 if !self.touching[i] {
                     let (vc, wc) = target(i);
-                    self.drive_alone(i, vc, wc, caps);
+                    (self.j_lin[i], self.j_ang[i]) =
+                        drive_alone(&mut self.v[i], &mut self.w[i], vc, wc, caps);
                 }
             }
             if !any {
                 continue;
             }
+            if islands_stale {
+                self.build_islands();
+                islands_stale = false;
+            }
             self.solve_islands(&target, caps);
         }
     }
 
-    /// The touching robots, island by island (robots linked by touching contacts; walls link
-    /// nothing): warm start with the previous sub-step's impulses, then the iterations over the
-    /// island's contacts and drives. Islands share no body, so solving them one after another,
-    /// each in the global order, is the same as solving them together; and an iteration that
-    /// changes no impulse leaves the velocities as it found them (up to the sign of a zero),
-    /// so an island stops there.
-    fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
+    /// Groups the touching robots into islands (robots linked by touching contacts; walls
+    /// link nothing), numbered in order of their lowest robot, each with its robots and
+    /// contacts in the global order.
+    fn build_islands(&mut self) {
         // Union-find over the touching robots.
         for &k in &self.active_list {
             self.root[k as usize] = k;
@@ -420,10 +452,13 @@ impl Dynamics {
                 }
             }
         }
-        // Number the islands in order of their lowest robot; count robots and contacts.
+        // Number the islands in order of their lowest robot, which is their root (a union
+        // keeps the lower root) and comes first in the sorted active list; count robots and
+        // contacts.
         self.island_robots.clear();
         self.island_contacts.clear();
         self.island_start.clear();
+        self.island_start.push(0);
         let mut islands = 0u32;
         for a in 0..self.active_list.len() {
             let i = self.active_list[a];
@@ -431,22 +466,18 @@ impl Dynamics {
                 continue;
             }
             let r = find(&mut self.root, i);
-            if r == i {
-                self.island_of[i as usize] = islands;
+            let k = if r == i {
+                self.island_start.push(0);
                 islands += 1;
-            }
+                islands - 1
+            } else {
+                self.island_of[r as usize]
+            };
+            self.island_of[i as usize] = k;
+            self.island_start[k as usize + 1] += 1;
         }
-        self.island_start.resize(islands as usize + 1, 0);
         self.island_cstart.clear();
         self.island_cstart.resize(islands as usize + 1, 0);
-        for a in 0..self.active_list.len() {
-            let i = self.active_list[a];
-            if self.touching[i as usize] {
-                let r = find(&mut self.root, i);
-                self.island_of[i as usize] = self.island_of[r as usize];
-                self.island_start[self.island_of[i as usize] as usize + 1] += 1;
-            }
-        }
         for c in &self.contacts {
             if c.touching {
                 self.island_cstart[self.island_of[c.i as usize] as usize + 1] += 1;
@@ -482,27 +513,66 @@ impl Dynamics {
                 self.fill[k] += 1;
             }
         }
-        for k in 0..islands as usize {
+    }
+
+    /// The touching robots, island by island: warm start with the previous sub-step's
+    /// impulses, then the iterations over the island's contacts and drives. Islands share no
+    /// body, so solving them one after another, each in the global order, is the same as
+    /// solving them together; and an iteration that changes no impulse leaves the velocities
+    /// as it found them (up to the sign of a zero), so an island stops there.
+    fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
+        // Two-robot islands wait to be solved six together, larger ones eight together.
+        let mut pairs: [PairIsland; PAIRS_TOGETHER] = Default::default();
+        let mut waiting = 0;
+        let mut local: [LocalIsland; LOCAL_TOGETHER] = Default::default();
+        let mut local_waiting = 0;
+        for k in 0..self.island_start.len() - 1 {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
             let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
-            self.solve_island(robots, contacts, target, caps);
+            if robots.len() == 2 && contacts.len() == 1 {
+                let p = self.load_pair(
+                    robots.start,
+                    self.island_contacts[contacts.start] as usize,
+                    target,
+                    caps,
+                );
+                pairs[waiting] = p;
+                waiting += 1;
+                if waiting == PAIRS_TOGETHER {
+                    self.solve_pairs(&mut pairs, caps);
+                    waiting = 0;
+                }
+            } else {
+                self.load_island(&mut local[local_waiting], robots, contacts, target, caps);
+                local_waiting += 1;
+                if local_waiting == LOCAL_TOGETHER {
+                    self.solve_local_islands(&mut local, caps);
+                    local_waiting = 0;
+                }
+            }
+        }
+        if waiting > 0 {
+            self.solve_pairs(&mut pairs[..waiting], caps);
+        }
+        if local_waiting > 0 {
+            self.solve_local_islands(&mut local[..local_waiting], caps);
         }
     }
 
-    /// One island: its robots and contacts copied into compact local arrays (the solver's
-    /// hot loop then touches two short arrays instead of five indexed by robot), solved there,
-    /// and copied back. The arithmetic and its order are those of the global arrays.
-    fn solve_island(
+    /// Copies an island's robots and contacts into `s` and warm-starts it with the previous
+    /// sub-step's contact impulses, then the drives'.
+    fn load_island(
         &mut self,
+        s: &mut LocalIsland,
         robots: core::ops::Range<usize>,
         contacts: core::ops::Range<usize>,
         target: &impl Fn(usize) -> ([f64; 2], f64),
         caps: Caps,
     ) {
-        self.nodes.clear();
+        let first_node = self.nodes.len();
         for q in robots.clone() {
             let i = self.island_robots[q] as usize;
-            self.local_of[i] = self.nodes.len() as u32;
+            self.local_of[i] = (self.nodes.len() - first_node) as u32;
             let (vc, wc) = target(i);
             self.nodes.push(Node {
                 v: self.v[i],
@@ -513,7 +583,7 @@ impl Dynamics {
                 wc,
             });
         }
-        self.links.clear();
+        let first_link = self.links.len();
         for q in contacts.clone() {
             let c = &self.contacts[self.island_contacts[q] as usize];
             self.links.push(Link {
@@ -528,74 +598,253 @@ impl Dynamics {
                 at: c.at,
             });
         }
-        let nodes = &mut self.nodes[..];
-        // Warm start: the previous sub-step's contact impulses, then the drives'.
-        for l in self.links.iter() {
-            let n = l.at.n;
-            let t = [-n[1], n[0]];
-            let jv = [n[0] * l.jn + t[0] * l.jt, n[1] * l.jn + t[1] * l.jt];
-            l.apply(nodes, jv, caps);
+        let nodes = &mut self.nodes[first_node..];
+        for l in self.links[first_link..].iter() {
+            l.apply(nodes, l.warm_impulse(), caps);
         }
         for b in nodes.iter_mut() {
-            b.v[0] -= b.j_lin[0] * caps.inv_m;
-            b.v[1] -= b.j_lin[1] * caps.inv_m;
-            b.w -= b.j_ang * caps.inv_i;
+            b.warm_start(caps);
         }
-        let mut iterations = 0u64;
+        (s.robots, s.contacts) = (robots, contacts);
+        (s.nodes, s.links) = (first_node..self.nodes.len(), first_link..self.links.len());
+        (s.iterations, s.live) = (0, true);
+    }
+
+    /// General islands iterated side by side, as [`Dynamics::solve_pairs`] does.
+    fn solve_local_islands(&mut self, islands: &mut [LocalIsland], caps: Caps) {
+        // Each island's own slices of the shared arrays (they lie one after another).
+        let mut nodes: [&mut [Node]; LOCAL_TOGETHER] = Default::default();
+        let mut links: [&mut [Link]; LOCAL_TOGETHER] = Default::default();
+        let (mut node_rest, mut link_rest) = (&mut self.nodes[..], &mut self.links[..]);
+        for (k, s) in islands.iter().enumerate() {
+            let (mine, rest) = core::mem::take(&mut node_rest).split_at_mut(s.nodes.len());
+            (nodes[k], node_rest) = (mine, rest);
+            let (mine, rest) = core::mem::take(&mut link_rest).split_at_mut(s.links.len());
+            (links[k], link_rest) = (mine, rest);
+        }
         for _ in 0..SOLVER_ITERATIONS {
-            let mut changed = false;
-            for l in self.links.iter_mut() {
-                changed |= l.solve(nodes, caps);
-            }
-            for b in nodes.iter_mut() {
-                changed |= b.drive_iteration(caps);
-            }
-            iterations += 1;
-            if !changed {
+            let Some(longest) = islands
+                .iter()
+                .filter(|s| s.live)
+                .map(|s| s.links.len())
+                .max()
+            else {
                 break;
+            };
+            // Contact q of every island in turn, then the drives: each island's iteration in
+            // its order, the islands' chains of contacts close together.
+            let mut changed = [false; LOCAL_TOGETHER];
+            for q in 0..longest {
+                for k in 0..islands.len() {
+                    if islands[k].live && q < links[k].len() {
+                        changed[k] |= links[k][q].solve(nodes[k], caps);
+                    }
+                }
+            }
+            for (k, s) in islands.iter_mut().enumerate() {
+                if s.live {
+                    let mut c = changed[k];
+                    for n in nodes[k].iter_mut() {
+                        c |= n.drive_iteration(caps);
+                    }
+                    s.iterations += 1;
+                    s.live = c;
+                }
             }
         }
+        for s in islands.iter() {
+            self.store_island(s);
+        }
+        self.nodes.clear();
+        self.links.clear();
+    }
+
+    /// A solved island's velocities and impulses back in place, its work counted.
+    fn store_island(&mut self, s: &LocalIsland) {
         self.work.islands += 1;
-        self.work.iterations += iterations;
-        self.work.drive_solves += iterations * nodes.len() as u64;
-        self.work.contact_solves += iterations * self.links.len() as u64;
-        for (q, b) in robots.zip(self.nodes.iter()) {
+        self.work.iterations += s.iterations;
+        self.work.drive_solves += s.iterations * s.nodes.len() as u64;
+        self.work.contact_solves += s.iterations * s.links.len() as u64;
+        for (q, b) in s.robots.clone().zip(&self.nodes[s.nodes.clone()]) {
             let i = self.island_robots[q] as usize;
             self.v[i] = b.v;
             self.w[i] = b.w;
             self.j_lin[i] = b.j_lin;
             self.j_ang[i] = b.j_ang;
         }
-        for (q, l) in contacts.zip(self.links.iter()) {
+        for (q, l) in s.contacts.clone().zip(&self.links[s.links.clone()]) {
             let c = &mut self.contacts[self.island_contacts[q] as usize];
             c.jn = l.jn;
             c.jt = l.jt;
         }
     }
 
-    /// A robot touching nothing: its drive's sub-step solve in closed form. Warm start and
-    /// iterations add up to one clamped impulse toward the target; within the cap it reaches
-    /// the target exactly (v - m (v - vc) / m, as the algebra says).
-    #[inline]
-    fn drive_alone(&mut self, i: usize, vc: [f64; 2], wc: f64, caps: Caps) {
-        let v = self.v[i];
-        let want = [MASS * (v[0] - vc[0]), MASS * (v[1] - vc[1])];
-        let jl = clamp_len(want, caps.lin);
-        self.v[i] = if jl == want {
-            vc
-        } else {
-            [v[0] - jl[0] * caps.inv_m, v[1] - jl[1] * caps.inv_m]
+    /// An island of two robots and the one contact between them (two thirds of all islands),
+    /// loaded into a [`PairIsland`] and warm-started. `q` is the island's first robot in
+    /// `island_robots`, `k` its contact in `contacts`.
+    fn load_pair(
+        &self,
+        q: usize,
+        k: usize,
+        target: &impl Fn(usize) -> ([f64; 2], f64),
+        caps: Caps,
+    ) -> PairIsland {
+        let (i, j) = (
+            self.island_robots[q] as usize,
+            self.island_robots[q + 1] as usize,
+        );
+        let node = |i: usize| {
+            let (vc, wc) = target(i);
+            Node {
+                v: self.v[i],
+                w: self.w[i],
+                j_lin: self.j_lin[i],
+                j_ang: self.j_ang[i],
+                vc,
+                wc,
+            }
         };
-        let want = caps.moment * (self.w[i] - wc);
-        let ja = want.clamp(-caps.ang, caps.ang);
-        self.w[i] = if ja == want {
-            wc
-        } else {
-            self.w[i] - ja * caps.inv_i
+        let (mut a, mut b) = (node(i), node(j));
+        let c = &self.contacts[k];
+        // The contact's `i` is the island's lower robot: its `a`.
+        debug_assert!(c.i as usize == i && c.j as usize == j);
+        let l = Link {
+            a: 0,
+            b: 1,
+            jn: c.jn,
+            jt: c.jt,
+            at: c.at,
         };
-        self.j_lin[i] = jl;
-        self.j_ang[i] = ja;
+        l.apply_between(&mut a, Some(&mut b), l.warm_impulse(), caps);
+        a.warm_start(caps);
+        b.warm_start(caps);
+        PairIsland {
+            i,
+            j,
+            k,
+            a,
+            b,
+            l,
+            iterations: 0,
+            live: true,
+        }
     }
+
+    /// Two-robot islands iterated side by side: they share no body, so each gets the
+    /// arithmetic it would get alone, and the processor can overlap their dependency chains
+    /// (each iteration's contact waits on the previous drives, whose square root and
+    /// division wait on the contact).
+    fn solve_pairs(&mut self, pairs: &mut [PairIsland], caps: Caps) {
+        for _ in 0..SOLVER_ITERATIONS {
+            // The contacts of all, then the drives of all: one iteration each, in its order.
+            let mut changed = [false; PAIRS_TOGETHER];
+            for (p, c) in pairs.iter_mut().zip(changed.iter_mut()) {
+                if p.live {
+                    *c = p.l.solve_between(&mut p.a, Some(&mut p.b), caps);
+                }
+            }
+            let mut any = false;
+            for (p, c) in pairs.iter_mut().zip(changed) {
+                if p.live {
+                    let mut c = c;
+                    c |= p.a.drive_iteration(caps);
+                    c |= p.b.drive_iteration(caps);
+                    p.iterations += 1;
+                    p.live = c;
+                    any |= c;
+                }
+            }
+            if !any {
+                break;
+            }
+        }
+        for p in pairs.iter() {
+            self.store_pair(p);
+        }
+    }
+
+    /// A solved two-robot island's velocities and impulses back in place, its work counted.
+    fn store_pair(&mut self, p: &PairIsland) {
+        self.work.islands += 1;
+        self.work.iterations += p.iterations;
+        self.work.drive_solves += p.iterations * 2;
+        self.work.contact_solves += p.iterations;
+        for (i, n) in [(p.i, p.a), (p.j, p.b)] {
+            self.v[i] = n.v;
+            self.w[i] = n.w;
+            self.j_lin[i] = n.j_lin;
+            self.j_ang[i] = n.j_ang;
+        }
+        let c = &mut self.contacts[p.k];
+        c.jn = p.l.jn;
+        c.jt = p.l.jt;
+    }
+}
+
+/// A general island being solved: its robots (`island_robots[robots]`) and contacts
+/// (`contacts[island_contacts[contacts]]`) copied into compact arrays, so that the hot
+/// loop touches two short arrays instead of five indexed by robot; the arithmetic and its
+/// order are those of the global arrays.
+#[derive(Clone, Debug, Default)]
+struct LocalIsland {
+    robots: core::ops::Range<usize>,
+    contacts: core::ops::Range<usize>,
+    /// Its robots' and contacts' places in [`Dynamics`]'s `nodes` and `links`.
+    nodes: core::ops::Range<usize>,
+    links: core::ops::Range<usize>,
+    /// Iterations so far, and whether the last one changed an impulse.
+    iterations: u64,
+    live: bool,
+}
+
+/// An island of two robots `i` and `j` and their contact `k`, on locals the optimiser keeps
+/// in registers, with no index to check: [`LocalIsland`]'s arithmetic in the same
+/// order.
+#[derive(Clone, Copy, Debug, Default)]
+struct PairIsland {
+    i: usize,
+    j: usize,
+    k: usize,
+    a: Node,
+    b: Node,
+    l: Link,
+    /// Iterations so far, and whether the last one changed an impulse.
+    iterations: u64,
+    live: bool,
+}
+
+/// A robot touching nothing: its drive's sub-step solve in closed form, on its velocity `v`
+/// and turn rate `w`; returns the drive impulses (pivot, gear). Warm start and iterations add
+/// up to one clamped impulse toward the target; within the cap it reaches the target exactly
+/// (v - m (v - vc) / m, as the algebra says).
+#[inline]
+fn drive_alone(
+    v: &mut [f64; 2],
+    w: &mut f64,
+    vc: [f64; 2],
+    wc: f64,
+    caps: Caps,
+) -> ([f64; 2], f64) {
+    let d = [v[0] - vc[0], v[1] - vc[1]];
+    let dw = *w - wc;
+    // At the target already (the common case after the first sub-step): every impulse below is
+    // m x +0 = +0, within the caps, so the robot takes the target's bits.
+    if (d[0].to_bits() | d[1].to_bits() | dw.to_bits()) == 0 {
+        *v = vc;
+        *w = wc;
+        return ([0.0, 0.0], 0.0);
+    }
+    let want = [MASS * d[0], MASS * d[1]];
+    let jl = clamp_len(want, caps.lin);
+    *v = if jl == want {
+        vc
+    } else {
+        [v[0] - jl[0] * caps.inv_m, v[1] - jl[1] * caps.inv_m]
+    };
+    let want = caps.moment * dw;
+    let ja = clamp_within(want, caps.ang);
+    *w = if ja == want { wc } else { *w - ja * caps.inv_i };
+    (jl, ja)
 }
 
 /// A robot of the island being solved: its velocity, drive impulses and drive target.
@@ -623,6 +872,14 @@ struct Link {
 const NO_NODE: u32 = u32::MAX;
 
 impl Node {
+    /// The warm start of the robot's drive: the previous sub-step's impulses, applied again.
+    #[inline]
+    fn warm_start(&mut self, caps: Caps) {
+        self.v[0] -= self.j_lin[0] * caps.inv_m;
+        self.v[1] -= self.j_lin[1] * caps.inv_m;
+        self.w -= self.j_ang * caps.inv_i;
+    }
+
     /// One solver iteration of the robot's pivot and gear joints (Chipmunk's accumulated,
     /// clamped impulses). Returns whether either impulse changed.
     #[inline]
@@ -640,7 +897,7 @@ impl Node {
         self.v[1] -= (acc[1] - old[1]) * caps.inv_m;
         self.j_lin = acc;
         let old_ang = self.j_ang;
-        let acc_ang = (old_ang + caps.moment * (self.w - self.wc)).clamp(-caps.ang, caps.ang);
+        let acc_ang = clamp_within(old_ang + caps.moment * (self.w - self.wc), caps.ang);
         self.w -= (acc_ang - old_ang) * caps.inv_i;
         self.j_ang = acc_ang;
         acc_ang != old_ang || acc != old
@@ -648,17 +905,51 @@ impl Node {
 }
 
 impl Link {
-    /// One solver iteration of this contact: inelastic normal impulse, then Coulomb friction
-    /// bounded by the accumulated normal impulse, both from the same relative velocity
-    /// (Chipmunk 6's order). Returns whether either impulse changed.
+    /// The accumulated impulses as a vector: the warm start's impulse.
+    #[inline]
+    fn warm_impulse(&self) -> [f64; 2] {
+        let n = self.at.n;
+        let t = [-n[1], n[0]];
+        [
+            n[0] * self.jn + t[0] * self.jt,
+            n[1] * self.jn + t[1] * self.jt,
+        ]
+    }
+
+    /// [`Link::solve_between`] on the island's nodes `a` and `b`.
     #[inline]
     fn solve(&mut self, nodes: &mut [Node], caps: Caps) -> bool {
-        let (vi, wi) = (nodes[self.a as usize].v, nodes[self.a as usize].w);
-        let mut vr = [-(vi[0] - wi * self.at.r1[1]), -(vi[1] + wi * self.at.r1[0])];
-        if self.b != NO_NODE {
-            let o = &nodes[self.b as usize];
-            vr[0] += o.v[0] - o.w * self.at.r2[1];
-            vr[1] += o.v[1] + o.w * self.at.r2[0];
+        if self.b == NO_NODE {
+            self.solve_between(&mut nodes[self.a as usize], None, caps)
+        } else {
+            let (a, b) = two_nodes(nodes, self.a, self.b);
+            self.solve_between(a, Some(b), caps)
+        }
+    }
+
+    /// [`Link::apply_between`] on the island's nodes `a` and `b`.
+    #[inline]
+    fn apply(&self, nodes: &mut [Node], jv: [f64; 2], caps: Caps) {
+        if self.b == NO_NODE {
+            self.apply_between(&mut nodes[self.a as usize], None, jv, caps);
+        } else {
+            let (a, b) = two_nodes(nodes, self.a, self.b);
+            self.apply_between(a, Some(b), jv, caps);
+        }
+    }
+
+    /// One solver iteration of this contact between robot `a` and robot `b` (`None`: a
+    /// wall): inelastic normal impulse, then Coulomb friction bounded by the accumulated
+    /// normal impulse, both from the same relative velocity (Chipmunk 6's order). Returns
+    /// whether either impulse changed.
+    #[inline(always)]
+    fn solve_between(&mut self, a: &mut Node, b: Option<&mut Node>, caps: Caps) -> bool {
+        let (vi, wi) = (a.v, a.w);
+        let (p1, p2) = (self.at.r1_perp, self.at.r2_perp);
+        let mut vr = [-(vi[0] + wi * p1[0]), -(vi[1] + wi * p1[1])];
+        if let Some(o) = &b {
+            vr[0] += o.v[0] + o.w * p2[0];
+            vr[1] += o.v[1] + o.w * p2[1];
         }
         let n = self.at.n;
         let t = [-n[1], n[0]];
@@ -668,27 +959,35 @@ impl Link {
         self.jn = (jn_old - vrn * self.at.n_mass).max(0.0);
         let jt_max = self.at.friction * self.jn;
         let jt_old = self.jt;
-        self.jt = (jt_old - vrt * self.at.t_mass).clamp(-jt_max, jt_max);
+        self.jt = clamp_within(jt_old - vrt * self.at.t_mass, jt_max);
         let (djn, djt) = (self.jn - jn_old, self.jt - jt_old);
         let jv = [n[0] * djn + t[0] * djt, n[1] * djn + t[1] * djt];
-        self.apply(nodes, jv, caps);
+        self.apply_between(a, b, jv, caps);
         djn != 0.0 || djt != 0.0
     }
 
-    /// Applies impulse `jv`: -jv to node `a`, +jv to node `b` (walls are fixed).
-    #[inline]
-    fn apply(&self, nodes: &mut [Node], jv: [f64; 2], caps: Caps) {
-        let a = &mut nodes[self.a as usize];
+    /// Applies impulse `jv`: -jv to robot `a`, +jv to robot `b` (`None`: walls are fixed).
+    #[inline(always)]
+    fn apply_between(&self, a: &mut Node, b: Option<&mut Node>, jv: [f64; 2], caps: Caps) {
         a.v[0] -= jv[0] * caps.inv_m;
         a.v[1] -= jv[1] * caps.inv_m;
-        a.w -= cross(self.at.r1, jv) * caps.inv_i;
-        if self.b != NO_NODE {
-            let b = &mut nodes[self.b as usize];
+        let p1 = self.at.r1_perp;
+        a.w -= (p1[1] * jv[1] + p1[0] * jv[0]) * caps.inv_i;
+        if let Some(b) = b {
             b.v[0] += jv[0] * caps.inv_m;
             b.v[1] += jv[1] * caps.inv_m;
-            b.w += cross(self.at.r2, jv) * caps.inv_i;
+            let p2 = self.at.r2_perp;
+            b.w += (p2[1] * jv[1] + p2[0] * jv[0]) * caps.inv_i;
         }
     }
+}
+
+/// Nodes `a` and `b` of an island, both mutable: a link's `a` is always below its `b` (the
+/// contact's `i` below its `j`, and the island's robots keep the global order).
+#[inline]
+fn two_nodes(nodes: &mut [Node], a: u32, b: u32) -> (&mut Node, &mut Node) {
+    let (low, high) = nodes.split_at_mut(b as usize);
+    (&mut low[a as usize], &mut high[0])
 }
 
 /// A sub-step's constants.
@@ -739,13 +1038,14 @@ impl Contact {
             // Chipmunk's point for equal circles: halfway between the centres.
             let p = [ci[0] + 0.5 * d[0], ci[1] + 0.5 * d[1]];
             self.at.n = nrm;
-            self.at.r1 = [p[0] - x[i], p[1] - y[i]];
-            self.at.r2 = [p[0] - x[j], p[1] - y[j]];
+            let r1 = [p[0] - x[i], p[1] - y[i]];
+            let r2 = [p[0] - x[j], p[1] - y[j]];
+            self.at.r1_perp = [-r1[1], r1[0]];
+            self.at.r2_perp = [-r2[1], r2[0]];
             let t = [-nrm[1], nrm[0]];
-            let kn = 2.0 * caps.inv_m
-                + caps.inv_i * (cross(self.at.r1, nrm).powi(2) + cross(self.at.r2, nrm).powi(2));
-            let kt = 2.0 * caps.inv_m
-                + caps.inv_i * (cross(self.at.r1, t).powi(2) + cross(self.at.r2, t).powi(2));
+            let kn =
+                2.0 * caps.inv_m + caps.inv_i * (cross(r1, nrm).powi(2) + cross(r2, nrm).powi(2));
+            let kt = 2.0 * caps.inv_m + caps.inv_i * (cross(r1, t).powi(2) + cross(r2, t).powi(2));
             self.at.n_mass = 1.0 / kn;
             self.at.t_mass = 1.0 / kt;
             self.at.friction = ROBOT_FRICTION;
@@ -766,10 +1066,11 @@ impl Contact {
             let reach = body.radius + 0.5 * sep;
             let p = [ci[0] + nrm[0] * reach, ci[1] + nrm[1] * reach];
             self.at.n = nrm;
-            self.at.r1 = [p[0] - x[i], p[1] - y[i]];
+            let r1 = [p[0] - x[i], p[1] - y[i]];
+            self.at.r1_perp = [-r1[1], r1[0]];
             let t = [-nrm[1], nrm[0]];
-            self.at.n_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.at.r1, nrm).powi(2));
-            self.at.t_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(self.at.r1, t).powi(2));
+            self.at.n_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(r1, nrm).powi(2));
+            self.at.t_mass = 1.0 / (caps.inv_m + caps.inv_i * cross(r1, t).powi(2));
             self.at.friction = WALL_FRICTION;
         }
         if !was {
@@ -781,16 +1082,29 @@ impl Contact {
     }
 }
 
-/// `v` scaled down to length `cap` if longer (Chipmunk's `cpvclamp`).
+/// `v` scaled down to length `cap` if longer (Chipmunk's `cpvclamp`). Within the cap the
+/// scale is 1.0, and `x * 1.0` is `x`: the same bits as returning `v`, with one select of a
+/// scalar instead of two of the components.
 #[inline]
 fn clamp_len(v: [f64; 2], cap: f64) -> [f64; 2] {
     let l2 = v[0] * v[0] + v[1] * v[1];
-    if l2 > cap * cap {
-        let s = cap / l2.sqrt();
-        [v[0] * s, v[1] * s]
-    } else {
-        v
+    let s = if l2 > cap * cap { cap / l2.sqrt() } else { 1.0 };
+    [v[0] * s, v[1] * s]
+}
+
+/// `x.clamp(-cap, cap)`, the same comparisons in the same order, without `f64::clamp`'s check
+/// that its bounds are ordered, which the solver's loops would repeat: every `cap` here is a
+/// drive cap or a friction coefficient times a normal impulse clamped to be non-negative.
+#[inline]
+fn clamp_within(x: f64, cap: f64) -> f64 {
+    let mut x = x;
+    if x < -cap {
+        x = -cap;
     }
+    if x > cap {
+        x = cap;
+    }
+    x
 }
 
 #[cfg(test)]
