@@ -61,7 +61,9 @@ use crate::ark::{self, ArkCommand, ArkError, PositionGrid};
 use crate::buffer::TimeoutWord;
 use crate::digest::{Digest, StateDigest};
 use crate::frame::{message_type, Frame, QuorumMessage, DATA_LEN, FRAME_LEN};
-use crate::params::{check_variants, AllVariants, ParamError, RobotParams, TxTiming, Variants};
+use crate::params::{
+    check_variants, tx_timing_in_force, AllVariants, ParamError, RobotParams, TxTiming, Variants,
+};
 use crate::protocol::{ConfigError, ProtocolConfig, QuorumSensor};
 use crate::quorum::{QuorumEstimate, Threshold};
 use crate::transmit::TransmitSchedule;
@@ -355,19 +357,11 @@ const fn schedule<V: Variants>(
     now: u32,
 ) -> TransmitSchedule<V> {
     let period = params.tx_period_ticks;
-    match timing_of::<V>(params) {
+    match tx_timing_in_force::<V>(params.tx_timing) {
         TxTiming::Kilolib => {
             TransmitSchedule::new(period, now.wrapping_sub(first_phase(tx_rng, period)))
         }
         TxTiming::Authors => TransmitSchedule::with_timing(TxTiming::Authors, period, now),
-    }
-}
-
-/// The transmit timing in force: `V`'s when it fixes one (a constant the optimiser folds).
-const fn timing_of<V: Variants>(params: &RobotParams) -> TxTiming {
-    match V::TX_TIMING {
-        Some(t) => t,
-        None => params.tx_timing,
     }
 }
 
@@ -597,7 +591,7 @@ impl<S: QuorumSink<T>, T, V: Variants> Behaviour<S, T, V> {
     }
 
     fn may_transmit(&self) -> bool {
-        match timing_of::<V>(&self.params) {
+        match tx_timing_in_force::<V>(self.params.tx_timing) {
             TxTiming::Kilolib => true,
             TxTiming::Authors => self.walk.pose().is_some(),
         }

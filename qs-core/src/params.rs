@@ -209,6 +209,15 @@ impl Variants for AllVariants {
     const WIDE_ARK: bool = true;
 }
 
+/// The transmit timing a build of variants `V` runs when `asked` is the parameters': `V`'s when
+/// it fixes one (a constant the optimiser folds).
+pub const fn tx_timing_in_force<V: Variants>(asked: TxTiming) -> TxTiming {
+    match V::TX_TIMING {
+        Some(t) => t,
+        None => asked,
+    }
+}
+
 /// `Ok` when a build of variants `V` runs `params` as they say (`const`: the firmware checks its
 /// parameters at compile time).
 pub const fn check_variants<V: Variants>(params: &RobotParams) -> Result<(), ParamError> {

@@ -26,7 +26,7 @@ use rand_core::Rng;
 
 use core::marker::PhantomData;
 
-use crate::params::{AllVariants, TxTiming, Variants};
+use crate::params::{tx_timing_in_force, AllVariants, TxTiming, Variants};
 
 /// kilolib's period: 16 kilo-ticks (~0.52 s).
 pub const KILOLIB_PERIOD_TICKS: u8 = 16;
@@ -78,10 +78,7 @@ impl<V: Variants> TransmitSchedule<V> {
 
     /// The timing in force: `V`'s when it fixes one (a constant the optimiser folds).
     const fn timing(&self) -> TxTiming {
-        match V::TX_TIMING {
-            Some(t) => t,
-            None => self.timing,
-        }
+        tx_timing_in_force::<V>(self.timing)
     }
 
     /// Whether an attempt is due at tick `now`. [`TxTiming::Authors`]: whether a message is
