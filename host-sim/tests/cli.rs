@@ -178,8 +178,9 @@ fn bench_single_times_one_configuration_on_the_same_trajectories() {
         "{bank}"
     );
     // The bank observes the robots and never steers them: one configuration sees the same
-    // world, channel and transmissions.
+    // world, channel, transmissions and contact-solver work (speed, calibration and solver
+    // lines).
     let (s, b) = (trajectory_figures(&single), trajectory_figures(&bank));
-    assert_eq!(s.len(), 2, "{single}");
+    assert_eq!(s.len(), 3, "{single}");
     assert_eq!(s, b);
 }
