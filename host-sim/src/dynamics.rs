@@ -29,6 +29,9 @@
 
 use crate::grid::Grid;
 
+mod pair_lanes;
+use pair_lanes::{PairLanes, LANES};
+
 /// Sub-steps per control step (ARGoS's default `iterations`).
 pub const SUBSTEPS: u32 = 10;
 /// Solver iterations per sub-step (Chipmunk's default).
@@ -46,10 +49,6 @@ pub const WALL_FRICTION: f64 = 0.7 * 0.1;
 /// Body pairs closer than a diameter plus this at a control step's start are solved together
 /// for the whole step: no body centre moves 2.5 mm in 100 ms (1 cm/s plus 9.2 mm x 45 deg/s).
 const CANDIDATE_MARGIN: f64 = 0.005;
-
-/// Two-robot islands solved side by side (see [`Dynamics::solve_pairs`]): six overlap
-/// better than two, three or four, eight no better than six (alternated timings, README).
-const PAIRS_TOGETHER: usize = 6;
 
 /// General islands solved side by side (see [`Dynamics::solve_local_islands`]): eight
 /// overlap better than two, three or four (alternated timings, README).
@@ -521,8 +520,8 @@ impl Dynamics {
     /// solving them together; and an iteration that changes no impulse leaves the velocities
     /// as it found them (up to the sign of a zero), so an island stops there.
     fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
-        // Two-robot islands wait to be solved six together, larger ones eight together.
-        let mut pairs: [PairIsland; PAIRS_TOGETHER] = Default::default();
+        // Two-robot islands wait to be solved in SIMD lanes, larger ones eight together.
+        let mut pairs = PairLanes::default();
         let mut waiting = 0;
         let mut local: [LocalIsland; LOCAL_TOGETHER] = Default::default();
         let mut local_waiting = 0;
@@ -536,10 +535,10 @@ impl Dynamics {
                     target,
                     caps,
                 );
-                pairs[waiting] = p;
+                pairs.put(waiting, &p);
                 waiting += 1;
-                if waiting == PAIRS_TOGETHER {
-                    self.solve_pairs(&mut pairs, caps);
+                if waiting == LANES {
+                    self.solve_pairs(&mut pairs, waiting, caps);
                     waiting = 0;
                 }
             } else {
@@ -552,7 +551,7 @@ impl Dynamics {
             }
         }
         if waiting > 0 {
-            self.solve_pairs(&mut pairs[..waiting], caps);
+            self.solve_pairs(&mut pairs, waiting, caps);
         }
         if local_waiting > 0 {
             self.solve_local_islands(&mut local[..local_waiting], caps);
@@ -726,40 +725,19 @@ impl Dynamics {
             b,
             l,
             iterations: 0,
-            live: true,
         }
     }
 
-    /// Two-robot islands iterated side by side: they share no body, so each gets the
-    /// arithmetic it would get alone, and the processor can overlap their dependency chains
-    /// (each iteration's contact waits on the previous drives, whose square root and
-    /// division wait on the contact).
-    fn solve_pairs(&mut self, pairs: &mut [PairIsland], caps: Caps) {
-        for _ in 0..SOLVER_ITERATIONS {
-            // The contacts of all, then the drives of all: one iteration each, in its order.
-            let mut changed = [false; PAIRS_TOGETHER];
-            for (p, c) in pairs.iter_mut().zip(changed.iter_mut()) {
-                if p.live {
-                    *c = p.l.solve_between(&mut p.a, Some(&mut p.b), caps);
-                }
-            }
-            let mut any = false;
-            for (p, c) in pairs.iter_mut().zip(changed) {
-                if p.live {
-                    let mut c = c;
-                    c |= p.a.drive_iteration(caps);
-                    c |= p.b.drive_iteration(caps);
-                    p.iterations += 1;
-                    p.live = c;
-                    any |= c;
-                }
-            }
-            if !any {
-                break;
-            }
-        }
-        for p in pairs.iter() {
-            self.store_pair(p);
+    /// The first `count` lanes' two-robot islands solved side by side, one per SIMD lane:
+    /// they share no body, so each gets the arithmetic it would get alone, and the
+    /// processor's vector units do several islands' dependency chains at once (each
+    /// iteration's contact waits on the previous drives, whose square root and division wait
+    /// on the contact).
+    fn solve_pairs(&mut self, pairs: &mut PairLanes, count: usize, caps: Caps) {
+        pairs.clear_from(count);
+        pairs.solve(caps);
+        for l in 0..count {
+            self.store_pair(&pairs.take(l));
         }
     }
 
@@ -808,9 +786,8 @@ struct PairIsland {
     a: Node,
     b: Node,
     l: Link,
-    /// Iterations so far, and whether the last one changed an impulse.
+    /// Iterations it took.
     iterations: u64,
-    live: bool,
 }
 
 /// A robot touching nothing: its drive's sub-step solve in closed form, on its velocity `v`
@@ -882,7 +859,7 @@ impl Node {
 
     /// One solver iteration of the robot's pivot and gear joints (Chipmunk's accumulated,
     /// clamped impulses). Returns whether either impulse changed.
-    #[inline]
+    #[inline(always)]
     fn drive_iteration(&mut self, caps: Caps) -> bool {
         let v = self.v;
         let old = self.j_lin;
