@@ -136,6 +136,9 @@ pub struct Dynamics {
     nodes: Vec<Node>,
     links: Vec<Link>,
     local_of: Vec<u32>,
+    /// The two-robot islands waiting to be solved in SIMD lanes: a field, not a local of
+    /// `solve_islands`, so that it is not zeroed (2.6 kB) every sub-step.
+    pair_lanes: PairLanes,
     /// How much solving the run has needed so far.
     pub work: SolverWork,
 }
@@ -521,7 +524,6 @@ impl Dynamics {
     /// as it found them (up to the sign of a zero), so an island stops there.
     fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
         // Two-robot islands wait to be solved in SIMD lanes, larger ones eight together.
-        let mut pairs = PairLanes::default();
         let mut waiting = 0;
         let mut local: [LocalIsland; LOCAL_TOGETHER] = Default::default();
         let mut local_waiting = 0;
@@ -535,10 +537,10 @@ impl Dynamics {
                     target,
                     caps,
                 );
-                pairs.put(waiting, &p);
+                self.pair_lanes.put(waiting, &p);
                 waiting += 1;
                 if waiting == LANES {
-                    self.solve_pairs(&mut pairs, waiting, caps);
+                    self.solve_pairs(waiting, caps);
                     waiting = 0;
                 }
             } else {
@@ -551,7 +553,7 @@ impl Dynamics {
             }
         }
         if waiting > 0 {
-            self.solve_pairs(&mut pairs, waiting, caps);
+            self.solve_pairs(waiting, caps);
         }
         if local_waiting > 0 {
             self.solve_local_islands(&mut local[..local_waiting], caps);
@@ -728,16 +730,17 @@ impl Dynamics {
         }
     }
 
-    /// The first `count` lanes' two-robot islands solved side by side, one per SIMD lane:
+    /// The first `count` lanes' two-robot islands (in `pair_lanes`) solved side by side, one per SIMD lane:
     /// they share no body, so each gets the arithmetic it would get alone, and the
     /// processor's vector units do several islands' dependency chains at once (each
     /// iteration's contact waits on the previous drives, whose square root and division wait
     /// on the contact).
-    fn solve_pairs(&mut self, pairs: &mut PairLanes, count: usize, caps: Caps) {
-        pairs.clear_from(count);
-        pairs.solve(caps);
+    fn solve_pairs(&mut self, count: usize, caps: Caps) {
+        self.pair_lanes.clear_from(count);
+        self.pair_lanes.solve(caps);
         for l in 0..count {
-            self.store_pair(&pairs.take(l));
+            let p = self.pair_lanes.take(l);
+            self.store_pair(&p);
         }
     }
 
