@@ -552,10 +552,15 @@ impl Dynamics {
                 }
             }
         }
-        if waiting > 0 {
+        // The last groups: when there are both, iterated in turn, so that the processor
+        // overlaps the pairs' chains with the general islands'.
+        if waiting > 0 && local_waiting > 0 {
+            self.pair_lanes.clear_from(waiting);
+            self.solve_local_islands_and_pairs(&mut local[..local_waiting], true, caps);
+            self.store_pairs(waiting);
+        } else if waiting > 0 {
             self.solve_pairs(waiting, caps);
-        }
-        if local_waiting > 0 {
+        } else if local_waiting > 0 {
             self.solve_local_islands(&mut local[..local_waiting], caps);
         }
     }
@@ -613,6 +618,18 @@ impl Dynamics {
 
     /// General islands iterated side by side, as [`Dynamics::solve_pairs`] does.
     fn solve_local_islands(&mut self, islands: &mut [LocalIsland], caps: Caps) {
+        self.solve_local_islands_and_pairs(islands, false, caps);
+    }
+
+    /// [`Dynamics::solve_local_islands`], and if `pairs`, the pair lanes' group alongside, an
+    /// iteration of each in turn (they share no robot: the bits of each solved alone).
+    fn solve_local_islands_and_pairs(
+        &mut self,
+        islands: &mut [LocalIsland],
+        pairs: bool,
+        caps: Caps,
+    ) {
+        let mut pairs_live = pairs;
         // Each island's own slices of the shared arrays (they lie one after another).
         let mut nodes: [&mut [Node]; LOCAL_TOGETHER] = Default::default();
         let mut links: [&mut [Link]; LOCAL_TOGETHER] = Default::default();
@@ -624,12 +641,18 @@ impl Dynamics {
             (links[k], link_rest) = (mine, rest);
         }
         for _ in 0..SOLVER_ITERATIONS {
+            if pairs_live {
+                pairs_live = self.pair_lanes.step(caps);
+            }
             let Some(longest) = islands
                 .iter()
                 .filter(|s| s.live)
                 .map(|s| s.links.len())
                 .max()
             else {
+                if pairs_live {
+                    continue;
+                }
                 break;
             };
             // Contact q of every island in turn, then the drives: each island's iteration in
@@ -738,6 +761,11 @@ impl Dynamics {
     fn solve_pairs(&mut self, count: usize, caps: Caps) {
         self.pair_lanes.clear_from(count);
         self.pair_lanes.solve(caps);
+        self.store_pairs(count);
+    }
+
+    /// The first `count` lanes' solved two-robot islands back in place.
+    fn store_pairs(&mut self, count: usize) {
         for l in 0..count {
             let p = self.pair_lanes.take(l);
             self.store_pair(&p);

@@ -9,7 +9,8 @@
 //! reassociation: Rust allows neither). A branch of that code becomes a blend computing the
 //! same value (`clamp_len` computes its square root and division in every lane and keeps
 //! them where the length exceeds the cap). An island whose last iteration changed no
-//! impulse stops, as before: its lane keeps its values (a blend) and counts no iteration.
+//! impulse stops, as before: its lane keeps its values (a blend) and counts no iteration,
+//! so further steps of a group change nothing in it.
 
 use super::{Caps, Link, Node, PairIsland, MASS, SOLVER_ITERATIONS};
 
@@ -167,59 +168,59 @@ impl PairLanes {
         self.live[from..].iter_mut().for_each(|x| *x = false);
     }
 
-    /// The islands' iterations, to the last one that changes an impulse in any lane: in AVX2
-    /// registers where the processor has them, else lane by lane (the same bits: see the
-    /// module's doc).
+    /// The islands' iterations, to the last one that changes an impulse in any lane.
     pub(super) fn solve(&mut self, caps: Caps) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::is_x86_feature_detected!("avx2") {
-                // SAFETY: the processor has AVX2, the only feature `iterate_avx2` enables.
-                unsafe { self.iterate_avx2(caps) };
-                return;
+        for _ in 0..SOLVER_ITERATIONS {
+            if !self.step(caps) {
+                break;
             }
         }
-        self.iterate(caps);
+    }
+
+    /// One iteration of every live lane, in AVX2 registers where the processor has them, else
+    /// lane by lane (the same bits: see the module's doc); returns whether a lane is still
+    /// live. [`Dynamics::solve_local_islands`](super::Dynamics) calls it between its own
+    /// iterations, so that the processor overlaps both chains.
+    pub(super) fn step(&mut self, caps: Caps) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2, the only feature `step_avx2` enables.
+            unsafe { self.step_avx2(caps) };
+            return self.live.iter().any(|&x| x);
+        }
+        self.step_lanes(caps);
+        self.live.iter().any(|&x| x)
     }
 
     /// Every live lane's iteration: the contact, then robot `a`'s drive, then `b`'s, as
     /// [`Dynamics::solve_pairs`](super::Dynamics) did for each island.
     #[inline(always)]
-    fn iterate(&mut self, caps: Caps) {
-        for _ in 0..SOLVER_ITERATIONS {
-            for l in 0..LANES {
-                let (mut a, mut b, mut k) = (self.a.get(l), self.b.get(l), self.link.get(l));
-                let mut changed = k.solve_between(&mut a, Some(&mut b), caps);
-                changed |= a.drive_iteration(caps);
-                changed |= b.drive_iteration(caps);
-                let live = self.live[l];
-                self.a.update(l, &a, live);
-                self.b.update(l, &b, live);
-                self.link.update(l, &k, live);
-                self.iterations[l] += live as u64;
-                self.live[l] = live & changed;
-            }
-            if !self.live.iter().any(|&x| x) {
-                break;
-            }
+    fn step_lanes(&mut self, caps: Caps) {
+        for l in 0..LANES {
+            let (mut a, mut b, mut k) = (self.a.get(l), self.b.get(l), self.link.get(l));
+            let mut changed = k.solve_between(&mut a, Some(&mut b), caps);
+            changed |= a.drive_iteration(caps);
+            changed |= b.drive_iteration(caps);
+            let live = self.live[l];
+            self.a.update(l, &a, live);
+            self.b.update(l, &b, live);
+            self.link.update(l, &k, live);
+            self.iterations[l] += live as u64;
+            self.live[l] = live & changed;
         }
     }
 
-    /// [`PairLanes::iterate`] four lanes to an AVX2 register, the same operations in the same
-    /// order in each lane (`_mm256_max_pd(a, b)` is `if a > b { a } else { b }`, which is
-    /// `clamp_within`'s and `f64::max(x, 0.0)`'s select; comparisons are ordered, `!=`
+    /// [`PairLanes::step_lanes`] four lanes to an AVX2 register, the same operations in the
+    /// same order in each lane (`_mm256_max_pd(a, b)` is `if a > b { a } else { b }`, which
+    /// is `clamp_within`'s and `f64::max(x, 0.0)`'s select; comparisons are ordered, `!=`
     /// unordered, as Rust's).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn iterate_avx2(&mut self, caps: Caps) {
-        for _ in 0..SOLVER_ITERATIONS {
-            for h in (0..LANES).step_by(4) {
-                if self.live[h..h + 4].iter().any(|&x| x) {
-                    self.iterate_avx2_lanes(h, caps);
-                }
-            }
-            if !self.live.iter().any(|&x| x) {
-                break;
+    unsafe fn step_avx2(&mut self, caps: Caps) {
+        for h in (0..LANES).step_by(4) {
+            // Four stopped or empty lanes would only blend their values back.
+            if self.live[h..h + 4].iter().any(|&x| x) {
+                self.iterate_avx2_lanes(h, caps);
             }
         }
     }
@@ -458,12 +459,16 @@ mod tests {
             }
             lanes.clear_from(count);
             let mut scalar = lanes;
-            scalar.iterate(caps);
+            for _ in 0..SOLVER_ITERATIONS {
+                scalar.step_lanes(caps);
+            }
             #[cfg(target_arch = "x86_64")]
             let avx2 = std::is_x86_feature_detected!("avx2").then(|| {
                 let mut v = lanes;
-                // SAFETY: the processor has AVX2, as just checked.
-                unsafe { v.iterate_avx2(caps) };
+                for _ in 0..SOLVER_ITERATIONS {
+                    // SAFETY: the processor has AVX2, as just checked.
+                    unsafe { v.step_avx2(caps) };
+                }
                 v
             });
             for (l, p) in islands.iter().enumerate() {
