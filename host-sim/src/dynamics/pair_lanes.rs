@@ -2,13 +2,14 @@
 //! their robots and contact an array across the lanes, so that one vector instruction does
 //! the same step of every island's iteration.
 //!
-//! Each lane runs the scalar solver's own code ([`Link::solve_between`], then
-//! [`Node::drive_iteration`] of its two robots) on the values of its island: the loop over
-//! the lanes is what the compiler vectorizes, and an IEEE add, subtract, multiply, divide,
-//! square root or compare in a lane gives the bits it gives alone (no FMA contraction, no
-//! reassociation: Rust allows neither). A branch of that code becomes a blend computing the
-//! same value (`clamp_len` computes its square root and division in every lane and keeps
-//! them where the length exceeds the cap). An island whose last iteration changed no
+//! Each lane does the scalar solver's operations ([`Link::solve_between`], then
+//! [`Node::drive_iteration`] of its two robots) on the values of its island, in their order:
+//! without AVX2 by running that very code lane by lane ([`PairLanes::step_lanes`]; the
+//! compiler does not vectorize it), with AVX2 in intrinsics, four lanes to a register. An
+//! IEEE add, subtract, multiply, divide, square root or compare in a lane gives the bits it
+//! gives alone (no FMA contraction, no reassociation: Rust allows neither). A branch of the
+//! scalar code becomes a blend computing the same value (`clamp_len`'s square root and
+//! division are computed in every lane and kept where the length exceeds the cap). An island whose last iteration changed no
 //! impulse stops, as before: its lane keeps its values (a blend) and counts no iteration,
 //! so further steps of a group change nothing in it.
 
@@ -243,7 +244,8 @@ impl PairLanes {
         let inv_m = _mm256_set1_pd(caps.inv_m);
         let inv_i = _mm256_set1_pd(caps.inv_i);
         let lane = |x: &Lane| {
-            // SAFETY: `h + 4 <= LANES`, so the four f64 read are within `x`.
+            // SAFETY: `h + 4 <= LANES` (`live_in` indexed `live[h + 3]`, checked), so the
+            // four f64 read are within `x`.
             unsafe { _mm256_loadu_pd(x.as_ptr().add(h)) }
         };
         let (a, b, k) = (&self.a, &self.b, &self.link);
