@@ -23,6 +23,8 @@ fn count_one() {
     }
 }
 
+// SAFETY: every call is passed to the system allocator unchanged (counting touches no memory
+// it hands out), so `System`'s guarantees are this allocator's.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         count_one();

@@ -108,6 +108,12 @@ unsafe extern "C" fn on_pin(_irq: *mut ffi::avr_irq_t, value: u32, param: *mut s
 unsafe extern "C" fn no_sleep(_avr: *mut ffi::avr_t, _how_long: ffi::avr_cycle_count_t) {}
 
 /// A simulated Kilobot.
+///
+/// Invariant behind every `unsafe` block below: `avr` is the non-null core that
+/// `avr_make_mcu_by_name` made in [`Kilobot::load`], initialised there and terminated only in
+/// `Drop`, so it is valid for the Kilobot's whole life; the raw pointer makes the type neither
+/// `Send` nor `Sync`, so simavr is only ever entered from one thread. Its `data` array spans
+/// `ramend + 1` bytes and its `flash` array `flashend + 1`.
 pub struct Kilobot {
     avr: *mut ffi::avr_t,
     symbols: Vec<(String, u32, u64)>,
@@ -147,6 +153,9 @@ impl Kilobot {
     /// Loads `elf` on an ATmega328P at 8 MHz with `eeprom` in its EEPROM, at cycle 0 of reset.
     pub fn load(elf: &Path, eeprom: &EepromImage) -> Result<Kilobot, Error> {
         let symbols = read_symbols(elf)?;
+        // SAFETY: every pointer passed to simavr is either the core it just made (checked
+        // non-null before use) or a live local (`name`, `path`, `fw`, `desc`, which simavr
+        // copies from during the call); the IRQ pointers it returns belong to that core.
         unsafe {
             let name = CString::new("atmega328p").unwrap();
             let avr = ffi::avr_make_mcu_by_name(name.as_ptr());
@@ -215,6 +224,11 @@ impl Kilobot {
         }
     }
 
+    /// Logs the edges of a pin (or a port's DDR bits) into `log`.
+    ///
+    /// # Safety
+    /// Only while `self.avr` is valid (the type's invariant); the `Watch` handed to simavr is
+    /// boxed and kept in `_watches`, and `log` is boxed, so both outlive every callback.
     unsafe fn watch(&mut self, port: char, pin: u8, direction: bool) {
         let irq_index = if direction {
             ffi::IOPORT_IRQ_DIRECTION_ALL as i32
@@ -243,21 +257,25 @@ impl Kilobot {
 
     /// The I flag (global interrupt enable) of SREG.
     pub fn interrupts_enabled(&self) -> bool {
+        // SAFETY: `avr` is valid (the type's invariant); a plain field read.
         unsafe { (*self.avr).sreg[7] != 0 }
     }
 
     /// Current cycle.
     pub fn cycle(&self) -> u64 {
+        // SAFETY: `avr` is valid (the type's invariant); a plain field read.
         unsafe { (*self.avr).cycle }
     }
 
     /// Program counter (byte address).
     pub fn pc(&self) -> u32 {
+        // SAFETY: `avr` is valid (the type's invariant); a plain field read.
         unsafe { (*self.avr).pc }
     }
 
     /// Whether simavr stopped the core (crash, or the watched address was reached).
     pub fn is_stopped(&self) -> bool {
+        // SAFETY: `avr` is valid (the type's invariant); a plain field read.
         let s = unsafe { (*self.avr).state };
         s == ffi::cpu_Done as i32 || s == ffi::cpu_Crashed as i32 || s == ffi::cpu_Stopped as i32
     }
@@ -284,6 +302,9 @@ impl Kilobot {
 
     /// One instruction (or one sleep slice). Returns false when the run must stop.
     pub fn step(&mut self) -> bool {
+        // SAFETY: `avr` and the comparator IRQ `ain0` belong to the valid core (the type's
+        // invariant); `avr_run` is entered from this thread only, and the pin callbacks it
+        // makes write to the boxed log and watches this Kilobot owns.
         unsafe {
             while let Some(&(at, high)) = self.ain_queue.front() {
                 if at > (*self.avr).cycle {
@@ -394,12 +415,29 @@ impl Kilobot {
     }
 
     /// One 16-bit word of program flash at a byte address.
+    /// Addresses beyond the flash read as 0xFFFF (erased flash).
     pub fn flash_word(&self, byte_address: u32) -> u16 {
+        // SAFETY: `avr` is valid (the type's invariant) and both bytes read lie within its
+        // `flashend + 1` bytes of flash (checked first).
         unsafe {
-            let f = (*self.avr).flash;
             let a = byte_address as usize;
+            if a >= (*self.avr).flashend as usize {
+                return 0xFFFF;
+            }
+            let f = (*self.avr).flash;
             u16::from(*f.add(a)) | (u16::from(*f.add(a + 1)) << 8)
         }
+    }
+
+    /// Panics unless `address..address + len` lies in the data space (a harness bug).
+    fn check_data_range(&self, address: u16, len: usize) {
+        // SAFETY: `avr` is valid (the type's invariant); a plain field read.
+        let size = unsafe { (*self.avr).ramend } as usize + 1;
+        let end = address as usize + len;
+        assert!(
+            end <= size,
+            "data {address:#x}..{end:#x} beyond the data space ({size:#x})"
+        );
     }
 
     /// A function symbol's byte address and size in flash.
@@ -468,6 +506,8 @@ impl Kilobot {
 
     /// Sets an ADC input (channel 0..=7) in millivolts (= the reading, with AREF 1023 mV).
     pub fn set_adc_mv(&mut self, channel: u8, mv: u32) {
+        // SAFETY: `avr` is valid (the type's invariant); simavr returns null for a channel it
+        // lacks, which `avr_raise_irq` is not given.
         unsafe {
             let irq = ffi::avr_io_getirq(
                 self.avr,
@@ -475,20 +515,29 @@ impl Kilobot {
                 ffi::ADC_IRQ_ADC0 as i32 + channel as i32,
             );
             let _ = self.adc;
-            ffi::avr_raise_irq(irq, mv);
+            if !irq.is_null() {
+                ffi::avr_raise_irq(irq, mv);
+            }
         }
     }
 
     /// Sets a pin's input level (e.g. PD0 low = charging).
     pub fn set_input(&mut self, port: char, pin: u8, high: bool) {
+        // SAFETY: `avr` is valid (the type's invariant); simavr returns null for a port or
+        // pin it lacks, which `avr_raise_irq` is not given.
         unsafe {
             let irq = ffi::avr_io_getirq(self.avr, ioctl_ioport(port as u8), pin as i32);
-            ffi::avr_raise_irq(irq, high as u32);
+            if !irq.is_null() {
+                ffi::avr_raise_irq(irq, high as u32);
+            }
         }
     }
 
     /// Reads data memory (SRAM 0x100.., or I/O registers below).
     pub fn read_data(&self, address: u16, len: usize) -> Vec<u8> {
+        self.check_data_range(address, len);
+        // SAFETY: `avr` is valid (the type's invariant) and the range lies in its data array
+        // (checked above).
         unsafe { std::slice::from_raw_parts((*self.avr).data.add(address as usize), len).to_vec() }
     }
 
@@ -501,6 +550,9 @@ impl Kilobot {
 
     /// One data byte.
     pub fn data_byte(&self, address: u16) -> u8 {
+        self.check_data_range(address, 1);
+        // SAFETY: `avr` is valid (the type's invariant) and the byte lies in its data array
+        // (checked above).
         unsafe { *(*self.avr).data.add(address as usize) }
     }
 
@@ -513,6 +565,8 @@ impl Kilobot {
             address >= SRAM_START && end <= SRAM_END,
             "write_data {address:#x}..{end:#x} outside SRAM"
         );
+        // SAFETY: `avr` is valid (the type's invariant) and the range lies in the SRAM part of
+        // its data array (asserted above); `bytes` is a distinct Rust slice, so no overlap.
         unsafe {
             std::ptr::copy_nonoverlapping(
                 bytes.as_ptr(),
@@ -559,6 +613,9 @@ impl Kilobot {
 
     /// The EEPROM as the firmware left it.
     pub fn eeprom(&self) -> Vec<u8> {
+        // SAFETY: `avr` is valid (the type's invariant); simavr's EEPROM-get ioctl points
+        // `desc.ee` at its own EEPROM copy of `desc.size` = 1024 bytes (or leaves it at
+        // `bytes`, as long), and 1024 bytes are read from it before anything else runs.
         unsafe {
             let mut bytes = vec![0u8; 1024];
             let mut desc = eeprom_get_desc(&mut bytes);
@@ -633,6 +690,7 @@ fn eeprom_get_desc(bytes: &mut [u8]) -> ffi::avr_eeprom_desc_t {
 
 impl Drop for Kilobot {
     fn drop(&mut self) {
+        // SAFETY: `avr` is valid until here (the type's invariant) and is never used after.
         unsafe {
             ffi::avr_terminate(self.avr);
         }
