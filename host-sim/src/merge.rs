@@ -4,11 +4,13 @@
 
 use std::fmt;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::{Condvar, Mutex, PoisonError};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 
-use crate::experiment::{Experiment, ExperimentFile};
+use crate::experiment::{Experiment, ExperimentFile, Scenario};
 use crate::metrics::{tables, Aggregate, Tables};
 use crate::runfile;
 use crate::shard;
@@ -104,14 +106,37 @@ impl fmt::Display for Incomplete {
 
 impl std::error::Error for Incomplete {}
 
-/// Merges every scenario's runs, in run order, into the tables. Fails with [`Incomplete`]
-/// (listing every unreadable run) if any run is absent or damaged.
+/// Bands the summed changes of a scenario are split into for a parallel merge
+/// ([`runfile::SharedChanges`]): about 200 KB each at the paper's grid, so the threads seldom
+/// wait for one another.
+const MERGE_BANDS: usize = 256;
+
+/// Merges every scenario's runs, in run order, into the tables, decoding with one thread per
+/// core. Fails with [`Incomplete`] (listing every unreadable run) if any run is absent or
+/// damaged.
 pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    merge_with_workers(exp, out, workers)
+}
+
+/// [`merge`] with `workers` threads decoding each scenario's runs (the same bytes for any
+/// number).
+pub fn merge_with_workers(exp: &Experiment, out: &Path, workers: usize) -> Result<Tables> {
     let mut all = Tables::default();
     let mut missing = Vec::new();
     let fingerprint =
         runfile::ModelFingerprint::current(&crate::sweep::experiment_text(&exp.file)?);
     for (si, sc) in exp.scenarios.iter().enumerate() {
+        if missing.is_empty() && workers > 1 {
+            if let Some(mut agg) =
+                merge_scenario_parallel(sc, exp.file.runs, out, &fingerprint, workers)
+            {
+                runfile::integrate_changes(&mut agg.quorum_sum, sc.shape.duration_s);
+                all.extend(agg.tables());
+                continue;
+            }
+        }
+        // One thread, and every unreadable run named (after a parallel merge found one).
         let mut agg = Aggregate::new(&sc.shape);
         for run in 0..exp.file.runs {
             let path = run_path(out, &sc.shape.scenario, run);
@@ -162,6 +187,68 @@ pub fn merge(exp: &Experiment, out: &Path) -> Result<Tables> {
         .into());
     }
     Ok(all)
+}
+
+/// One scenario's runs merged by `workers` threads: each takes the next run, decodes it adding
+/// its quorum changes into the shared sums, then adds the rest of it to the aggregate when every
+/// earlier run is in, so the aggregate is the same bits as a one-thread merge's. `None` if any
+/// run is absent, damaged, stale or does not fit the scenario: the caller merges the scenario
+/// again on one thread, which names the runs or the error exactly as it always did.
+fn merge_scenario_parallel(
+    sc: &Scenario,
+    runs: u32,
+    out: &Path,
+    fingerprint: &runfile::ModelFingerprint,
+    workers: usize,
+) -> Option<Aggregate> {
+    let mut agg = Aggregate::new(&sc.shape);
+    let mut sums = std::mem::take(&mut agg.quorum_sum);
+    let shared = runfile::SharedChanges::new(&mut sums, sc.shape.duration_s, MERGE_BANDS);
+    let next_run = AtomicU32::new(0);
+    let failed = AtomicBool::new(false);
+    // The aggregate and the run whose turn it is to be added to it.
+    let turn = Mutex::new((0u32, agg));
+    let turn_changed = Condvar::new();
+    let decode = |run: u32| -> Option<crate::metrics::RunResult> {
+        let bytes = std::fs::read(run_path(out, &sc.shape.scenario, run)).ok()?;
+        match runfile::fingerprint(&bytes) {
+            Ok(f) if f == *fingerprint => {}
+            _ => return None,
+        }
+        runfile::decode_adding_changes_shared(&bytes, &shared)
+            .ok()
+            .map(|(_, r)| r)
+    };
+    std::thread::scope(|s| {
+        for _ in 0..workers.min(runs as usize) {
+            s.spawn(|| loop {
+                let run = next_run.fetch_add(1, Ordering::SeqCst);
+                if run >= runs || failed.load(Ordering::SeqCst) {
+                    break;
+                }
+                let decoded = decode(run);
+                let mut t = turn.lock().unwrap_or_else(PoisonError::into_inner);
+                while t.0 != run && !failed.load(Ordering::SeqCst) {
+                    t = turn_changed.wait(t).unwrap_or_else(PoisonError::into_inner);
+                }
+                let added = !failed.load(Ordering::SeqCst)
+                    && decoded.is_some_and(|r| t.1.add_run_counted(&r).is_ok());
+                if added {
+                    t.0 += 1;
+                } else {
+                    failed.store(true, Ordering::SeqCst);
+                }
+                turn_changed.notify_all();
+            });
+        }
+    });
+    drop(shared);
+    if failed.load(Ordering::SeqCst) {
+        return None;
+    }
+    let (_, mut agg) = turn.into_inner().unwrap_or_else(PoisonError::into_inner);
+    agg.quorum_sum = sums;
+    Some(agg)
 }
 
 /// Writes the tables, summary, figures (unless `skip_figures`) and manifest into `out`. The

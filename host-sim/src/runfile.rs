@@ -22,6 +22,7 @@
 use std::fs;
 use std::io::Write;
 use std::path::Path;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use crate::metrics::{EpisodeBin, RunResult};
 
@@ -311,16 +312,56 @@ impl<'a> BodyReader<'a> {
 }
 
 /// Where a run's quorum counts go as they are decoded.
-enum QuorumSink<'s> {
+enum QuorumSink<'s, 'c> {
     /// Into the returned run.
     Keep,
     /// Each change from one second to the next added (mod 2^32) into these sums at its second,
     /// the first second's count as its change from 0 (the merge's); the returned run's
     /// `quorum_counts` stays empty.
     AddChanges(&'s mut [u32]),
+    /// As `AddChanges`, into sums other threads add other runs into at the same time.
+    AddShared(&'s SharedChanges<'c>),
 }
 
-fn decode_body(mut r: BodyReader<'_>, mut sink: QuorumSink<'_>) -> Result<RunResult, DecodeError> {
+/// Summed changes ([`decode_adding_changes`]) that several threads add different runs into at
+/// once ([`decode_adding_changes_shared`]): split into bands of whole rows, each behind its own
+/// lock, which a decoding run takes one after another, so two runs decode side by side a band
+/// apart. Additions mod 2^32 commute, so the sums are the same bits in any order of the runs.
+pub struct SharedChanges<'c> {
+    bands: Vec<Mutex<&'c mut [u32]>>,
+    /// Counts per band: a whole number of rows.
+    band_len: usize,
+    /// Counts per row: the seconds of a run.
+    row: usize,
+    len: usize,
+}
+
+impl<'c> SharedChanges<'c> {
+    /// `changes` (rows of `duration_s` seconds) split into about `bands` bands.
+    pub fn new(changes: &'c mut [u32], duration_s: u32, bands: usize) -> Self {
+        let row = (duration_s as usize).max(1);
+        let len = changes.len();
+        let band_len = len.div_ceil(row).div_ceil(bands.max(1)).max(1) * row;
+        SharedChanges {
+            bands: changes.chunks_mut(band_len).map(Mutex::new).collect(),
+            band_len,
+            row,
+            len,
+        }
+    }
+
+    /// The band holding count `at`, locked (a panic elsewhere leaves the sums unusable anyway:
+    /// the merge that owns them unwinds).
+    fn lock(&self, at: usize) -> Option<MutexGuard<'_, &'c mut [u32]>> {
+        let band = self.bands.get(at / self.band_len)?;
+        Some(band.lock().unwrap_or_else(PoisonError::into_inner))
+    }
+}
+
+fn decode_body(
+    mut r: BodyReader<'_>,
+    mut sink: QuorumSink<'_, '_>,
+) -> Result<RunResult, DecodeError> {
     let name_len = r.len()?;
     let scenario = String::from_utf8(r.take(name_len)?)
         .map_err(|_| DecodeError("scenario name is not UTF-8"))?;
@@ -347,15 +388,40 @@ fn decode_body(mut r: BodyReader<'_>, mut sink: QuorumSink<'_>) -> Result<RunRes
     let len = len as usize;
     let row = (duration_s as usize).max(1);
     let mut q = Vec::new();
+    let misfit = DecodeError("quorum counts do not match the scenario");
     match &sink {
         QuorumSink::Keep => q.reserve_exact(len),
-        QuorumSink::AddChanges(sums) if sums.len() != len => {
-            return Err(DecodeError("quorum counts do not match the scenario"))
+        QuorumSink::AddChanges(sums) if sums.len() != len => return Err(misfit),
+        QuorumSink::AddShared(shared) if shared.len != len || shared.row != row => {
+            return Err(misfit)
         }
-        QuorumSink::AddChanges(_) => {}
+        QuorumSink::AddChanges(_) | QuorumSink::AddShared(_) => {}
     }
+    // The band of shared sums this run adds into, taken as its first row is reached.
+    let mut band = None;
     for start in (0..len).step_by(row) {
         let row_len = row.min(len - start);
+        // `None`: the counts are kept; else the sums of this row's seconds.
+        let mut row_sums: Option<&mut [u32]> = match &mut sink {
+            QuorumSink::Keep => None,
+            QuorumSink::AddChanges(sums) => Some(
+                sums.get_mut(start..start + row_len)
+                    .ok_or(DecodeError("quorum counts do not match the scenario"))?,
+            ),
+            QuorumSink::AddShared(shared) => {
+                if start % shared.band_len == 0 {
+                    // The last band released before the next is waited for.
+                    drop(band.take());
+                    band = shared.lock(start);
+                }
+                let from = start % shared.band_len;
+                Some(
+                    band.as_deref_mut()
+                        .and_then(|b| b.get_mut(from..from + row_len))
+                        .ok_or(DecodeError("quorum counts do not match the scenario"))?,
+                )
+            }
+        };
         let (mut at, mut count) = (0usize, 0u16);
         while at < row_len {
             let repeats = r.varint()?;
@@ -364,7 +430,7 @@ fn decode_body(mut r: BodyReader<'_>, mut sink: QuorumSink<'_>) -> Result<RunRes
                 .and_then(|k| at.checked_add(k))
                 .filter(|&e| e <= row_len)
                 .ok_or(DecodeError("quorum counts run past their row"))?;
-            if let QuorumSink::Keep = sink {
+            if row_sums.is_none() {
                 q.resize(start + end, count);
             }
             at = end;
@@ -376,17 +442,14 @@ fn decode_body(mut r: BodyReader<'_>, mut sink: QuorumSink<'_>) -> Result<RunRes
                 .checked_add(change)
                 .and_then(|c| u16::try_from(c).ok())
                 .ok_or(DecodeError("quorum count out of range"))?;
-            match &mut sink {
-                QuorumSink::Keep => q.push(count),
-                QuorumSink::AddChanges(sums) => {
-                    if let Some(s) = sums.get_mut(start + at) {
-                        *s = s.wrapping_add(change as u32);
-                    }
-                }
+            match row_sums.as_deref_mut() {
+                None => q.push(count),
+                Some(sums) => sums[at] = sums[at].wrapping_add(change as u32),
             }
             at += 1;
         }
     }
+    drop(band);
     let len = r.len()?;
     let latency_s = (0..len)
         .map(|_| r.varint32())
@@ -489,6 +552,21 @@ pub fn decode_adding_changes(
     let run = decode_body(
         BodyReader::new(packed, body_len)?,
         QuorumSink::AddChanges(changes),
+    )?;
+    Ok((fingerprint, run))
+}
+
+/// [`decode_adding_changes`] into sums other threads add other runs into at the same time:
+/// the same sums once every run is added, in whatever order. The sums must have this run's
+/// rows (its seconds), or it is an error.
+pub fn decode_adding_changes_shared(
+    bytes: &[u8],
+    changes: &SharedChanges<'_>,
+) -> Result<(ModelFingerprint, RunResult), DecodeError> {
+    let (fingerprint, packed, body_len) = open(bytes)?;
+    let run = decode_body(
+        BodyReader::new(packed, body_len)?,
+        QuorumSink::AddShared(changes),
     )?;
     Ok((fingerprint, run))
 }
@@ -656,6 +734,47 @@ mod tests {
         assert_eq!(changes, want);
         let mut short = vec![0u32; 11];
         assert!(decode_adding_changes(&encode(&runs[0], &fp()), &mut short).is_err());
+    }
+
+    /// Runs added into shared sums by two threads at once, in bands of one row, give the sums a
+    /// one-thread merge gives; sums of another row length are refused.
+    #[test]
+    fn shared_changes_add_like_one_thread() {
+        let runs: Vec<RunResult> = (0..6u16)
+            .map(|k| {
+                let mut r = sample(25 + k);
+                r.quorum_counts = (0..12).map(|i| (i * 7 + k * 5) % 31).collect();
+                r
+            })
+            .collect();
+        let files: Vec<Vec<u8>> = runs.iter().map(|r| encode(r, &fp())).collect();
+        let mut alone = vec![0u32; 12];
+        for f in &files {
+            decode_adding_changes(f, &mut alone).unwrap();
+        }
+        let mut together = vec![0u32; 12];
+        let shared = SharedChanges::new(&mut together, 3, 4);
+        std::thread::scope(|s| {
+            for half in files.chunks(3) {
+                let shared = &shared;
+                s.spawn(move || {
+                    for f in half {
+                        let (_, back) = decode_adding_changes_shared(f, shared).unwrap();
+                        assert!(back.quorum_counts.is_empty());
+                    }
+                });
+            }
+        });
+        let mut other_rows = vec![0u32; 12];
+        let misfit = SharedChanges::new(&mut other_rows, 4, 3);
+        assert!(decode_adding_changes_shared(&files[0], &misfit).is_err());
+        drop((shared, misfit));
+        assert_eq!(together, alone);
+        integrate_changes(&mut together, 3);
+        let want: Vec<u32> = (0..12)
+            .map(|i| runs.iter().map(|r| u32::from(r.quorum_counts[i])).sum())
+            .collect();
+        assert_eq!(together, want);
     }
 
     /// Rows of repeats, of changes every second, and of both, each with a count returning to a

@@ -286,7 +286,7 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
         return Ok(report);
     }
     let t1 = Instant::now();
-    let tables = crate::merge::merge(exp, out)?;
+    let tables = crate::merge::merge_with_workers(exp, out, jobs)?;
     crate::merge::write_outputs(exp, out, &tables, opts.skip_figures, report.simulate_s, t1)?;
     report.merge_s = t1.elapsed().as_secs_f64();
     report.complete = true;

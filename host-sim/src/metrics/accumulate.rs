@@ -694,16 +694,19 @@ impl Aggregate {
         ))
     }
 
-    /// The shape (but the quorum counts' length) and the run order.
+    /// The shape (but the quorum counts' length) and the run order. The latencies are checked
+    /// against the shape, not against `quorum_sum`, which a parallel merge lends to the threads
+    /// decoding runs while it adds the rest in run order.
     fn check(&self, run: &RunResult) -> Result<(), MetricsError> {
         let s = &self.shape;
+        let cells = s.configs.len() * s.g_percents.len() * s.tau_percents.len();
         let same_shape = run.scenario == s.scenario
             && run.n == s.n
             && run.n_configs as usize == s.configs.len()
             && run.n_g as usize == s.g_percents.len()
             && run.n_tau as usize == s.tau_percents.len()
             && run.duration_s == s.duration_s
-            && run.latency_s.len() * s.duration_s as usize == self.quorum_sum.len()
+            && run.latency_s.len() * s.duration_s as usize == cells * s.duration_s as usize
             && run.diversity_sum.len() == self.diversity_sum.len();
         let stride = s.duration_s as usize + 1;
         let bins_fit = run.episodes.iter().all(|b| {
