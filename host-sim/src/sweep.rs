@@ -162,6 +162,33 @@ fn claim_directory(exp: &Experiment, opts: &SweepOptions) -> Result<()> {
     Ok(())
 }
 
+/// `f` of every task, on every thread of `pool`, each thread taking the next task in `tasks`
+/// order: the sweep's tasks come costliest first, so the cheapest end the sweep and no thread
+/// idles long while the last run finishes (rayon's splitting of the list could leave one
+/// thread a run of the largest swarm at the end). The results in task order.
+fn in_task_order<T: Sync, R: Send>(
+    pool: &rayon::ThreadPool,
+    tasks: &[T],
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, R)> = pool
+        .broadcast(|_| {
+            let mut mine = Vec::new();
+            loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                let Some(task) = tasks.get(i) else { break };
+                mine.push((i, f(task)));
+            }
+            mine
+        })
+        .into_iter()
+        .flatten()
+        .collect();
+    done.sort_unstable_by_key(|&(i, _)| i);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
 /// Runs (or resumes) the experiment into `opts.out`.
 pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
     let out = &opts.out;
@@ -238,36 +265,32 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
     );
     let started = AtomicUsize::new(0);
     let t0 = Instant::now();
-    let results: Vec<Result<Option<RunStats>>> = pool.install(|| {
-        todo.par_iter()
-            .map(|&(si, run)| {
-                if let Some(limit) = opts.stop_after {
-                    if started.fetch_add(1, Ordering::SeqCst) >= limit {
-                        return Ok(None);
-                    }
-                }
-                let sc = &exp.scenarios[si];
-                let mut traces = TraceRecorder::new(sc.shape.n as usize, &opts.trace);
-                let (result, stats) = simulate_traced(exp, sc, run, &mut traces)
-                    .with_context(|| format!("{} run {run}", sc.shape.scenario))?;
-                if !traces.is_empty() {
-                    // Before the run file: a finished run always has its traces.
-                    let dir = out
-                        .join("traces")
-                        .join(&sc.shape.scenario)
-                        .join(format!("run-{run:05}"));
-                    traces
-                        .write(&dir)
-                        .with_context(|| format!("writing traces into {}", dir.display()))?;
-                }
-                let path = run_path(out, &sc.shape.scenario, run);
-                runfile::write_atomic(&path, &runfile::encode(&result, &fingerprint))
-                    .with_context(|| format!("writing {}", path.display()))?;
-                metrics::recycle(result);
-                bar.inc(1);
-                Ok(Some(stats))
-            })
-            .collect()
+    let results: Vec<Result<Option<RunStats>>> = in_task_order(&pool, &todo, |&(si, run)| {
+        if let Some(limit) = opts.stop_after {
+            if started.fetch_add(1, Ordering::SeqCst) >= limit {
+                return Ok(None);
+            }
+        }
+        let sc = &exp.scenarios[si];
+        let mut traces = TraceRecorder::new(sc.shape.n as usize, &opts.trace);
+        let (result, stats) = simulate_traced(exp, sc, run, &mut traces)
+            .with_context(|| format!("{} run {run}", sc.shape.scenario))?;
+        if !traces.is_empty() {
+            // Before the run file: a finished run always has its traces.
+            let dir = out
+                .join("traces")
+                .join(&sc.shape.scenario)
+                .join(format!("run-{run:05}"));
+            traces
+                .write(&dir)
+                .with_context(|| format!("writing traces into {}", dir.display()))?;
+        }
+        let path = run_path(out, &sc.shape.scenario, run);
+        runfile::write_atomic(&path, &runfile::encode(&result, &fingerprint))
+            .with_context(|| format!("writing {}", path.display()))?;
+        metrics::recycle(result);
+        bar.inc(1);
+        Ok(Some(stats))
     });
     bar.finish_and_clear();
     // The merge needs the memory the runs' buffers took.
