@@ -1,6 +1,7 @@
-//! The merge: an output directory's runs, read in run order, into the tables, summary,
-//! figures and manifest. A sweep on one machine ends with it; `host-sim merge OUT` runs it on
-//! a directory that shards filled, and writes nothing unless every run is there and intact.
+//! The merge: an output directory's runs, added in run order (each scenario's decoded by
+//! several threads, [`merge_with_workers`]), into the tables, summary, figures and manifest. A
+//! sweep on one machine ends with it; `host-sim merge OUT` runs it on a directory that shards
+//! filled, and writes nothing unless every run is there and intact.
 
 use std::fmt;
 use std::path::Path;
