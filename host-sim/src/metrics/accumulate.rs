@@ -394,10 +394,7 @@ impl RunAccumulator {
             let mut running = 0u16;
             if let Some(bins) = self.tau_bin_run.and_then(|lo| hist.get(lo..BIN_NONE)) {
                 // Every percent from the lowest tau to 100 is a tau (the paper's grid).
-                for (count, &robots) in counts.iter_mut().rev().zip(bins.iter().rev()) {
-                    running += robots;
-                    *count = running;
-                }
+                suffix_sums(bins, counts);
             } else {
                 let mut bin = BIN_NONE;
                 for (count, &tau_bin) in counts.iter_mut().zip(&self.tau_bins).rev() {
@@ -544,6 +541,22 @@ impl OpenSince {
             OpenSince::Narrow(v) => v[i] = t as u16,
             OpenSince::Wide(v) => v[i] = t,
         }
+    }
+}
+
+/// `counts[i] = bins[i..].sum()` for the last `min(len)` elements of each (aligned at their
+/// ends): robots at or above each tau's bin. Indexed over slices cut to one length, so the loop
+/// carries no bounds check (the zipped reverse iterators kept two compares per count).
+#[inline]
+fn suffix_sums(bins: &[u16], counts: &mut [u16]) {
+    let len = bins.len().min(counts.len());
+    let bins = &bins[bins.len() - len..];
+    let from = counts.len() - len;
+    let counts = &mut counts[from..];
+    let mut running = 0u16;
+    for i in (0..len).rev() {
+        running = running.wrapping_add(bins[i]);
+        counts[i] = running;
     }
 }
 
@@ -885,6 +898,24 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The suffix sums equal summing each tail on its own, the slices aligned at their ends
+    /// whichever is longer.
+    #[test]
+    fn suffix_sums_equal_the_tails_sums() {
+        let bins: Vec<u16> = (0..51u16).map(|i| (i * 37 + 11) % 26).collect();
+        for (skip_bins, skip_counts) in [(0, 0), (3, 0), (0, 5)] {
+            let bins = &bins[skip_bins..];
+            let mut counts = vec![u16::MAX; 51 - skip_counts];
+            suffix_sums(bins, &mut counts);
+            let len = bins.len().min(counts.len());
+            for k in 1..=len {
+                let tail: u16 = bins[bins.len() - k..].iter().sum();
+                assert_eq!(counts[counts.len() - k], tail, "tail of {k}");
+            }
+            assert!(counts[..counts.len() - len].iter().all(|&c| c == u16::MAX));
         }
     }
 
