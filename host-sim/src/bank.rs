@@ -196,6 +196,11 @@ pub struct Bank<const CAP: usize> {
     family_views: Vec<Vec<(Mask, u16)>>,
     /// Per configuration: distinct senders among the counted entries at its last observation.
     distinct_seen: Vec<u8>,
+    /// Per configuration: what its last reading was computed from ([`ViewKey::NONE`] before
+    /// the first). A family that took a message often leaves some views reading the same
+    /// (the new entry replaced one of the same G-index, or fell under the mask): those are
+    /// not computed nor handed on again.
+    last_read: Vec<ViewKey>,
     /// Scratch of the observations: one family's (masked count, configuration).
     by_masked: Vec<(u8, u16)>,
     /// G-index of every robot (sender), one table per run shared by every bank.
@@ -204,12 +209,38 @@ pub struct Bank<const CAP: usize> {
     own_g_index: u8,
 }
 
+/// Everything a view's reading ([`percents`]) is computed from besides the robot's own
+/// G-index (fixed): the counted entries' histogram by G-index, the stored and counted numbers
+/// and the rule. Equal keys give equal readings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct ViewKey {
+    by_g: [u8; MAX_G + 1],
+    stored: u8,
+    counted: u8,
+    min_messages: u8,
+    count_own_state: bool,
+}
+
+impl ViewKey {
+    /// The key of no buffer (more counted than stored): before a view's first reading.
+    const NONE: ViewKey = ViewKey {
+        by_g: [0; MAX_G + 1],
+        stored: 0,
+        counted: 1,
+        min_messages: 0,
+        count_own_state: false,
+    };
+}
+
 /// Reads one family's buffer for each of its views, given as (masked count, configuration)
 /// in ascending masked count: walks `entries` once from the highest down, keeping the counted
 /// entries' histogram by G-index and their distinct senders (`marks`), and at each view's
-/// masked count writes `max_percent` and calls `view(config, max_percent, stored, distinct)`.
+/// masked count calls `view(config, reading, stored, distinct)`, where `reading` is
+/// `max_percent` written for every G, or None when `is_new(config, key)` says the view's
+/// [`ViewKey`] gives the reading it had (nothing computed).
 /// Tags of no robot count in `stored` and `counted` only.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 fn read_views(
     entries: &[Entry<u16, SenderTag>],
     by_masked: &[(u8, u16)],
@@ -217,7 +248,8 @@ fn read_views(
     own_g_index: u8,
     rule: QuorumRule,
     max_percent: &mut [Option<u8>],
-    mut view: impl FnMut(usize, &[Option<u8>], u8, u8),
+    mut is_new: impl FnMut(usize, &ViewKey) -> bool,
+    mut view: impl FnMut(usize, Option<&[Option<u8>]>, u8, u8),
 ) {
     let stored = entries.len() as u8;
     let mut by_g = [0u8; MAX_G + 1];
@@ -237,15 +269,20 @@ fn read_views(
             }
         }
         next = m;
-        percents(
-            &by_g,
+        let c = usize::from(c);
+        let key = ViewKey {
+            by_g,
             stored,
-            stored - m as u8,
-            own_g_index,
-            rule,
-            max_percent,
-        );
-        view(usize::from(c), max_percent, stored, distinct);
+            counted: stored - m as u8,
+            min_messages: rule.min_messages,
+            count_own_state: rule.count_own_state,
+        };
+        if is_new(c, &key) {
+            percents(&by_g, stored, key.counted, own_g_index, rule, max_percent);
+            view(c, Some(max_percent), stored, distinct);
+        } else {
+            view(c, None, stored, distinct);
+        }
     }
 }
 
@@ -288,6 +325,7 @@ impl<const CAP: usize> Bank<CAP> {
                 .map(|(c, &f)| (f, c.mask()))
                 .collect(),
             distinct_seen: vec![0; configs.len()],
+            last_read: vec![ViewKey::NONE; configs.len()],
             by_masked: Vec::with_capacity(configs.len()),
             g_index_of: Arc::clone(g_index_of),
             own_g_index: g_index_of.get(own).copied().unwrap_or(MAX_G as u8),
@@ -328,13 +366,15 @@ impl<const CAP: usize> Bank<CAP> {
             self.own_g_index,
             rule,
             max_percent,
+            |_, _| true,
             |_, _, stored, distinct| out = (stored, distinct),
         );
         out
     }
 
     /// Observes every configuration whose family received a message since the last call (all of
-    /// them at the first call) and hands each to `on_change(config, max_percent, stored)`; adds
+    /// them at the first call) and hands each whose reading's inputs ([`ViewKey`]) changed to
+    /// `on_change(config, max_percent, stored)`; adds
     /// every configuration's distinct senders, changed or not, to `diversity[config]`. A
     /// configuration left out reads exactly as at its last observation. `marks` is the run's
     /// scratch of senders ([`SenderMarks::new`] of the G-indices this bank was built with).
@@ -350,6 +390,7 @@ impl<const CAP: usize> Bank<CAP> {
             families,
             family_views,
             distinct_seen,
+            last_read,
             by_masked,
             own_g_index,
             ..
@@ -375,9 +416,16 @@ impl<const CAP: usize> Bank<CAP> {
                 *own_g_index,
                 rule,
                 max_percent,
-                |c, mp, stored, distinct| {
+                |c, key| {
+                    let new = last_read[c] != *key;
+                    last_read[c] = *key;
+                    new
+                },
+                |c, reading, stored, distinct| {
                     distinct_seen[c] = distinct;
-                    on_change(c, mp, stored);
+                    if let Some(mp) = reading {
+                        on_change(c, mp, stored);
+                    }
                 },
             );
         }
@@ -598,6 +646,7 @@ mod tests {
                 0,
                 rule,
                 &mut mp,
+                |_, _| true,
                 |_, _, stored, distinct| got = (stored, distinct),
             );
             got
