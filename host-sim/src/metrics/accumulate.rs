@@ -69,6 +69,10 @@ pub struct RunAccumulator {
     /// Same layout: the last observed, applied at the end of the second
     /// ([`RunAccumulator::apply_inputs`]).
     next_input: Vec<u8>,
+    /// [config * n + robot]: observed since the last second was applied. Only those can
+    /// differ from the state in force (most robots of most configurations are not observed in
+    /// a second, their buffers' readings unchanged).
+    observed: Vec<bool>,
     /// [g * 256 + input]: bit i set iff the pair `pair_start[g] + i` is in error under that input
     /// (NO_INPUT: none). An input change touches only the pairs whose bit flips; empty when some G
     /// has more than 64 pairs, and then every pair of that G is checked.
@@ -164,6 +168,7 @@ impl RunAccumulator {
             open_since: OpenSince::new(n_cfg * n_pairs * n, shape.duration_s),
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
             next_input: vec![NO_INPUT; n_cfg * n * n_g],
+            observed: vec![false; n_cfg * n],
             error_masks: error_masks(&pairs, &pair_start),
             pairs,
             pair_start,
@@ -200,6 +205,7 @@ impl RunAccumulator {
         }
         self.next_input[(config * self.n + robot) * self.n_g + g_index] =
             input_of(max_percent, buffer_ready);
+        self.observed[config * self.n + robot] = true;
     }
 
     /// [`RunAccumulator::observe_second`] for every G at once: `max_percent[g]` for G-index g (exactly
@@ -225,6 +231,7 @@ impl RunAccumulator {
             );
             return;
         }
+        self.observed[config * self.n + robot] = true;
         let next = &mut self.next_input[(config * self.n + robot) * self.n_g..][..self.n_g];
         for (input, &mp) in next.iter_mut().zip(max_percent) {
             *input = input_of(mp, buffer_ready);
@@ -238,6 +245,9 @@ impl RunAccumulator {
         let (n, n_g) = (self.n, self.n_g);
         for config in 0..self.shape.configs.len() {
             for robot in 0..n {
+                if !std::mem::take(&mut self.observed[config * n + robot]) {
+                    continue;
+                }
                 let at = (config * n + robot) * n_g;
                 if self.next_input[at..at + n_g] == self.last_input[at..at + n_g] {
                     continue;
