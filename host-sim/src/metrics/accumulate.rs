@@ -69,6 +69,10 @@ pub struct RunAccumulator {
     /// Same layout: the last observed, applied at the end of the second
     /// ([`RunAccumulator::apply_inputs`]).
     next_input: Vec<u8>,
+    /// [config * n + robot]: observed since the last second was applied. Only those can
+    /// differ from the state in force (most robots of most configurations are not observed in
+    /// a second, their buffers' readings unchanged).
+    observed: Vec<bool>,
     /// [g * 256 + input]: bit i set iff the pair `pair_start[g] + i` is in error under that input
     /// (NO_INPUT: none). An input change touches only the pairs whose bit flips; empty when some G
     /// has more than 64 pairs, and then every pair of that G is checked.
@@ -164,6 +168,7 @@ impl RunAccumulator {
             open_since: OpenSince::new(n_cfg * n_pairs * n, shape.duration_s),
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
             next_input: vec![NO_INPUT; n_cfg * n * n_g],
+            observed: vec![false; n_cfg * n],
             error_masks: error_masks(&pairs, &pair_start),
             pairs,
             pair_start,
@@ -200,6 +205,7 @@ impl RunAccumulator {
         }
         self.next_input[(config * self.n + robot) * self.n_g + g_index] =
             input_of(max_percent, buffer_ready);
+        self.observed[config * self.n + robot] = true;
     }
 
     /// [`RunAccumulator::observe_second`] for every G at once: `max_percent[g]` for G-index g (exactly
@@ -225,6 +231,7 @@ impl RunAccumulator {
             );
             return;
         }
+        self.observed[config * self.n + robot] = true;
         let next = &mut self.next_input[(config * self.n + robot) * self.n_g..][..self.n_g];
         for (input, &mp) in next.iter_mut().zip(max_percent) {
             *input = input_of(mp, buffer_ready);
@@ -238,6 +245,9 @@ impl RunAccumulator {
         let (n, n_g) = (self.n, self.n_g);
         for config in 0..self.shape.configs.len() {
             for robot in 0..n {
+                if !std::mem::take(&mut self.observed[config * n + robot]) {
+                    continue;
+                }
                 let at = (config * n + robot) * n_g;
                 if self.next_input[at..at + n_g] == self.last_input[at..at + n_g] {
                     continue;
@@ -394,10 +404,7 @@ impl RunAccumulator {
             let mut running = 0u16;
             if let Some(bins) = self.tau_bin_run.and_then(|lo| hist.get(lo..BIN_NONE)) {
                 // Every percent from the lowest tau to 100 is a tau (the paper's grid).
-                for (count, &robots) in counts.iter_mut().rev().zip(bins.iter().rev()) {
-                    running += robots;
-                    *count = running;
-                }
+                suffix_sums(bins, counts);
             } else {
                 let mut bin = BIN_NONE;
                 for (count, &tau_bin) in counts.iter_mut().zip(&self.tau_bins).rev() {
@@ -472,23 +479,27 @@ impl RunAccumulator {
             }
         }
         let n_cfg = self.shape.configs.len();
-        // Same layout as `closed_hist`: episodes still open at the end, observed for d
-        // seconds. Made here only (10 MB not held during the run) and not kept after.
-        let mut censored_hist = vec![0u32; self.closed_hist.len()];
+        // Episodes still open at the end, observed for d seconds, as their positions
+        // `cell * stride + d` in `closed_hist`'s layout, ascending: cell by cell, each cell's
+        // few lengths (one per robot at most) sorted. A list, not a second 10 MB histogram
+        // whose fresh pages the scan would fault in.
+        let mut censored = Vec::new();
         for config in 0..n_cfg {
-            for robot in 0..self.n {
-                for pair in 0..n_pairs {
+            for pair in 0..n_pairs {
+                let cell = config * n_pairs + pair;
+                let from = censored.len();
+                for robot in 0..self.n {
                     let open = self
                         .open_since
                         .get((config * self.n + robot) * n_pairs + pair);
                     if open != 0 {
-                        let cell = config * n_pairs + pair;
-                        censored_hist[cell * stride + (end - open) as usize] += 1;
+                        censored.push(cell * stride + (end - open) as usize);
                     }
                 }
+                censored[from..].sort_unstable();
             }
         }
-        let episodes = occupied_bins(&self.closed_hist, &censored_hist, stride);
+        let episodes = occupied_bins(&self.closed_hist, &censored, stride);
         spare::EPISODE_HISTS.give(std::mem::take(&mut self.closed_hist));
         let duration_s = self.shape.duration_s;
         RunResult {
@@ -547,6 +558,22 @@ impl OpenSince {
     }
 }
 
+/// `counts[i] = bins[i..].sum()` for the last `min(len)` elements of each (aligned at their
+/// ends): robots at or above each tau's bin. Indexed over slices cut to one length, so the loop
+/// carries no bounds check (the zipped reverse iterators kept two compares per count).
+#[inline]
+fn suffix_sums(bins: &[u16], counts: &mut [u16]) {
+    let len = bins.len().min(counts.len());
+    let bins = &bins[bins.len() - len..];
+    let from = counts.len() - len;
+    let counts = &mut counts[from..];
+    let mut running = 0u16;
+    for i in (0..len).rev() {
+        running = running.wrapping_add(bins[i]);
+        counts[i] = running;
+    }
+}
+
 /// The byte a (robot, config, G) state is kept as: the histogram bin (max_percent 0..=100, or
 /// [`BIN_NONE`]) with the ready flag in bit 7.
 #[inline]
@@ -585,45 +612,50 @@ fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
 }
 
 /// The episode bins of a run: every (cell, length) with a closed or censored episode, from the
-/// dense per-cell histograms (`stride` = duration + 1 lengths each), ascending. Most long
-/// lengths are empty, so eight at a time are skipped with one test; the bins are counted
-/// first, so the list is one allocation whatever the run's length.
-fn occupied_bins(closed: &[u32], censored: &[u32], stride: usize) -> Vec<EpisodeBin> {
+/// dense per-cell histogram of closed ones (`stride` = duration + 1 lengths each) and the
+/// ascending positions `cell * stride + length` of the censored ones (a position once per
+/// episode), ascending. Most long lengths have no closed episode, so eight are skipped with
+/// one test.
+fn occupied_bins(closed: &[u32], censored: &[usize], stride: usize) -> Vec<EpisodeBin> {
     const SPAN: usize = 8;
-    let spans = || {
+    let closed_at = || {
         closed
-            .chunks_exact(stride)
-            .zip(censored.chunks_exact(stride))
+            .chunks(SPAN)
             .enumerate()
-            .flat_map(|(cell, (closed, censored))| {
-                closed
-                    .chunks(SPAN)
-                    .zip(censored.chunks(SPAN))
+            .filter(|(_, c8)| c8.iter().fold(0, |any, &c| any | c) != 0)
+            .flat_map(|(span, c8)| {
+                c8.iter()
                     .enumerate()
-                    .filter(|(_, (c8, z8))| {
-                        c8.iter()
-                            .zip(z8.iter())
-                            .fold(0, |any, (&c, &z)| any | c | z)
-                            != 0
-                    })
-                    .map(move |(span, (c8, z8))| (cell, span * SPAN, c8, z8))
+                    .filter(|&(_, &c)| c != 0)
+                    .map(move |(i, &c)| (span * SPAN + i, c))
             })
     };
-    let occupied = spans()
-        .map(|(_, _, c8, z8)| c8.iter().zip(z8).filter(|&(&c, &z)| c | z != 0).count())
-        .sum();
-    let mut episodes = Vec::with_capacity(occupied);
-    for (cell, from, c8, z8) in spans() {
-        for (i, (&c, &z)) in c8.iter().zip(z8).enumerate() {
-            if c | z != 0 {
-                episodes.push(EpisodeBin {
-                    cell: cell as u32,
-                    length_s: (from + i) as u32,
-                    closed: c,
-                    censored: z,
-                });
+    let mut episodes = Vec::with_capacity(closed_at().count() + censored.len());
+    let mut closed_bins = closed_at().peekable();
+    let mut rest = censored;
+    loop {
+        let next_censored = rest.first().copied();
+        let at = match (closed_bins.peek(), next_censored) {
+            (None, None) => break,
+            (Some(&(c, _)), None) => c,
+            (None, Some(z)) => z,
+            (Some(&(c, _)), Some(z)) => c.min(z),
+        };
+        let closed_here = match closed_bins.peek() {
+            Some(&(c, count)) if c == at => {
+                closed_bins.next();
+                count
             }
-        }
+            _ => 0,
+        };
+        let censored_here = rest.iter().take_while(|&&z| z == at).count();
+        rest = &rest[censored_here..];
+        episodes.push(EpisodeBin {
+            cell: (at / stride) as u32,
+            length_s: (at % stride) as u32,
+            closed: closed_here,
+            censored: censored_here as u32,
+        });
     }
     episodes
 }
@@ -885,6 +917,68 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The merged bins are those of a dense censored histogram scanned bin by bin: closed
+    /// only, censored only, both, runs of equal censored positions, empty spans skipped.
+    #[test]
+    fn occupied_bins_equal_the_dense_scan() {
+        let stride = 61;
+        let mut x: u32 = 0x2545_f491;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        };
+        let mut closed = vec![0u32; 40 * stride];
+        let mut dense_censored = vec![0u32; closed.len()];
+        let mut censored = Vec::new();
+        for at in 0..closed.len() {
+            if at % stride == 0 {
+                continue;
+            }
+            let r = next();
+            if r % 9 == 0 {
+                closed[at] = r >> 20;
+            }
+            if r % 7 == 0 {
+                for _ in 0..1 + (r >> 28) % 3 {
+                    censored.push(at);
+                    dense_censored[at] += 1;
+                }
+            }
+        }
+        let want: Vec<EpisodeBin> = (0..closed.len())
+            .filter(|&at| closed[at] | dense_censored[at] != 0)
+            .map(|at| EpisodeBin {
+                cell: (at / stride) as u32,
+                length_s: (at % stride) as u32,
+                closed: closed[at],
+                censored: dense_censored[at],
+            })
+            .collect();
+        assert!(want.iter().any(|b| b.closed != 0 && b.censored != 0));
+        assert!(want.iter().any(|b| b.censored > 1));
+        assert_eq!(occupied_bins(&closed, &censored, stride), want);
+    }
+
+    /// The suffix sums equal summing each tail on its own, the slices aligned at their ends
+    /// whichever is longer.
+    #[test]
+    fn suffix_sums_equal_the_tails_sums() {
+        let bins: Vec<u16> = (0..51u16).map(|i| (i * 37 + 11) % 26).collect();
+        for (skip_bins, skip_counts) in [(0, 0), (3, 0), (0, 5)] {
+            let bins = &bins[skip_bins..];
+            let mut counts = vec![u16::MAX; 51 - skip_counts];
+            suffix_sums(bins, &mut counts);
+            let len = bins.len().min(counts.len());
+            for k in 1..=len {
+                let tail: u16 = bins[bins.len() - k..].iter().sum();
+                assert_eq!(counts[counts.len() - k], tail, "tail of {k}");
+            }
+            assert!(counts[..counts.len() - len].iter().all(|&c| c == u16::MAX));
         }
     }
 
