@@ -479,27 +479,23 @@ impl RunAccumulator {
             }
         }
         let n_cfg = self.shape.configs.len();
-        // Episodes still open at the end, observed for d seconds, as their positions
-        // `cell * stride + d` in `closed_hist`'s layout, ascending: cell by cell, each cell's
-        // few lengths (one per robot at most) sorted. A list, not a second 10 MB histogram
-        // whose fresh pages the scan would fault in.
-        let mut censored = Vec::new();
+        // Same layout as `closed_hist`: episodes still open at the end, observed for d
+        // seconds. Made here only (10 MB not held during the run) and not kept after.
+        let mut censored_hist = vec![0u32; self.closed_hist.len()];
         for config in 0..n_cfg {
-            for pair in 0..n_pairs {
-                let cell = config * n_pairs + pair;
-                let from = censored.len();
-                for robot in 0..self.n {
+            for robot in 0..self.n {
+                for pair in 0..n_pairs {
                     let open = self
                         .open_since
                         .get((config * self.n + robot) * n_pairs + pair);
                     if open != 0 {
-                        censored.push(cell * stride + (end - open) as usize);
+                        let cell = config * n_pairs + pair;
+                        censored_hist[cell * stride + (end - open) as usize] += 1;
                     }
                 }
-                censored[from..].sort_unstable();
             }
         }
-        let episodes = occupied_bins(&self.closed_hist, &censored, stride);
+        let episodes = occupied_bins(&self.closed_hist, &censored_hist, stride);
         spare::EPISODE_HISTS.give(std::mem::take(&mut self.closed_hist));
         let duration_s = self.shape.duration_s;
         RunResult {
@@ -612,50 +608,45 @@ fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
 }
 
 /// The episode bins of a run: every (cell, length) with a closed or censored episode, from the
-/// dense per-cell histogram of closed ones (`stride` = duration + 1 lengths each) and the
-/// ascending positions `cell * stride + length` of the censored ones (a position once per
-/// episode), ascending. Most long lengths have no closed episode, so eight are skipped with
-/// one test.
-fn occupied_bins(closed: &[u32], censored: &[usize], stride: usize) -> Vec<EpisodeBin> {
+/// dense per-cell histograms (`stride` = duration + 1 lengths each), ascending. Most long
+/// lengths are empty, so eight at a time are skipped with one test; the bins are counted
+/// first, so the list is one allocation whatever the run's length.
+fn occupied_bins(closed: &[u32], censored: &[u32], stride: usize) -> Vec<EpisodeBin> {
     const SPAN: usize = 8;
-    let closed_at = || {
+    let spans = || {
         closed
-            .chunks(SPAN)
+            .chunks_exact(stride)
+            .zip(censored.chunks_exact(stride))
             .enumerate()
-            .filter(|(_, c8)| c8.iter().fold(0, |any, &c| any | c) != 0)
-            .flat_map(|(span, c8)| {
-                c8.iter()
+            .flat_map(|(cell, (closed, censored))| {
+                closed
+                    .chunks(SPAN)
+                    .zip(censored.chunks(SPAN))
                     .enumerate()
-                    .filter(|&(_, &c)| c != 0)
-                    .map(move |(i, &c)| (span * SPAN + i, c))
+                    .filter(|(_, (c8, z8))| {
+                        c8.iter()
+                            .zip(z8.iter())
+                            .fold(0, |any, (&c, &z)| any | c | z)
+                            != 0
+                    })
+                    .map(move |(span, (c8, z8))| (cell, span * SPAN, c8, z8))
             })
     };
-    let mut episodes = Vec::with_capacity(closed_at().count() + censored.len());
-    let mut closed_bins = closed_at().peekable();
-    let mut rest = censored;
-    loop {
-        let next_censored = rest.first().copied();
-        let at = match (closed_bins.peek(), next_censored) {
-            (None, None) => break,
-            (Some(&(c, _)), None) => c,
-            (None, Some(z)) => z,
-            (Some(&(c, _)), Some(z)) => c.min(z),
-        };
-        let closed_here = match closed_bins.peek() {
-            Some(&(c, count)) if c == at => {
-                closed_bins.next();
-                count
+    let occupied = spans()
+        .map(|(_, _, c8, z8)| c8.iter().zip(z8).filter(|&(&c, &z)| c | z != 0).count())
+        .sum();
+    let mut episodes = Vec::with_capacity(occupied);
+    for (cell, from, c8, z8) in spans() {
+        for (i, (&c, &z)) in c8.iter().zip(z8).enumerate() {
+            if c | z != 0 {
+                episodes.push(EpisodeBin {
+                    cell: cell as u32,
+                    length_s: (from + i) as u32,
+                    closed: c,
+                    censored: z,
+                });
             }
-            _ => 0,
-        };
-        let censored_here = rest.iter().take_while(|&&z| z == at).count();
-        rest = &rest[censored_here..];
-        episodes.push(EpisodeBin {
-            cell: (at / stride) as u32,
-            length_s: (at % stride) as u32,
-            closed: closed_here,
-            censored: censored_here as u32,
-        });
+        }
     }
     episodes
 }
@@ -918,50 +909,6 @@ mod tests {
                 }
             }
         }
-    }
-
-    /// The merged bins are those of a dense censored histogram scanned bin by bin: closed
-    /// only, censored only, both, runs of equal censored positions, empty spans skipped.
-    #[test]
-    fn occupied_bins_equal_the_dense_scan() {
-        let stride = 61;
-        let mut x: u32 = 0x2545_f491;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 17;
-            x ^= x << 5;
-            x
-        };
-        let mut closed = vec![0u32; 40 * stride];
-        let mut dense_censored = vec![0u32; closed.len()];
-        let mut censored = Vec::new();
-        for at in 0..closed.len() {
-            if at % stride == 0 {
-                continue;
-            }
-            let r = next();
-            if r % 9 == 0 {
-                closed[at] = r >> 20;
-            }
-            if r % 7 == 0 {
-                for _ in 0..1 + (r >> 28) % 3 {
-                    censored.push(at);
-                    dense_censored[at] += 1;
-                }
-            }
-        }
-        let want: Vec<EpisodeBin> = (0..closed.len())
-            .filter(|&at| closed[at] | dense_censored[at] != 0)
-            .map(|at| EpisodeBin {
-                cell: (at / stride) as u32,
-                length_s: (at % stride) as u32,
-                closed: closed[at],
-                censored: dense_censored[at],
-            })
-            .collect();
-        assert!(want.iter().any(|b| b.closed != 0 && b.censored != 0));
-        assert!(want.iter().any(|b| b.censored > 1));
-        assert_eq!(occupied_bins(&closed, &censored, stride), want);
     }
 
     /// The suffix sums equal summing each tail on its own, the slices aligned at their ends
