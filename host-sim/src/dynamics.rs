@@ -565,6 +565,20 @@ impl Dynamics {
         }
     }
 
+    /// Robot `i` as a solver node: its velocity and drive impulses, with its drive target.
+    #[inline(always)]
+    fn node_of(&self, i: usize, target: &impl Fn(usize) -> ([f64; 2], f64)) -> Node {
+        let (vc, wc) = target(i);
+        Node {
+            v: self.v[i],
+            w: self.w[i],
+            j_lin: self.j_lin[i],
+            j_ang: self.j_ang[i],
+            vc,
+            wc,
+        }
+    }
+
     /// Copies an island's robots and contacts into `s` and warm-starts it with the previous
     /// sub-step's contact impulses, then the drives'.
     fn load_island(
@@ -579,15 +593,8 @@ impl Dynamics {
         for q in robots.clone() {
             let i = self.island_robots[q] as usize;
             self.local_of[i] = (self.nodes.len() - first_node) as u32;
-            let (vc, wc) = target(i);
-            self.nodes.push(Node {
-                v: self.v[i],
-                w: self.w[i],
-                j_lin: self.j_lin[i],
-                j_ang: self.j_ang[i],
-                vc,
-                wc,
-            });
+            let node = self.node_of(i, target);
+            self.nodes.push(node);
         }
         let first_link = self.links.len();
         for q in contacts.clone() {
@@ -717,18 +724,7 @@ impl Dynamics {
             self.island_robots[q] as usize,
             self.island_robots[q + 1] as usize,
         );
-        let node = |i: usize| {
-            let (vc, wc) = target(i);
-            Node {
-                v: self.v[i],
-                w: self.w[i],
-                j_lin: self.j_lin[i],
-                j_ang: self.j_ang[i],
-                vc,
-                wc,
-            }
-        };
-        let (mut a, mut b) = (node(i), node(j));
+        let (mut a, mut b) = (self.node_of(i, target), self.node_of(j, target));
         let c = &self.contacts[k];
         // The contact's `i` is the island's lower robot: its `a`.
         debug_assert!(c.i as usize == i && c.j as usize == j);
