@@ -103,37 +103,61 @@ const _: () = assert!(LN_2_Q16 < 1 << 16);
 ///
 /// log2 by repeated squaring of the mantissa (16 fractional bits), then times ln 2.
 /// Range: [~2^-25, 16.64]; error below 2^-14. On the robot this is
-/// [`neg_ln_uniform_bytewise`]; elsewhere the same squarings as whole `u32` products, without
-/// a branch (the simulator draws one for every AN_t family of every reception, and the byte
-/// version branches on the data at each of its 16 steps). Both give the same bits for every
-/// input (a test compares all 2^24 of them with the reference formulation).
+/// [`neg_ln_uniform_bytewise`]; elsewhere the same squarings done once per mantissa at compile
+/// time, and looked up (the simulator draws one for every AN_t family of every reception, and
+/// the byte version branches on the data at each of its 16 steps). Both give the same bits for
+/// every input (a test compares all 2^24 of them with the reference formulation).
 #[cfg(target_arch = "avr")]
 pub fn neg_ln_uniform(word: u32) -> U16F16 {
     neg_ln_uniform_bytewise(word)
 }
 
-/// [`neg_ln_uniform`] off the AVR: one `u32` square a fraction bit, its top bit both the bit
-/// and the shift that renormalises the mantissa.
+/// [`neg_ln_uniform`] off the AVR: the 16 fraction bits of log2 of the mantissa looked up in
+/// [`LOG2_FRACTION`] instead of squared out one bit at a time. They depend on the mantissa only,
+/// and the 16 squarings are a chain of dependent multiplies (about 80 cycles); the simulator
+/// draws one for every AN_t family of every reception.
 #[cfg(not(target_arch = "avr"))]
 #[inline]
 pub fn neg_ln_uniform(word: u32) -> U16F16 {
     let x: u32 = ((word >> 8) << 1) | 1;
-    // log2(x) = n + log2(y), y = x / 2^n in [1, 2), in Q1.15.
+    // log2(x) = n + log2(y), y = x / 2^n in [1, 2), in Q1.15: 2^15 <= y < 2^16.
     let n = 31 - x.leading_zeros(); // 0..=24
-    let mut y = (x << (24 - n)) >> 9;
-    let mut frac = 0u32;
-    for _ in 0..16 {
-        // y^2 in Q2.30, below 2^32: at or above 2 (bit 31) it is halved, and that halving
-        // is the next bit of the logarithm.
-        let square = y * y;
-        let top = square >> 31;
-        y = square >> (15 + top);
-        frac = (frac << 1) | top;
-    }
+    let y = (x << (24 - n)) >> 9;
+    let frac = u32::from(LOG2_FRACTION[(y & 0x7FFF) as usize]);
     // -log2(U) = 25 - log2(x), in Q16.16 (below 2^21); times ln 2, truncated as `fixed`
     // multiplies (below 2^21 again: no saturation).
     let neg_log2_u = (25u32 << 16) - ((n << 16) | frac);
     U16F16::from_bits(((u64::from(neg_log2_u) * u64::from(LN_2_Q16)) >> 16) as u32)
+}
+
+/// The 16 fraction bits of log2(y / 2^15) for each mantissa y = 2^15 + i in Q1.15, by repeated
+/// squaring: one `u32` square a bit, its top bit both the bit and the shift that renormalises
+/// the mantissa. Built at compile time (64 KB, host builds only).
+#[cfg(not(target_arch = "avr"))]
+static LOG2_FRACTION: [u16; 1 << 15] = {
+    let mut table = [0u16; 1 << 15];
+    let mut i = 0;
+    while i < 1 << 15 {
+        table[i] = log2_fraction((1 << 15) | i as u32);
+        i += 1;
+    }
+    table
+};
+
+/// The 16 fraction bits of log2(y / 2^15), 2^15 <= y < 2^16: y^2 in Q2.30 is below 2^32; at or
+/// above 2 (bit 31) it is halved, and that halving is the next bit of the logarithm.
+#[cfg(not(target_arch = "avr"))]
+const fn log2_fraction(mut y: u32) -> u16 {
+    let mut frac = 0u32;
+    let mut bit = 0;
+    while bit < 16 {
+        let square = y * y;
+        let top = square >> 31;
+        y = square >> (15 + top);
+        frac = (frac << 1) | top;
+        bit += 1;
+    }
+    frac as u16
 }
 
 /// [`neg_ln_uniform`] as the robot computes it. The mantissa stays in [2^15, 2^16), so each
