@@ -373,7 +373,7 @@ impl<const CAP: usize> Bank<CAP> {
     }
 
     /// Observes every configuration whose family received a message since the last call (all of
-    /// them at the first call) and hands each whose reading's inputs ([`ViewKey`]) changed to
+    /// them at the first call) and hands each whose reading's inputs (its `ViewKey`) changed to
     /// `on_change(config, max_percent, stored)`; adds
     /// every configuration's distinct senders, changed or not, to `diversity[config]`. A
     /// configuration left out reads exactly as at its last observation. `marks` is the run's

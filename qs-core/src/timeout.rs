@@ -113,9 +113,9 @@ pub fn neg_ln_uniform(word: u32) -> U16F16 {
 }
 
 /// [`neg_ln_uniform`] off the AVR: the 16 fraction bits of log2 of the mantissa looked up in
-/// [`LOG2_FRACTION`] instead of squared out one bit at a time. They depend on the mantissa only,
-/// and the 16 squarings are a chain of dependent multiplies (about 80 cycles); the simulator
-/// draws one for every AN_t family of every reception.
+/// a table (`LOG2_FRACTION`) instead of squared out one bit at a time. They depend on the
+/// mantissa only, and the 16 squarings are a chain of dependent multiplies (about 80 cycles);
+/// the simulator draws one for every AN_t family of every reception.
 #[cfg(not(target_arch = "avr"))]
 #[inline]
 pub fn neg_ln_uniform(word: u32) -> U16F16 {

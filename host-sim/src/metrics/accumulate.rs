@@ -661,7 +661,7 @@ pub struct Aggregate {
     /// files' coded changes into it, it holds summed changes until the merge integrates them
     /// along time once (`runfile::integrate_changes`).
     pub quorum_sum: Vec<u32>,
-    /// [run][cell]: each run's T_c per (config, G, tau), in run order.
+    /// `[run][cell]`: each run's T_c per (config, G, tau), in run order.
     pub latency_by_run: Vec<Vec<u32>>,
     pub diversity_sum: Vec<u64>,
     /// [(config * n_pairs + pair) * (duration + 1) + d]: recovered error episodes of length d, summed over runs.

@@ -2,8 +2,8 @@
 
 /// G (as a fraction) where `q` (the map along ascending `g_percents`, one tau) first reaches `level` from below.
 ///
-/// Rule: the first index j >= 1 with q[j] >= level and q[j - 1] < level, interpolated linearly between
-/// G[j - 1] and G[j]. None when the map is already at or above the level at the smallest G (the crossing lies
+/// Rule: the first index j >= 1 with `q[j] >= level` and `q[j - 1] < level`, interpolated linearly between
+/// `G[j - 1]` and `G[j]`. None when the map is already at or above the level at the smallest G (the crossing lies
 /// below the sampled range), never reaches it, or the lengths differ. Later re-crossings (a map that dips again)
 /// are ignored: the isoline is where the map first enters the region.
 pub fn crossing(g_percents: &[u8], q: &[f64], level: f64) -> Option<f64> {
