@@ -12,6 +12,9 @@ cargo fmt --manifest-path fuzz/Cargo.toml -- --check
 echo "== clippy -D warnings (workspace, all targets)"
 cargo clippy --workspace --all-targets --release -q -- -D warnings
 
+echo "== rustdoc -D warnings (workspace, private items: no broken intra-doc links)"
+RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --workspace --document-private-items -q
+
 echo "== clippy -D warnings on the firmware, every unsafe block documented"
 (cd firmware-kilobot && cargo clippy --release -q -- -D warnings -D clippy::undocumented_unsafe_blocks 2> >(grep -v "no-pie" >&2))
 
