@@ -186,8 +186,7 @@ impl PairLanes {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor has AVX2, the only feature `step_avx2` enables.
-            unsafe { self.step_avx2(caps) };
-            return self.live.iter().any(|&x| x);
+            return unsafe { self.step_avx2(caps) };
         }
         self.step_lanes(caps);
         self.live.iter().any(|&x| x)
@@ -217,20 +216,24 @@ impl PairLanes {
     /// unordered, as Rust's).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn step_avx2(&mut self, caps: Caps) {
+    unsafe fn step_avx2(&mut self, caps: Caps) -> bool {
+        let mut live = 0;
         for h in (0..LANES).step_by(4) {
             // Four stopped or empty lanes would only blend their values back.
             if self.live[h..h + 4].iter().any(|&x| x) {
-                self.iterate_avx2_lanes(h, caps);
+                live |= self.iterate_avx2_lanes(h, caps);
             }
         }
+        // From the registers: a read of the flags just stored byte by byte would have to wait
+        // for those stores (one wide load cannot be forwarded from several narrow stores).
+        live != 0
     }
 
-    /// One iteration of lanes `h..h + 4`.
+    /// One iteration of lanes `h..h + 4`; returns their live flags as bits.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn iterate_avx2_lanes(&mut self, h: usize, caps: Caps) {
+    unsafe fn iterate_avx2_lanes(&mut self, h: usize, caps: Caps) -> i32 {
         use core::arch::x86_64::*;
         let live_in = _mm256_castsi256_pd(_mm256_set_epi64x(
             -(self.live[h + 3] as i64),
@@ -329,7 +332,10 @@ impl PairLanes {
             // SAFETY: as `lane`'s read; AVX2 is enabled in this function.
             unsafe {
                 let at = x.as_mut_ptr().add(h);
-                _mm256_storeu_pd(at, _mm256_blendv_pd(_mm256_loadu_pd(at), new, live_in));
+                _mm256_storeu_pd(
+                    at,
+                    _mm256_blendv_pd(opaque(_mm256_loadu_pd(at)), new, live_in),
+                );
             }
         };
         for (n, new) in [(&mut self.a, a_new), (&mut self.b, b_new)] {
@@ -348,7 +354,24 @@ impl PairLanes {
             self.iterations[h + l] += self.live[h + l] as u64;
             self.live[h + l] = live_out & (1 << l) != 0;
         }
+        live_out
     }
+}
+
+/// `x`, with the optimiser no longer knowing where it came from. A store of a blend of the
+/// value loaded from the same address would otherwise become a masked store (`vmaskmovpd`),
+/// which on AMD's Zen 3 takes about seven cycles where a plain store takes one (host-sim/README.md,
+/// session 8): fourteen of them per iteration of four lanes.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn opaque(mut x: core::arch::x86_64::__m256d) -> core::arch::x86_64::__m256d {
+    // SAFETY: the instruction string is empty (a comment naming the register): nothing is
+    // executed, read or written; the register keeps its value.
+    unsafe {
+        core::arch::asm!("/* {0} */", inout(ymm_reg) x, options(pure, nomem, nostack, preserves_flags));
+    }
+    x
 }
 
 #[cfg(test)]
