@@ -430,29 +430,19 @@ impl RunAccumulator {
         }
     }
 
-    /// Moves the block's seconds `block_from..=last` into the cell-major `quorum_counts`, 64
-    /// rows at a time: the 64 output rows being filled stay in L1 while each second's 64 counts
-    /// are read as two contiguous cache lines.
+    /// Moves the block's seconds `block_from..=last` into the cell-major `quorum_counts`
+    /// ([`super::transpose`]).
     fn move_block(&mut self, last: u32) {
-        const ROWS: usize = 64;
         let (duration, first) = (self.duration, self.block_from as usize);
         let rows = self.quorum_counts.len() / duration.max(1);
-        let seconds = self
-            .block
-            .chunks_exact(rows)
-            .take(last as usize + 1 - first);
-        for (group, out) in self
-            .quorum_counts
-            .chunks_mut(ROWS * duration.max(1))
-            .enumerate()
-        {
-            let r0 = group * ROWS;
-            for (k, second) in seconds.clone().enumerate() {
-                for (row, &c) in out.chunks_exact_mut(duration).zip(&second[r0..]) {
-                    row[first - 1 + k] = c;
-                }
-            }
-        }
+        let seconds = last as usize + 1 - first;
+        super::transpose::transpose_into(
+            &self.block[..seconds * rows],
+            rows,
+            &mut self.quorum_counts,
+            duration,
+            first - 1,
+        );
         self.block_from = last + 1;
     }
 

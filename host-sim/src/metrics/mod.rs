@@ -42,6 +42,7 @@ pub mod resilience;
 pub mod stats;
 pub mod summary;
 pub mod tables;
+mod transpose;
 
 pub use accumulate::{
     recycle, release_spare_buffers, Aggregate, EpisodeBin, RunAccumulator, RunResult,

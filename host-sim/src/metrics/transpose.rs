@@ -1,0 +1,134 @@
+//! The accumulator's block of seconds (second-major: every count of second `t`, then of
+//! `t + 1`) moved into the run's cell-major counts (every second of one count's row, then the
+//! next row's), in 8 x 8 tiles of u16: eight 16-byte loads, three rounds of unpacks and eight
+//! 16-byte stores where SSE2 is (every x86-64), instead of a load and a store per count. The
+//! counts are only moved, never changed, so every platform gets the same result.
+
+/// Counts per tile side: one 16-byte register of u16.
+const TILE: usize = 8;
+
+/// `out[r * stride + col + k] = src[k * rows + r]` for every row `r < rows` and second
+/// `k < src.len() / rows`. Panics if `out` is too short for that, as indexing does.
+pub(crate) fn transpose_into(src: &[u16], rows: usize, out: &mut [u16], stride: usize, col: usize) {
+    if rows == 0 {
+        return;
+    }
+    let seconds = src.len() / rows;
+    let (rows_tiled, seconds_tiled) = (rows / TILE * TILE, seconds / TILE * TILE);
+    for r in (0..rows_tiled).step_by(TILE) {
+        for k in (0..seconds_tiled).step_by(TILE) {
+            tile(src, rows, r, k, out, stride, col);
+        }
+        for k in seconds_tiled..seconds {
+            for i in r..r + TILE {
+                out[i * stride + col + k] = src[k * rows + i];
+            }
+        }
+    }
+    for r in rows_tiled..rows {
+        for k in 0..seconds {
+            out[r * stride + col + k] = src[k * rows + r];
+        }
+    }
+}
+
+/// Rows `r..r + 8` of seconds `k..k + 8`.
+#[inline]
+fn tile(src: &[u16], rows: usize, r: usize, k: usize, out: &mut [u16], stride: usize, col: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::*;
+        // Second k + j's counts of rows r..r + 8.
+        let a: [__m128i; TILE] = core::array::from_fn(|j| {
+            let s = &src[(k + j) * rows + r..][..TILE];
+            // SAFETY: `s` holds the 8 u16 (16 bytes) read; SSE2 is part of x86-64.
+            unsafe { _mm_loadu_si128(s.as_ptr().cast()) }
+        });
+        // SAFETY: register-only SSE2 operations, which every x86-64 processor has.
+        let rows_out = unsafe {
+            // Pairs of seconds interleaved: rows 0-3 (lo) and 4-7 (hi) of seconds (0, 1), ...
+            let t: [__m128i; TILE] = [
+                _mm_unpacklo_epi16(a[0], a[1]),
+                _mm_unpackhi_epi16(a[0], a[1]),
+                _mm_unpacklo_epi16(a[2], a[3]),
+                _mm_unpackhi_epi16(a[2], a[3]),
+                _mm_unpacklo_epi16(a[4], a[5]),
+                _mm_unpackhi_epi16(a[4], a[5]),
+                _mm_unpacklo_epi16(a[6], a[7]),
+                _mm_unpackhi_epi16(a[6], a[7]),
+            ];
+            // Four seconds of two rows each: rows (0, 1), (2, 3), (4, 5), (6, 7) of seconds
+            // 0-3, then of seconds 4-7.
+            let u: [__m128i; TILE] = [
+                _mm_unpacklo_epi32(t[0], t[2]),
+                _mm_unpackhi_epi32(t[0], t[2]),
+                _mm_unpacklo_epi32(t[1], t[3]),
+                _mm_unpackhi_epi32(t[1], t[3]),
+                _mm_unpacklo_epi32(t[4], t[6]),
+                _mm_unpackhi_epi32(t[4], t[6]),
+                _mm_unpacklo_epi32(t[5], t[7]),
+                _mm_unpackhi_epi32(t[5], t[7]),
+            ];
+            // Eight seconds of one row each.
+            [
+                _mm_unpacklo_epi64(u[0], u[4]),
+                _mm_unpackhi_epi64(u[0], u[4]),
+                _mm_unpacklo_epi64(u[1], u[5]),
+                _mm_unpackhi_epi64(u[1], u[5]),
+                _mm_unpacklo_epi64(u[2], u[6]),
+                _mm_unpackhi_epi64(u[2], u[6]),
+                _mm_unpacklo_epi64(u[3], u[7]),
+                _mm_unpackhi_epi64(u[3], u[7]),
+            ]
+        };
+        for (i, row) in rows_out.iter().enumerate() {
+            let d = &mut out[(r + i) * stride + col + k..][..TILE];
+            // SAFETY: `d` holds the 8 u16 (16 bytes) written.
+            unsafe { _mm_storeu_si128(d.as_mut_ptr().cast(), *row) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    for i in r..r + TILE {
+        for j in k..k + TILE {
+            out[i * stride + col + j] = src[j * rows + i];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The tiles and the edges around them put every count where one loop over rows and
+    /// seconds puts it, and write nothing else: row and second counts on and off multiples of
+    /// 8, at several columns.
+    #[test]
+    fn tiles_match_the_plain_loop() {
+        let mut r: u32 = 0x1234_5678;
+        let mut next = || {
+            r ^= r << 13;
+            r ^= r >> 17;
+            r ^= r << 5;
+            r as u16
+        };
+        for rows in [1, 7, 8, 9, 16, 23, 64, 65, 130] {
+            for seconds in [1, 5, 8, 13, 16, 64] {
+                for (stride, col) in [(seconds, 0), (seconds + 11, 3), (200, 131)] {
+                    let src: Vec<u16> = (0..rows * seconds).map(|_| next()).collect();
+                    let mut want = vec![0xABCD; rows * stride];
+                    for i in 0..rows {
+                        for k in 0..seconds {
+                            want[i * stride + col + k] = src[k * rows + i];
+                        }
+                    }
+                    let mut got = vec![0xABCD; rows * stride];
+                    transpose_into(&src, rows, &mut got, stride, col);
+                    assert_eq!(
+                        got, want,
+                        "rows {rows} seconds {seconds} stride {stride} col {col}"
+                    );
+                }
+            }
+        }
+    }
+}
