@@ -232,6 +232,73 @@ impl ViewKey {
     };
 }
 
+/// Entries counted by G-index (masked to [`MAX_G`]). On x86-64 the 32 counts live in two SSE2
+/// registers and an entry adds one with a compare and a subtract; a byte array on the stack
+/// would chain every two entries of the same G through a store and a load (perf showed that
+/// chain as a quarter of `observe_changed`).
+#[derive(Clone, Copy)]
+struct GCounts {
+    #[cfg(target_arch = "x86_64")]
+    lanes: [core::arch::x86_64::__m128i; 2],
+    #[cfg(not(target_arch = "x86_64"))]
+    counts: [u8; MAX_G + 1],
+}
+
+// Two registers of 16 byte lanes hold every G-index.
+const _: () = assert!(MAX_G + 1 == 32);
+
+impl Default for GCounts {
+    fn default() -> GCounts {
+        GCounts {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: SSE2, part of x86-64; registers only.
+            lanes: unsafe { [core::arch::x86_64::_mm_setzero_si128(); 2] },
+            #[cfg(not(target_arch = "x86_64"))]
+            counts: [0; MAX_G + 1],
+        }
+    }
+}
+
+impl GCounts {
+    /// One more entry of G-index `g & MAX_G` (wrapping at 256, as `u8` addition does in a
+    /// release build; a buffer holds far fewer entries).
+    #[inline(always)]
+    fn add(&mut self, g: u8) {
+        let g = g & MAX_G as u8;
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2, part of x86-64; registers only.
+        unsafe {
+            use core::arch::x86_64::*;
+            let at = _mm_set1_epi8(g as i8);
+            let low = _mm_setr_epi8(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+            let high = _mm_add_epi8(low, _mm_set1_epi8(16));
+            // A matching lane compares as -1: subtracting it adds one.
+            self.lanes[0] = _mm_sub_epi8(self.lanes[0], _mm_cmpeq_epi8(low, at));
+            self.lanes[1] = _mm_sub_epi8(self.lanes[1], _mm_cmpeq_epi8(high, at));
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            self.counts[usize::from(g)] = self.counts[usize::from(g)].wrapping_add(1);
+        }
+    }
+
+    /// The counts, index G.
+    #[inline(always)]
+    fn get(&self) -> [u8; MAX_G + 1] {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut out = [0u8; MAX_G + 1];
+            for (half, lane) in out.chunks_exact_mut(16).zip(&self.lanes) {
+                // SAFETY: `half` holds the 16 bytes written; SSE2 is part of x86-64.
+                unsafe { core::arch::x86_64::_mm_storeu_si128(half.as_mut_ptr().cast(), *lane) };
+            }
+            out
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.counts
+    }
+}
+
 /// Reads one family's buffer for each of its views, given as (masked count, configuration)
 /// in ascending masked count: walks `entries` once from the highest down, keeping the counted
 /// entries' histogram by G-index and their distinct senders (`marks`), and at each view's
@@ -252,7 +319,7 @@ fn read_views(
     mut view: impl FnMut(usize, Option<&[Option<u8>]>, u8, u8),
 ) {
     let stored = entries.len() as u8;
-    let mut by_g = [0u8; MAX_G + 1];
+    let mut by_g = GCounts::default();
     let mut distinct = 0u8;
     let stamp = marks.next_walk();
     let stamped = stamp << 8;
@@ -263,13 +330,14 @@ fn read_views(
         for e in entries[m..next].iter().rev() {
             if let Some(w) = marks.words.get_mut(usize::from(e.tag)) {
                 let g = *w & 0xff;
-                by_g[g as usize & MAX_G] += 1;
+                by_g.add(g as u8);
                 distinct += u8::from(*w >> 8 != stamp);
                 *w = stamped | g;
             }
         }
         next = m;
         let c = usize::from(c);
+        let by_g = by_g.get();
         let key = ViewKey {
             by_g,
             stored,
@@ -514,6 +582,27 @@ impl<const CAP: usize> QuorumSink<SenderTag> for Bank<CAP> {
 #[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
+
+    /// The registers count what a byte array counts: every G-index, values above
+    /// [`MAX_G`] masked, more than 255 entries of one G wrapping.
+    #[test]
+    fn g_counts_count_as_an_array() {
+        let mut r: u32 = 0x2468_ACE1;
+        for len in [0, 1, 5, 31, 32, 300, 700] {
+            let mut counts = GCounts::default();
+            let mut want = [0u8; MAX_G + 1];
+            for k in 0..len {
+                r ^= r << 13;
+                r ^= r >> 17;
+                r ^= r << 5;
+                // Long runs of one G (the wrap), then anything up to 255 (the mask).
+                let g = if len == 700 && k < 400 { 7 } else { r as u8 };
+                counts.add(g);
+                want[usize::from(g) & MAX_G] = want[usize::from(g) & MAX_G].wrapping_add(1);
+            }
+            assert_eq!(counts.get(), want, "{len} entries");
+        }
+    }
     use qs_core::{TimeBase, TimeoutMean};
 
     #[test]
