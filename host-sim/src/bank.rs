@@ -211,8 +211,12 @@ pub struct Bank<const CAP: usize> {
 
 /// Everything a view's reading ([`percents`]) is computed from besides the robot's own
 /// G-index (fixed): the counted entries' histogram by G-index, the stored and counted numbers
-/// and the rule. Equal keys give equal readings.
+/// and the rule. Equal keys give equal readings. The histogram comes first and 16-byte
+/// aligned, so that comparing a key just built loads what its two 16-byte stores wrote (a load
+/// straddling several stores waits for them all; perf showed such a load as 8 % of
+/// `observe_changed`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(C, align(16))]
 struct ViewKey {
     by_g: [u8; MAX_G + 1],
     stored: u8,
