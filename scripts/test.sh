@@ -40,6 +40,9 @@ awk '/^test result:/ { p += $4; f += $6; i += $8 } END { printf "tests: %d passe
 echo "== host-sim on a one-node Slurm cluster: array of 4 shards + merge, a task cancelled and resubmitted"
 HOST_SIM="$PWD/target/release/host-sim" timeout --kill-after=30 600 scripts/test-slurm.sh || { echo "slurm test: FAILED"; status=1; }
 
+echo "== host-sim for 64-bit ARM under qemu-user: clippy, unit tests, the output checksums"
+scripts/test-aarch64.sh || { echo "aarch64 test: FAILED"; status=1; }
+
 echo "== fuzz targets, 30 s each on the committed corpus (fuzz/README.md)"
 scripts/fuzz.sh 30 || status=$?
 exit "$status"

@@ -13,7 +13,7 @@
 //! impulse stops, as before: its lane keeps its values (a blend) and counts no iteration,
 //! so further steps of a group change nothing in it.
 
-use super::{Caps, Link, Node, PairIsland, MASS, SOLVER_ITERATIONS};
+use super::{Caps, Link, Node, PairIsland, SOLVER_ITERATIONS};
 
 /// Islands per group: two AVX2 registers of f64, their chains side by side (sixteen, four
 /// registers, were slower: alternated timings, README).
@@ -296,7 +296,7 @@ impl PairLanes {
         let lin_sq = _mm256_set1_pd(caps.lin * caps.lin);
         let ang = _mm256_set1_pd(caps.ang);
         let moment = _mm256_set1_pd(caps.moment);
-        let mass = _mm256_set1_pd(MASS);
+        let mass = _mm256_set1_pd(super::MASS);
         let drive = |n: &NodeLanes, v0: __m256d, v1: __m256d, w: __m256d| {
             let (j0, j1, ja) = (lane(&n.j_lin[0]), lane(&n.j_lin[1]), lane(&n.j_ang));
             let want0 = _mm256_add_pd(j0, _mm256_mul_pd(mass, _mm256_sub_pd(v0, lane(&n.vc[0]))));
@@ -376,7 +376,7 @@ unsafe fn opaque(mut x: core::arch::x86_64::__m256d) -> core::arch::x86_64::__m2
 
 #[cfg(test)]
 mod tests {
-    use super::super::{Body, ContactPoint, MAX_FORCE, MAX_TORQUE, ROBOT_FRICTION};
+    use super::super::{Body, ContactPoint, MASS, MAX_FORCE, MAX_TORQUE, ROBOT_FRICTION};
     use super::*;
 
     /// A value of the solver's scale with a random sign, sometimes exactly zero (either
