@@ -586,6 +586,7 @@ impl<const CAP: usize> QuorumSink<SenderTag> for Bank<CAP> {
 #[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
+    use qs_core::{TimeBase, TimeoutMean};
 
     /// The registers count what a byte array counts: every G-index, values above
     /// [`MAX_G`] masked, more than 255 entries of one G wrapping.
@@ -607,7 +608,6 @@ mod tests {
             assert_eq!(counts.get(), want, "{len} entries");
         }
     }
-    use qs_core::{TimeBase, TimeoutMean};
 
     #[test]
     fn g_index_matches_ceil_rule() {

@@ -19,14 +19,32 @@ pub(crate) fn transpose_into(src: &[u16], rows: usize, out: &mut [u16], stride: 
         for k in (0..seconds_tiled).step_by(TILE) {
             tile(src, rows, r, k, out, stride, col);
         }
-        for k in seconds_tiled..seconds {
-            for i in r..r + TILE {
-                out[i * stride + col + k] = src[k * rows + i];
-            }
-        }
+        plain(
+            src,
+            rows,
+            r..r + TILE,
+            seconds_tiled..seconds,
+            out,
+            stride,
+            col,
+        );
     }
-    for r in rows_tiled..rows {
-        for k in 0..seconds {
+    plain(src, rows, rows_tiled..rows, 0..seconds, out, stride, col);
+}
+
+/// [`transpose_into`] count by count over rows `rs` and seconds `ks`: the edges the tiles
+/// leave, and the tiles themselves without SSE2.
+fn plain(
+    src: &[u16],
+    rows: usize,
+    rs: core::ops::Range<usize>,
+    ks: core::ops::Range<usize>,
+    out: &mut [u16],
+    stride: usize,
+    col: usize,
+) {
+    for r in rs {
+        for k in ks.clone() {
             out[r * stride + col + k] = src[k * rows + r];
         }
     }
@@ -88,11 +106,7 @@ fn tile(src: &[u16], rows: usize, r: usize, k: usize, out: &mut [u16], stride: u
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    for i in r..r + TILE {
-        for j in k..k + TILE {
-            out[i * stride + col + j] = src[j * rows + i];
-        }
-    }
+    plain(src, rows, r..r + TILE, k..k + TILE, out, stride, col);
 }
 
 #[cfg(test)]
