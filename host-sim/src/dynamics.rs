@@ -636,6 +636,37 @@ impl Dynamics {
         pairs: bool,
         caps: Caps,
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2, the only feature the function enables.
+            return unsafe { self.solve_local_islands_and_pairs_avx2(islands, pairs, caps) };
+        }
+        self.iterate_local_islands_and_pairs(islands, pairs, caps);
+    }
+
+    /// [`Dynamics::iterate_local_islands_and_pairs`] compiled for AVX2: the same operations in
+    /// the same order, but in VEX's three-operand forms, without the two-operand code's register
+    /// copies (a sixth fewer instructions, host-sim/README.md). No multiply and add is fused
+    /// (Rust never contracts them, and FMA is not enabled), so the bits are the baseline's.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn solve_local_islands_and_pairs_avx2(
+        &mut self,
+        islands: &mut [LocalIsland],
+        pairs: bool,
+        caps: Caps,
+    ) {
+        self.iterate_local_islands_and_pairs(islands, pairs, caps);
+    }
+
+    /// [`Dynamics::solve_local_islands_and_pairs`]'s work, inlined into each build of it.
+    #[inline(always)]
+    fn iterate_local_islands_and_pairs(
+        &mut self,
+        islands: &mut [LocalIsland],
+        pairs: bool,
+        caps: Caps,
+    ) {
         let mut pairs_live = pairs;
         // Each island's own slices of the shared arrays (they lie one after another).
         let mut nodes: [&mut [Node]; LOCAL_TOGETHER] = Default::default();
@@ -921,7 +952,7 @@ impl Link {
     }
 
     /// [`Link::solve_between`] on the island's nodes `a` and `b`.
-    #[inline]
+    #[inline(always)]
     fn solve(&mut self, nodes: &mut [Node], caps: Caps) -> bool {
         if self.b == NO_NODE {
             self.solve_between(&mut nodes[self.a as usize], None, caps)
@@ -988,7 +1019,7 @@ impl Link {
 
 /// Nodes `a` and `b` of an island, both mutable: a link's `a` is always below its `b` (the
 /// contact's `i` below its `j`, and the island's robots keep the global order).
-#[inline]
+#[inline(always)]
 fn two_nodes(nodes: &mut [Node], a: u32, b: u32) -> (&mut Node, &mut Node) {
     let (low, high) = nodes.split_at_mut(b as usize);
     (&mut low[a as usize], &mut high[0])
@@ -1089,7 +1120,7 @@ impl Contact {
 /// `v` scaled down to length `cap` if longer (Chipmunk's `cpvclamp`). Within the cap the
 /// scale is 1.0, and `x * 1.0` is `x`: the same bits as returning `v`, with one select of a
 /// scalar instead of two of the components.
-#[inline]
+#[inline(always)]
 fn clamp_len(v: [f64; 2], cap: f64) -> [f64; 2] {
     let l2 = v[0] * v[0] + v[1] * v[1];
     let s = if l2 > cap * cap { cap / l2.sqrt() } else { 1.0 };
@@ -1099,7 +1130,7 @@ fn clamp_len(v: [f64; 2], cap: f64) -> [f64; 2] {
 /// `x.clamp(-cap, cap)`, the same comparisons in the same order, without `f64::clamp`'s check
 /// that its bounds are ordered, which the solver's loops would repeat: every `cap` here is a
 /// drive cap or a friction coefficient times a normal impulse clamped to be non-negative.
-#[inline]
+#[inline(always)]
 fn clamp_within(x: f64, cap: f64) -> f64 {
     let mut x = x;
     if x < -cap {
