@@ -260,8 +260,23 @@ impl<'a> BodyReader<'a> {
         (0..n).map(|_| self.byte()).collect()
     }
 
-    #[inline]
+    /// A varint: most of a run's are one byte (short repeats, small changes), read here inline;
+    /// the rest in [`BodyReader::varint_long`].
+    #[inline(always)]
     fn varint(&mut self) -> Result<u64, DecodeError> {
+        if self.pos < self.end {
+            if let Some(&byte) = self.buf.get(self.pos) {
+                if byte & 0x80 == 0 {
+                    self.pos += 1;
+                    return Ok(u64::from(byte));
+                }
+            }
+        }
+        self.varint_long()
+    }
+
+    #[inline(never)]
+    fn varint_long(&mut self) -> Result<u64, DecodeError> {
         // Fast path, the merge's hot loop: the longest varint (10 bytes) is in the buffer, so
         // no byte needs a refill check. Same value and error as the byte-wise path below.
         if let Some(b) = self.buf.get(self.pos..self.end).and_then(|b| b.get(..10)) {
@@ -286,6 +301,7 @@ impl<'a> BodyReader<'a> {
         Err(DecodeError("varint longer than 64 bits"))
     }
 
+    #[inline(always)]
     fn varint32(&mut self) -> Result<u32, DecodeError> {
         u32::try_from(self.varint()?).map_err(|_| DecodeError("value out of range"))
     }
