@@ -30,6 +30,7 @@
 use crate::grid::Grid;
 
 mod pair_lanes;
+mod trig;
 use pair_lanes::{PairLanes, LANES};
 
 /// Sub-steps per control step (ARGoS's default `iterations`).
@@ -122,6 +123,8 @@ pub struct Dynamics {
     cs: Vec<[f64; 2]>,
     /// Scratch: whether each active robot touches something this sub-step.
     touching: Vec<bool>,
+    /// Scratch: the active robots that turned this sub-step.
+    turning: Vec<u32>,
     /// Scratch for the islands: union-find roots, island numbers, and the islands' robots
     /// and contact indices with their start offsets.
     root: Vec<u32>,
@@ -210,6 +213,7 @@ impl Dynamics {
             centre: Vec::with_capacity(n),
             cs: vec![[0.0; 2]; n],
             touching: vec![false; n],
+            turning: Vec::with_capacity(n),
             root: vec![0; n],
             island_of: vec![0; n],
             island_robots: Vec::with_capacity(n),
@@ -382,17 +386,19 @@ impl Dynamics {
         // for the step's new candidate list), not every sub-step.
         let mut islands_stale = true;
         for _ in 0..SUBSTEPS {
+            self.turning.clear();
             for &k in &self.active_list {
                 let i = k as usize;
                 x[i] += self.v[i][0] * h;
                 y[i] += self.v[i][1] * h;
                 if self.w[i] != 0.0 {
                     heading[i] += self.w[i] * h;
-                    let (sin, cos) = libm::sincos(heading[i]);
-                    self.cs[i] = [cos, sin];
+                    self.turning.push(k);
                 }
                 self.touching[i] = false;
             }
+            // The turned headings' cosines and sines, several at a time (libm's bits).
+            trig::cos_sin_of(&self.turning, heading, &mut self.cs);
             // Contacts at the new positions.
             let mut any = false;
             for c in self.contacts.iter_mut() {
