@@ -8,33 +8,38 @@
 //! (tiny, larger, and the few bit patterns libm sends to its medium reduction) goes to
 //! `libm::sincos` itself, lane by lane.
 
-/// pi / 2's leading 33 bits and the rest, as libm's `rem_pio2` splits it (libm's constants
-/// here by their bits).
-const PIO2_1: f64 = f64::from_bits(0x3ff9_21fb_5440_0000);
-const PIO2_1T: f64 = f64::from_bits(0x3dd0_b461_1a62_6331);
-/// `k * PIO2_1` and `k * PIO2_1T` for the k quarter turns libm subtracts (rounded as libm's
-/// products are).
-const TURNS: [(f64, f64); 5] = [
-    (0.0, 0.0),
-    (PIO2_1, PIO2_1T),
-    (2.0 * PIO2_1, 2.0 * PIO2_1T),
-    (3.0 * PIO2_1, 3.0 * PIO2_1T),
-    (4.0 * PIO2_1, 4.0 * PIO2_1T),
-];
+/// libm's constants, by their bits (only the AVX2 lanes use them).
+#[cfg(target_arch = "x86_64")]
+mod fdlibm {
+    /// pi / 2's leading 33 bits and the rest, as libm's `rem_pio2` splits it.
+    pub(super) const PIO2_1: f64 = f64::from_bits(0x3ff9_21fb_5440_0000);
+    pub(super) const PIO2_1T: f64 = f64::from_bits(0x3dd0_b461_1a62_6331);
+    /// `k * PIO2_1` and `k * PIO2_1T` for the k quarter turns libm subtracts (rounded as libm's
+    /// products are).
+    pub(super) const TURNS: [(f64, f64); 5] = [
+        (0.0, 0.0),
+        (PIO2_1, PIO2_1T),
+        (2.0 * PIO2_1, 2.0 * PIO2_1T),
+        (3.0 * PIO2_1, 3.0 * PIO2_1T),
+        (4.0 * PIO2_1, 4.0 * PIO2_1T),
+    ];
 
-/// fdlibm's `__sin` and `__cos` polynomial coefficients.
-const S1: f64 = f64::from_bits(0xbfc5_5555_5555_5549);
-const S2: f64 = f64::from_bits(0x3f81_1111_1110_f8a6);
-const S3: f64 = f64::from_bits(0xbf2a_01a0_19c1_61d5);
-const S4: f64 = f64::from_bits(0x3ec7_1de3_57b1_fe7d);
-const S5: f64 = f64::from_bits(0xbe5a_e5e6_8a2b_9ceb);
-const S6: f64 = f64::from_bits(0x3de5_d93a_5acf_d57c);
-const C1: f64 = f64::from_bits(0x3fa5_5555_5555_554c);
-const C2: f64 = f64::from_bits(0xbf56_c16c_16c1_5177);
-const C3: f64 = f64::from_bits(0x3efa_01a0_19cb_1590);
-const C4: f64 = f64::from_bits(0xbe92_7e4f_809c_52ad);
-const C5: f64 = f64::from_bits(0x3e21_ee9e_bdb4_b1c4);
-const C6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4);
+    /// fdlibm's `__sin` and `__cos` polynomial coefficients.
+    pub(super) const S1: f64 = f64::from_bits(0xbfc5_5555_5555_5549);
+    pub(super) const S2: f64 = f64::from_bits(0x3f81_1111_1110_f8a6);
+    pub(super) const S3: f64 = f64::from_bits(0xbf2a_01a0_19c1_61d5);
+    pub(super) const S4: f64 = f64::from_bits(0x3ec7_1de3_57b1_fe7d);
+    pub(super) const S5: f64 = f64::from_bits(0xbe5a_e5e6_8a2b_9ceb);
+    pub(super) const S6: f64 = f64::from_bits(0x3de5_d93a_5acf_d57c);
+    pub(super) const C1: f64 = f64::from_bits(0x3fa5_5555_5555_554c);
+    pub(super) const C2: f64 = f64::from_bits(0xbf56_c16c_16c1_5177);
+    pub(super) const C3: f64 = f64::from_bits(0x3efa_01a0_19cb_1590);
+    pub(super) const C4: f64 = f64::from_bits(0xbe92_7e4f_809c_52ad);
+    pub(super) const C5: f64 = f64::from_bits(0x3e21_ee9e_bdb4_b1c4);
+    pub(super) const C6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4);
+}
+#[cfg(target_arch = "x86_64")]
+use fdlibm::*;
 
 /// How libm's `sincos` treats `x`: `Some((k, quadrant))` when it subtracts k (0..=4) quarter
 /// turns with the short reduction (k = 0: none) and the result's quadrant is `quadrant`; `None`
