@@ -251,6 +251,22 @@ struct GCounts {
 // Two registers of 16 byte lanes hold every G-index.
 const _: () = assert!(MAX_G + 1 == 32);
 
+/// Row g: 1 in byte g, 0 elsewhere ([`GCounts::add`]'s increments).
+#[cfg(target_arch = "x86_64")]
+#[repr(C, align(16))]
+struct OneHot([[u8; MAX_G + 1]; MAX_G + 1]);
+
+#[cfg(target_arch = "x86_64")]
+static ONE_HOT: OneHot = {
+    let mut rows = [[0u8; MAX_G + 1]; MAX_G + 1];
+    let mut g = 0;
+    while g <= MAX_G {
+        rows[g][g] = 1;
+        g += 1;
+    }
+    OneHot(rows)
+};
+
 impl Default for GCounts {
     fn default() -> GCounts {
         GCounts {
@@ -270,15 +286,15 @@ impl GCounts {
     fn add(&mut self, g: u8) {
         let g = g & MAX_G as u8;
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: SSE2, part of x86-64; registers only.
+        // SAFETY: SSE2, part of x86-64; the two loads read row `g` (< 32) of `ONE_HOT`, 32
+        // bytes aligned to 16.
         unsafe {
             use core::arch::x86_64::*;
-            let at = _mm_set1_epi8(g as i8);
-            let low = _mm_setr_epi8(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-            let high = _mm_add_epi8(low, _mm_set1_epi8(16));
-            // A matching lane compares as -1: subtracting it adds one.
-            self.lanes[0] = _mm_sub_epi8(self.lanes[0], _mm_cmpeq_epi8(low, at));
-            self.lanes[1] = _mm_sub_epi8(self.lanes[1], _mm_cmpeq_epi8(high, at));
+            // G's one-hot row added: two loads from a 1 KB table that stays in cache, where
+            // broadcasting g and comparing it with every lane took eight instructions.
+            let row = ONE_HOT.0[usize::from(g)].as_ptr().cast::<__m128i>();
+            self.lanes[0] = _mm_add_epi8(self.lanes[0], _mm_load_si128(row));
+            self.lanes[1] = _mm_add_epi8(self.lanes[1], _mm_load_si128(row.add(1)));
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
