@@ -652,8 +652,9 @@ impl Dynamics {
 
     /// [`Dynamics::iterate_local_islands_and_pairs`] compiled for AVX2: the same operations in
     /// the same order, but in VEX's three-operand forms, without the two-operand code's register
-    /// copies (a sixth fewer instructions, host-sim/README.md). No multiply and add is fused
-    /// (Rust never contracts them, and FMA is not enabled), so the bits are the baseline's.
+    /// copies (11 % fewer instructions in hd25, host-sim/README.md). No multiply and add is
+    /// fused (Rust never contracts them, and FMA is not enabled), so the bits are the
+    /// baseline's.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn solve_local_islands_and_pairs_avx2(
