@@ -200,7 +200,7 @@ impl HeadingTrig {
 
     /// `(cos a, sin a)`, recomputed only when `a` is not the cached angle (bit for bit, so the
     /// result is always exactly `libm`'s). `libm::sincos` shares one argument reduction and
-    /// gives the bits of `libm::cos` and `libm::sin` (a test in dynamics.rs checks it).
+    /// gives the bits of `libm::cos` and `libm::sin` (a test in dynamics/trig.rs checks it).
     #[inline]
     fn of(&mut self, a: f64) -> (f64, f64) {
         if self.angle.to_bits() != a.to_bits() {

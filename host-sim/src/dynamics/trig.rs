@@ -226,17 +226,53 @@ fn sincos4(
 mod tests {
     use super::*;
 
+    /// `count` xorshift draws u in [0, 1), each as `u * width - shift`.
+    fn uniform(seed: u64, count: usize, width: f64, shift: f64) -> Vec<f64> {
+        let mut r = seed;
+        (0..count)
+            .map(|_| {
+                r ^= r << 13;
+                r ^= r >> 7;
+                r ^= r << 17;
+                (r >> 11) as f64 / (1u64 << 53) as f64 * width - shift
+            })
+            .collect()
+    }
+
+    /// `libm::sincos` gives exactly `libm::sin` and `libm::cos`, which the model is defined by:
+    /// on a sweep of headings, around every quadrant boundary, and through the tiny-angle
+    /// ranges where the three functions take their shortcuts.
+    #[test]
+    fn sincos_is_sin_and_cos_bit_for_bit() {
+        use core::f64::consts::PI;
+        let mut xs = uniform(0x9E37_79B9_7F4A_7C15, 2_000_000, 8.0 * PI, 4.0 * PI);
+        for k in -8..=8 {
+            let b = k as f64 * core::f64::consts::FRAC_PI_4;
+            let mut x = b;
+            for _ in 0..200 {
+                xs.push(x);
+                x = f64::from_bits(x.to_bits() + 1);
+            }
+        }
+        for e in -60..-20 {
+            let x = 2f64.powi(e);
+            for m in [1.0, 1.1, 1.3, 1.41, 1.5, 1.7, 1.9] {
+                xs.push(x * m);
+                xs.push(-x * m);
+            }
+        }
+        xs.extend([0.0, -0.0]);
+        for x in xs {
+            let (s, c) = libm::sincos(x);
+            assert_eq!(s.to_bits(), libm::sin(x).to_bits(), "sin {x:e}");
+            assert_eq!(c.to_bits(), libm::cos(x).to_bits(), "cos {x:e}");
+        }
+    }
+
     /// Inputs around every class boundary of libm's `sincos` and `rem_pio2`, random ones over
     /// several turns, tiny ones and signed zeros.
     fn inputs() -> Vec<f64> {
-        let mut xs: Vec<f64> = Vec::new();
-        let mut r: u64 = 0x2545_F491_4F6C_DD1D;
-        for _ in 0..3_000_000 {
-            r ^= r << 13;
-            r ^= r >> 7;
-            r ^= r << 17;
-            xs.push((r >> 11) as f64 / (1u64 << 53) as f64 * 16.0 - 8.0);
-        }
+        let mut xs = uniform(0x2545_F491_4F6C_DD1D, 3_000_000, 16.0, 8.0);
         let edges: [u32; 11] = [
             0x3e46_a09e,
             0x3fe9_21fb,
