@@ -29,9 +29,9 @@
 
 use crate::grid::Grid;
 
-mod pair_lanes;
+mod lanes;
 mod trig;
-use pair_lanes::{PairLanes, LANES};
+use lanes::{ChainIsland, ChainLanes, PairLanes, CHAIN_LANES, LANES};
 
 /// Sub-steps per control step (ARGoS's default `iterations`).
 pub const SUBSTEPS: u32 = 10;
@@ -54,6 +54,9 @@ const CANDIDATE_MARGIN: f64 = 0.005;
 /// General islands solved side by side (see [`Dynamics::solve_local_islands`]): eight
 /// overlap better than two, three or four (alternated timings, README).
 const LOCAL_TOGETHER: usize = 8;
+
+/// Fewest three-robot chains in a sub-step for them to go to the chain lanes.
+const MIN_CHAINS: usize = 2;
 
 /// A wall, as the `j` of a contact: `WALL + side` (left, right, bottom, top).
 const WALL: u32 = u32::MAX - 3;
@@ -142,6 +145,8 @@ pub struct Dynamics {
     /// The two-robot islands waiting to be solved in SIMD lanes: a field, not a local of
     /// `solve_islands`, so that it is not zeroed (2.6 kB) every sub-step.
     pair_lanes: PairLanes,
+    /// The three-robot chains waiting to be solved in SIMD lanes (a field for the same reason).
+    chain_lanes: ChainLanes,
     /// How much solving the run has needed so far.
     pub work: SolverWork,
 }
@@ -529,11 +534,23 @@ impl Dynamics {
     /// solving them together; and an iteration that changes no impulse leaves the velocities
     /// as it found them (up to the sign of a zero), so an island stops there.
     fn solve_islands(&mut self, target: &impl Fn(usize) -> ([f64; 2], f64), caps: Caps) {
-        // Two-robot islands wait to be solved in SIMD lanes, larger ones eight together.
+        // Two-robot islands and three-robot chains wait to be solved in SIMD lanes, larger
+        // ones eight together.
         let mut waiting = 0;
+        let mut chains_waiting = 0;
         let mut local: [LocalIsland; LOCAL_TOGETHER] = Default::default();
         let mut local_waiting = 0;
-        for k in 0..self.island_start.len() - 1 {
+        let islands = self.island_start.len() - 1;
+        let is_chain = |k: usize| {
+            self.island_start[k + 1] - self.island_start[k] == 3
+                && self.island_cstart[k + 1] - self.island_cstart[k] == 2
+        };
+        // A lone chain costs more in a register of four lanes than beside the general islands.
+        let chains_in_lanes = (0..islands)
+            .filter(|&k| is_chain(k))
+            .nth(MIN_CHAINS - 1)
+            .is_some();
+        for k in 0..islands {
             let robots = self.island_start[k] as usize..self.island_start[k + 1] as usize;
             let contacts = self.island_cstart[k] as usize..self.island_cstart[k + 1] as usize;
             if robots.len() == 2 && contacts.len() == 1 {
@@ -549,6 +566,15 @@ impl Dynamics {
                     self.solve_pairs(waiting, caps);
                     waiting = 0;
                 }
+            } else if chains_in_lanes && robots.len() == 3 && contacts.len() == 2 {
+                // Walls link nothing, so both contacts are between robots: a chain.
+                let c = self.load_chain(robots.start, contacts.start, target, caps);
+                self.chain_lanes.put(chains_waiting, &c);
+                chains_waiting += 1;
+                if chains_waiting == CHAIN_LANES {
+                    self.solve_chains(chains_waiting, caps);
+                    chains_waiting = 0;
+                }
             } else {
                 self.load_island(&mut local[local_waiting], robots, contacts, target, caps);
                 local_waiting += 1;
@@ -558,17 +584,19 @@ impl Dynamics {
                 }
             }
         }
-        // The last groups: when there are both, iterated in turn, so that the processor
-        // overlaps the pairs' chains with the general islands'.
-        if waiting > 0 && local_waiting > 0 {
-            self.pair_lanes.clear_from(waiting);
-            self.solve_local_islands_and_pairs(&mut local[..local_waiting], true, caps);
-            self.store_pairs(waiting);
-        } else if waiting > 0 {
-            self.solve_pairs(waiting, caps);
-        } else if local_waiting > 0 {
-            self.solve_local_islands(&mut local[..local_waiting], caps);
+        // The last groups, iterated in turn, so that the processor overlaps their dependency
+        // chains.
+        self.pair_lanes.clear_from(waiting);
+        self.chain_lanes.clear_from(chains_waiting);
+        let kinds = Waiting {
+            pairs: waiting > 0,
+            chains: chains_waiting > 0,
+        };
+        if kinds.pairs || kinds.chains || local_waiting > 0 {
+            self.solve_local_islands_and_lanes(&mut local[..local_waiting], kinds, caps);
         }
+        self.store_pairs(waiting);
+        self.store_chains(chains_waiting);
     }
 
     /// Robot `i` as a solver node: its velocity and drive impulses, with its drive target.
@@ -631,50 +659,50 @@ impl Dynamics {
 
     /// General islands iterated side by side, as [`Dynamics::solve_pairs`] does.
     fn solve_local_islands(&mut self, islands: &mut [LocalIsland], caps: Caps) {
-        self.solve_local_islands_and_pairs(islands, false, caps);
+        self.solve_local_islands_and_lanes(islands, Waiting::default(), caps);
     }
 
-    /// [`Dynamics::solve_local_islands`], and if `pairs`, the pair lanes' group alongside, an
-    /// iteration of each in turn (they share no robot: the bits of each solved alone).
-    fn solve_local_islands_and_pairs(
+    /// [`Dynamics::solve_local_islands`], and the lanes' groups that `lanes` names alongside,
+    /// an iteration of each in turn (they share no robot: the bits of each solved alone).
+    fn solve_local_islands_and_lanes(
         &mut self,
         islands: &mut [LocalIsland],
-        pairs: bool,
+        lanes: Waiting,
         caps: Caps,
     ) {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: the processor has AVX2, the only feature the function enables.
-            return unsafe { self.solve_local_islands_and_pairs_avx2(islands, pairs, caps) };
+            return unsafe { self.solve_local_islands_and_lanes_avx2(islands, lanes, caps) };
         }
-        self.iterate_local_islands_and_pairs(islands, pairs, caps);
+        self.iterate_local_islands_and_lanes(islands, lanes, caps);
     }
 
-    /// [`Dynamics::iterate_local_islands_and_pairs`] compiled for AVX2: the same operations in
+    /// [`Dynamics::iterate_local_islands_and_lanes`] compiled for AVX2: the same operations in
     /// the same order, but in VEX's three-operand forms, without the two-operand code's register
     /// copies (11 % fewer instructions in hd25, host-sim/README.md). No multiply and add is
     /// fused (Rust never contracts them, and FMA is not enabled), so the bits are the
     /// baseline's.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn solve_local_islands_and_pairs_avx2(
+    unsafe fn solve_local_islands_and_lanes_avx2(
         &mut self,
         islands: &mut [LocalIsland],
-        pairs: bool,
+        lanes: Waiting,
         caps: Caps,
     ) {
-        self.iterate_local_islands_and_pairs(islands, pairs, caps);
+        self.iterate_local_islands_and_lanes(islands, lanes, caps);
     }
 
-    /// [`Dynamics::solve_local_islands_and_pairs`]'s work, inlined into each build of it.
+    /// [`Dynamics::solve_local_islands_and_lanes`]'s work, inlined into each build of it.
     #[inline(always)]
-    fn iterate_local_islands_and_pairs(
+    fn iterate_local_islands_and_lanes(
         &mut self,
         islands: &mut [LocalIsland],
-        pairs: bool,
+        lanes: Waiting,
         caps: Caps,
     ) {
-        let mut pairs_live = pairs;
+        let (mut pairs_live, mut chains_live) = (lanes.pairs, lanes.chains);
         // Each island's own slices of the shared arrays (they lie one after another).
         let mut nodes: [&mut [Node]; LOCAL_TOGETHER] = Default::default();
         let mut links: [&mut [Link]; LOCAL_TOGETHER] = Default::default();
@@ -689,13 +717,16 @@ impl Dynamics {
             if pairs_live {
                 pairs_live = self.pair_lanes.step(caps);
             }
+            if chains_live {
+                chains_live = self.chain_lanes.step(caps);
+            }
             let Some(longest) = islands
                 .iter()
                 .filter(|s| s.live)
                 .map(|s| s.links.len())
                 .max()
             else {
-                if pairs_live {
+                if pairs_live || chains_live {
                     continue;
                 }
                 break;
@@ -822,6 +853,77 @@ impl Dynamics {
         c.jn = p.l.jn;
         c.jt = p.l.jt;
     }
+
+    /// An island of three robots and two contacts (a chain), loaded into a [`ChainIsland`]
+    /// and warm-started as [`Dynamics::load_island`] does. `q` is its first robot in
+    /// `island_robots`, `kq` its first contact in `island_contacts`.
+    fn load_chain(
+        &self,
+        q: usize,
+        kq: usize,
+        target: &impl Fn(usize) -> ([f64; 2], f64),
+        caps: Caps,
+    ) -> ChainIsland {
+        let robots = [0, 1, 2].map(|r| self.island_robots[q + r] as usize);
+        let mut nodes = robots.map(|i| self.node_of(i, target));
+        let contacts = [0, 1].map(|c| self.island_contacts[kq + c] as usize);
+        // A robot's place in the island (robots in the global order, so a contact's `a` is
+        // below its `b`).
+        let local = |i: u32| robots.iter().position(|&r| r == i as usize).unwrap_or(0) as u32;
+        let links = contacts.map(|k| {
+            let c = &self.contacts[k];
+            Link {
+                a: local(c.i),
+                b: local(c.j),
+                jn: c.jn,
+                jt: c.jt,
+                at: c.at,
+            }
+        });
+        for l in &links {
+            l.apply(&mut nodes, l.warm_impulse(), caps);
+        }
+        for n in nodes.iter_mut() {
+            n.warm_start(caps);
+        }
+        ChainIsland::new(robots, contacts, nodes, links)
+    }
+
+    /// The first `count` lanes' three-robot chains solved side by side, as the pairs are.
+    fn solve_chains(&mut self, count: usize, caps: Caps) {
+        self.chain_lanes.clear_from(count);
+        self.chain_lanes.solve(caps);
+        self.store_chains(count);
+    }
+
+    /// The first `count` lanes' solved chains back in place, their work counted.
+    fn store_chains(&mut self, count: usize) {
+        for l in 0..count {
+            let c = self.chain_lanes.take(l);
+            self.work.islands += 1;
+            self.work.iterations += c.iterations;
+            self.work.drive_solves += c.iterations * 3;
+            self.work.contact_solves += c.iterations * 2;
+            for (&i, n) in c.robots.iter().zip(&c.nodes) {
+                self.v[i] = n.v;
+                self.w[i] = n.w;
+                self.j_lin[i] = n.j_lin;
+                self.j_ang[i] = n.j_ang;
+            }
+            for (&k, l) in c.contacts.iter().zip(&c.links) {
+                let contact = &mut self.contacts[k];
+                contact.jn = l.jn;
+                contact.jt = l.jt;
+            }
+        }
+    }
+}
+
+/// Which lanes' groups wait to be solved beside the last general islands.
+#[derive(Clone, Copy, Debug, Default)]
+struct Waiting {
+    pairs: bool,
+    chains: bool,
 }
 
 /// A general island being solved: its robots (`island_robots[robots]`) and contacts
