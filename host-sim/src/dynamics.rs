@@ -584,19 +584,25 @@ impl Dynamics {
                 }
             }
         }
-        // The last groups, iterated in turn, so that the processor overlaps their dependency
-        // chains.
-        self.pair_lanes.clear_from(waiting);
-        self.chain_lanes.clear_from(chains_waiting);
+        // The last groups: when there are several kinds, iterated in turn, so that the
+        // processor overlaps their dependency chains.
         let kinds = Waiting {
             pairs: waiting > 0,
             chains: chains_waiting > 0,
         };
-        if kinds.pairs || kinds.chains || local_waiting > 0 {
-            self.solve_local_islands_and_lanes(&mut local[..local_waiting], kinds, caps);
+        match (kinds.pairs, kinds.chains, local_waiting > 0) {
+            (false, false, false) => {}
+            (true, false, false) => self.solve_pairs(waiting, caps),
+            (false, true, false) => self.solve_chains(chains_waiting, caps),
+            (false, false, true) => self.solve_local_islands(&mut local[..local_waiting], caps),
+            _ => {
+                self.pair_lanes.clear_from(waiting);
+                self.chain_lanes.clear_from(chains_waiting);
+                self.solve_local_islands_and_lanes(&mut local[..local_waiting], kinds, caps);
+                self.store_pairs(waiting);
+                self.store_chains(chains_waiting);
+            }
         }
-        self.store_pairs(waiting);
-        self.store_chains(chains_waiting);
     }
 
     /// Robot `i` as a solver node: its velocity and drive impulses, with its drive target.

@@ -255,24 +255,28 @@ impl PairLanes {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn step_avx2(&mut self, caps: Caps) -> bool {
+        // Four stopped or empty lanes would only blend their values back. The register's
+        // first lane is a constant, so that no lane's index needs checking.
+        const _: () = assert!(LANES == 8);
         let mut live = 0;
-        for h in (0..LANES).step_by(4) {
-            // Four stopped or empty lanes would only blend their values back.
-            if self.live[h..h + 4].iter().any(|&x| x) {
-                live |= self.iterate_avx2_lanes(h, caps);
-            }
+        if self.live[..4].iter().any(|&x| x) {
+            live |= self.iterate_avx2_lanes::<0>(caps);
+        }
+        if self.live[4..].iter().any(|&x| x) {
+            live |= self.iterate_avx2_lanes::<4>(caps);
         }
         // From the registers: a read of the flags just stored byte by byte would have to wait
         // for those stores (one wide load cannot be forwarded from several narrow stores).
         live != 0
     }
 
-    /// One iteration of lanes `h..h + 4`; returns their live flags as bits.
+    /// One iteration of lanes `H..H + 4`; returns their live flags as bits.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn iterate_avx2_lanes(&mut self, h: usize, caps: Caps) -> i32 {
+    unsafe fn iterate_avx2_lanes<const H: usize>(&mut self, caps: Caps) -> i32 {
         use avx2::*;
+        let h = H;
         let live_in = mask_of(&self.live[h..h + 4]);
         let k = Consts::new(caps);
         let (a, b) = (load_node(&self.a, h), load_node(&self.b, h));
