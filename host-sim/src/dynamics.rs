@@ -31,7 +31,7 @@ use crate::grid::Grid;
 
 mod lanes;
 mod trig;
-use lanes::{ChainIsland, ChainLanes, PairLanes, CHAIN_LANES, LANES};
+use lanes::{ChainIsland, ChainLanes, LaneGroup, PairLanes, CHAIN_LANES, LANES};
 
 /// Sub-steps per control step (ARGoS's default `iterations`).
 pub const SUBSTEPS: u32 = 10;

@@ -166,6 +166,50 @@ fn keep_if(x: &mut f64, new: f64, live: bool) {
     *x = if live { new } else { *x };
 }
 
+/// What the pair and the chain lanes share: a group's iterations, in AVX2 registers where the
+/// processor has them, else lane by lane (the same bits: see the module's doc).
+pub(super) trait LaneGroup {
+    /// Each lane's flag: whether its last iteration changed an impulse (false: done, or empty).
+    fn live_mut(&mut self) -> &mut [bool];
+
+    /// Every live lane's iteration, lane by lane.
+    fn step_lanes(&mut self, caps: Caps);
+
+    /// [`LaneGroup::step_lanes`] in AVX2 registers; returns whether a lane is still live.
+    ///
+    /// # Safety
+    /// The processor must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn step_avx2(&mut self, caps: Caps) -> bool;
+
+    /// Marks lanes `from..` empty (after a group smaller than the lanes was put).
+    fn clear_from(&mut self, from: usize) {
+        self.live_mut()[from..].iter_mut().for_each(|x| *x = false);
+    }
+
+    /// The islands' iterations, to the last one that changes an impulse in any lane.
+    fn solve(&mut self, caps: Caps) {
+        for _ in 0..SOLVER_ITERATIONS {
+            if !self.step(caps) {
+                break;
+            }
+        }
+    }
+
+    /// One iteration of every live lane; returns whether a lane is still live.
+    /// [`Dynamics::solve_local_islands`](super::Dynamics) calls it between its own
+    /// iterations, so that the processor overlaps the chains of both.
+    fn step(&mut self, caps: Caps) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2, `step_avx2`'s only requirement.
+            return unsafe { self.step_avx2(caps) };
+        }
+        self.step_lanes(caps);
+        self.live_mut().iter().any(|&x| x)
+    }
+}
+
 /// Up to [`LANES`] warm-started two-robot islands, one per lane; a lane with no island is
 /// not live and is never read back.
 #[derive(Clone, Copy, Debug, Default)]
@@ -205,32 +249,37 @@ impl PairLanes {
         }
     }
 
-    /// Marks lanes `from..` empty (after a group smaller than [`LANES`] was put).
-    pub(super) fn clear_from(&mut self, from: usize) {
-        self.live[from..].iter_mut().for_each(|x| *x = false);
-    }
-
-    /// The islands' iterations, to the last one that changes an impulse in any lane.
-    pub(super) fn solve(&mut self, caps: Caps) {
-        for _ in 0..SOLVER_ITERATIONS {
-            if !self.step(caps) {
-                break;
-            }
+    /// One iteration of lanes `H..H + 4`; returns their live flags as bits.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn iterate_avx2_lanes<const H: usize>(&mut self, caps: Caps) -> i32 {
+        use avx2::*;
+        let h = H;
+        let live_in = mask_of(&self.live[h..h + 4]);
+        let k = Consts::new(caps);
+        let (a, b) = (load_node(&self.a, h), load_node(&self.b, h));
+        let (a, b, jn, jt, mut changed) = contact(&k, &self.link, h, a, b);
+        let (a_new, a_changed) = drive(&k, &self.a, h, a);
+        let (b_new, b_changed) = drive(&k, &self.b, h, b);
+        changed = _mm256_or_pd(changed, _mm256_or_pd(a_changed, b_changed));
+        // The live lanes take the iteration's values.
+        store_node(&mut self.a, h, a_new, live_in);
+        store_node(&mut self.b, h, b_new, live_in);
+        store(&mut self.link.jn, h, jn, live_in);
+        store(&mut self.link.jt, h, jt, live_in);
+        let live_out = _mm256_movemask_pd(_mm256_and_pd(live_in, changed));
+        for l in 0..4 {
+            self.iterations[h + l] += self.live[h + l] as u64;
+            self.live[h + l] = live_out & (1 << l) != 0;
         }
+        live_out
     }
+}
 
-    /// One iteration of every live lane, in AVX2 registers where the processor has them, else
-    /// lane by lane (the same bits: see the module's doc); returns whether a lane is still
-    /// live. [`Dynamics::solve_local_islands`](super::Dynamics) calls it between its own
-    /// iterations, so that the processor overlaps both chains.
-    pub(super) fn step(&mut self, caps: Caps) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the processor has AVX2, the only feature `step_avx2` enables.
-            return unsafe { self.step_avx2(caps) };
-        }
-        self.step_lanes(caps);
-        self.live.iter().any(|&x| x)
+impl LaneGroup for PairLanes {
+    fn live_mut(&mut self) -> &mut [bool] {
+        &mut self.live
     }
 
     /// Every live lane's iteration: the contact, then robot `a`'s drive, then `b`'s, as
@@ -268,33 +317,6 @@ impl PairLanes {
         // From the registers: a read of the flags just stored byte by byte would have to wait
         // for those stores (one wide load cannot be forwarded from several narrow stores).
         live != 0
-    }
-
-    /// One iteration of lanes `H..H + 4`; returns their live flags as bits.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    unsafe fn iterate_avx2_lanes<const H: usize>(&mut self, caps: Caps) -> i32 {
-        use avx2::*;
-        let h = H;
-        let live_in = mask_of(&self.live[h..h + 4]);
-        let k = Consts::new(caps);
-        let (a, b) = (load_node(&self.a, h), load_node(&self.b, h));
-        let (a, b, jn, jt, mut changed) = contact(&k, &self.link, h, a, b);
-        let (a_new, a_changed) = drive(&k, &self.a, h, a);
-        let (b_new, b_changed) = drive(&k, &self.b, h, b);
-        changed = _mm256_or_pd(changed, _mm256_or_pd(a_changed, b_changed));
-        // The live lanes take the iteration's values.
-        store_node(&mut self.a, h, a_new, live_in);
-        store_node(&mut self.b, h, b_new, live_in);
-        store(&mut self.link.jn, h, jn, live_in);
-        store(&mut self.link.jt, h, jt, live_in);
-        let live_out = _mm256_movemask_pd(_mm256_and_pd(live_in, changed));
-        for l in 0..4 {
-            self.iterations[h + l] += self.live[h + l] as u64;
-            self.live[h + l] = live_out & (1 << l) != 0;
-        }
-        live_out
     }
 }
 
@@ -419,31 +441,11 @@ impl ChainLanes {
             iterations: self.iterations[l],
         }
     }
+}
 
-    /// Marks lanes `from..` empty.
-    pub(super) fn clear_from(&mut self, from: usize) {
-        self.live[from..].iter_mut().for_each(|x| *x = false);
-    }
-
-    /// The chains' iterations, to the last one that changes an impulse in any lane.
-    pub(super) fn solve(&mut self, caps: Caps) {
-        for _ in 0..SOLVER_ITERATIONS {
-            if !self.step(caps) {
-                break;
-            }
-        }
-    }
-
-    /// One iteration of every live lane (AVX2 where the processor has it); returns whether a
-    /// lane is still live.
-    pub(super) fn step(&mut self, caps: Caps) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the processor has AVX2, the only feature `step_avx2` enables.
-            return unsafe { self.step_avx2(caps) };
-        }
-        self.step_lanes(caps);
-        self.live.iter().any(|&x| x)
+impl LaneGroup for ChainLanes {
+    fn live_mut(&mut self) -> &mut [bool] {
+        &mut self.live
     }
 
     /// Every live lane's iteration, [`ChainIsland::iterate`] lane by lane.
@@ -846,6 +848,27 @@ mod tests {
         out
     }
 
+    /// `lanes` after every iteration, lane by lane and (where the processor has it) in AVX2
+    /// registers.
+    fn both_paths<G: LaneGroup + Copy>(lanes: G, caps: Caps) -> (G, Option<G>) {
+        let mut scalar = lanes;
+        for _ in 0..SOLVER_ITERATIONS {
+            scalar.step_lanes(caps);
+        }
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = std::is_x86_feature_detected!("avx2").then(|| {
+            let mut v = lanes;
+            for _ in 0..SOLVER_ITERATIONS {
+                // SAFETY: the processor has AVX2, as just checked.
+                unsafe { v.step_avx2(caps) };
+            }
+            v
+        });
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx2 = None;
+        (scalar, avx2)
+    }
+
     /// Every lane, on the scalar path and on AVX2 where the processor has it, ends with the
     /// bits and iteration count of its island solved alone, groups full or not.
     #[test]
@@ -861,19 +884,7 @@ mod tests {
                 lanes.put(l, p);
             }
             lanes.clear_from(count);
-            let mut scalar = lanes;
-            for _ in 0..SOLVER_ITERATIONS {
-                scalar.step_lanes(caps);
-            }
-            #[cfg(target_arch = "x86_64")]
-            let avx2 = std::is_x86_feature_detected!("avx2").then(|| {
-                let mut v = lanes;
-                for _ in 0..SOLVER_ITERATIONS {
-                    // SAFETY: the processor has AVX2, as just checked.
-                    unsafe { v.step_avx2(caps) };
-                }
-                v
-            });
+            let (scalar, avx2) = both_paths(lanes, caps);
             for (l, p) in islands.iter().enumerate() {
                 let mut alone = *p;
                 solve_alone(&mut alone, caps);
@@ -883,7 +894,6 @@ mod tests {
                     bits(&alone),
                     "group {group} lane {l}"
                 );
-                #[cfg(target_arch = "x86_64")]
                 if let Some(v) = &avx2 {
                     assert_eq!(
                         bits(&v.take(l)),
@@ -949,26 +959,11 @@ mod tests {
                 lanes.put(l, &ChainIsland::new(robots, contacts, nodes, links));
             }
             lanes.clear_from(count);
-            let mut scalar = lanes;
-            for _ in 0..SOLVER_ITERATIONS {
-                scalar.step_lanes(caps);
-            }
-            #[cfg(target_arch = "x86_64")]
-            let avx2 = std::is_x86_feature_detected!("avx2").then(|| {
-                let mut v = lanes;
-                for _ in 0..SOLVER_ITERATIONS {
-                    // SAFETY: the processor has AVX2, as just checked.
-                    unsafe { v.step_avx2(caps) };
-                }
-                v
-            });
+            let (scalar, avx2) = both_paths(lanes, caps);
             for (l, &(robots, contacts, mut nodes, mut links)) in chains.iter().enumerate() {
                 let iterations = solve_as_general(&mut nodes, &mut links, caps);
                 iterations_seen[iterations as usize] = true;
-                #[cfg(target_arch = "x86_64")]
                 let avx2_taken = avx2.as_ref().map(|v| ("AVX2", v.take(l)));
-                #[cfg(not(target_arch = "x86_64"))]
-                let avx2_taken = None;
                 let solved = [Some(("scalar", scalar.take(l))), avx2_taken];
                 for (path, c) in solved.into_iter().flatten() {
                     assert_eq!(c.iterations, iterations, "{path} group {group} lane {l}");
