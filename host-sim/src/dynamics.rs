@@ -171,6 +171,17 @@ pub struct SolverWork {
     pub contact_solves: u64,
 }
 
+impl SolverWork {
+    /// One island solved in `iterations` iterations over its `robots` and `contacts`.
+    #[inline(always)]
+    fn count_island(&mut self, iterations: u64, robots: usize, contacts: usize) {
+        self.islands += 1;
+        self.iterations += iterations;
+        self.drive_solves += iterations * robots as u64;
+        self.contact_solves += iterations * contacts as u64;
+    }
+}
+
 /// The arena's walls as the solver needs them.
 #[derive(Clone, Copy, Debug)]
 pub struct Walls {
@@ -767,22 +778,33 @@ impl Dynamics {
 
     /// A solved island's velocities and impulses back in place, its work counted.
     fn store_island(&mut self, s: &LocalIsland) {
-        self.work.islands += 1;
-        self.work.iterations += s.iterations;
-        self.work.drive_solves += s.iterations * s.nodes.len() as u64;
-        self.work.contact_solves += s.iterations * s.links.len() as u64;
-        for (q, b) in s.robots.clone().zip(&self.nodes[s.nodes.clone()]) {
-            let i = self.island_robots[q] as usize;
-            self.v[i] = b.v;
-            self.w[i] = b.w;
-            self.j_lin[i] = b.j_lin;
-            self.j_ang[i] = b.j_ang;
+        self.work
+            .count_island(s.iterations, s.nodes.len(), s.links.len());
+        for (q, n) in s.robots.clone().zip(s.nodes.clone()) {
+            let (i, node) = (self.island_robots[q] as usize, self.nodes[n]);
+            self.store_robot(i, &node);
         }
-        for (q, l) in s.contacts.clone().zip(&self.links[s.links.clone()]) {
-            let c = &mut self.contacts[self.island_contacts[q] as usize];
-            c.jn = l.jn;
-            c.jt = l.jt;
+        for (q, l) in s.contacts.clone().zip(s.links.clone()) {
+            let (k, link) = (self.island_contacts[q] as usize, self.links[l]);
+            self.store_contact(k, &link);
         }
+    }
+
+    /// A solved robot's velocities and drive impulses back in place.
+    #[inline(always)]
+    fn store_robot(&mut self, i: usize, n: &Node) {
+        self.v[i] = n.v;
+        self.w[i] = n.w;
+        self.j_lin[i] = n.j_lin;
+        self.j_ang[i] = n.j_ang;
+    }
+
+    /// A solved contact's impulses back in place.
+    #[inline(always)]
+    fn store_contact(&mut self, k: usize, l: &Link) {
+        let c = &mut self.contacts[k];
+        c.jn = l.jn;
+        c.jt = l.jt;
     }
 
     /// An island of two robots and the one contact between them (two thirds of all islands),
@@ -845,19 +867,10 @@ impl Dynamics {
 
     /// A solved two-robot island's velocities and impulses back in place, its work counted.
     fn store_pair(&mut self, p: &PairIsland) {
-        self.work.islands += 1;
-        self.work.iterations += p.iterations;
-        self.work.drive_solves += p.iterations * 2;
-        self.work.contact_solves += p.iterations;
-        for (i, n) in [(p.i, p.a), (p.j, p.b)] {
-            self.v[i] = n.v;
-            self.w[i] = n.w;
-            self.j_lin[i] = n.j_lin;
-            self.j_ang[i] = n.j_ang;
-        }
-        let c = &mut self.contacts[p.k];
-        c.jn = p.l.jn;
-        c.jt = p.l.jt;
+        self.work.count_island(p.iterations, 2, 1);
+        self.store_robot(p.i, &p.a);
+        self.store_robot(p.j, &p.b);
+        self.store_contact(p.k, &p.l);
     }
 
     /// An island of three robots and two contacts (a chain), loaded into a [`ChainIsland`]
@@ -906,20 +919,12 @@ impl Dynamics {
     fn store_chains(&mut self, count: usize) {
         for l in 0..count {
             let c = self.chain_lanes.take(l);
-            self.work.islands += 1;
-            self.work.iterations += c.iterations;
-            self.work.drive_solves += c.iterations * 3;
-            self.work.contact_solves += c.iterations * 2;
+            self.work.count_island(c.iterations, 3, 2);
             for (&i, n) in c.robots.iter().zip(&c.nodes) {
-                self.v[i] = n.v;
-                self.w[i] = n.w;
-                self.j_lin[i] = n.j_lin;
-                self.j_ang[i] = n.j_ang;
+                self.store_robot(i, n);
             }
             for (&k, l) in c.contacts.iter().zip(&c.links) {
-                let contact = &mut self.contacts[k];
-                contact.jn = l.jn;
-                contact.jt = l.jt;
+                self.store_contact(k, l);
             }
         }
     }
