@@ -93,6 +93,48 @@ fn unzigzag(z: u64) -> i64 {
     ((z >> 1) as i64) ^ -((z & 1) as i64)
 }
 
+/// Calls `each(i, row[i])` for every `i` whose count differs from the one before it (the
+/// first from 0), in order. Most counts repeat the last second's (73-88 % in the paper's
+/// grid), so on x86-64 eight are compared with their predecessors at a time and only the
+/// changes are visited.
+#[inline]
+fn for_each_change(row: &[u16], mut each: impl FnMut(usize, u16)) {
+    let Some(&first) = row.first() else {
+        return;
+    };
+    if first != 0 {
+        each(0, first);
+    }
+    let mut i = 1;
+    #[cfg(target_arch = "x86_64")]
+    {
+        use core::arch::x86_64::*;
+        while i + 8 <= row.len() {
+            let (now, before) = (&row[i..i + 8], &row[i - 1..i + 7]);
+            // SAFETY: `now` and `before` hold the 8 u16 (16 bytes) each load reads, and the
+            // compare and mask are register-only SSE2, which every x86-64 processor has.
+            let same = unsafe {
+                let now = _mm_loadu_si128(now.as_ptr().cast());
+                let before = _mm_loadu_si128(before.as_ptr().cast());
+                _mm_movemask_epi8(_mm_cmpeq_epi16(now, before)) as u32
+            };
+            // Two mask bits a count: the low one of each that differs.
+            let mut changed = !same & 0x5555;
+            while changed != 0 {
+                let k = i + (changed.trailing_zeros() / 2) as usize;
+                each(k, row[k]);
+                changed &= changed - 1;
+            }
+            i += 8;
+        }
+    }
+    for k in i..row.len() {
+        if row[k] != row[k - 1] {
+            each(k, row[k]);
+        }
+    }
+}
+
 /// The uncompressed body.
 fn encode_body(r: &RunResult) -> Vec<u8> {
     let mut b = Vec::with_capacity(r.quorum_counts.len() / 2 + 4 * r.episodes.len() + 1024);
@@ -111,18 +153,16 @@ fn encode_body(r: &RunResult) -> Vec<u8> {
     put_varint(&mut b, r.quorum_counts.len() as u64);
     let row = (r.duration_s as usize).max(1);
     for counts in r.quorum_counts.chunks(row) {
-        let (mut prev, mut repeats) = (0u16, 0u64);
-        for &c in counts {
-            if c == prev {
-                repeats += 1;
-                continue;
-            }
-            put_varint(&mut b, repeats);
+        // Between two changes every count repeats the one before, so a change's difference is
+        // from its predecessor, and its repeats are the seconds since the last change.
+        let (mut prev, mut unchanged_from) = (0u16, 0usize);
+        for_each_change(counts, |i, c| {
+            put_varint(&mut b, (i - unchanged_from) as u64);
             put_varint(&mut b, zigzag(i64::from(c) - i64::from(prev)));
-            (prev, repeats) = (c, 0);
-        }
-        if repeats > 0 {
-            put_varint(&mut b, repeats);
+            (prev, unchanged_from) = (c, i + 1);
+        });
+        if counts.len() > unchanged_from {
+            put_varint(&mut b, (counts.len() - unchanged_from) as u64);
         }
     }
     put_varint(&mut b, r.latency_s.len() as u64);
@@ -649,6 +689,81 @@ pub fn read(path: &Path) -> anyhow::Result<(ModelFingerprint, RunResult)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One row of quorum counts as the body had it before [`for_each_change`]: count by
+    /// count, the repeats, then the difference of the next count that differs.
+    fn row_count_by_count(counts: &[u16], b: &mut Vec<u8>) {
+        let (mut prev, mut repeats) = (0u16, 0u64);
+        for &c in counts {
+            if c == prev {
+                repeats += 1;
+                continue;
+            }
+            put_varint(b, repeats);
+            put_varint(b, zigzag(i64::from(c) - i64::from(prev)));
+            (prev, repeats) = (c, 0);
+        }
+        if repeats > 0 {
+            put_varint(b, repeats);
+        }
+    }
+
+    /// The change scan writes every row as the count-by-count loop did: rows of every length
+    /// around the 8-count steps, changes dense and sparse, at the ends and not, counts 0 and
+    /// 65,535 (the widest differences).
+    #[test]
+    fn rows_encode_as_count_by_count() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for len in 0..=70usize {
+            for change_per_256 in [0u64, 8, 64, 160, 256] {
+                for _ in 0..40 {
+                    let mut row = Vec::with_capacity(len);
+                    let mut c = if next() % 2 == 0 { 0 } else { next() as u16 };
+                    for _ in 0..len {
+                        if next() % 256 < change_per_256 {
+                            c = match next() % 4 {
+                                0 => 0,
+                                1 => u16::MAX,
+                                _ => next() as u16,
+                            };
+                        }
+                        row.push(c);
+                    }
+                    let r = RunResult {
+                        duration_s: len.max(1) as u32,
+                        quorum_counts: row.clone(),
+                        ..sample(3)
+                    };
+                    let head = |counts: usize| {
+                        let mut h = Vec::new();
+                        put_varint(&mut h, r.scenario.len() as u64);
+                        h.extend_from_slice(r.scenario.as_bytes());
+                        for v in [r.run_index, 3, r.n_configs, r.n_g, r.n_tau, r.duration_s] {
+                            put_varint(&mut h, u64::from(v));
+                        }
+                        put_varint(&mut h, counts as u64);
+                        h
+                    };
+                    // The body without counts gives what follows them.
+                    let rest = encode_body(&RunResult {
+                        quorum_counts: Vec::new(),
+                        ..r.clone()
+                    })[head(0).len()..]
+                        .to_vec();
+                    let mut want = head(len);
+                    row_count_by_count(&row, &mut want);
+                    want.extend_from_slice(&rest);
+                    assert_eq!(encode_body(&r), want, "{row:?}");
+                }
+            }
+        }
+    }
 
     fn sample(n: u16) -> RunResult {
         RunResult {
