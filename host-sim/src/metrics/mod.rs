@@ -34,6 +34,7 @@
 
 pub mod accumulate;
 pub mod analysis;
+mod exp_lanes;
 pub mod isolines;
 pub mod latency;
 pub mod manifest;

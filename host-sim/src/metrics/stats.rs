@@ -8,6 +8,8 @@
 use std::collections::HashMap;
 use std::hash::Hash;
 
+use super::exp_lanes::exp_of_products;
+
 /// Arithmetic mean; None for no values.
 pub fn mean(values: impl IntoIterator<Item = f64>) -> Option<f64> {
     let (mut s, mut n) = (0.0, 0usize);
@@ -229,10 +231,14 @@ pub fn fit_weibull_censored(observations: &[Observation]) -> Option<Weibull> {
         .collect();
     let d = events as f64;
     let mean_log_event: f64 = scaled.iter().map(|&(l, e, _)| e * l).sum::<f64>() / d;
-    let score = |rho: f64| {
+    let logs: Vec<f64> = scaled.iter().map(|&(l, _, _)| l).collect();
+    let mut powers = Vec::with_capacity(logs.len());
+    let mut score = |rho: f64| {
+        // (t / t_max)^rho, libm's bits, several at a time.
+        exp_of_products(rho, &logs, &mut powers);
         let (mut s0, mut s1) = (0.0, 0.0);
-        for &(l, _, w) in &scaled {
-            let p = w * libm::exp(rho * l);
+        for (&(l, _, w), &power) in scaled.iter().zip(&powers) {
+            let p = w * power;
             s0 += p;
             s1 += p * l;
         }
