@@ -1,8 +1,9 @@
 //! One finished run on disk: a compact binary file, written atomically.
 //!
-//! Layout (little-endian): magic `QSRUN\0\0\x03`; the [`ModelFingerprint`] (crate version as a
+//! Layout (little-endian): magic `QSRUN\0\0\x05`; the [`ModelFingerprint`] (crate version as a
 //! u32 length and UTF-8, the model source hash and the experiment hash as u64); the body's
-//! length as u64; the body compressed with zstd; an FNV-1a-64 checksum of everything before it.
+//! length as u64; the body compressed with zstd; a CRC-32 (IEEE) of everything before it, as a
+//! u64.
 //! The body holds the scalar fields of [`RunResult`], then each array as a varint length and
 //! its elements as LEB128 varints: `quorum_counts` row by row (one (config, G, tau) over time,
 //! starting from 0), as the changes from one second to the next: the number of seconds that
@@ -26,8 +27,9 @@ use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use crate::metrics::{EpisodeBin, RunResult};
 
-/// Version 4: the fingerprint, and the body change-, varint-coded and zstd-compressed.
-const MAGIC: &[u8; 8] = b"QSRUN\0\0\x04";
+/// Version 5: the fingerprint, the body change-, varint-coded and zstd-compressed, and a CRC-32
+/// (version 4 had an FNV-1a-64 checksum).
+const MAGIC: &[u8; 8] = b"QSRUN\0\0\x05";
 /// zstd level: the body is mostly zero bytes already, so a fast level loses little.
 const ZSTD_LEVEL: i32 = 3;
 /// A body longer than this is refused before decompressing (the paper's grid needs a few MB).
@@ -42,6 +44,11 @@ fn fnv(bytes: &[u8]) -> u64 {
         h = h.wrapping_mul(0x0000_0100_0000_01B3);
     }
     h
+}
+
+/// A run file's checksum of everything before it.
+fn checksum(bytes: &[u8]) -> u64 {
+    u64::from(crc32fast::hash(bytes))
 }
 
 /// What made a run file: a file whose fingerprint differs from the current one is stale, so
@@ -105,34 +112,43 @@ fn for_each_change(row: &[u16], mut each: impl FnMut(usize, u16)) {
     if first != 0 {
         each(0, first);
     }
-    let mut i = 1;
     #[cfg(target_arch = "x86_64")]
-    {
-        use core::arch::x86_64::*;
-        while i + 8 <= row.len() {
-            let (now, before) = (&row[i..i + 8], &row[i - 1..i + 7]);
-            // SAFETY: `now` and `before` hold the 8 u16 (16 bytes) each load reads, and the
-            // compare and mask are register-only SSE2, which every x86-64 processor has.
-            let same = unsafe {
-                let now = _mm_loadu_si128(now.as_ptr().cast());
-                let before = _mm_loadu_si128(before.as_ptr().cast());
-                _mm_movemask_epi8(_mm_cmpeq_epi16(now, before)) as u32
-            };
-            // Two mask bits a count: the low one of each that differs.
-            let mut changed = !same & 0x5555;
-            while changed != 0 {
-                let k = i + (changed.trailing_zeros() / 2) as usize;
-                each(k, row[k]);
-                changed &= changed - 1;
-            }
-            i += 8;
-        }
-    }
-    for k in i..row.len() {
+    let scanned = changes_eight_at_a_time(row, &mut each);
+    #[cfg(not(target_arch = "x86_64"))]
+    let scanned = 1;
+    for k in scanned..row.len() {
         if row[k] != row[k - 1] {
             each(k, row[k]);
         }
     }
+}
+
+/// [`for_each_change`] over counts `1..` in steps of eight with SSE2; returns where the steps
+/// stopped (the last partial step's counts are left to the caller).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn changes_eight_at_a_time(row: &[u16], each: &mut impl FnMut(usize, u16)) -> usize {
+    use core::arch::x86_64::*;
+    let mut i = 1;
+    while i + 8 <= row.len() {
+        let (now, before) = (&row[i..i + 8], &row[i - 1..i + 7]);
+        // SAFETY: `now` and `before` hold the 8 u16 (16 bytes) each load reads, and the
+        // compare and mask are register-only SSE2, which every x86-64 processor has.
+        let same = unsafe {
+            let now = _mm_loadu_si128(now.as_ptr().cast());
+            let before = _mm_loadu_si128(before.as_ptr().cast());
+            _mm_movemask_epi8(_mm_cmpeq_epi16(now, before)) as u32
+        };
+        // Two mask bits a count: the low one of each that differs.
+        let mut changed = !same & 0x5555;
+        while changed != 0 {
+            let k = i + (changed.trailing_zeros() / 2) as usize;
+            each(k, row[k]);
+            changed &= changed - 1;
+        }
+        i += 8;
+    }
+    i
 }
 
 /// The uncompressed body.
@@ -208,7 +224,7 @@ pub fn encode(r: &RunResult, fingerprint: &ModelFingerprint) -> Vec<u8> {
     b.extend_from_slice(&fingerprint.experiment_hash.to_le_bytes());
     b.extend_from_slice(&(body.len() as u64).to_le_bytes());
     b.extend_from_slice(&packed);
-    let h = fnv(&b);
+    let h = checksum(&b);
     b.extend_from_slice(&h.to_le_bytes());
     b
 }
@@ -560,7 +576,7 @@ fn open(bytes: &[u8]) -> Result<(ModelFingerprint, &[u8], u64), DecodeError> {
         return Err(DecodeError("not a run file of this version"));
     }
     let (head, sum) = bytes.split_at(bytes.len() - 8);
-    if fnv(head).to_le_bytes() != sum {
+    if checksum(head).to_le_bytes() != sum {
         return Err(DecodeError("checksum mismatch"));
     }
     let mut r = Reader { b: &head[8..] };
