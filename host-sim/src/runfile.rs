@@ -30,8 +30,9 @@ use crate::metrics::{EpisodeBin, RunResult};
 /// Version 5: the fingerprint, the body change-, varint-coded and zstd-compressed, and a CRC-32
 /// (version 4 had an FNV-1a-64 checksum).
 const MAGIC: &[u8; 8] = b"QSRUN\0\0\x05";
-/// zstd level: the body is mostly zero bytes already, so a fast level loses little.
-const ZSTD_LEVEL: i32 = 3;
+/// zstd level: on the paper grid's bodies (two runs of each scenario) level 1 packed 2 % tighter
+/// than level 3 and compressed 1.6 times as fast (decompressing 1.2 times slower).
+const ZSTD_LEVEL: i32 = 1;
 /// A body longer than this is refused before decompressing (the paper's grid needs a few MB).
 const MAX_BODY: u64 = 1 << 31;
 /// More quorum counts than this are refused before any is read (the paper's grid has 12.5 M).
