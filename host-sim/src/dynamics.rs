@@ -29,6 +29,7 @@
 
 use crate::grid::Grid;
 
+mod detect;
 mod lanes;
 mod trig;
 use lanes::{ChainIsland, ChainLanes, LaneGroup, PairLanes, CHAIN_LANES, LANES};
@@ -417,19 +418,27 @@ impl Dynamics {
             trig::cos_sin_of(&self.turning, heading, &mut self.cs);
             // Contacts at the new positions.
             let mut any = false;
-            for c in self.contacts.iter_mut() {
-                let was = c.touching;
-                let now = c.detect(x, y, &self.cs, body, walls, caps);
-                islands_stale |= now != was;
-                if now {
-                    self.touching[c.i as usize] = true;
-                    if c.j < WALL {
-                        self.touching[c.j as usize] = true;
+            let (touching, work) = (&mut self.touching, &mut self.work);
+            detect::detect_all(
+                &mut self.contacts,
+                x,
+                y,
+                &self.cs,
+                body,
+                walls,
+                caps,
+                |c, was, now| {
+                    islands_stale |= now != was;
+                    if now {
+                        touching[c.i as usize] = true;
+                        if c.j < WALL {
+                            touching[c.j as usize] = true;
+                        }
+                        any = true;
+                        work.contact_substeps += 1;
                     }
-                    any = true;
-                    self.work.contact_substeps += 1;
-                }
-            }
+                },
+            );
             // Robots touching nothing now: the closed form, as free robots.
             for a in 0..self.active_list.len() {
                 let i = self.active_list[a] as usize;
