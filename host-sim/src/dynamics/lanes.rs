@@ -338,7 +338,8 @@ pub(super) struct ChainIsland {
 
 impl ChainIsland {
     /// The chain of robots `robots` (global indices, ascending) warm-started as `nodes`, with
-    /// the contacts `contacts` as `links` (between those nodes, in the island's order).
+    /// the contacts `contacts` as `links` (between those nodes, in the island's order). The
+    /// result's links name their ends by place in its `nodes`.
     pub(super) fn new(
         robots: [usize; 3],
         contacts: [usize; 2],
@@ -354,11 +355,17 @@ impl ChainIsland {
         };
         let end_of = |l: &Link| if l.a == middle { l.b } else { l.a };
         let order = [middle, end_of(l0), end_of(l1)].map(|n| n as usize % 3);
+        // The links' ends renumbered as `nodes` are: what [`ChainLanes::take`] gives back.
+        let place = |n: u32| order.iter().position(|&o| o == n as usize % 3).unwrap_or(0) as u32;
         ChainIsland {
             robots: order.map(|n| robots[n]),
             contacts,
             nodes: order.map(|n| nodes[n]),
-            links,
+            links: links.map(|l| Link {
+                a: place(l.a),
+                b: place(l.b),
+                ..l
+            }),
             middle_is_a: [l0.a == middle, l1.a == middle],
             iterations: 0,
         }
@@ -956,7 +963,23 @@ mod tests {
                 .collect();
             let mut lanes = ChainLanes::default();
             for (l, &(robots, contacts, nodes, links)) in chains.iter().enumerate() {
-                lanes.put(l, &ChainIsland::new(robots, contacts, nodes, links));
+                let chain = ChainIsland::new(robots, contacts, nodes, links);
+                lanes.put(l, &chain);
+                // A chain goes into its lane and comes back with the same ends.
+                let back = lanes.take(l);
+                for (k, (put, taken)) in chain.links.iter().zip(&back.links).enumerate() {
+                    assert_eq!(
+                        (put.a, put.b),
+                        (taken.a, taken.b),
+                        "group {group} contact {k}"
+                    );
+                    let (a, b) = (chain.robots[put.a as usize], chain.robots[put.b as usize]);
+                    assert_eq!(
+                        (a, b),
+                        (robots[links[k].a as usize], robots[links[k].b as usize]),
+                        "group {group} contact {k}: the ends' robots"
+                    );
+                }
             }
             lanes.clear_from(count);
             let (scalar, avx2) = both_paths(lanes, caps);
