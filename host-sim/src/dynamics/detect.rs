@@ -113,6 +113,15 @@ fn detect4(
     let diameter = 2.0 * body.radius;
     // Touching unless d2 >= diameter^2 (a NaN touches, as the scalar test lets it).
     let touch = _mm256_cmp_pd::<_CMP_NGE_UQ>(d2, c(diameter * diameter));
+    let touches = _mm256_movemask_pd(touch) as u32;
+    if touches == 0 {
+        // Sparse swarms: none of the four touches, nothing more to compute.
+        for k in quad.iter_mut() {
+            (k.jn, k.jt) = (0.0, 0.0);
+            k.touching = false;
+        }
+        return 0;
+    }
     let dist = _mm256_sqrt_pd(d2);
     let apart = _mm256_cmp_pd::<_CMP_GT_OQ>(dist, c(1e-12));
     let nrm = [
@@ -147,7 +156,6 @@ fn detect4(
     let (n0, n1) = (out(nrm[0]), out(nrm[1]));
     let (r1p0, r1p1, r2p0, r2p1) = (out(neg(r1[1])), out(r1[0]), out(neg(r2[1])), out(r2[0]));
     let (nm, tm) = (out(n_mass), out(t_mass));
-    let touches = _mm256_movemask_pd(touch) as u32;
     for (l, k) in quad.iter_mut().enumerate() {
         if touches & (1 << l) != 0 {
             k.at = ContactPoint {

@@ -329,6 +329,9 @@ pub(super) struct ChainIsland {
     pub(super) robots: [usize; 3],
     pub(super) contacts: [usize; 2],
     pub(super) nodes: [Node; 3],
+    /// The contacts. Their `a` and `b` name places in `nodes` only in a chain from
+    /// [`ChainLanes::take`]; one from [`ChainIsland::new`] keeps the island's numbering. The
+    /// chain code reads `middle_is_a`, never them.
     pub(super) links: [Link; 2],
     /// Whether the middle robot is contact q's `a` (its lower robot).
     pub(super) middle_is_a: [bool; 2],
@@ -339,7 +342,8 @@ pub(super) struct ChainIsland {
 impl ChainIsland {
     /// The chain of robots `robots` (global indices, ascending) warm-started as `nodes`, with
     /// the contacts `contacts` as `links` (between those nodes, in the island's order). The
-    /// result's links name their ends by place in its `nodes`.
+    /// links keep their ends as given; renumbering them to the result's `nodes` here cost
+    /// 0.5 % of hd100's instructions, for fields the lanes never read.
     pub(super) fn new(
         robots: [usize; 3],
         contacts: [usize; 2],
@@ -355,17 +359,11 @@ impl ChainIsland {
         };
         let end_of = |l: &Link| if l.a == middle { l.b } else { l.a };
         let order = [middle, end_of(l0), end_of(l1)].map(|n| n as usize % 3);
-        // The links' ends renumbered as `nodes` are: what [`ChainLanes::take`] gives back.
-        let place = |n: u32| order.iter().position(|&o| o == n as usize % 3).unwrap_or(0) as u32;
         ChainIsland {
             robots: order.map(|n| robots[n]),
             contacts,
             nodes: order.map(|n| nodes[n]),
-            links: links.map(|l| Link {
-                a: place(l.a),
-                b: place(l.b),
-                ..l
-            }),
+            links,
             middle_is_a: [l0.a == middle, l1.a == middle],
             iterations: 0,
         }
@@ -392,6 +390,17 @@ impl ChainIsland {
             changed |= n.drive_iteration(caps);
         }
         changed
+    }
+}
+
+/// Contact `q`'s `a` and `b` among a chain's nodes [middle, end 0, end 1].
+#[inline]
+fn chain_ends(q: usize, middle_is_a: bool) -> (u32, u32) {
+    let end = 1 + q as u32;
+    if middle_is_a {
+        (0, end)
+    } else {
+        (end, 0)
     }
 }
 
@@ -427,21 +436,12 @@ impl ChainLanes {
     pub(super) fn take(&self, l: usize) -> ChainIsland {
         let (robots, contacts) = self.place[l];
         let middle_is_a = [self.middle_is_a[0][l], self.middle_is_a[1][l]];
-        // Each contact between its `a` and `b` of nodes [middle, end 0, end 1].
-        let ends = |q: usize| {
-            let end = 1 + q as u32;
-            if middle_is_a[q] {
-                (0, end)
-            } else {
-                (end, 0)
-            }
-        };
         ChainIsland {
             robots,
             contacts,
             nodes: [0, 1, 2].map(|n| self.nodes[n].get(l)),
             links: [0, 1].map(|q| {
-                let (a, b) = ends(q);
+                let (a, b) = chain_ends(q, middle_is_a[q]);
                 self.links[q].get(l, a, b)
             }),
             middle_is_a,
@@ -965,15 +965,10 @@ mod tests {
             for (l, &(robots, contacts, nodes, links)) in chains.iter().enumerate() {
                 let chain = ChainIsland::new(robots, contacts, nodes, links);
                 lanes.put(l, &chain);
-                // A chain goes into its lane and comes back with the same ends.
+                // A chain comes back from its lane with each contact on the same robots.
                 let back = lanes.take(l);
-                for (k, (put, taken)) in chain.links.iter().zip(&back.links).enumerate() {
-                    assert_eq!(
-                        (put.a, put.b),
-                        (taken.a, taken.b),
-                        "group {group} contact {k}"
-                    );
-                    let (a, b) = (chain.robots[put.a as usize], chain.robots[put.b as usize]);
+                for (k, taken) in back.links.iter().enumerate() {
+                    let (a, b) = (back.robots[taken.a as usize], back.robots[taken.b as usize]);
                     assert_eq!(
                         (a, b),
                         (robots[links[k].a as usize], robots[links[k].b as usize]),
