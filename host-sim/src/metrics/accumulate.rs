@@ -544,20 +544,53 @@ impl OpenSince {
     }
 }
 
-/// `counts[i] = bins[i..].sum()` for the last `min(len)` elements of each (aligned at their
-/// ends): robots at or above each tau's bin. Indexed over slices cut to one length, so the loop
-/// carries no bounds check (the zipped reverse iterators kept two compares per count).
+/// `counts[i] = bins[i..].sum()` (mod 2^16) for the last `min(len)` elements of each (aligned
+/// at their ends): robots at or above each tau's bin. Indexed over slices cut to one length, so
+/// the loop carries no bounds check (the zipped reverse iterators kept two compares per count).
+/// On x86-64 eight at a time from the top: a chain of 51 dependent adds per cell, every second,
+/// was a fifth of `flush`.
 #[inline]
 fn suffix_sums(bins: &[u16], counts: &mut [u16]) {
     let len = bins.len().min(counts.len());
     let bins = &bins[bins.len() - len..];
     let from = counts.len() - len;
     let counts = &mut counts[from..];
-    let mut running = 0u16;
-    for i in (0..len).rev() {
+    #[cfg(target_arch = "x86_64")]
+    let (mut running, end) = suffix_sums_eight_at_a_time(bins, counts);
+    #[cfg(not(target_arch = "x86_64"))]
+    let (mut running, end) = (0u16, len);
+    for i in (0..end).rev() {
         running = running.wrapping_add(bins[i]);
         counts[i] = running;
     }
+}
+
+/// [`suffix_sums`] of the top multiple of eight of `bins` (as long as `counts`), in SSE2
+/// registers: within each eight the sums of the lanes above are added in three shifted adds,
+/// then the running sum of the eights above. Returns that running sum and where the eights
+/// stopped. Wrapping u16 adds in any order give the scalar loop's sums.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn suffix_sums_eight_at_a_time(bins: &[u16], counts: &mut [u16]) -> (u16, usize) {
+    use core::arch::x86_64::*;
+    let mut end = bins.len().min(counts.len());
+    let mut running = 0u16;
+    while end >= 8 {
+        let (b, c) = (&bins[end - 8..end], &mut counts[end - 8..end]);
+        // SAFETY: `b` and `c` hold the 8 u16 (16 bytes) loaded and stored; the rest is
+        // register-only SSE2, which every x86-64 processor has.
+        running = unsafe {
+            let v = _mm_loadu_si128(b.as_ptr().cast());
+            let v = _mm_add_epi16(v, _mm_srli_si128::<2>(v));
+            let v = _mm_add_epi16(v, _mm_srli_si128::<4>(v));
+            let v = _mm_add_epi16(v, _mm_srli_si128::<8>(v));
+            let v = _mm_add_epi16(v, _mm_set1_epi16(running as i16));
+            _mm_storeu_si128(c.as_mut_ptr().cast(), v);
+            _mm_extract_epi16::<0>(v) as u16
+        };
+        end -= 8;
+    }
+    (running, end)
 }
 
 /// The byte a (robot, config, G) state is kept as: the histogram bin (max_percent 0..=100, or
@@ -916,6 +949,48 @@ mod tests {
                 assert_eq!(counts[counts.len() - k], tail, "tail of {k}");
             }
             assert!(counts[..counts.len() - len].iter().all(|&c| c == u16::MAX));
+        }
+    }
+
+    /// The eight-at-a-time suffix sums equal the count-by-count loop's, wrapping included, for
+    /// every length around the steps of eight and either slice the longer.
+    #[test]
+    fn suffix_sums_equal_the_count_by_count_loop() {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for len in 0..=70usize {
+            for extra in [0usize, 1, 9] {
+                for big in [false, true] {
+                    let bins: Vec<u16> = (0..len + extra)
+                        .map(|_| {
+                            if big {
+                                next() as u16
+                            } else {
+                                (next() % 30) as u16
+                            }
+                        })
+                        .collect();
+                    let mut want = vec![0xABCDu16; len];
+                    let mut running = 0u16;
+                    for i in (0..len).rev() {
+                        running = running.wrapping_add(bins[extra + i]);
+                        want[i] = running;
+                    }
+                    let mut got = vec![0xABCDu16; len];
+                    suffix_sums(&bins, &mut got);
+                    assert_eq!(got, want, "len {len} extra {extra}");
+                    // Counts the longer: only their last `len` are written.
+                    let mut longer = vec![0xABCDu16; len + extra];
+                    suffix_sums(&bins[extra..], &mut longer);
+                    assert_eq!(&longer[extra..], &want[..], "len {len} extra {extra}");
+                    assert!(longer[..extra].iter().all(|&c| c == 0xABCD));
+                }
+            }
         }
     }
 
