@@ -28,6 +28,22 @@ pub(super) fn detect_all(
         unsafe { detect_all_avx2(contacts, x, y, cs, body, walls, caps, &mut each) };
         return;
     }
+    one_by_one(contacts, x, y, cs, body, walls, caps, &mut each);
+}
+
+/// [`Contact::detect`] of each contact in turn, and `each` after it.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn one_by_one(
+    contacts: &mut [Contact],
+    x: &[f64],
+    y: &[f64],
+    cs: &[[f64; 2]],
+    body: Body,
+    walls: Walls,
+    caps: Caps,
+    each: &mut impl FnMut(&Contact, bool, bool),
+) {
     for c in contacts.iter_mut() {
         let was = c.touching;
         let now = c.detect(x, y, cs, body, walls, caps);
@@ -53,11 +69,7 @@ unsafe fn detect_all_avx2(
     for quad in &mut quads {
         let quad: &mut [Contact; 4] = quad.try_into().expect("chunks of four");
         if quad.iter().any(|c| c.j >= WALL) {
-            for c in quad.iter_mut() {
-                let was = c.touching;
-                let now = c.detect(x, y, cs, body, walls, caps);
-                each(c, was, now);
-            }
+            one_by_one(quad, x, y, cs, body, walls, caps, each);
             continue;
         }
         let was = quad.map(|c| c.touching);
@@ -66,11 +78,7 @@ unsafe fn detect_all_avx2(
             each(c, was[l], touches & (1 << l) != 0);
         }
     }
-    for c in quads.into_remainder() {
-        let was = c.touching;
-        let now = c.detect(x, y, cs, body, walls, caps);
-        each(c, was, now);
-    }
+    one_by_one(quads.into_remainder(), x, y, cs, body, walls, caps, each);
 }
 
 /// [`Contact::detect`] of four contacts between robots; returns which touch (bit l: lane l).
