@@ -22,5 +22,7 @@ pub mod seeds;
 pub mod shard;
 pub mod sim;
 pub mod sweep;
+#[cfg(test)]
+mod test_draws;
 pub mod trace;
 pub mod world;

@@ -730,18 +730,12 @@ mod tests {
     /// 65,535 (the widest differences).
     #[test]
     fn rows_encode_as_count_by_count() {
-        let mut x = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut next = crate::test_draws::xorshift64(0x9e37_79b9_7f4a_7c15);
         for len in 0..=70usize {
             for change_per_256 in [0u64, 8, 64, 160, 256] {
                 for _ in 0..40 {
                     let mut row = Vec::with_capacity(len);
-                    let mut c = if next() % 2 == 0 { 0 } else { next() as u16 };
+                    let mut c = if next() & 1 == 0 { 0 } else { next() as u16 };
                     for _ in 0..len {
                         if next() % 256 < change_per_256 {
                             c = match next() % 4 {

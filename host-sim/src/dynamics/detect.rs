@@ -2,7 +2,7 @@
 //! processor has it: the operations of [`Contact::detect`] in the same order, so every contact
 //! gets its bits (a test checks it field by field). In the hd100 bank about 60 % of the
 //! candidates touch, in no order a branch predictor can follow, and a touching contact waits on a
-//! square root and three divisions; the lanes take both sides of the branch and overlap four
+//! square root and four divisions; the lanes take both sides of the branch and overlap four
 //! chains. A group of four with a wall contact in it goes through [`Contact::detect`].
 
 use super::{Body, Caps, Contact, Walls};
@@ -190,16 +190,7 @@ fn detect4(
 mod tests {
     use super::super::{ContactPoint, WALL};
     use super::*;
-
-    fn xorshift(seed: u64) -> impl FnMut() -> f64 {
-        let mut s = seed;
-        move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::test_draws::uniform;
 
     fn bits(c: &Contact) -> Vec<u64> {
         let a = &c.at;
@@ -233,7 +224,7 @@ mod tests {
     /// at every place of a group of four, lists of every length around the groups.
     #[test]
     fn lanes_detect_as_contact_detect() {
-        let mut next = xorshift(0x9e37_79b9_7f4a_7c15);
+        let mut next = uniform(0x9e37_79b9_7f4a_7c15);
         let body = Body {
             radius: 0.0165,
             offset: 0.0092,

@@ -956,13 +956,7 @@ mod tests {
     /// every length around the steps of eight and either slice the longer.
     #[test]
     fn suffix_sums_equal_the_count_by_count_loop() {
-        let mut x = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut next = crate::test_draws::xorshift64(0x2545_f491_4f6c_dd1d);
         for len in 0..=70usize {
             for extra in [0usize, 1, 9] {
                 for big in [false, true] {

@@ -146,16 +146,7 @@ fn exp4(x: core::arch::x86_64::__m256d) -> (core::arch::x86_64::__m256d, u32) {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn xorshift(seed: u64) -> impl FnMut() -> u64 {
-        let mut s = seed;
-        move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            s
-        }
-    }
+    use crate::test_draws::xorshift64;
 
     /// Every path's boundary, both signs, and a step of a few ulps either side.
     fn boundaries() -> Vec<f64> {
@@ -208,7 +199,7 @@ mod tests {
     /// and the paths' boundaries in every lane.
     #[test]
     fn four_at_a_time_is_libm_bit_for_bit() {
-        let mut next = xorshift(0x2545_f491_4f6c_dd1d);
+        let mut next = xorshift64(0x2545_f491_4f6c_dd1d);
         for _ in 0..20_000 {
             // Random bit patterns with exponents from 2^-40 to 2^11 (and some beyond).
             let ls: Vec<f64> = (0..(next() % 13) as usize)
