@@ -25,4 +25,5 @@ pub mod sweep;
 #[cfg(test)]
 mod test_draws;
 pub mod trace;
+mod varint;
 pub mod world;

@@ -5,10 +5,10 @@
 //! length as u64; the body compressed with zstd; a CRC-32 (IEEE) of everything before it, as a
 //! u64.
 //! The body holds the scalar fields of [`RunResult`], then each array as a varint length and
-//! its elements as LEB128 varints: `quorum_counts` row by row (one (config, G, tau) over time,
-//! starting from 0), as the changes from one second to the next: the number of seconds that
-//! repeat the previous count, then the zigzag difference of the next one that does not, and so
-//! on to the row's end (a row ending in repeats ends with their number); `diversity_sum` as
+//! its elements as LEB128 varints: the quorum counts as the run coded them
+//! ([`crate::metrics::quorum_changes`]: row by row, one (config, G, tau) over time starting
+//! from 0, the number of seconds that repeat the previous count, then the zigzag difference of
+//! the next one that does not, and so on to the row's end); `diversity_sum` as
 //! zigzag differences; each episode bin as (cell difference, length or its difference within a
 //! cell, closed, censored). Only 12-27 % of the paper grid's per-second counts differ from the
 //! previous second's, so a body is a few MB and reading it costs per change, not per second:
@@ -25,7 +25,8 @@ use std::io::Write;
 use std::path::Path;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
-use crate::metrics::{EpisodeBin, RunResult};
+use crate::metrics::{EpisodeBin, QuorumChanges, RunResult};
+use crate::varint::{put_varint, unzigzag, zigzag};
 
 /// Version 5: the fingerprint, the body change-, varint-coded and zstd-compressed, and a CRC-32
 /// (version 4 had an FNV-1a-64 checksum).
@@ -85,76 +86,10 @@ impl core::fmt::Display for ModelFingerprint {
     }
 }
 
-fn put_varint(b: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        b.push((v as u8) | 0x80);
-        v >>= 7;
-    }
-    b.push(v as u8);
-}
-
-fn zigzag(d: i64) -> u64 {
-    ((d << 1) ^ (d >> 63)) as u64
-}
-
-fn unzigzag(z: u64) -> i64 {
-    ((z >> 1) as i64) ^ -((z & 1) as i64)
-}
-
-/// Calls `each(i, row[i])` for every `i` whose count differs from the one before it (the
-/// first from 0), in order. Most counts repeat the last second's (73-88 % in the paper's
-/// grid), so on x86-64 eight are compared with their predecessors at a time and only the
-/// changes are visited.
-#[inline]
-fn for_each_change(row: &[u16], mut each: impl FnMut(usize, u16)) {
-    let Some(&first) = row.first() else {
-        return;
-    };
-    if first != 0 {
-        each(0, first);
-    }
-    #[cfg(target_arch = "x86_64")]
-    let scanned = changes_eight_at_a_time(row, &mut each);
-    #[cfg(not(target_arch = "x86_64"))]
-    let scanned = 1;
-    for k in scanned..row.len() {
-        if row[k] != row[k - 1] {
-            each(k, row[k]);
-        }
-    }
-}
-
-/// [`for_each_change`] over counts `1..` in steps of eight with SSE2; returns where the steps
-/// stopped (the last partial step's counts are left to the caller).
-#[cfg(target_arch = "x86_64")]
-#[inline]
-fn changes_eight_at_a_time(row: &[u16], each: &mut impl FnMut(usize, u16)) -> usize {
-    use core::arch::x86_64::*;
-    let mut i = 1;
-    while i + 8 <= row.len() {
-        let (now, before) = (&row[i..i + 8], &row[i - 1..i + 7]);
-        // SAFETY: `now` and `before` hold the 8 u16 (16 bytes) each load reads, and the
-        // compare and mask are register-only SSE2, which every x86-64 processor has.
-        let same = unsafe {
-            let now = _mm_loadu_si128(now.as_ptr().cast());
-            let before = _mm_loadu_si128(before.as_ptr().cast());
-            _mm_movemask_epi8(_mm_cmpeq_epi16(now, before)) as u32
-        };
-        // Two mask bits a count: the low one of each that differs.
-        let mut changed = !same & 0x5555;
-        while changed != 0 {
-            let k = i + (changed.trailing_zeros() / 2) as usize;
-            each(k, row[k]);
-            changed &= changed - 1;
-        }
-        i += 8;
-    }
-    i
-}
-
 /// The uncompressed body.
 fn encode_body(r: &RunResult) -> Vec<u8> {
-    let mut b = Vec::with_capacity(r.quorum_counts.len() / 2 + 4 * r.episodes.len() + 1024);
+    let coded = r.quorum_changes.coded();
+    let mut b = Vec::with_capacity(coded.len() + 4 * r.episodes.len() + 1024);
     put_varint(&mut b, r.scenario.len() as u64);
     b.extend_from_slice(r.scenario.as_bytes());
     for v in [
@@ -167,21 +102,9 @@ fn encode_body(r: &RunResult) -> Vec<u8> {
     ] {
         put_varint(&mut b, u64::from(v));
     }
-    put_varint(&mut b, r.quorum_counts.len() as u64);
-    let row = (r.duration_s as usize).max(1);
-    for counts in r.quorum_counts.chunks(row) {
-        // Between two changes every count repeats the one before, so a change's difference is
-        // from its predecessor, and its repeats are the seconds since the last change.
-        let (mut prev, mut unchanged_from) = (0u16, 0usize);
-        for_each_change(counts, |i, c| {
-            put_varint(&mut b, (i - unchanged_from) as u64);
-            put_varint(&mut b, zigzag(i64::from(c) - i64::from(prev)));
-            (prev, unchanged_from) = (c, i + 1);
-        });
-        if counts.len() > unchanged_from {
-            put_varint(&mut b, (counts.len() - unchanged_from) as u64);
-        }
-    }
+    // The run's counts are already coded as the body keeps them.
+    put_varint(&mut b, r.quorum_changes.len() as u64);
+    b.extend_from_slice(coded);
     put_varint(&mut b, r.latency_s.len() as u64);
     r.latency_s
         .iter()
@@ -390,7 +313,7 @@ enum QuorumSink<'s, 'c> {
     Keep,
     /// Each change from one second to the next added (mod 2^32) into these sums at its second,
     /// the first second's count as its change from 0 (the merge's); the returned run's
-    /// `quorum_counts` stays empty.
+    /// `quorum_changes` stay empty.
     AddChanges(&'s mut [u32]),
     /// As `AddChanges`, into sums other threads add other runs into at the same time.
     AddShared(&'s SharedChanges<'c>),
@@ -563,7 +486,7 @@ fn decode_body(
         n_g,
         n_tau,
         duration_s,
-        quorum_counts: q,
+        quorum_changes: QuorumChanges::from_counts(&q, row),
         latency_s,
         diversity_sum,
         episodes,
@@ -610,9 +533,9 @@ pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError
 }
 
 /// Decodes a run, adding the changes of its quorum counts into `changes` (the layout of
-/// [`RunResult::quorum_counts`], same length, or an error) instead of keeping the counts: at
+/// [`crate::metrics::QuorumChanges::counts`], same length, or an error) instead of keeping the counts: at
 /// each second, the count minus the previous second's (the first second's minus 0), mod 2^32.
-/// The returned run's `quorum_counts` is empty. Once every run is added,
+/// The returned run's `quorum_changes` are empty. Once every run is added,
 /// [`integrate_changes`] turns `changes` into the sums of the runs' counts. The merge uses it so
 /// that no run's counts are ever held whole and a run costs per change, not per second. An
 /// error after some changes were added (only a file with a valid checksum but a bad body)
@@ -707,73 +630,9 @@ pub fn read(path: &Path) -> anyhow::Result<(ModelFingerprint, RunResult)> {
 mod tests {
     use super::*;
 
-    /// One row of quorum counts as the body had it before [`for_each_change`]: count by
-    /// count, the repeats, then the difference of the next count that differs.
-    fn row_count_by_count(counts: &[u16], b: &mut Vec<u8>) {
-        let (mut prev, mut repeats) = (0u16, 0u64);
-        for &c in counts {
-            if c == prev {
-                repeats += 1;
-                continue;
-            }
-            put_varint(b, repeats);
-            put_varint(b, zigzag(i64::from(c) - i64::from(prev)));
-            (prev, repeats) = (c, 0);
-        }
-        if repeats > 0 {
-            put_varint(b, repeats);
-        }
-    }
-
-    /// The change scan writes every row as the count-by-count loop did: rows of every length
-    /// around the 8-count steps, changes dense and sparse, at the ends and not, counts 0 and
-    /// 65,535 (the widest differences).
-    #[test]
-    fn rows_encode_as_count_by_count() {
-        let mut next = crate::test_draws::xorshift64(0x9e37_79b9_7f4a_7c15);
-        for len in 0..=70usize {
-            for change_per_256 in [0u64, 8, 64, 160, 256] {
-                for _ in 0..40 {
-                    let mut row = Vec::with_capacity(len);
-                    let mut c = if next() & 1 == 0 { 0 } else { next() as u16 };
-                    for _ in 0..len {
-                        if next() % 256 < change_per_256 {
-                            c = match next() % 4 {
-                                0 => 0,
-                                1 => u16::MAX,
-                                _ => next() as u16,
-                            };
-                        }
-                        row.push(c);
-                    }
-                    let r = RunResult {
-                        duration_s: len.max(1) as u32,
-                        quorum_counts: row.clone(),
-                        ..sample(3)
-                    };
-                    let head = |counts: usize| {
-                        let mut h = Vec::new();
-                        put_varint(&mut h, r.scenario.len() as u64);
-                        h.extend_from_slice(r.scenario.as_bytes());
-                        for v in [r.run_index, 3, r.n_configs, r.n_g, r.n_tau, r.duration_s] {
-                            put_varint(&mut h, u64::from(v));
-                        }
-                        put_varint(&mut h, counts as u64);
-                        h
-                    };
-                    // The body without counts gives what follows them.
-                    let rest = encode_body(&RunResult {
-                        quorum_counts: Vec::new(),
-                        ..r.clone()
-                    })[head(0).len()..]
-                        .to_vec();
-                    let mut want = head(len);
-                    row_count_by_count(&row, &mut want);
-                    want.extend_from_slice(&rest);
-                    assert_eq!(encode_body(&r), want, "{row:?}");
-                }
-            }
-        }
+    /// `counts` in rows of `duration_s` seconds.
+    fn coded(counts: &[u16], duration_s: u32) -> QuorumChanges {
+        QuorumChanges::from_counts(counts, duration_s as usize)
     }
 
     fn sample(n: u16) -> RunResult {
@@ -785,7 +644,7 @@ mod tests {
             n_g: 1,
             n_tau: 2,
             duration_s: 3,
-            quorum_counts: (0..12).map(|i| i * n / 12).collect(),
+            quorum_changes: coded(&(0..12).map(|i| i * n / 12).collect::<Vec<_>>(), 3),
             latency_s: vec![3, 1, 2, 3],
             diversity_sum: vec![1, 2, 3, 4, 5, 6],
             episodes: vec![
@@ -821,7 +680,10 @@ mod tests {
     #[test]
     fn round_trip_extremes() {
         let mut r = sample(u16::MAX);
-        r.quorum_counts = vec![u16::MAX, 0, u16::MAX, 7, 0, 0, 1, u16::MAX, 2, 0, 0, 0];
+        r.quorum_changes = coded(
+            &[u16::MAX, 0, u16::MAX, 7, 0, 0, 1, u16::MAX, 2, 0, 0, 0],
+            3,
+        );
         r.diversity_sum = vec![u64::MAX, 0, 1, u64::MAX - 1, 5, 5];
         r.latency_s = vec![u32::MAX, 0, 3, 3];
         r.episodes = vec![
@@ -856,14 +718,17 @@ mod tests {
     #[test]
     fn added_changes_integrate_to_the_sums_of_the_counts() {
         let mut runs = vec![sample(25), sample(u16::MAX)];
-        runs[1].quorum_counts = vec![u16::MAX, 0, u16::MAX, 7, 7, 0, 1, u16::MAX, 2, 0, 0, 0];
+        runs[1].quorum_changes = coded(
+            &[u16::MAX, 0, u16::MAX, 7, 7, 0, 1, u16::MAX, 2, 0, 0, 0],
+            3,
+        );
         let mut changes = vec![0u32; 12];
         for r in &runs {
             let (_, back) = decode_adding_changes(&encode(r, &fp()), &mut changes).unwrap();
-            assert!(back.quorum_counts.is_empty());
+            assert!(back.quorum_changes.is_empty());
             assert_eq!(
                 RunResult {
-                    quorum_counts: r.quorum_counts.clone(),
+                    quorum_changes: r.quorum_changes.clone(),
                     ..back
                 },
                 *r
@@ -871,7 +736,11 @@ mod tests {
         }
         integrate_changes(&mut changes, 3);
         let want: Vec<u32> = (0..12)
-            .map(|i| runs.iter().map(|r| u32::from(r.quorum_counts[i])).sum())
+            .map(|i| {
+                runs.iter()
+                    .map(|r| u32::from(r.quorum_changes.counts()[i]))
+                    .sum()
+            })
             .collect();
         assert_eq!(changes, want);
         let mut short = vec![0u32; 11];
@@ -885,7 +754,8 @@ mod tests {
         let runs: Vec<RunResult> = (0..6u16)
             .map(|k| {
                 let mut r = sample(25 + k);
-                r.quorum_counts = (0..12).map(|i| (i * 7 + k * 5) % 31).collect();
+                let counts: Vec<u16> = (0..12).map(|i| (i * 7 + k * 5) % 31).collect();
+                r.quorum_changes = coded(&counts, 3);
                 r
             })
             .collect();
@@ -902,7 +772,7 @@ mod tests {
                 s.spawn(move || {
                     for f in half {
                         let (_, back) = decode_adding_changes_shared(f, shared).unwrap();
-                        assert!(back.quorum_counts.is_empty());
+                        assert!(back.quorum_changes.is_empty());
                     }
                 });
             }
@@ -914,7 +784,11 @@ mod tests {
         assert_eq!(together, alone);
         integrate_changes(&mut together, 3);
         let want: Vec<u32> = (0..12)
-            .map(|i| runs.iter().map(|r| u32::from(r.quorum_counts[i])).sum())
+            .map(|i| {
+                runs.iter()
+                    .map(|r| u32::from(r.quorum_changes.counts()[i]))
+                    .sum()
+            })
             .collect();
         assert_eq!(together, want);
     }
@@ -925,17 +799,18 @@ mod tests {
     fn change_coding_round_trips_every_row_shape() {
         let mut r = sample(25);
         r.duration_s = 5;
-        r.quorum_counts = vec![
+        let counts = [
             0, 0, 0, 0, 0, // all repeats of the start
             3, 3, 3, 3, 3, // one change, then repeats to the end
             1, 2, 3, 4, 5, // a change every second, ending on one
             9, 9, 0, 0, 9, // back to 0 and up again
         ];
+        r.quorum_changes = coded(&counts, 5);
         r.latency_s = vec![5; 4];
         r.diversity_sum = vec![0; 10];
         assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
         r.duration_s = 1;
-        r.quorum_counts = vec![0, 5, 0, 7];
+        r.quorum_changes = coded(&[0, 5, 0, 7], 1);
         r.diversity_sum = vec![0; 2];
         assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
     }

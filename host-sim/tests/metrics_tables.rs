@@ -52,7 +52,8 @@ fn tiny_run(shape: &ScenarioShape, run_index: u32) -> RunAccumulator {
 fn run_counts_latency_and_episodes() {
     let shape = tiny_shape();
     let run = tiny_run(&shape, 0).finish();
-    let count = |g: usize, tau: usize, t: usize| run.quorum_counts[((g * 3) + tau) * 6 + t - 1];
+    let counts = run.quorum_changes.counts();
+    let count = |g: usize, tau: usize, t: usize| counts[((g * 3) + tau) * 6 + t - 1];
     // G = 50: all five at 52 -> tau 50 yes, 55 and 60 no.
     assert_eq!(
         (1..=6).map(|t| count(0, 0, t)).collect::<Vec<_>>(),

@@ -10,8 +10,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::quorum_changes::{ChangeCoder, QuorumChanges};
 use super::resilience::{self, ResiliencePair};
-use super::{MetricsError, ScenarioShape};
+use super::{spare, MetricsError, ScenarioShape};
 
 /// Histogram bins per (config, G): max_percent 0..=100 and one for "fewer than B_m messages".
 const BINS: usize = 102;
@@ -20,8 +21,9 @@ const BIN_NONE: usize = 101;
 const NO_INPUT: u8 = 0x7f;
 /// Episode lengths (seconds) counted in [`RunAccumulator::closed_short`].
 const SHORT: usize = 128;
-/// Seconds of counts kept second-major before they are moved into the cell-major result:
-/// 64 x 13,923 counts (1.8 MB) for the paper's grid, instead of a whole run's 25 MB.
+/// Seconds of counts kept second-major before their changes are coded
+/// ([`super::quorum_changes`]): 64 x 13,923 counts (1.8 MB) for the paper's grid, instead of a
+/// whole run's 25 MB.
 const BLOCK_S: usize = 64;
 
 /// Everything one run contributes; fed by the simulator, consumed by [`Aggregate::add_run`].
@@ -39,12 +41,12 @@ pub struct RunAccumulator {
     hist: Vec<u16>,
     /// [((t - 1) % BLOCK_S) * rows + (config * n_g + g) * n_tau + tau]: robots with b_q = 1 in
     /// the last seconds, second-major so that each second's flush writes one contiguous row;
-    /// every [`BLOCK_S`] seconds (and at the end) they are moved into `quorum_counts`.
+    /// every [`BLOCK_S`] seconds (and at the end) their changes are coded into `changes`.
     block: Vec<u16>,
-    /// First second in `block` not yet moved into `quorum_counts`.
+    /// First second in `block` not yet coded.
     block_from: u32,
-    /// [`RunResult::quorum_counts`], filled a block of seconds at a time.
-    quorum_counts: Vec<u16>,
+    /// [`RunResult::quorum_changes`], coded a block of seconds at a time.
+    changes: ChangeCoder,
     /// [(config * n_g + g) * n_tau + tau]: first second with >= 0.8 N robots at b_q = 1; 0 = not yet.
     first_detect_s: Vec<u32>,
     /// [config * n_g + g]: how many of the lowest taus have been detected (their `first_detect_s`
@@ -103,9 +105,10 @@ pub struct EpisodeBin {
 
 /// The serialisable outcome of one run (write it atomically per run; reload it on --resume).
 ///
-/// Size: 2 bytes per (config, G, tau, second); the paper's grid has 21 x 13 x 51 x 900 = 12.5 M of them
-/// (25 MB) whatever N is; the episode bins add 16 bytes per occurring (config, pair, length). A runner that does not want to keep them per run can keep an [`Aggregate`] instead,
-/// which is serialisable too.
+/// Size: the paper's grid has 21 x 13 x 51 x 900 = 12.5 M (config, G, tau, second) counts whatever N
+/// is, kept as their changes (3.7-8.5 MB a run, as 12-27 % of them change); the episode bins add
+/// 16 bytes per occurring (config, pair, length). A runner that does not want to keep them per run
+/// can keep an [`Aggregate`] instead, which is serialisable too.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunResult {
     pub scenario: String,
@@ -115,8 +118,9 @@ pub struct RunResult {
     pub n_g: u32,
     pub n_tau: u32,
     pub duration_s: u32,
-    /// [((config * n_g + g) * n_tau + tau) * duration + (t - 1)]: robots with b_q = 1 at second t.
-    pub quorum_counts: Vec<u16>,
+    /// Robots with b_q = 1 at each second: [`QuorumChanges::counts`]`[((config * n_g + g) *
+    /// n_tau + tau) * duration + (t - 1)]` is that count at second t.
+    pub quorum_changes: QuorumChanges,
     /// [(config * n_g + g) * n_tau + tau]: T_c of this run (duration_s if never reached).
     pub latency_s: Vec<u32>,
     /// [config * duration + (t - 1)]: distinct senders among unmasked entries, summed over robots.
@@ -151,11 +155,11 @@ impl RunAccumulator {
             duration,
             current_t: 0,
             hist: vec![0; n_cfg * n_g * BINS],
-            // Neither needs zeroing: every second's counts are written before they are read,
-            // and `finish` zeroes the seconds a run never reached.
+            // No need to zero it: every second's counts are written before they are read, and
+            // the seconds a run never reached are coded as 0.
             block: spare::BLOCKS.take(n_cfg * n_g * n_tau * BLOCK_S.min(duration), false),
             block_from: 1,
-            quorum_counts: spare::COUNTS.take(n_cfg * n_g * n_tau * duration, false),
+            changes: ChangeCoder::new(n_cfg * n_g * n_tau, duration, BLOCK_S),
             first_detect_s: vec![0; n_cfg * n_g * n_tau],
             detected: vec![0; n_cfg * n_g],
             tau_bins: shape.tau_percents.iter().map(|&p| p.min(100)).collect(),
@@ -430,19 +434,11 @@ impl RunAccumulator {
         }
     }
 
-    /// Moves the block's seconds `block_from..=last` into the cell-major `quorum_counts`
-    /// ([`super::transpose`]).
+    /// Codes the changes of the block's seconds `block_from..=last`.
     fn move_block(&mut self, last: u32) {
-        let (duration, first) = (self.duration, self.block_from as usize);
-        let rows = self.quorum_counts.len() / duration.max(1);
-        let seconds = last as usize + 1 - first;
-        super::transpose::transpose_into(
-            &self.block[..seconds * rows],
-            rows,
-            &mut self.quorum_counts,
-            duration,
-            first - 1,
-        );
+        let rows = self.shape.configs.len() * self.n_g * self.n_tau;
+        let seconds = last as usize + 1 - self.block_from as usize;
+        self.changes.add_block(&self.block[..seconds * rows]);
         self.block_from = last + 1;
     }
 
@@ -452,13 +448,7 @@ impl RunAccumulator {
         if self.block_from <= self.current_t {
             self.move_block(self.current_t);
         }
-        // Seconds the run never reached count no robot.
-        let reached = self.current_t as usize;
-        for row in self.quorum_counts.chunks_exact_mut(self.duration) {
-            row[reached..].fill(0);
-        }
         spare::BLOCKS.give(std::mem::take(&mut self.block));
-        let quorum_counts = std::mem::take(&mut self.quorum_counts);
         let end = self.shape.duration_s + 1;
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
@@ -496,7 +486,8 @@ impl RunAccumulator {
             n_g: self.n_g as u32,
             n_tau: self.n_tau as u32,
             duration_s,
-            quorum_counts,
+            // Seconds the run never reached count no robot.
+            quorum_changes: self.changes.finish(),
             latency_s: self
                 .first_detect_s
                 .iter()
@@ -680,7 +671,7 @@ pub struct Aggregate {
     pub shape: ScenarioShape,
     /// Run indices merged, ascending.
     pub run_indices: Vec<u32>,
-    /// Same layout as [`RunResult::quorum_counts`], summed over runs. While a merge adds run
+    /// Same layout as [`QuorumChanges::counts`], summed over runs. While a merge adds run
     /// files' coded changes into it, it holds summed changes until the merge integrates them
     /// along time once (`runfile::integrate_changes`).
     pub quorum_sum: Vec<u32>,
@@ -712,13 +703,11 @@ impl Aggregate {
 
     /// Adds one run; runs must come in strictly ascending run index and match the shape.
     pub fn add_run(&mut self, run: &RunResult) -> Result<(), MetricsError> {
-        if run.quorum_counts.len() != self.quorum_sum.len() {
+        if run.quorum_changes.len() != self.quorum_sum.len() {
             return Err(self.shape_error(run));
         }
         self.check(run)?;
-        for (sum, &c) in self.quorum_sum.iter_mut().zip(&run.quorum_counts) {
-            *sum += u32::from(c);
-        }
+        run.quorum_changes.add_into(&mut self.quorum_sum);
         self.add_rest(run);
         Ok(())
     }
@@ -726,7 +715,7 @@ impl Aggregate {
     /// Adds one run whose quorum counts the caller adds into [`Aggregate::quorum_sum`] itself
     /// (the merge adds their changes by [`crate::runfile::decode_adding_changes`], so that no
     /// run's counts are held whole, and integrates them once all runs are in); `run`'s own
-    /// `quorum_counts` are ignored. The same checks as [`Aggregate::add_run`] otherwise.
+    /// `quorum_changes` are ignored. The same checks as [`Aggregate::add_run`] otherwise.
     pub fn add_run_counted(&mut self, run: &RunResult) -> Result<(), MetricsError> {
         self.check(run)?;
         self.add_rest(run);
@@ -814,65 +803,15 @@ impl Aggregate {
 /// buffer of a run, 25 MB for the paper's grid): a worker that simulates run after run then
 /// touches no fresh pages. Optional: a run not recycled is simply freed.
 pub fn recycle(run: RunResult) {
-    spare::COUNTS.give(run.quorum_counts);
+    spare::RUN_CHANGES.give(run.quorum_changes.into_coded());
 }
 
 /// Frees every buffer kept for later runs ([`recycle`]); the sweep calls it before the merge.
 pub fn release_spare_buffers() {
-    spare::COUNTS.clear();
+    spare::RUN_CHANGES.clear();
+    spare::BLOCK_CHANGES.clear();
     spare::BLOCKS.clear();
     spare::EPISODE_HISTS.clear();
-}
-
-/// Run-sized buffers kept between the runs of a process, so that each run does not map and
-/// fault in tens of MB of fresh zeroed pages (host-sim returns large blocks to the system at
-/// once, see `main.rs`).
-mod spare {
-    use std::sync::Mutex;
-
-    /// At most this many buffers of a kind are kept (two per worker of a 4-thread sweep).
-    const KEEP: usize = 8;
-
-    /// Spare buffers of one kind.
-    pub struct Spare<T>(Mutex<Vec<Vec<T>>>);
-
-    pub static COUNTS: Spare<u16> = Spare(Mutex::new(Vec::new()));
-    pub static BLOCKS: Spare<u16> = Spare(Mutex::new(Vec::new()));
-    pub static EPISODE_HISTS: Spare<u32> = Spare(Mutex::new(Vec::new()));
-
-    impl<T: Copy + Default> Spare<T> {
-        /// A buffer of `len` elements: all zero if `zeroed`, else of unspecified values.
-        pub fn take(&self, len: usize, zeroed: bool) -> Vec<T> {
-            let kept = self.0.lock().ok().and_then(|mut v| v.pop());
-            let mut v = kept.unwrap_or_default();
-            if zeroed {
-                v.clear();
-            } else {
-                v.truncate(len);
-            }
-            v.resize(len, T::default());
-            v
-        }
-
-        /// Keeps `v` for a later [`Spare::take`] (if fewer than `KEEP` are kept).
-        pub fn give(&self, v: Vec<T>) {
-            if v.capacity() == 0 {
-                return;
-            }
-            if let Ok(mut kept) = self.0.lock() {
-                if kept.len() < KEEP {
-                    kept.push(v);
-                }
-            }
-        }
-
-        /// Frees every kept buffer.
-        pub fn clear(&self) {
-            if let Ok(mut kept) = self.0.lock() {
-                kept.clear();
-            }
-        }
-    }
 }
 
 #[cfg(test)]
@@ -885,8 +824,7 @@ mod tests {
     fn recycled_buffers_hold_no_stale_count() {
         let shape = ScenarioShape::paper("hd25", 25, 200);
         let (n_g, n_tau) = (shape.g_percents.len(), shape.tau_percents.len());
-        let run = |reached: u32| {
-            let mut acc = RunAccumulator::new(&shape, 0);
+        let run = |mut acc: RunAccumulator, reached: u32| {
             for t in 1..=reached {
                 for robot in 0..25u16 {
                     for config in 0..shape.configs.len() {
@@ -899,23 +837,23 @@ mod tests {
             acc.finish()
         };
         for reached in [200, 150, 64, 1] {
-            // The spare pool is the process's: a test running alongside may take the stale
-            // buffer first, so try until this run got it, and fail if it never did.
+            // The spare pools are the process's: a test running alongside may take the stale
+            // buffers first, so try until this run got the stale block, and fail if it never did.
             let mut got_stale = None;
             for _ in 0..100 {
-                let stale = RunResult {
-                    quorum_counts: vec![u16::MAX; 21 * n_g * n_tau * 200],
-                    ..run(1)
-                };
-                let stale_at = stale.quorum_counts.as_ptr();
-                recycle(stale);
-                let r = run(reached);
-                if r.quorum_counts.as_ptr() == stale_at {
-                    got_stale = Some(r);
+                let stale = vec![u16::MAX; 21 * n_g * n_tau * BLOCK_S];
+                let stale_at = stale.as_ptr();
+                spare::BLOCKS.give(stale);
+                spare::BLOCK_CHANGES.give(vec![0xff; 4096]);
+                spare::RUN_CHANGES.give(vec![0xff; 4096]);
+                let acc = RunAccumulator::new(&shape, 0);
+                if acc.block.as_ptr() == stale_at {
+                    got_stale = Some(run(acc, reached));
                     break;
                 }
             }
-            let r = got_stale.expect("a run took the recycled stale buffer");
+            let r = got_stale.expect("a run took the recycled stale block");
+            let counts = r.quorum_changes.counts();
             for (i, &tau) in shape.tau_percents.iter().enumerate() {
                 for t in 1..=200u32 {
                     let want = if t <= reached {
@@ -927,7 +865,7 @@ mod tests {
                     };
                     for cell in [0, 21 * n_g - 1] {
                         let at = (cell * n_tau + i) * 200 + t as usize - 1;
-                        assert_eq!(usize::from(r.quorum_counts[at]), want, "tau {tau} t {t}");
+                        assert_eq!(usize::from(counts[at]), want, "tau {tau} t {t}");
                     }
                 }
             }

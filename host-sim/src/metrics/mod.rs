@@ -39,7 +39,9 @@ pub mod isolines;
 pub mod latency;
 pub mod manifest;
 pub mod paper;
+pub mod quorum_changes;
 pub mod resilience;
+mod spare;
 pub mod stats;
 pub mod summary;
 pub mod tables;
@@ -48,6 +50,7 @@ mod transpose;
 pub use accumulate::{
     recycle, release_spare_buffers, Aggregate, EpisodeBin, RunAccumulator, RunResult,
 };
+pub use quorum_changes::QuorumChanges;
 pub use tables::Tables;
 
 use serde::{Deserialize, Serialize};

@@ -1,58 +1,57 @@
-//! The accumulator's block of seconds (second-major: every count of second `t`, then of
-//! `t + 1`) moved into the run's cell-major counts (every second of one count's row, then the
-//! next row's), in 8 x 8 tiles of u16: eight 16-byte loads, three rounds of unpacks and eight
-//! 16-byte stores where SSE2 is (every x86-64), instead of a load and a store per count. The
-//! counts are only moved, never changed, so every platform gets the same result.
+//! A group of rows of the accumulator's block of seconds (second-major: every count of second
+//! `t`, then of `t + 1`) turned row-major (every second of one count's row, then the next
+//! row's), for the run's change coding ([`super::quorum_changes`]), in 8 x 8 tiles of u16: eight
+//! 16-byte loads, three rounds of unpacks and eight 16-byte stores where SSE2 is (every
+//! x86-64), instead of a load and a store per count. The counts are only moved, never changed,
+//! so every platform gets the same result.
+
+use core::ops::Range;
 
 /// Counts per tile side: one 16-byte register of u16.
 const TILE: usize = 8;
 
-/// `out[r * stride + col + k] = src[k * rows + r]` for every row `r < rows` and second
-/// `k < src.len() / rows`. Panics if `out` is too short for that, as indexing does.
-pub(crate) fn transpose_into(src: &[u16], rows: usize, out: &mut [u16], stride: usize, col: usize) {
+/// `out[(r - rs.start) * seconds + k] = src[k * rows + r]` for every row `r` in `rs` and second
+/// `k < seconds = src.len() / rows`. Panics if `rs` goes past `rows` or `out` is too short for
+/// that, as indexing does.
+pub(crate) fn transpose_rows(src: &[u16], rows: usize, rs: Range<usize>, out: &mut [u16]) {
     if rows == 0 {
         return;
     }
     let seconds = src.len() / rows;
-    let (rows_tiled, seconds_tiled) = (rows / TILE * TILE, seconds / TILE * TILE);
-    for r in (0..rows_tiled).step_by(TILE) {
+    let seconds_tiled = seconds / TILE * TILE;
+    let mut r = rs.start;
+    while r + TILE <= rs.end {
+        let at = (r - rs.start) * seconds;
         for k in (0..seconds_tiled).step_by(TILE) {
-            tile(src, rows, r, k, out, stride, col);
+            tile(src, rows, r, k, &mut out[at..], seconds);
         }
         plain(
             src,
             rows,
             r..r + TILE,
             seconds_tiled..seconds,
-            out,
-            stride,
-            col,
+            &mut out[at..],
         );
+        r += TILE;
     }
-    plain(src, rows, rows_tiled..rows, 0..seconds, out, stride, col);
+    let at = (r - rs.start) * seconds;
+    plain(src, rows, r..rs.end, 0..seconds, &mut out[at..]);
 }
 
-/// [`transpose_into`] count by count over rows `rs` and seconds `ks`: the edges the tiles
-/// leave, and the tiles themselves without SSE2.
-fn plain(
-    src: &[u16],
-    rows: usize,
-    rs: core::ops::Range<usize>,
-    ks: core::ops::Range<usize>,
-    out: &mut [u16],
-    stride: usize,
-    col: usize,
-) {
-    for r in rs {
+/// [`transpose_rows`] count by count over rows `rs` (written from `out`'s start) and seconds
+/// `ks`: the edges the tiles leave, and the tiles themselves without SSE2.
+fn plain(src: &[u16], rows: usize, rs: Range<usize>, ks: Range<usize>, out: &mut [u16]) {
+    let seconds = src.len() / rows;
+    for (i, r) in rs.enumerate() {
         for k in ks.clone() {
-            out[r * stride + col + k] = src[k * rows + r];
+            out[i * seconds + k] = src[k * rows + r];
         }
     }
 }
 
-/// Rows `r..r + 8` of seconds `k..k + 8`.
+/// Rows `r..r + 8` of seconds `k..k + 8`, written from `out`'s start in rows of `stride`.
 #[inline]
-fn tile(src: &[u16], rows: usize, r: usize, k: usize, out: &mut [u16], stride: usize, col: usize) {
+fn tile(src: &[u16], rows: usize, r: usize, k: usize, out: &mut [u16], stride: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use core::arch::x86_64::*;
@@ -100,13 +99,13 @@ fn tile(src: &[u16], rows: usize, r: usize, k: usize, out: &mut [u16], stride: u
             ]
         };
         for (i, row) in rows_out.iter().enumerate() {
-            let d = &mut out[(r + i) * stride + col + k..][..TILE];
+            let d = &mut out[i * stride + k..][..TILE];
             // SAFETY: `d` holds the 8 u16 (16 bytes) written.
             unsafe { _mm_storeu_si128(d.as_mut_ptr().cast(), *row) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    plain(src, rows, r..r + TILE, k..k + TILE, out, stride, col);
+    plain(src, rows, r..r + TILE, k..k + TILE, out);
 }
 
 #[cfg(test)]
@@ -115,7 +114,7 @@ mod tests {
 
     /// The tiles and the edges around them put every count where one loop over rows and
     /// seconds puts it, and write nothing else: row and second counts on and off multiples of
-    /// 8, at several columns.
+    /// 8, groups of rows from the first and from others.
     #[test]
     fn tiles_match_the_plain_loop() {
         let mut r: u32 = 0x1234_5678;
@@ -127,20 +126,24 @@ mod tests {
         };
         for rows in [1, 7, 8, 9, 16, 23, 64, 65, 130] {
             for seconds in [1, 5, 8, 13, 16, 64] {
-                for (stride, col) in [(seconds, 0), (seconds + 11, 3), (200, 131)] {
-                    let src: Vec<u16> = (0..rows * seconds).map(|_| next()).collect();
-                    let mut want = vec![0xABCD; rows * stride];
-                    for i in 0..rows {
+                let src: Vec<u16> = (0..rows * seconds).map(|_| next()).collect();
+                for rs in [
+                    0..rows,
+                    0..rows / 2,
+                    rows / 3..rows,
+                    1..rows,
+                    rows / 2..rows / 2 + 9,
+                ] {
+                    let rs = rs.start..rs.end.min(rows);
+                    let mut want = vec![0xABCD; rs.len() * seconds + 5];
+                    for (i, r) in rs.clone().enumerate() {
                         for k in 0..seconds {
-                            want[i * stride + col + k] = src[k * rows + i];
+                            want[i * seconds + k] = src[k * rows + r];
                         }
                     }
-                    let mut got = vec![0xABCD; rows * stride];
-                    transpose_into(&src, rows, &mut got, stride, col);
-                    assert_eq!(
-                        got, want,
-                        "rows {rows} seconds {seconds} stride {stride} col {col}"
-                    );
+                    let mut got = vec![0xABCD; rs.len() * seconds + 5];
+                    transpose_rows(&src, rows, rs.clone(), &mut got);
+                    assert_eq!(got, want, "rows {rows} seconds {seconds} {rs:?}");
                 }
             }
         }

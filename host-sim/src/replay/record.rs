@@ -5,7 +5,7 @@
 //! The LED is the one the firmware would show for that choice (qs-core's `Behaviour::led`
 //! rule: red / blue = uncommitted / committed under G, plus green while b_q = 1). b_q is
 //! computed exactly as the sweep's per-second observation ([`Bank::estimate_under`] and
-//! `max_percent`), so at whole seconds the quorum count equals the run's `quorum_counts`
+//! `max_percent`), so at whole seconds the quorum count equals the run's quorum counts
 //! (tested).
 
 use qs_core::behaviour::Behaviour;

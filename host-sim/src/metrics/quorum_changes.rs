@@ -1,0 +1,492 @@
+//! A run's per-second quorum counts as their changes, coded while the run goes, so that no run
+//! holds its counts whole (12.5 M for the paper's grid, 25 MB as u16, against 4-9 MB coded).
+//!
+//! The coding, which a run file's body holds as it is: the counts row after row (one
+//! (configuration, G, tau) over the run's seconds, from a count of 0 before the first), each row
+//! as the number of seconds that repeat the count in force, then the zigzag difference of the
+//! next count that does not, and so on to the row's end; a row ending in repeats ends with their
+//! number. All LEB128 varints. The same counts always give the same bytes.
+
+use serde::{Deserialize, Serialize};
+
+use super::spare;
+use super::transpose::transpose_rows;
+use crate::varint::{put_varint, unzigzag, zigzag};
+
+/// Every (configuration, G, tau) row of a run's per-second counts, coded as their changes (see
+/// the module). Invariant: `coded` is a complete coding of `len` counts in rows of `row_len`
+/// (the last row may be shorter); deserialising checks it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "UncheckedChanges")]
+pub struct QuorumChanges {
+    len: u64,
+    row_len: u32,
+    coded: Vec<u8>,
+}
+
+/// [`QuorumChanges`] as serialised, before its coding is checked.
+#[derive(Deserialize)]
+struct UncheckedChanges {
+    len: u64,
+    row_len: u32,
+    coded: Vec<u8>,
+}
+
+impl TryFrom<UncheckedChanges> for QuorumChanges {
+    type Error = &'static str;
+    fn try_from(u: UncheckedChanges) -> Result<Self, Self::Error> {
+        let len = usize::try_from(u.len).map_err(|_| "too many quorum counts")?;
+        if u.row_len == 0 {
+            return Err("quorum count rows of no second");
+        }
+        runs_of(&u.coded, len, u.row_len as usize, |_, _, _| {})?;
+        Ok(QuorumChanges {
+            len: u.len,
+            row_len: u.row_len,
+            coded: u.coded,
+        })
+    }
+}
+
+impl QuorumChanges {
+    /// `counts` in rows of `row_len` seconds (at least 1; the last row may be shorter).
+    pub fn from_counts(counts: &[u16], row_len: usize) -> Self {
+        let row_len = row_len.max(1);
+        let mut coded = Vec::with_capacity(counts.len() / 4);
+        for row in counts.chunks(row_len) {
+            let mut coder = RowCoder::default();
+            for_each_change(0, row, |i, c| coder.change(&mut coded, i as u32, c));
+            coder.end(&mut coded, row.len() as u32);
+        }
+        QuorumChanges {
+            len: counts.len() as u64,
+            row_len: row_len as u32,
+            coded,
+        }
+    }
+
+    /// How many counts (rows x seconds).
+    pub fn len(&self) -> usize {
+        self.len as usize
+    }
+
+    /// No counts at all.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Counts per row (the run's seconds, at least 1).
+    pub fn row_len(&self) -> usize {
+        self.row_len as usize
+    }
+
+    /// The coded rows (see the module).
+    pub fn coded(&self) -> &[u8] {
+        &self.coded
+    }
+
+    /// The counts: [row * row_len + second].
+    pub fn counts(&self) -> Vec<u16> {
+        let mut counts = vec![0; self.len()];
+        self.for_each_run(|at, end, count| counts[at..end].fill(count));
+        counts
+    }
+
+    /// Adds every count into `sums` (the layout of [`QuorumChanges::counts`]; extra sums are
+    /// left alone, missing ones ignored).
+    pub fn add_into(&self, sums: &mut [u32]) {
+        self.for_each_run(|at, end, count| {
+            if let Some(s) = sums.get_mut(at..end) {
+                s.iter_mut().for_each(|s| *s += u32::from(count));
+            }
+        });
+    }
+
+    /// The coded bytes, for a later run to code into ([`super::recycle`]).
+    pub(crate) fn into_coded(self) -> Vec<u8> {
+        self.coded
+    }
+
+    /// `each(at, end, count)` for every stretch of equal counts, in order.
+    fn for_each_run(&self, each: impl FnMut(usize, usize, u16)) {
+        // The invariant holds, so the coding is complete.
+        let _ = runs_of(&self.coded, self.len(), self.row_len(), each);
+    }
+}
+
+/// Reads `len` counts coded in rows of `row_len`, calling `each(at, end, count)` for every
+/// stretch `at..end` of equal counts; an error if the bytes are not exactly such a coding.
+fn runs_of(
+    mut coded: &[u8],
+    len: usize,
+    row_len: usize,
+    mut each: impl FnMut(usize, usize, u16),
+) -> Result<(), &'static str> {
+    let mut varint = || -> Result<u64, &'static str> {
+        let mut v = 0u64;
+        for shift in (0..64).step_by(7) {
+            let (&byte, rest) = coded.split_first().ok_or("quorum changes truncated")?;
+            coded = rest;
+            v |= u64::from(byte & 0x7f) << shift;
+            if byte & 0x80 == 0 {
+                return Ok(v);
+            }
+        }
+        Err("varint longer than 64 bits")
+    };
+    for start in (0..len).step_by(row_len.max(1)) {
+        let row_end = start + row_len.min(len - start);
+        let (mut at, mut count) = (start, 0u16);
+        loop {
+            let repeats = usize::try_from(varint()?).map_err(|_| "repeats past the row")?;
+            let end = at
+                .checked_add(repeats)
+                .filter(|&e| e <= row_end)
+                .ok_or("repeats past the row")?;
+            if end > at {
+                each(at, end, count);
+            }
+            at = end;
+            if at == row_end {
+                break;
+            }
+            count = i64::from(count)
+                .checked_add(unzigzag(varint()?))
+                .and_then(|c| u16::try_from(c).ok())
+                .ok_or("quorum count out of range")?;
+            each(at, at + 1, count);
+            at += 1;
+            if at == row_end {
+                break;
+            }
+        }
+    }
+    if coded.is_empty() {
+        Ok(())
+    } else {
+        Err("bytes after the quorum changes")
+    }
+}
+
+/// One row's coding state: the count in force and the first second that repeats it uncoded.
+#[derive(Clone, Copy, Default)]
+struct RowCoder {
+    count: u16,
+    unchanged_from: u32,
+}
+
+impl RowCoder {
+    /// The row's count becomes `c` at second `s` (0-based, after those already coded).
+    #[inline]
+    fn change(&mut self, coded: &mut Vec<u8>, s: u32, c: u16) {
+        put_varint(coded, u64::from(s - self.unchanged_from));
+        put_varint(coded, zigzag(i64::from(c) - i64::from(self.count)));
+        (self.count, self.unchanged_from) = (c, s + 1);
+    }
+
+    /// Ends a row of `row_len` seconds: the repeats since the last change, if any.
+    fn end(&self, coded: &mut Vec<u8>, row_len: u32) {
+        if row_len > self.unchanged_from {
+            put_varint(coded, u64::from(row_len - self.unchanged_from));
+        }
+    }
+}
+
+/// Rows turned row-major at a time by [`ChangeCoder::add_block`]: 64 rows of 64 seconds are
+/// 8 KB, which stay in the L1 cache between the transpose and the scan.
+const TILE_ROWS: usize = 64;
+
+/// Codes a run's counts a block of seconds at a time, in the order the run makes them
+/// (second-major): each block's changes are coded row by row at once, and [`ChangeCoder::finish`]
+/// puts each row's parts together.
+pub(crate) struct ChangeCoder {
+    rows: usize,
+    duration: usize,
+    /// Seconds added so far.
+    seconds: usize,
+    /// Per row.
+    row_coders: Vec<RowCoder>,
+    /// Each block's coded changes, its rows in order, the blocks in order.
+    coded: Vec<u8>,
+    /// [block * rows + row]: where that row's part of `coded` ends.
+    ends: Vec<usize>,
+    /// Rows of the block being coded, row-major.
+    tile: Vec<u16>,
+}
+
+impl ChangeCoder {
+    /// For `rows` rows of `duration` seconds, to be added in blocks of `block_s` seconds (the
+    /// last may be shorter). It reserves what a run's changes take unless more than about half
+    /// the counts change every second (2 bytes a count, the size of the counts themselves), so
+    /// that a run allocates as much whatever its length; pages never written take no memory.
+    pub(crate) fn new(rows: usize, duration: usize, block_s: usize) -> Self {
+        let mut coded = spare::BLOCK_CHANGES.take(0, true);
+        coded.reserve(2 * rows * duration);
+        ChangeCoder {
+            rows,
+            duration,
+            seconds: 0,
+            row_coders: vec![RowCoder::default(); rows],
+            coded,
+            ends: Vec::with_capacity(rows * duration.div_ceil(block_s.max(1))),
+            tile: Vec::with_capacity(TILE_ROWS * block_s.min(duration)),
+        }
+    }
+
+    /// The next `block.len() / rows` seconds, second-major ([s * rows + row]). Seconds past the
+    /// duration are dropped.
+    pub(crate) fn add_block(&mut self, block: &[u16]) {
+        if self.rows == 0 {
+            return;
+        }
+        let seconds = (block.len() / self.rows).min(self.duration - self.seconds);
+        if seconds == 0 {
+            return;
+        }
+        let block = &block[..seconds * self.rows];
+        let ChangeCoder {
+            rows,
+            seconds: base,
+            row_coders,
+            coded,
+            ends,
+            tile,
+            ..
+        } = self;
+        tile.resize(TILE_ROWS * seconds, 0);
+        for first in (0..*rows).step_by(TILE_ROWS) {
+            let group = first..(*rows).min(first + TILE_ROWS);
+            transpose_rows(block, *rows, group.clone(), tile);
+            for (row, coder) in tile.chunks_exact(seconds).zip(&mut row_coders[group]) {
+                let before = coder.count;
+                for_each_change(before, &row[..seconds], |k, c| {
+                    coder.change(coded, (*base + k) as u32, c);
+                });
+                ends.push(coded.len());
+            }
+        }
+        self.seconds += seconds;
+    }
+
+    /// The coded counts; seconds never added count 0 (a run that stopped early).
+    pub(crate) fn finish(self) -> QuorumChanges {
+        let (rows, duration) = (self.rows, self.duration);
+        let blocks = self.ends.len().checked_div(rows).unwrap_or(0);
+        let mut out = spare::RUN_CHANGES.take(0, true);
+        // Each row's end: an early stop's change to 0 (at most 5 + 3 bytes) and its repeats (5).
+        out.reserve_exact(self.coded.len() + 13 * rows);
+        if duration > 0 {
+            for (row, coder) in self.row_coders.iter().enumerate() {
+                for b in 0..blocks {
+                    let at = b * rows + row;
+                    let start = at.checked_sub(1).map_or(0, |p| self.ends[p]);
+                    out.extend_from_slice(&self.coded[start..self.ends[at]]);
+                }
+                let mut coder = *coder;
+                if self.seconds < duration && coder.count != 0 {
+                    coder.change(&mut out, self.seconds as u32, 0);
+                }
+                coder.end(&mut out, duration as u32);
+            }
+        }
+        spare::BLOCK_CHANGES.give(self.coded);
+        QuorumChanges {
+            len: (rows * duration) as u64,
+            row_len: duration.max(1) as u32,
+            coded: out,
+        }
+    }
+}
+
+/// Calls `each(i, row[i])` for every `i` whose count differs from the one before it (the
+/// first from `before`), in order. Most counts repeat the last second's (73-88 % in the
+/// paper's grid), so on x86-64 eight are compared with their predecessors at a time and only
+/// the changes are visited.
+#[inline]
+fn for_each_change(before: u16, row: &[u16], mut each: impl FnMut(usize, u16)) {
+    let Some(&first) = row.first() else {
+        return;
+    };
+    if first != before {
+        each(0, first);
+    }
+    #[cfg(target_arch = "x86_64")]
+    let scanned = changes_eight_at_a_time(row, &mut each);
+    #[cfg(not(target_arch = "x86_64"))]
+    let scanned = 1;
+    for k in scanned..row.len() {
+        if row[k] != row[k - 1] {
+            each(k, row[k]);
+        }
+    }
+}
+
+/// [`for_each_change`] over counts `1..` in steps of eight with SSE2; returns where the steps
+/// stopped (the last partial step's counts are left to the caller).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn changes_eight_at_a_time(row: &[u16], each: &mut impl FnMut(usize, u16)) -> usize {
+    use core::arch::x86_64::*;
+    let mut i = 1;
+    while i + 8 <= row.len() {
+        let (now, before) = (&row[i..i + 8], &row[i - 1..i + 7]);
+        // SAFETY: `now` and `before` hold the 8 u16 (16 bytes) each load reads, and the
+        // compare and mask are register-only SSE2, which every x86-64 processor has.
+        let same = unsafe {
+            let now = _mm_loadu_si128(now.as_ptr().cast());
+            let before = _mm_loadu_si128(before.as_ptr().cast());
+            _mm_movemask_epi8(_mm_cmpeq_epi16(now, before)) as u32
+        };
+        // Two mask bits a count: the low one of each that differs.
+        let mut changed = !same & 0x5555;
+        while changed != 0 {
+            let k = i + (changed.trailing_zeros() / 2) as usize;
+            each(k, row[k]);
+            changed &= changed - 1;
+        }
+        i += 8;
+    }
+    i
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One row as the run files coded it before [`for_each_change`]: count by count, the
+    /// repeats, then the difference of the next count that differs.
+    fn row_count_by_count(counts: &[u16], b: &mut Vec<u8>) {
+        let (mut prev, mut repeats) = (0u16, 0u64);
+        for &c in counts {
+            if c == prev {
+                repeats += 1;
+                continue;
+            }
+            put_varint(b, repeats);
+            put_varint(b, zigzag(i64::from(c) - i64::from(prev)));
+            (prev, repeats) = (c, 0);
+        }
+        if repeats > 0 {
+            put_varint(b, repeats);
+        }
+    }
+
+    /// `rows x seconds` counts, each row starting at 0 or not, changing with probability
+    /// `change_per_256` / 256 a second to 0, 65,535 (the widest differences) or anything.
+    fn draw_counts(next: &mut impl FnMut() -> u64, len: usize, change_per_256: u64) -> Vec<u16> {
+        let mut c = if next() & 1 == 0 { 0 } else { next() as u16 };
+        (0..len)
+            .map(|_| {
+                if next() % 256 < change_per_256 {
+                    c = match next() % 4 {
+                        0 => 0,
+                        1 => u16::MAX,
+                        _ => next() as u16,
+                    };
+                }
+                c
+            })
+            .collect()
+    }
+
+    /// The change scan codes every row as the count-by-count loop did: rows of every length
+    /// around the 8-count steps, changes dense and sparse, at the ends and not; and the coding
+    /// reads back as the counts.
+    #[test]
+    fn rows_code_as_count_by_count() {
+        let mut next = crate::test_draws::xorshift64(0x9e37_79b9_7f4a_7c15);
+        for len in 0..=70usize {
+            for change_per_256 in [0u64, 8, 64, 160, 256] {
+                for _ in 0..40 {
+                    let row = draw_counts(&mut next, len, change_per_256);
+                    let mut want = Vec::new();
+                    row_count_by_count(&row, &mut want);
+                    let q = QuorumChanges::from_counts(&row, len);
+                    assert_eq!(q.coded(), want, "{row:?}");
+                    assert_eq!(q.counts(), row);
+                }
+            }
+        }
+    }
+
+    /// Coded a block of seconds at a time while a run goes, the counts come out as coded whole:
+    /// rows on and off the 64-row groups and the 8 x 8 tiles, blocks of one second, of a few and
+    /// of 64, a last block cut short, and runs that stop early (their later seconds count 0).
+    #[test]
+    fn blocks_code_as_the_whole_run() {
+        let mut next = crate::test_draws::xorshift64(0x51f1_5eed);
+        for rows in [0usize, 1, 7, 63, 64, 65, 130] {
+            for duration in [0usize, 1, 5, 64, 65, 200] {
+                for block_s in [1usize, 7, 64] {
+                    for reached in [duration, duration / 2, 0] {
+                        let change_per_256 = [0, 16, 200][(next() % 3) as usize];
+                        // [row * duration + s], zero from `reached` on.
+                        let mut counts = Vec::with_capacity(rows * duration);
+                        for _ in 0..rows {
+                            let mut row = draw_counts(&mut next, duration, change_per_256);
+                            row[reached..].fill(0);
+                            counts.extend(row);
+                        }
+                        let mut coder = ChangeCoder::new(rows, duration, block_s);
+                        let mut s = 0;
+                        while s < reached {
+                            let n = block_s.min(reached - s);
+                            let block: Vec<u16> = (s..s + n)
+                                .flat_map(|k| (0..rows).map(move |r| (r, k)))
+                                .map(|(r, k)| counts[r * duration + k])
+                                .collect();
+                            coder.add_block(&block);
+                            s += n;
+                        }
+                        let got = coder.finish();
+                        let want = QuorumChanges::from_counts(&counts, duration);
+                        let shape = format!("{rows} rows, {duration} s by {block_s}, {reached}");
+                        assert_eq!(got, want, "{shape}");
+                        assert_eq!(got.counts(), counts, "{shape}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// `add_into` adds what `counts` reads.
+    #[test]
+    fn adding_adds_the_counts() {
+        let mut next = crate::test_draws::xorshift64(77);
+        let counts = draw_counts(&mut next, 3 * 50, 40);
+        let q = QuorumChanges::from_counts(&counts, 50);
+        let mut sums: Vec<u32> = (0..150).collect();
+        q.add_into(&mut sums);
+        let want: Vec<u32> = (0..150)
+            .map(|i| i + u32::from(counts[i as usize]))
+            .collect();
+        assert_eq!(sums, want);
+    }
+
+    /// A coding that is not exactly `len` counts in rows of `row_len` is refused when it is
+    /// deserialised: truncated, running past its row, a count out of range, bytes left over,
+    /// rows of no second.
+    #[test]
+    fn bad_codings_do_not_deserialise() {
+        let good = QuorumChanges::from_counts(&[0, 3, 3, 9, 9, 9, 1, 0], 4);
+        let json = serde_json::to_string(&good).unwrap();
+        let back: QuorumChanges = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, good);
+        let with = |len: u64, row_len: u32, coded: &[u8]| {
+            serde_json::from_value::<QuorumChanges>(serde_json::json!({
+                "len": len, "row_len": row_len, "coded": coded,
+            }))
+        };
+        assert!(with(8, 4, good.coded()).is_ok());
+        assert!(with(8, 4, &good.coded()[..good.coded().len() - 1]).is_err());
+        assert!(with(9, 4, good.coded()).is_err());
+        assert!(with(7, 4, good.coded()).is_err());
+        assert!(with(8, 0, good.coded()).is_err());
+        // Six repeats in a row of four; a fall below 0; one byte too many; an endless varint.
+        assert!(with(4, 4, &[6]).is_err());
+        assert!(with(4, 4, &[0, 1, 3]).is_err());
+        assert!(with(4, 4, &[4, 0]).is_err());
+        assert!(with(4, 4, &[0xff; 12]).is_err());
+        assert!(with(4, 4, &[4]).is_ok());
+    }
+}
