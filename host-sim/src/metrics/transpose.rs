@@ -105,7 +105,11 @@ fn tile(src: &[u16], rows: usize, r: usize, k: usize, out: &mut [u16], stride: u
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    plain(src, rows, r..r + TILE, k..k + TILE, out);
+    {
+        // `plain` writes rows of the block's seconds, as `transpose_rows` passes.
+        debug_assert_eq!(stride, src.len() / rows);
+        plain(src, rows, r..r + TILE, k..k + TILE, out);
+    }
 }
 
 #[cfg(test)]
