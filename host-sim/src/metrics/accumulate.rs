@@ -458,24 +458,21 @@ impl RunAccumulator {
                 self.closed_hist[cell * stride + d + 1] += u32::from(count);
             }
         }
-        let n_cfg = self.shape.configs.len();
-        // Same layout as `closed_hist`: episodes still open at the end, observed for d
-        // seconds. Made here only (10 MB not held during the run) and not kept after.
-        let mut censored_hist = vec![0u32; self.closed_hist.len()];
-        for config in 0..n_cfg {
-            for robot in 0..self.n {
-                for pair in 0..n_pairs {
-                    let open = self
-                        .open_since
-                        .get((config * self.n + robot) * n_pairs + pair);
-                    if open != 0 {
-                        let cell = config * n_pairs + pair;
-                        censored_hist[cell * stride + (end - open) as usize] += 1;
-                    }
+        // The episodes still open at the end, observed for d seconds, one cell (configuration,
+        // pair) at a time: its robots' open episodes, into a row of the cell's lengths.
+        let (n, open_since) = (self.n, &self.open_since);
+        let censored_of = |cell: usize, row: &mut [u32], touched: &mut Vec<usize>| {
+            let (config, pair) = (cell / n_pairs, cell % n_pairs);
+            for robot in 0..n {
+                let open = open_since.get((config * n + robot) * n_pairs + pair);
+                if open != 0 {
+                    let d = (end - open) as usize;
+                    row[d] += 1;
+                    touched.push(d);
                 }
             }
-        }
-        let episodes = occupied_bins(&self.closed_hist, &censored_hist, stride);
+        };
+        let episodes = occupied_bins(&self.closed_hist, stride, n, censored_of);
         spare::EPISODE_HISTS.give(std::mem::take(&mut self.closed_hist));
         let duration_s = self.shape.duration_s;
         RunResult {
@@ -622,44 +619,55 @@ fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
 }
 
 /// The episode bins of a run: every (cell, length) with a closed or censored episode, from the
-/// dense per-cell histograms (`stride` = duration + 1 lengths each), ascending. Most long
-/// lengths are empty, so eight at a time are skipped with one test; the bins are counted
-/// first, so the list is one allocation whatever the run's length.
-fn occupied_bins(closed: &[u32], censored: &[u32], stride: usize) -> Vec<EpisodeBin> {
+/// dense per-cell histogram of closed ones (`stride` = duration + 1 lengths each) and
+/// `censored_of(cell, row, touched)`, which adds each of the cell's (at most `per_cell`)
+/// censored episodes to `row` at its length and lists that length in `touched`; ascending. A
+/// censored row is made for one cell at a time and cleared where touched, so the censored
+/// episodes never take a run-sized table (10 MB of fresh pages a run for the paper's grid).
+/// Most long lengths are empty, so eight at a time are skipped with one test; the bins are
+/// counted first, so the list is one allocation whatever the run's length.
+fn occupied_bins(
+    closed: &[u32],
+    stride: usize,
+    per_cell: usize,
+    censored_of: impl Fn(usize, &mut [u32], &mut Vec<usize>),
+) -> Vec<EpisodeBin> {
     const SPAN: usize = 8;
-    let spans = || {
-        closed
-            .chunks_exact(stride)
-            .zip(censored.chunks_exact(stride))
-            .enumerate()
-            .flat_map(|(cell, (closed, censored))| {
-                closed
-                    .chunks(SPAN)
-                    .zip(censored.chunks(SPAN))
-                    .enumerate()
-                    .filter(|(_, (c8, z8))| {
-                        c8.iter()
-                            .zip(z8.iter())
-                            .fold(0, |any, (&c, &z)| any | c | z)
-                            != 0
-                    })
-                    .map(move |(span, (c8, z8))| (cell, span * SPAN, c8, z8))
-            })
-    };
-    let occupied = spans()
-        .map(|(_, _, c8, z8)| c8.iter().zip(z8).filter(|&(&c, &z)| c | z != 0).count())
-        .sum();
-    let mut episodes = Vec::with_capacity(occupied);
-    for (cell, from, c8, z8) in spans() {
-        for (i, (&c, &z)) in c8.iter().zip(z8).enumerate() {
-            if c | z != 0 {
-                episodes.push(EpisodeBin {
-                    cell: cell as u32,
-                    length_s: (from + i) as u32,
-                    closed: c,
-                    censored: z,
-                });
+    let mut censored = vec![0u32; stride];
+    let mut touched = Vec::with_capacity(per_cell);
+    let mut episodes = Vec::new();
+    for counting in [true, false] {
+        let mut occupied = 0;
+        for (cell, closed) in closed.chunks_exact(stride).enumerate() {
+            censored_of(cell, &mut censored, &mut touched);
+            for (span, (c8, z8)) in closed.chunks(SPAN).zip(censored.chunks(SPAN)).enumerate() {
+                let any = c8.iter().zip(z8).fold(0, |any, (&c, &z)| any | c | z);
+                if any == 0 {
+                    continue;
+                }
+                for (i, (&c, &z)) in c8.iter().zip(z8).enumerate() {
+                    if c | z == 0 {
+                        continue;
+                    }
+                    if counting {
+                        occupied += 1;
+                    } else {
+                        episodes.push(EpisodeBin {
+                            cell: cell as u32,
+                            length_s: (span * SPAN + i) as u32,
+                            closed: c,
+                            censored: z,
+                        });
+                    }
+                }
             }
+            for &d in &touched {
+                censored[d] = 0;
+            }
+            touched.clear();
+        }
+        if counting {
+            episodes.reserve_exact(occupied);
         }
     }
     episodes
