@@ -64,7 +64,12 @@ fn allocations_do_not_grow_with_simulated_time() {
     // thread) must not count against the first measurement.
     allocations_for("hd25", 1);
     for scenario in ["hd25", "hd100"] {
+        // Each length measured after a run of that length: a process keeps run-sized
+        // buffers from one run to the next (`metrics::recycle`, and the accumulator's own),
+        // and one left by a shorter run may have to grow once.
+        allocations_for(scenario, 20);
         let short = allocations_for(scenario, 20);
+        allocations_for(scenario, 120);
         let long = allocations_for(scenario, 120);
         assert_eq!(
             short, long,

@@ -91,7 +91,7 @@ pub struct RunAccumulator {
 
 /// Error episodes of one (configuration, resilience pair) and one length, as a run file keeps them: only
 /// lengths that occurred are listed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct EpisodeBin {
     /// `config * n_pairs + pair`, pairs in [`resilience::pairs`] order.
     pub cell: u32,
@@ -635,7 +635,7 @@ fn occupied_bins(
     const SPAN: usize = 8;
     let mut censored = vec![0u32; stride];
     let mut touched = Vec::with_capacity(per_cell);
-    let mut episodes = Vec::new();
+    let mut episodes = spare::EPISODE_LISTS.take(0, true);
     for counting in [true, false] {
         let mut occupied = 0;
         for (cell, closed) in closed.chunks_exact(stride).enumerate() {
@@ -666,8 +666,9 @@ fn occupied_bins(
             }
             touched.clear();
         }
-        if counting {
-            episodes.reserve_exact(occupied);
+        if counting && episodes.capacity() < occupied {
+            // An eighth more, so that a recycled list seldom grows for the next run.
+            episodes.reserve_exact(occupied + occupied / 8);
         }
     }
     episodes
@@ -807,17 +808,21 @@ impl Aggregate {
     }
 }
 
-/// Hands a finished run's counts back for the next run's accumulator to fill (the largest
-/// buffer of a run, 25 MB for the paper's grid): a worker that simulates run after run then
-/// touches no fresh pages. Optional: a run not recycled is simply freed.
+/// Hands a finished run's coded counts and episode list back for the next run's accumulator
+/// to fill (its largest buffers, 3-9 MB and 1-3 MB for the paper's grid): a worker that
+/// simulates run after run then touches few fresh pages. Optional: a run not recycled is
+/// simply freed.
 pub fn recycle(run: RunResult) {
     spare::RUN_CHANGES.give(run.quorum_changes.into_coded());
+    spare::EPISODE_LISTS.give(run.episodes);
 }
 
 /// Frees every buffer kept for later runs ([`recycle`]); the sweep calls it before the merge.
 pub fn release_spare_buffers() {
     spare::RUN_CHANGES.clear();
     spare::BLOCK_CHANGES.clear();
+    spare::BLOCK_ENDS.clear();
+    spare::EPISODE_LISTS.clear();
     spare::BLOCKS.clear();
     spare::EPISODE_HISTS.clear();
 }

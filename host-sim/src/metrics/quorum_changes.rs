@@ -222,13 +222,15 @@ impl ChangeCoder {
     pub(crate) fn new(rows: usize, duration: usize, block_s: usize) -> Self {
         let mut coded = spare::BLOCK_CHANGES.take(0, true);
         coded.reserve(2 * rows * duration);
+        let mut ends = spare::BLOCK_ENDS.take(0, true);
+        ends.reserve(rows * duration.div_ceil(block_s.max(1)));
         ChangeCoder {
             rows,
             duration,
             seconds: 0,
             row_coders: vec![RowCoder::default(); rows],
             coded,
-            ends: Vec::with_capacity(rows * duration.div_ceil(block_s.max(1))),
+            ends,
             tile: Vec::with_capacity(TILE_ROWS * block_s.min(duration)),
         }
     }
@@ -273,8 +275,13 @@ impl ChangeCoder {
         let (rows, duration) = (self.rows, self.duration);
         let blocks = self.ends.len().checked_div(rows).unwrap_or(0);
         let mut out = spare::RUN_CHANGES.take(0, true);
-        // Each row's end: an early stop's change to 0 (at most 5 + 3 bytes) and its repeats (5).
-        out.reserve_exact(self.coded.len() + 13 * rows);
+        // Each row's end: an early stop's change to 0 (at most 5 + 3 bytes) and its repeats
+        // (5); and an eighth more, so that a recycled buffer seldom has to grow for the next
+        // run, which may code a few more changes.
+        let need = self.coded.len() + 13 * rows;
+        if out.capacity() < need {
+            out.reserve_exact(need + need / 8);
+        }
         if duration > 0 {
             for (row, coder) in self.row_coders.iter().enumerate() {
                 for b in 0..blocks {
@@ -290,6 +297,7 @@ impl ChangeCoder {
             }
         }
         spare::BLOCK_CHANGES.give(self.coded);
+        spare::BLOCK_ENDS.give(self.ends);
         QuorumChanges {
             len: (rows * duration) as u64,
             row_len: duration.max(1) as u32,

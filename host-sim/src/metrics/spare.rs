@@ -14,8 +14,12 @@ pub(crate) struct Spare<T>(Mutex<Vec<Vec<T>>>);
 pub(crate) static BLOCKS: Spare<u16> = Spare(Mutex::new(Vec::new()));
 /// The accumulator's closed-episode histogram.
 pub(crate) static EPISODE_HISTS: Spare<u32> = Spare(Mutex::new(Vec::new()));
+/// A finished run's episode bins ([`super::RunResult::episodes`]).
+pub(crate) static EPISODE_LISTS: Spare<super::EpisodeBin> = Spare(Mutex::new(Vec::new()));
 /// The coded changes of each block of seconds, while a run goes.
 pub(crate) static BLOCK_CHANGES: Spare<u8> = Spare(Mutex::new(Vec::new()));
+/// Where each row's part of a block's coded changes ends, while a run goes.
+pub(crate) static BLOCK_ENDS: Spare<usize> = Spare(Mutex::new(Vec::new()));
 /// A finished run's coded changes ([`super::RunResult::quorum_changes`]).
 pub(crate) static RUN_CHANGES: Spare<u8> = Spare(Mutex::new(Vec::new()));
 
