@@ -39,9 +39,8 @@ pub struct RunAccumulator {
     /// [(config * n_g + g) * BINS + bin]: robots per max_percent bin now (each robot in the bin of its
     /// last observed state; a robot never observed is in none).
     hist: Vec<u16>,
-    /// [((config * n_g + g) * capacity + (t - 1) % BLOCK_S) * n_tau + tau], capacity =
-    /// min(BLOCK_S, duration): robots with b_q = 1 in the last seconds, each cell's seconds
-    /// together (so that coding them reads one contiguous span a cell, not a line a second);
+    /// [((t - 1) % BLOCK_S) * rows + (config * n_g + g) * n_tau + tau]: robots with b_q = 1 in
+    /// the last seconds, second-major so that each second's flush writes one contiguous row;
     /// every [`BLOCK_S`] seconds (and at the end) their changes are coded into `changes`.
     block: Vec<u16>,
     /// First second in `block` not yet coded.
@@ -394,17 +393,16 @@ impl RunAccumulator {
         self.apply_inputs(t);
         let n_tau = self.n_tau;
         let cells = self.shape.configs.len() * self.n_g;
-        let capacity = self.block.len() / (cells * n_tau).max(1);
+        let rows = cells * n_tau;
         let slot = (t as usize - 1) % BLOCK_S;
+        let second = &mut self.block[slot * rows..][..rows];
         let threshold = 4 * self.n;
-        for (cell, ((cell_block, hist), detected)) in self
-            .block
-            .chunks_exact_mut(capacity * n_tau)
+        for (cell, ((counts, hist), detected)) in second
+            .chunks_exact_mut(n_tau)
             .zip(self.hist.chunks_exact(BINS))
             .zip(self.detected.iter_mut())
             .enumerate()
         {
-            let counts = &mut cell_block[slot * n_tau..][..n_tau];
             // Robots with max_percent >= tau, for every tau from the highest down: one running
             // sum over the bins from 100 down to the lowest tau's.
             let mut running = 0u16;
@@ -438,11 +436,9 @@ impl RunAccumulator {
 
     /// Codes the changes of the block's seconds `block_from..=last`.
     fn move_block(&mut self, last: u32) {
-        let cells = self.shape.configs.len() * self.n_g;
-        let capacity = self.block.len() / (cells * self.n_tau).max(1);
+        let rows = self.shape.configs.len() * self.n_g * self.n_tau;
         let seconds = last as usize + 1 - self.block_from as usize;
-        self.changes
-            .add_block(&self.block, self.n_tau, capacity, seconds);
+        self.changes.add_block(&self.block[..seconds * rows]);
         self.block_from = last + 1;
     }
 

@@ -192,6 +192,10 @@ impl RowCoder {
     }
 }
 
+/// Rows turned row-major at a time by [`ChangeCoder::add_block`]: 64 rows of 64 seconds are
+/// 8 KB, which stay in the L1 cache between the transpose and the scan.
+const TILE_ROWS: usize = 64;
+
 /// Codes a run's counts a block of seconds at a time, in the order the run makes them
 /// (second-major): each block's changes are coded row by row at once, and [`ChangeCoder::finish`]
 /// puts each row's parts together.
@@ -227,33 +231,21 @@ impl ChangeCoder {
             row_coders: vec![RowCoder::default(); rows],
             coded,
             ends,
-            tile: Vec::new(),
+            tile: Vec::with_capacity(TILE_ROWS * block_s.min(duration)),
         }
     }
 
-    /// The next `seconds` seconds, in groups of `group_rows` rows (which divide the rows), each
-    /// group second-major and `capacity` seconds long: row `g * group_rows + r` at second `s`
-    /// is `block[(g * capacity + s) * group_rows + r]`. So a group's seconds lie together
-    /// and are read in one sweep. Seconds past the duration are dropped.
-    pub(crate) fn add_block(
-        &mut self,
-        block: &[u16],
-        group_rows: usize,
-        capacity: usize,
-        seconds: usize,
-    ) {
-        let seconds = seconds.min(capacity).min(self.duration - self.seconds);
-        if self.rows == 0
-            || seconds == 0
-            || group_rows == 0
-            || !self.rows.is_multiple_of(group_rows)
-        {
-            debug_assert!(
-                self.rows == 0 || seconds == 0,
-                "rows in groups of {group_rows}"
-            );
+    /// The next `block.len() / rows` seconds, second-major ([s * rows + row]). Seconds past the
+    /// duration are dropped.
+    pub(crate) fn add_block(&mut self, block: &[u16]) {
+        if self.rows == 0 {
             return;
         }
+        let seconds = (block.len() / self.rows).min(self.duration - self.seconds);
+        if seconds == 0 {
+            return;
+        }
+        let block = &block[..seconds * self.rows];
         let ChangeCoder {
             rows,
             seconds: base,
@@ -263,14 +255,13 @@ impl ChangeCoder {
             tile,
             ..
         } = self;
-        tile.resize(group_rows * seconds, 0);
-        let groups = block.chunks(capacity * group_rows).take(*rows / group_rows);
-        for (group, coders) in groups.zip(row_coders.chunks_exact_mut(group_rows)) {
-            let filled = &group[..seconds * group_rows];
-            transpose_rows(filled, group_rows, 0..group_rows, tile);
-            for (row, coder) in tile.chunks_exact(seconds).zip(coders) {
+        tile.resize(TILE_ROWS * seconds, 0);
+        for first in (0..*rows).step_by(TILE_ROWS) {
+            let group = first..(*rows).min(first + TILE_ROWS);
+            transpose_rows(block, *rows, group.clone(), tile);
+            for (row, coder) in tile.chunks_exact(seconds).zip(&mut row_coders[group]) {
                 let before = coder.count;
-                for_each_change(before, row, |k, c| {
+                for_each_change(before, &row[..seconds], |k, c| {
                     coder.change(coded, (*base + k) as u32, c);
                 });
                 ends.push(coded.len());
@@ -427,24 +418,15 @@ mod tests {
     }
 
     /// Coded a block of seconds at a time while a run goes, the counts come out as coded whole:
-    /// groups of one row, of a few and of all, of sizes on and off the 8 x 8 tiles; blocks of
-    /// one second, of a few and of 64, a last block cut short (its unused seconds hold stale
-    /// counts), and runs that stop early (their later seconds count 0).
+    /// rows on and off the 64-row groups and the 8 x 8 tiles, blocks of one second, of a few and
+    /// of 64, a last block cut short, and runs that stop early (their later seconds count 0).
     #[test]
     fn blocks_code_as_the_whole_run() {
         let mut next = crate::test_draws::xorshift64(0x51f1_5eed);
         for rows in [0usize, 1, 7, 63, 64, 65, 130] {
-            let groupings: Vec<usize> = [1, 5, 7, 9, 13, 51, rows]
-                .into_iter()
-                .filter(|&g| g > 0 && rows.is_multiple_of(g))
-                .collect();
             for duration in [0usize, 1, 5, 64, 65, 200] {
                 for block_s in [1usize, 7, 64] {
                     for reached in [duration, duration / 2, 0] {
-                        let group_rows = groupings[(next() as usize) % groupings.len().max(1)..]
-                            .first()
-                            .copied()
-                            .unwrap_or(1);
                         let change_per_256 = [0, 16, 200][(next() % 3) as usize];
                         // [row * duration + s], zero from `reached` on.
                         let mut counts = Vec::with_capacity(rows * duration);
@@ -454,25 +436,19 @@ mod tests {
                             counts.extend(row);
                         }
                         let mut coder = ChangeCoder::new(rows, duration, block_s);
-                        let mut block = vec![0xBEEF; rows * block_s];
                         let mut s = 0;
                         while s < reached {
                             let n = block_s.min(reached - s);
-                            for r in 0..rows {
-                                let (g, i) = (r / group_rows, r % group_rows);
-                                for k in 0..n {
-                                    block[(g * block_s + k) * group_rows + i] =
-                                        counts[r * duration + s + k];
-                                }
-                            }
-                            coder.add_block(&block, group_rows, block_s, n);
+                            let block: Vec<u16> = (s..s + n)
+                                .flat_map(|k| (0..rows).map(move |r| (r, k)))
+                                .map(|(r, k)| counts[r * duration + k])
+                                .collect();
+                            coder.add_block(&block);
                             s += n;
                         }
                         let got = coder.finish();
                         let want = QuorumChanges::from_counts(&counts, duration);
-                        let shape = format!(
-                            "{rows} rows in groups of {group_rows}, {duration} s by {block_s}, {reached}"
-                        );
+                        let shape = format!("{rows} rows, {duration} s by {block_s}, {reached}");
                         assert_eq!(got, want, "{shape}");
                         assert_eq!(got.counts(), counts, "{shape}");
                     }
