@@ -21,6 +21,7 @@ pub mod scale;
 pub mod seeds;
 pub mod shard;
 pub mod sim;
+mod spare;
 pub mod sweep;
 #[cfg(test)]
 mod test_draws;

@@ -211,14 +211,15 @@ fn merge_scenario_parallel(
     let turn = Mutex::new((0u32, agg));
     let turn_changed = Condvar::new();
     let decode = |run: u32| -> Option<crate::metrics::RunResult> {
-        let bytes = std::fs::read(run_path(out, &sc.shape.scenario, run)).ok()?;
-        match runfile::fingerprint(&bytes) {
-            Ok(f) if f == *fingerprint => {}
-            _ => return None,
-        }
-        runfile::decode_adding_changes_shared(&bytes, &shared)
+        // Into a kept buffer: a fresh one would fault in each file's pages.
+        let mut bytes = crate::spare::RUN_FILES.take(0, true);
+        let decoded = runfile::read_into(&run_path(out, &sc.shape.scenario, run), &mut bytes)
             .ok()
-            .map(|(_, r)| r)
+            .filter(|()| runfile::fingerprint(&bytes).is_ok_and(|f| f == *fingerprint))
+            .and_then(|()| runfile::decode_adding_changes_shared(&bytes, &shared).ok())
+            .map(|(_, r)| r);
+        crate::spare::RUN_FILES.give(bytes);
+        decoded
     };
     std::thread::scope(|s| {
         for _ in 0..workers.min(runs as usize) {
@@ -233,7 +234,11 @@ fn merge_scenario_parallel(
                     t = turn_changed.wait(t).unwrap_or_else(PoisonError::into_inner);
                 }
                 let added = !failed.load(Ordering::SeqCst)
-                    && decoded.is_some_and(|r| t.1.add_run_counted(&r).is_ok());
+                    && decoded.is_some_and(|r| {
+                        let added = t.1.add_run_counted(&r).is_ok();
+                        crate::metrics::recycle(r);
+                        added
+                    });
                 if added {
                     t.0 += 1;
                 } else {
@@ -244,6 +249,8 @@ fn merge_scenario_parallel(
         }
     });
     drop(shared);
+    // The files' buffers and contexts were for the decoding; the tables need the memory.
+    crate::spare::release_all();
     if failed.load(Ordering::SeqCst) {
         return None;
     }

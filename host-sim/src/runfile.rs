@@ -25,8 +25,11 @@ use std::io::Write;
 use std::path::Path;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
+use crate::metrics::quorum_changes::{read_coding, CodingVisitor, Recoder};
 use crate::metrics::{EpisodeBin, QuorumChanges, RunResult};
+use crate::spare;
 use crate::varint::{put_varint, unzigzag, zigzag};
+use zstd::zstd_safe::DCtx;
 
 /// Version 5: the fingerprint, the body change-, varint-coded and zstd-compressed, and a CRC-32
 /// (version 4 had an FNV-1a-64 checksum).
@@ -86,11 +89,22 @@ impl core::fmt::Display for ModelFingerprint {
     }
 }
 
-/// The uncompressed body.
-fn encode_body(r: &RunResult) -> Vec<u8> {
-    let coded = r.quorum_changes.coded();
-    let mut b = Vec::with_capacity(coded.len() + 4 * r.episodes.len() + 1024);
-    put_varint(&mut b, r.scenario.len() as u64);
+/// The uncompressed body, into `b` (emptied first).
+fn encode_body(r: &RunResult, b: &mut Vec<u8>) {
+    // The body's rows are the run's seconds. A run's own counts are coded so; counts
+    // put together by hand in other rows are coded again, or the file would not decode.
+    let recoded;
+    let changes = if r.quorum_changes.row_len() == (r.duration_s as usize).max(1) {
+        &r.quorum_changes
+    } else {
+        recoded = QuorumChanges::from_counts(&r.quorum_changes.counts(), r.duration_s as usize);
+        &recoded
+    };
+    let coded = changes.coded();
+    b.clear();
+    b.reserve(coded.len() + 4 * r.episodes.len() + 1024);
+    let b = &mut *b;
+    put_varint(b, r.scenario.len() as u64);
     b.extend_from_slice(r.scenario.as_bytes());
     for v in [
         r.run_index,
@@ -100,57 +114,84 @@ fn encode_body(r: &RunResult) -> Vec<u8> {
         r.n_tau,
         r.duration_s,
     ] {
-        put_varint(&mut b, u64::from(v));
+        put_varint(b, u64::from(v));
     }
     // The run's counts are already coded as the body keeps them.
-    put_varint(&mut b, r.quorum_changes.len() as u64);
+    put_varint(b, changes.len() as u64);
     b.extend_from_slice(coded);
-    put_varint(&mut b, r.latency_s.len() as u64);
+    put_varint(b, r.latency_s.len() as u64);
     r.latency_s
         .iter()
-        .for_each(|&x| put_varint(&mut b, u64::from(x)));
-    put_varint(&mut b, r.diversity_sum.len() as u64);
+        .for_each(|&x| put_varint(b, u64::from(x)));
+    put_varint(b, r.diversity_sum.len() as u64);
     let mut prev = 0u64;
     for &x in &r.diversity_sum {
-        put_varint(&mut b, zigzag(x.wrapping_sub(prev) as i64));
+        put_varint(b, zigzag(x.wrapping_sub(prev) as i64));
         prev = x;
     }
-    put_varint(&mut b, r.episodes.len() as u64);
+    put_varint(b, r.episodes.len() as u64);
     let (mut cell, mut length) = (0u32, 0u32);
     for e in &r.episodes {
         let same_cell = e.cell == cell;
-        put_varint(&mut b, u64::from(e.cell.wrapping_sub(cell)));
+        put_varint(b, u64::from(e.cell.wrapping_sub(cell)));
         put_varint(
-            &mut b,
+            b,
             u64::from(if same_cell {
                 e.length_s.wrapping_sub(length)
             } else {
                 e.length_s
             }),
         );
-        put_varint(&mut b, u64::from(e.closed));
-        put_varint(&mut b, u64::from(e.censored));
+        put_varint(b, u64::from(e.closed));
+        put_varint(b, u64::from(e.censored));
         (cell, length) = (e.cell, e.length_s);
     }
-    b
 }
 
 /// Encodes a run made by the build and experiment of `fingerprint`.
 pub fn encode(r: &RunResult, fingerprint: &ModelFingerprint) -> Vec<u8> {
-    let body = encode_body(r);
-    // Compressing a Vec into a Vec cannot fail but on allocation; the plain body is kept then.
-    let packed = zstd::bulk::compress(&body, ZSTD_LEVEL).unwrap_or_default();
-    let mut b = Vec::with_capacity(packed.len() + 64);
-    b.extend_from_slice(MAGIC);
-    b.extend_from_slice(&(fingerprint.crate_version.len() as u32).to_le_bytes());
-    b.extend_from_slice(fingerprint.crate_version.as_bytes());
-    b.extend_from_slice(&fingerprint.source_hash.to_le_bytes());
-    b.extend_from_slice(&fingerprint.experiment_hash.to_le_bytes());
-    b.extend_from_slice(&(body.len() as u64).to_le_bytes());
-    b.extend_from_slice(&packed);
-    let h = checksum(&b);
-    b.extend_from_slice(&h.to_le_bytes());
-    b
+    let mut file = Vec::new();
+    encode_into(r, fingerprint, &mut file);
+    file
+}
+
+/// [`encode`] into `file` (emptied first), with a kept body buffer and compression context:
+/// the sweep's path, which writes the same bytes without faulting in fresh pages every run.
+pub fn encode_into(r: &RunResult, fingerprint: &ModelFingerprint, file: &mut Vec<u8>) {
+    let mut body = spare::RUN_FILE_BODIES.take(0, true);
+    encode_body(r, &mut body);
+    file.clear();
+    file.extend_from_slice(MAGIC);
+    file.extend_from_slice(&(fingerprint.crate_version.len() as u32).to_le_bytes());
+    file.extend_from_slice(fingerprint.crate_version.as_bytes());
+    file.extend_from_slice(&fingerprint.source_hash.to_le_bytes());
+    file.extend_from_slice(&fingerprint.experiment_hash.to_le_bytes());
+    file.extend_from_slice(&(body.len() as u64).to_le_bytes());
+    let at = file.len();
+    // Room for the worst case, so that compressing into it fails only when zstd cannot
+    // allocate; the bytes are those of `zstd::bulk::compress` at the same level.
+    file.reserve(zstd::zstd_safe::compress_bound(body.len()) + 8);
+    let kept = spare::COMPRESSORS.lock().ok().and_then(|mut c| c.pop());
+    let mut compressor = kept.or_else(|| zstd::bulk::Compressor::new(ZSTD_LEVEL).ok());
+    let packed = compressor.as_mut().and_then(|c| {
+        let mut tail = std::io::Cursor::new(&mut *file);
+        tail.set_position(at as u64);
+        c.compress_to_buffer(&body, &mut tail).ok()
+    });
+    if packed.is_none() {
+        // As before the kept contexts: a fresh compression, or (failing that too) no body,
+        // which the reader refuses.
+        file.truncate(at);
+        file.extend_from_slice(&zstd::bulk::compress(&body, ZSTD_LEVEL).unwrap_or_default());
+    }
+    if let (Some(c), Ok(mut kept)) = (compressor, spare::COMPRESSORS.lock()) {
+        if kept.len() < spare::KEEP {
+            kept.push(c);
+        }
+    }
+    spare::RUN_FILE_BODIES.give(body);
+    let h = checksum(file);
+    file.extend_from_slice(&h.to_le_bytes());
 }
 
 /// A run file that cannot be read back.
@@ -202,16 +243,16 @@ struct BodyReader<'a> {
 }
 
 impl<'a> BodyReader<'a> {
-    fn new(packed: &'a [u8], body_len: u64) -> Result<Self, DecodeError> {
-        let zstd = zstd::stream::read::Decoder::with_buffer(packed)
-            .map_err(|_| DecodeError("body does not decompress"))?;
-        Ok(BodyReader {
+    /// Reads `packed` with `context` (any state: its session is reset).
+    fn new(packed: &'a [u8], body_len: u64, context: &'a mut DCtx<'static>) -> Self {
+        let zstd = zstd::stream::read::Decoder::with_context(packed, context);
+        BodyReader {
             zstd,
             buf: vec![0; 1 << 16].into_boxed_slice(),
             pos: 0,
             end: 0,
             remaining: body_len,
-        })
+        }
     }
 
     fn byte(&mut self) -> Result<u8, DecodeError> {
@@ -354,6 +395,67 @@ impl<'c> SharedChanges<'c> {
     }
 }
 
+/// Adds a run's changes into the merge's sums ([`QuorumSink::AddChanges`]).
+struct AddingChanges<'s> {
+    sums: &'s mut [u32],
+    /// The row's first count.
+    start: usize,
+}
+
+impl CodingVisitor for AddingChanges<'_> {
+    fn row(&mut self, start: usize, _len: usize) -> Result<(), &'static str> {
+        self.start = start;
+        Ok(())
+    }
+    #[inline]
+    fn change(&mut self, at: usize, _count: u16, change: i64) {
+        // In range: the sums have the run's length (checked before the first row).
+        if let Some(s) = self.sums.get_mut(self.start + at) {
+            *s = s.wrapping_add(change as u32);
+        }
+    }
+}
+
+/// Adds a run's changes into sums shared with other threads ([`QuorumSink::AddShared`]),
+/// holding one band's lock at a time.
+struct AddingShared<'s, 'c> {
+    shared: &'s SharedChanges<'c>,
+    band: Option<MutexGuard<'s, &'c mut [u32]>>,
+    /// The row's first count within its band.
+    from: usize,
+}
+
+impl CodingVisitor for AddingShared<'_, '_> {
+    fn row(&mut self, start: usize, len: usize) -> Result<(), &'static str> {
+        let misfit = "quorum counts do not match the scenario";
+        if start.is_multiple_of(self.shared.band_len) {
+            // The last band released before the next is waited for.
+            drop(self.band.take());
+            self.band = self.shared.lock(start);
+        }
+        self.from = start % self.shared.band_len;
+        match self
+            .band
+            .as_deref()
+            .and_then(|b| b.get(self.from..self.from + len))
+        {
+            Some(_) => Ok(()),
+            None => Err(misfit),
+        }
+    }
+    #[inline]
+    fn change(&mut self, at: usize, _count: u16, change: i64) {
+        // In range: `row` checked the row's sums are in the band.
+        if let Some(s) = self
+            .band
+            .as_deref_mut()
+            .and_then(|b| b.get_mut(self.from + at))
+        {
+            *s = s.wrapping_add(change as u32);
+        }
+    }
+}
+
 fn decode_body(
     mut r: BodyReader<'_>,
     mut sink: QuorumSink<'_, '_>,
@@ -383,69 +485,37 @@ fn decode_body(
     }
     let len = len as usize;
     let row = (duration_s as usize).max(1);
-    let mut q = Vec::new();
     let misfit = DecodeError("quorum counts do not match the scenario");
-    match &sink {
-        QuorumSink::Keep => q.reserve_exact(len),
-        QuorumSink::AddChanges(sums) if sums.len() != len => return Err(misfit),
-        QuorumSink::AddShared(shared) if shared.len != len || shared.row != row => {
-            return Err(misfit)
-        }
-        QuorumSink::AddChanges(_) | QuorumSink::AddShared(_) => {}
-    }
-    // The band of shared sums this run adds into, taken as its first row is reached.
-    let mut band = None;
-    for start in (0..len).step_by(row) {
-        let row_len = row.min(len - start);
-        // `None`: the counts are kept; else the sums of this row's seconds.
-        let mut row_sums: Option<&mut [u32]> = match &mut sink {
-            QuorumSink::Keep => None,
-            QuorumSink::AddChanges(sums) => Some(
-                sums.get_mut(start..start + row_len)
-                    .ok_or(DecodeError("quorum counts do not match the scenario"))?,
-            ),
+    // What the returned run keeps: the counts as read, or none when they were added.
+    let mut keep = Recoder::default();
+    let kept_len = if matches!(sink, QuorumSink::Keep) {
+        len
+    } else {
+        0
+    };
+    let read = {
+        let mut varint = || r.varint().map_err(|e| e.0);
+        match &mut sink {
+            QuorumSink::Keep => read_coding(&mut varint, len, row, &mut keep),
+            QuorumSink::AddChanges(sums) if sums.len() != len => return Err(misfit),
+            QuorumSink::AddChanges(sums) => {
+                let mut adding = AddingChanges { sums, start: 0 };
+                read_coding(&mut varint, len, row, &mut adding)
+            }
+            QuorumSink::AddShared(shared) if shared.len != len || shared.row != row => {
+                return Err(misfit)
+            }
             QuorumSink::AddShared(shared) => {
-                if start % shared.band_len == 0 {
-                    // The last band released before the next is waited for.
-                    drop(band.take());
-                    band = shared.lock(start);
-                }
-                let from = start % shared.band_len;
-                Some(
-                    band.as_deref_mut()
-                        .and_then(|b| b.get_mut(from..from + row_len))
-                        .ok_or(DecodeError("quorum counts do not match the scenario"))?,
-                )
+                let mut adding = AddingShared {
+                    shared,
+                    band: None,
+                    from: 0,
+                };
+                read_coding(&mut varint, len, row, &mut adding)
             }
-        };
-        let (mut at, mut count) = (0usize, 0u16);
-        while at < row_len {
-            let repeats = r.varint()?;
-            let end = usize::try_from(repeats)
-                .ok()
-                .and_then(|k| at.checked_add(k))
-                .filter(|&e| e <= row_len)
-                .ok_or(DecodeError("quorum counts run past their row"))?;
-            if row_sums.is_none() {
-                q.resize(start + end, count);
-            }
-            at = end;
-            if at == row_len {
-                break;
-            }
-            let change = unzigzag(r.varint()?);
-            count = i64::from(count)
-                .checked_add(change)
-                .and_then(|c| u16::try_from(c).ok())
-                .ok_or(DecodeError("quorum count out of range"))?;
-            match row_sums.as_deref_mut() {
-                None => q.push(count),
-                Some(sums) => sums[at] = sums[at].wrapping_add(change as u32),
-            }
-            at += 1;
         }
-    }
-    drop(band);
+    };
+    read.map_err(DecodeError)?;
     let len = r.len()?;
     let latency_s = (0..len)
         .map(|_| r.varint32())
@@ -458,7 +528,8 @@ fn decode_body(
         diversity_sum.push(prev);
     }
     let len = r.len()?;
-    let mut episodes = Vec::with_capacity(len);
+    let mut episodes = spare::EPISODE_LISTS.take(0, true);
+    episodes.reserve(len);
     let (mut cell, mut length) = (0u32, 0u32);
     for _ in 0..len {
         let cell_step = r.varint32()?;
@@ -486,11 +557,29 @@ fn decode_body(
         n_g,
         n_tau,
         duration_s,
-        quorum_changes: QuorumChanges::from_counts(&q, row),
+        quorum_changes: QuorumChanges::from_coded(kept_len, row, keep.coded),
         latency_s,
         diversity_sum,
         episodes,
     })
+}
+
+/// [`decode_body`] of the compressed body `packed`, with a kept decompression context (a fresh
+/// one maps and faults in its window for every file).
+fn decode_packed(
+    packed: &[u8],
+    body_len: u64,
+    sink: QuorumSink<'_, '_>,
+) -> Result<RunResult, DecodeError> {
+    let kept = spare::DECOMPRESSORS.lock().ok().and_then(|mut d| d.pop());
+    let mut context = kept.unwrap_or_else(DCtx::create);
+    let run = decode_body(BodyReader::new(packed, body_len, &mut context), sink);
+    if let Ok(mut kept) = spare::DECOMPRESSORS.lock() {
+        if kept.len() < spare::KEEP {
+            kept.push(context);
+        }
+    }
+    run
 }
 
 /// Checks a file's version and checksum and reads its fingerprint; returns the compressed
@@ -528,7 +617,7 @@ pub fn fingerprint(bytes: &[u8]) -> Result<ModelFingerprint, DecodeError> {
 /// Decodes a run and the fingerprint of what made it; never panics on any bytes.
 pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError> {
     let (fingerprint, packed, body_len) = open(bytes)?;
-    let run = decode_body(BodyReader::new(packed, body_len)?, QuorumSink::Keep)?;
+    let run = decode_packed(packed, body_len, QuorumSink::Keep)?;
     Ok((fingerprint, run))
 }
 
@@ -545,10 +634,7 @@ pub fn decode_adding_changes(
     changes: &mut [u32],
 ) -> Result<(ModelFingerprint, RunResult), DecodeError> {
     let (fingerprint, packed, body_len) = open(bytes)?;
-    let run = decode_body(
-        BodyReader::new(packed, body_len)?,
-        QuorumSink::AddChanges(changes),
-    )?;
+    let run = decode_packed(packed, body_len, QuorumSink::AddChanges(changes))?;
     Ok((fingerprint, run))
 }
 
@@ -560,10 +646,7 @@ pub fn decode_adding_changes_shared(
     changes: &SharedChanges<'_>,
 ) -> Result<(ModelFingerprint, RunResult), DecodeError> {
     let (fingerprint, packed, body_len) = open(bytes)?;
-    let run = decode_body(
-        BodyReader::new(packed, body_len)?,
-        QuorumSink::AddShared(changes),
-    )?;
+    let run = decode_packed(packed, body_len, QuorumSink::AddShared(changes))?;
     Ok((fingerprint, run))
 }
 
@@ -618,6 +701,12 @@ pub fn write_once(path: &Path, bytes: &[u8]) -> std::io::Result<bool> {
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(false),
         Err(e) => Err(e),
     }
+}
+
+/// Reads the file at `path` into `bytes` (emptied first), in the allocation it has.
+pub fn read_into(path: &Path, bytes: &mut Vec<u8>) -> std::io::Result<()> {
+    bytes.clear();
+    std::io::Read::read_to_end(&mut fs::File::open(path)?, bytes).map(|_| ())
 }
 
 /// Reads a run file and the fingerprint of what made it.
@@ -813,6 +902,83 @@ mod tests {
         r.quorum_changes = coded(&[0, 5, 0, 7], 1);
         r.diversity_sum = vec![0; 2];
         assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
+    }
+
+    /// The kept body buffer and compression context write the bytes that a fresh body and
+    /// `zstd::bulk::compress` did before them, run after run: large, small, large again, one
+    /// context and buffer passed from run to run and each file in a used buffer.
+    #[test]
+    fn kept_contexts_write_the_bytes_of_fresh_ones() {
+        let fresh = |r: &RunResult| -> Vec<u8> {
+            let body = encode_body_of(r);
+            let packed = zstd::bulk::compress(&body, ZSTD_LEVEL).unwrap();
+            let mut b = MAGIC.to_vec();
+            let f = fp();
+            b.extend_from_slice(&(f.crate_version.len() as u32).to_le_bytes());
+            b.extend_from_slice(f.crate_version.as_bytes());
+            b.extend_from_slice(&f.source_hash.to_le_bytes());
+            b.extend_from_slice(&f.experiment_hash.to_le_bytes());
+            b.extend_from_slice(&(body.len() as u64).to_le_bytes());
+            b.extend_from_slice(&packed);
+            let h = checksum(&b);
+            b.extend_from_slice(&h.to_le_bytes());
+            b
+        };
+        let mut next = crate::test_draws::xorshift64(0xc0ffee);
+        let mut large = sample(100);
+        (large.n_configs, large.n_g, large.n_tau, large.duration_s) = (3, 5, 7, 900);
+        let counts: Vec<u16> = (0..3 * 5 * 7 * 900)
+            .map(|_| (next() % 101) as u16)
+            .collect();
+        large.quorum_changes = coded(&counts, 900);
+        large.latency_s = vec![900; 3 * 5 * 7];
+        large.diversity_sum = (0..3 * 900).map(|_| next() % 5000).collect();
+        let mut file = vec![0xaa; 100];
+        for r in [&large, &sample(25), &large, &sample(7)] {
+            encode_into(r, &fp(), &mut file);
+            assert_eq!(file, fresh(r));
+            assert_eq!(decode(&file).unwrap().1, *r);
+        }
+        // A context left mid-frame by a body that ends early (a header claiming one byte more,
+        // checksummed) reads the next file as a fresh one would.
+        encode_into(&large, &fp(), &mut file);
+        let mut short = file[..file.len() - 8].to_vec();
+        let at = short.len()
+            - zstd::bulk::compress(&encode_body_of(&large), ZSTD_LEVEL)
+                .unwrap()
+                .len()
+            - 8;
+        let claimed = u64::from_le_bytes(short[at..at + 8].try_into().unwrap()) + 1;
+        short[at..at + 8].copy_from_slice(&claimed.to_le_bytes());
+        let h = checksum(&short);
+        short.extend_from_slice(&h.to_le_bytes());
+        for _ in 0..3 {
+            assert!(decode(&short).is_err());
+            assert_eq!(decode(&file).unwrap().1, large);
+        }
+    }
+
+    fn encode_body_of(r: &RunResult) -> Vec<u8> {
+        let mut body = Vec::new();
+        encode_body(r, &mut body);
+        body
+    }
+
+    /// Counts coded in rows other than the run's seconds (a run put together by hand) are
+    /// written in rows of its seconds, and read back as the same counts.
+    #[test]
+    fn counts_in_other_rows_are_coded_again() {
+        let mut r = sample(25);
+        let counts = r.quorum_changes.counts();
+        for row_len in [1, 2, 4, 12, 20] {
+            r.quorum_changes = coded(&counts, row_len);
+            let back = decode(&encode(&r, &fp())).unwrap().1;
+            assert_eq!(
+                back.quorum_changes,
+                coded(&counts, r.duration_s),
+                "{row_len}"
+            );
+        }
     }
 
     #[test]

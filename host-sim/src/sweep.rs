@@ -286,15 +286,18 @@ pub fn sweep(exp: &Experiment, opts: &SweepOptions) -> Result<SweepReport> {
                 .with_context(|| format!("writing traces into {}", dir.display()))?;
         }
         let path = run_path(out, &sc.shape.scenario, run);
-        runfile::write_atomic(&path, &runfile::encode(&result, &fingerprint))
-            .with_context(|| format!("writing {}", path.display()))?;
+        let mut file = crate::spare::RUN_FILES.take(0, true);
+        runfile::encode_into(&result, &fingerprint, &mut file);
+        let written = runfile::write_atomic(&path, &file);
+        crate::spare::RUN_FILES.give(file);
+        written.with_context(|| format!("writing {}", path.display()))?;
         metrics::recycle(result);
         bar.inc(1);
         Ok(Some(stats))
     });
     bar.finish_and_clear();
     // The merge needs the memory the runs' buffers took.
-    metrics::release_spare_buffers();
+    crate::spare::release_all();
     report.simulate_s = t0.elapsed().as_secs_f64();
     for r in results {
         if let Some(s) = r? {

@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use super::quorum_changes::{ChangeCoder, QuorumChanges};
 use super::resilience::{self, ResiliencePair};
-use super::{spare, MetricsError, ScenarioShape};
+use super::{MetricsError, ScenarioShape};
+use crate::spare;
 
 /// Histogram bins per (config, G): max_percent 0..=100 and one for "fewer than B_m messages".
 const BINS: usize = 102;
@@ -815,16 +816,6 @@ impl Aggregate {
 pub fn recycle(run: RunResult) {
     spare::RUN_CHANGES.give(run.quorum_changes.into_coded());
     spare::EPISODE_LISTS.give(run.episodes);
-}
-
-/// Frees every buffer kept for later runs ([`recycle`]); the sweep calls it before the merge.
-pub fn release_spare_buffers() {
-    spare::RUN_CHANGES.clear();
-    spare::BLOCK_CHANGES.clear();
-    spare::BLOCK_ENDS.clear();
-    spare::EPISODE_LISTS.clear();
-    spare::BLOCKS.clear();
-    spare::EPISODE_HISTS.clear();
 }
 
 #[cfg(test)]

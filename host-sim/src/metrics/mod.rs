@@ -41,15 +41,12 @@ pub mod manifest;
 pub mod paper;
 pub mod quorum_changes;
 pub mod resilience;
-mod spare;
 pub mod stats;
 pub mod summary;
 pub mod tables;
 mod transpose;
 
-pub use accumulate::{
-    recycle, release_spare_buffers, Aggregate, EpisodeBin, RunAccumulator, RunResult,
-};
+pub use accumulate::{recycle, Aggregate, EpisodeBin, RunAccumulator, RunResult};
 pub use quorum_changes::QuorumChanges;
 pub use tables::Tables;
 

@@ -9,8 +9,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::spare;
 use super::transpose::transpose_rows;
+use crate::spare;
 use crate::varint::{put_varint, unzigzag, zigzag};
 
 /// Every (configuration, G, tau) row of a run's per-second counts, coded as their changes (see
@@ -65,6 +65,15 @@ impl QuorumChanges {
         }
     }
 
+    /// A coding read by [`read_coding`] with a [`Recoder`], hence complete (the invariant).
+    pub(crate) fn from_coded(len: usize, row_len: usize, coded: Vec<u8>) -> Self {
+        QuorumChanges {
+            len: len as u64,
+            row_len: row_len.max(1) as u32,
+            coded,
+        }
+    }
+
     /// How many counts (rows x seconds).
     pub fn len(&self) -> usize {
         self.len as usize
@@ -114,54 +123,127 @@ impl QuorumChanges {
     }
 }
 
+/// What [`read_coding`] finds in a coding, in order; seconds count from their row's start.
+pub(crate) trait CodingVisitor {
+    /// A row of `len` seconds begins, at count `start` of the whole (row-major) counts; an
+    /// error stops the reading.
+    fn row(&mut self, _start: usize, _len: usize) -> Result<(), &'static str> {
+        Ok(())
+    }
+    /// Seconds `at..end` (never empty) repeat `count`, the count in force.
+    fn repeats(&mut self, _at: usize, _end: usize, _count: u16) {}
+    /// At second `at` the count becomes `count`, `change` from the second before's.
+    fn change(&mut self, at: usize, count: u16, change: i64);
+    /// The row's `len` seconds are all read.
+    fn row_end(&mut self, _len: usize) {}
+}
+
+/// Reads `len` counts coded in rows of `row_len` (see the module) from the varints `varint`
+/// yields, telling `visitor` what it finds; an error if they are not such a coding. Bytes
+/// after the coding are the caller's to check. The one reader of the coding: a run's own
+/// ([`QuorumChanges`]) and a run file's body, streamed ([`crate::runfile`]).
+#[inline]
+pub(crate) fn read_coding(
+    mut varint: impl FnMut() -> Result<u64, &'static str>,
+    len: usize,
+    row_len: usize,
+    visitor: &mut impl CodingVisitor,
+) -> Result<(), &'static str> {
+    for start in (0..len).step_by(row_len.max(1)) {
+        let row = row_len.min(len - start);
+        visitor.row(start, row)?;
+        let (mut at, mut count) = (0usize, 0u16);
+        while at < row {
+            let end = usize::try_from(varint()?)
+                .ok()
+                .and_then(|k| at.checked_add(k))
+                .filter(|&e| e <= row)
+                .ok_or("quorum counts run past their row")?;
+            if end > at {
+                visitor.repeats(at, end, count);
+            }
+            at = end;
+            if at == row {
+                break;
+            }
+            let change = unzigzag(varint()?);
+            count = i64::from(count)
+                .checked_add(change)
+                .and_then(|c| u16::try_from(c).ok())
+                .ok_or("quorum count out of range")?;
+            visitor.change(at, count, change);
+            at += 1;
+        }
+        visitor.row_end(row);
+    }
+    Ok(())
+}
+
+/// Re-codes what [`read_coding`] reads into `coded`: the same bytes for any coding this
+/// module wrote (one varint a value, as short as it goes).
+#[derive(Default)]
+pub(crate) struct Recoder {
+    pub(crate) coded: Vec<u8>,
+    row: RowCoder,
+}
+
+impl CodingVisitor for Recoder {
+    fn row(&mut self, _start: usize, _len: usize) -> Result<(), &'static str> {
+        self.row = RowCoder::default();
+        Ok(())
+    }
+    fn change(&mut self, at: usize, count: u16, _change: i64) {
+        self.row.change(&mut self.coded, at as u32, count);
+    }
+    fn row_end(&mut self, len: usize) {
+        self.row.end(&mut self.coded, len as u32);
+    }
+}
+
+/// The next LEB128 varint of `coded`, which it then starts after.
+#[inline]
+fn next_varint(coded: &mut &[u8]) -> Result<u64, &'static str> {
+    let mut v = 0u64;
+    for shift in (0..64).step_by(7) {
+        let (&byte, rest) = coded.split_first().ok_or("quorum changes truncated")?;
+        *coded = rest;
+        v |= u64::from(byte & 0x7f) << shift;
+        if byte & 0x80 == 0 {
+            return Ok(v);
+        }
+    }
+    Err("varint longer than 64 bits")
+}
+
 /// Reads `len` counts coded in rows of `row_len`, calling `each(at, end, count)` for every
 /// stretch `at..end` of equal counts; an error if the bytes are not exactly such a coding.
 fn runs_of(
-    mut coded: &[u8],
+    coded: &[u8],
     len: usize,
     row_len: usize,
-    mut each: impl FnMut(usize, usize, u16),
+    each: impl FnMut(usize, usize, u16),
 ) -> Result<(), &'static str> {
-    let mut varint = || -> Result<u64, &'static str> {
-        let mut v = 0u64;
-        for shift in (0..64).step_by(7) {
-            let (&byte, rest) = coded.split_first().ok_or("quorum changes truncated")?;
-            coded = rest;
-            v |= u64::from(byte & 0x7f) << shift;
-            if byte & 0x80 == 0 {
-                return Ok(v);
-            }
+    /// `each` over whole-count positions.
+    struct Runs<F> {
+        start: usize,
+        each: F,
+    }
+    impl<F: FnMut(usize, usize, u16)> CodingVisitor for Runs<F> {
+        fn row(&mut self, start: usize, _len: usize) -> Result<(), &'static str> {
+            self.start = start;
+            Ok(())
         }
-        Err("varint longer than 64 bits")
-    };
-    for start in (0..len).step_by(row_len.max(1)) {
-        let row_end = start + row_len.min(len - start);
-        let (mut at, mut count) = (start, 0u16);
-        loop {
-            let repeats = usize::try_from(varint()?).map_err(|_| "repeats past the row")?;
-            let end = at
-                .checked_add(repeats)
-                .filter(|&e| e <= row_end)
-                .ok_or("repeats past the row")?;
-            if end > at {
-                each(at, end, count);
-            }
-            at = end;
-            if at == row_end {
-                break;
-            }
-            count = i64::from(count)
-                .checked_add(unzigzag(varint()?))
-                .and_then(|c| u16::try_from(c).ok())
-                .ok_or("quorum count out of range")?;
-            each(at, at + 1, count);
-            at += 1;
-            if at == row_end {
-                break;
-            }
+        fn repeats(&mut self, at: usize, end: usize, count: u16) {
+            (self.each)(self.start + at, self.start + end, count);
+        }
+        fn change(&mut self, at: usize, count: u16, _change: i64) {
+            (self.each)(self.start + at, self.start + at + 1, count);
         }
     }
-    if coded.is_empty() {
+    let mut rest = coded;
+    let mut runs = Runs { start: 0, each };
+    read_coding(|| next_varint(&mut rest), len, row_len, &mut runs)?;
+    if rest.is_empty() {
         Ok(())
     } else {
         Err("bytes after the quorum changes")
@@ -261,7 +343,7 @@ impl ChangeCoder {
             transpose_rows(block, *rows, group.clone(), tile);
             for (row, coder) in tile.chunks_exact(seconds).zip(&mut row_coders[group]) {
                 let before = coder.count;
-                for_each_change(before, &row[..seconds], |k, c| {
+                for_each_change(before, row, |k, c| {
                     coder.change(coded, (*base + k) as u32, c);
                 });
                 ends.push(coded.len());
