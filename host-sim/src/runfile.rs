@@ -1,14 +1,14 @@
 //! One finished run on disk: a compact binary file, written atomically.
 //!
-//! Layout (little-endian): magic `QSRUN\0\0\x05`; the [`ModelFingerprint`] (crate version as a
+//! Layout (little-endian): magic `QSRUN\0\0\x06`; the [`ModelFingerprint`] (crate version as a
 //! u32 length and UTF-8, the model source hash and the experiment hash as u64); the body's
 //! length as u64; the body compressed with zstd; a CRC-32 (IEEE) of everything before it, as a
 //! u64.
 //! The body holds the scalar fields of [`RunResult`], then each array as a varint length and
 //! its elements as LEB128 varints: the quorum counts as the run coded them
 //! ([`crate::metrics::quorum_changes`]: row by row, one (config, G, tau) over time starting
-//! from 0, the number of seconds that repeat the previous count, then the zigzag difference of
-//! the next one that does not, and so on to the row's end); `diversity_sum` as
+//! from 0, each change as the seconds that repeat the previous count and the zigzag difference
+//! of the next, one byte for both when they are small); `diversity_sum` as
 //! zigzag differences; each episode bin as (cell difference, length or its difference within a
 //! cell, closed, censored). Only 12-27 % of the paper grid's per-second counts differ from the
 //! previous second's, so a body is a few MB and reading it costs per change, not per second:
@@ -25,15 +25,16 @@ use std::io::Write;
 use std::path::Path;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
-use crate::metrics::quorum_changes::{read_coding, CodingVisitor, Recoder};
+use crate::metrics::quorum_changes::{read_coding, CodedBytes, CodingVisitor, Recoder};
 use crate::metrics::{EpisodeBin, QuorumChanges, RunResult};
 use crate::spare;
-use crate::varint::{put_varint, unzigzag, zigzag};
+use crate::varint::{put_varint, read_varint, unzigzag, zigzag};
 use zstd::zstd_safe::DCtx;
 
-/// Version 5: the fingerprint, the body change-, varint-coded and zstd-compressed, and a CRC-32
-/// (version 4 had an FNV-1a-64 checksum).
-const MAGIC: &[u8; 8] = b"QSRUN\0\0\x05";
+/// Version 6: the fingerprint, the body change-coded (short changes packed a byte each, see
+/// [`crate::metrics::quorum_changes`]) and zstd-compressed, and a CRC-32 (version 5 coded every
+/// change as two varints; version 4 had an FNV-1a-64 checksum).
+const MAGIC: &[u8; 8] = b"QSRUN\0\0\x06";
 /// zstd level: on the paper grid's bodies (two runs of each scenario) level 1 packed 2 % tighter
 /// than level 3 and compressed 1.6 times as fast (decompressing 1.2 times slower).
 const ZSTD_LEVEL: i32 = 1;
@@ -311,15 +312,7 @@ impl<'a> BodyReader<'a> {
             }
             return Err(DecodeError("varint longer than 64 bits"));
         }
-        let mut v = 0u64;
-        for shift in (0..64).step_by(7) {
-            let byte = self.byte()?;
-            v |= u64::from(byte & 0x7f) << shift;
-            if byte & 0x80 == 0 {
-                return Ok(v);
-            }
-        }
-        Err(DecodeError("varint longer than 64 bits"))
+        read_varint(|| self.byte(), DecodeError("varint longer than 64 bits"))
     }
 
     #[inline(always)]
@@ -345,6 +338,18 @@ impl<'a> BodyReader<'a> {
             return Err(DecodeError("trailing bytes"));
         }
         Ok(())
+    }
+}
+
+impl CodedBytes for BodyReader<'_> {
+    #[inline(always)]
+    fn byte(&mut self) -> Result<u8, &'static str> {
+        BodyReader::byte(self).map_err(|e| e.0)
+    }
+
+    #[inline(always)]
+    fn varint(&mut self) -> Result<u64, &'static str> {
+        BodyReader::varint(self).map_err(|e| e.0)
     }
 }
 
@@ -494,13 +499,13 @@ fn decode_body(
         0
     };
     let read = {
-        let mut varint = || r.varint().map_err(|e| e.0);
+        let bytes = &mut r;
         match &mut sink {
-            QuorumSink::Keep => read_coding(&mut varint, len, row, &mut keep),
+            QuorumSink::Keep => read_coding(bytes, len, row, &mut keep),
             QuorumSink::AddChanges(sums) if sums.len() != len => return Err(misfit),
             QuorumSink::AddChanges(sums) => {
                 let mut adding = AddingChanges { sums, start: 0 };
-                read_coding(&mut varint, len, row, &mut adding)
+                read_coding(bytes, len, row, &mut adding)
             }
             QuorumSink::AddShared(shared) if shared.len != len || shared.row != row => {
                 return Err(misfit)
@@ -511,7 +516,7 @@ fn decode_body(
                     band: None,
                     from: 0,
                 };
-                read_coding(&mut varint, len, row, &mut adding)
+                read_coding(bytes, len, row, &mut adding)
             }
         }
     };

@@ -1,17 +1,24 @@
 //! A run's per-second quorum counts as their changes, coded while the run goes, so that no run
-//! holds its counts whole (12.5 M for the paper's grid, 25 MB as u16, against 4-9 MB coded).
+//! holds its counts whole (12.5 M for the paper's grid, 25 MB as u16, against 2-4 MB coded).
 //!
 //! The coding, which a run file's body holds as it is: the counts row after row (one
 //! (configuration, G, tau) over the run's seconds, from a count of 0 before the first), each row
-//! as the number of seconds that repeat the count in force, then the zigzag difference of the
-//! next count that does not, and so on to the row's end; a row ending in repeats ends with their
-//! number. All LEB128 varints. The same counts always give the same bytes.
+//! as its changes in order. A change is the number `r` of seconds before it that repeat the
+//! count in force, and the zigzag difference `z` of its count from that one:
+//! - one byte `0rrr zzzz` when `r <= 7` and `z <= 15` (95 % of the paper grid's changes),
+//! - else the byte `0x80` and `r`, `z` as LEB128 varints.
+//!
+//! A row ending in repeats ends with `0x80` and their number. The other bytes (0x81-0xff)
+//! never start a change. The same counts always give the same bytes. Packing the short
+//! changes nearly halves the coded bytes against two varints a change (3.7 MB instead of
+//! 6.7 MB for an hd100 run), and zstd, whose time goes with its input as these bytes hardly
+//! repeat, writes a run file in half the time and 5-13 % smaller.
 
 use serde::{Deserialize, Serialize};
 
 use super::transpose::transpose_rows;
 use crate::spare;
-use crate::varint::{put_varint, unzigzag, zigzag};
+use crate::varint::{put_varint, read_varint, unzigzag, zigzag};
 
 /// Every (configuration, G, tau) row of a run's per-second counts, coded as their changes (see
 /// the module). Invariant: `coded` is a complete coding of `len` counts in rows of `row_len`
@@ -123,6 +130,31 @@ impl QuorumChanges {
     }
 }
 
+/// Starts a change, or a row's last repeats, coded as varints (see the module).
+pub(crate) const ESCAPE: u8 = 0x80;
+
+/// Where [`read_coding`] reads a coding's bytes from.
+pub(crate) trait CodedBytes {
+    /// The next byte.
+    fn byte(&mut self) -> Result<u8, &'static str>;
+    /// The next LEB128 varint.
+    fn varint(&mut self) -> Result<u64, &'static str>;
+}
+
+impl CodedBytes for &[u8] {
+    #[inline]
+    fn byte(&mut self) -> Result<u8, &'static str> {
+        let (&byte, rest) = self.split_first().ok_or("quorum changes truncated")?;
+        *self = rest;
+        Ok(byte)
+    }
+
+    #[inline]
+    fn varint(&mut self) -> Result<u64, &'static str> {
+        read_varint(|| self.byte(), "varint longer than 64 bits")
+    }
+}
+
 /// What [`read_coding`] finds in a coding, in order; seconds count from their row's start.
 pub(crate) trait CodingVisitor {
     /// A row of `len` seconds begins, at count `start` of the whole (row-major) counts; an
@@ -138,13 +170,13 @@ pub(crate) trait CodingVisitor {
     fn row_end(&mut self, _len: usize) {}
 }
 
-/// Reads `len` counts coded in rows of `row_len` (see the module) from the varints `varint`
-/// yields, telling `visitor` what it finds; an error if they are not such a coding. Bytes
-/// after the coding are the caller's to check. The one reader of the coding: a run's own
-/// ([`QuorumChanges`]) and a run file's body, streamed ([`crate::runfile`]).
+/// Reads `len` counts coded in rows of `row_len` (see the module) from `bytes`, telling
+/// `visitor` what it finds; an error if they are not such a coding. Bytes after the coding are
+/// the caller's to check. The one reader of the coding: a run's own ([`QuorumChanges`]) and a
+/// run file's body, streamed ([`crate::runfile`]).
 #[inline]
 pub(crate) fn read_coding(
-    mut varint: impl FnMut() -> Result<u64, &'static str>,
+    bytes: &mut impl CodedBytes,
     len: usize,
     row_len: usize,
     visitor: &mut impl CodingVisitor,
@@ -154,10 +186,17 @@ pub(crate) fn read_coding(
         visitor.row(start, row)?;
         let (mut at, mut count) = (0usize, 0u16);
         while at < row {
-            let end = usize::try_from(varint()?)
+            // The repeats, and the change's zigzag difference if it came packed with them.
+            let first = bytes.byte()?;
+            let (repeats, packed) = match first {
+                0..ESCAPE => (u64::from(first >> 4), Some(u64::from(first & 0x0f))),
+                ESCAPE => (bytes.varint()?, None),
+                _ => return Err("not a quorum change"),
+            };
+            let end = usize::try_from(repeats)
                 .ok()
                 .and_then(|k| at.checked_add(k))
-                .filter(|&e| e <= row)
+                .filter(|&e| e < row || (e == row && packed.is_none()))
                 .ok_or("quorum counts run past their row")?;
             if end > at {
                 visitor.repeats(at, end, count);
@@ -166,7 +205,10 @@ pub(crate) fn read_coding(
             if at == row {
                 break;
             }
-            let change = unzigzag(varint()?);
+            let change = unzigzag(match packed {
+                Some(z) => z,
+                None => bytes.varint()?,
+            });
             count = i64::from(count)
                 .checked_add(change)
                 .and_then(|c| u16::try_from(c).ok())
@@ -180,7 +222,7 @@ pub(crate) fn read_coding(
 }
 
 /// Re-codes what [`read_coding`] reads into `coded`: the same bytes for any coding this
-/// module wrote (one varint a value, as short as it goes).
+/// module wrote (each change packed when it fits, every varint as short as it goes).
 #[derive(Default)]
 pub(crate) struct Recoder {
     pub(crate) coded: Vec<u8>,
@@ -198,21 +240,6 @@ impl CodingVisitor for Recoder {
     fn row_end(&mut self, len: usize) {
         self.row.end(&mut self.coded, len as u32);
     }
-}
-
-/// The next LEB128 varint of `coded`, which it then starts after.
-#[inline]
-fn next_varint(coded: &mut &[u8]) -> Result<u64, &'static str> {
-    let mut v = 0u64;
-    for shift in (0..64).step_by(7) {
-        let (&byte, rest) = coded.split_first().ok_or("quorum changes truncated")?;
-        *coded = rest;
-        v |= u64::from(byte & 0x7f) << shift;
-        if byte & 0x80 == 0 {
-            return Ok(v);
-        }
-    }
-    Err("varint longer than 64 bits")
 }
 
 /// Reads `len` counts coded in rows of `row_len`, calling `each(at, end, count)` for every
@@ -242,7 +269,7 @@ fn runs_of(
     }
     let mut rest = coded;
     let mut runs = Runs { start: 0, each };
-    read_coding(|| next_varint(&mut rest), len, row_len, &mut runs)?;
+    read_coding(&mut rest, len, row_len, &mut runs)?;
     if rest.is_empty() {
         Ok(())
     } else {
@@ -261,14 +288,22 @@ impl RowCoder {
     /// The row's count becomes `c` at second `s` (0-based, after those already coded).
     #[inline]
     fn change(&mut self, coded: &mut Vec<u8>, s: u32, c: u16) {
-        put_varint(coded, u64::from(s - self.unchanged_from));
-        put_varint(coded, zigzag(i64::from(c) - i64::from(self.count)));
+        let repeats = s - self.unchanged_from;
+        let z = zigzag(i64::from(c) - i64::from(self.count));
+        if repeats <= 7 && z <= 15 {
+            coded.push(((repeats as u8) << 4) | z as u8);
+        } else {
+            coded.push(ESCAPE);
+            put_varint(coded, u64::from(repeats));
+            put_varint(coded, z);
+        }
         (self.count, self.unchanged_from) = (c, s + 1);
     }
 
     /// Ends a row of `row_len` seconds: the repeats since the last change, if any.
     fn end(&self, coded: &mut Vec<u8>, row_len: u32) {
         if row_len > self.unchanged_from {
+            coded.push(ESCAPE);
             put_varint(coded, u64::from(row_len - self.unchanged_from));
         }
     }
@@ -357,10 +392,10 @@ impl ChangeCoder {
         let (rows, duration) = (self.rows, self.duration);
         let blocks = self.ends.len().checked_div(rows).unwrap_or(0);
         let mut out = spare::RUN_CHANGES.take(0, true);
-        // Each row's end: an early stop's change to 0 (at most 5 + 3 bytes) and its repeats
-        // (5); and an eighth more, so that a recycled buffer seldom has to grow for the next
-        // run, which may code a few more changes.
-        let need = self.coded.len() + 13 * rows;
+        // Each row's end: an early stop's change to 0 (at most 1 + 5 + 3 bytes) and its
+        // repeats (1 + 5); and an eighth more, so that a recycled buffer seldom has to grow for
+        // the next run, which may code a few more changes.
+        let need = self.coded.len() + 15 * rows;
         if out.capacity() < need {
             out.reserve_exact(need + need / 8);
         }
@@ -443,8 +478,8 @@ fn changes_eight_at_a_time(row: &[u16], each: &mut impl FnMut(usize, u16)) -> us
 mod tests {
     use super::*;
 
-    /// One row as the run files coded it before [`for_each_change`]: count by count, the
-    /// repeats, then the difference of the next count that differs.
+    /// One row coded count by count, as the module says: the repeats, then the difference of
+    /// the next count that differs, in one byte when both are small.
     fn row_count_by_count(counts: &[u16], b: &mut Vec<u8>) {
         let (mut prev, mut repeats) = (0u16, 0u64);
         for &c in counts {
@@ -452,11 +487,18 @@ mod tests {
                 repeats += 1;
                 continue;
             }
-            put_varint(b, repeats);
-            put_varint(b, zigzag(i64::from(c) - i64::from(prev)));
+            let z = zigzag(i64::from(c) - i64::from(prev));
+            if repeats < 8 && z < 16 {
+                b.push((repeats * 16 + z) as u8);
+            } else {
+                b.push(0x80);
+                put_varint(b, repeats);
+                put_varint(b, z);
+            }
             (prev, repeats) = (c, 0);
         }
         if repeats > 0 {
+            b.push(0x80);
             put_varint(b, repeats);
         }
     }
@@ -554,8 +596,8 @@ mod tests {
     }
 
     /// A coding that is not exactly `len` counts in rows of `row_len` is refused when it is
-    /// deserialised: truncated, running past its row, a count out of range, bytes left over,
-    /// rows of no second.
+    /// deserialised: truncated, running past its row (packed or not), a count out of range,
+    /// bytes left over, a byte that starts no change, rows of no second.
     #[test]
     fn bad_codings_do_not_deserialise() {
         let good = QuorumChanges::from_counts(&[0, 3, 3, 9, 9, 9, 1, 0], 4);
@@ -573,10 +615,23 @@ mod tests {
         assert!(with(7, 4, good.coded()).is_err());
         assert!(with(8, 0, good.coded()).is_err());
         // Six repeats in a row of four; a fall below 0; one byte too many; an endless varint.
-        assert!(with(4, 4, &[6]).is_err());
-        assert!(with(4, 4, &[0, 1, 3]).is_err());
-        assert!(with(4, 4, &[4, 0]).is_err());
-        assert!(with(4, 4, &[0xff; 12]).is_err());
-        assert!(with(4, 4, &[4]).is_ok());
+        assert!(with(4, 4, &[0x80, 6]).is_err());
+        assert!(with(4, 4, &[0x01, 0x80, 3]).is_err());
+        assert!(with(4, 4, &[0x80, 4, 0]).is_err());
+        assert!(with(
+            4,
+            4,
+            &[0x80, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0xff, 0x01]
+        )
+        .is_err());
+        assert!(with(4, 4, &[0x80, 4]).is_ok());
+        // Packed: three repeats and a rise of 1 end a row of four; four repeats and a change
+        // run past it; an escaped change is read as one.
+        assert!(with(4, 4, &[0x32]).is_ok());
+        assert!(with(4, 4, &[0x42]).is_err());
+        assert!(with(4, 4, &[0x80, 3, 2]).is_ok());
+        // Bytes that start no change.
+        assert!(with(4, 4, &[0x81]).is_err());
+        assert!(with(4, 4, &[0xff, 4]).is_err());
     }
 }
