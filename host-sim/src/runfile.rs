@@ -172,8 +172,9 @@ pub fn encode_into(r: &RunResult, fingerprint: &ModelFingerprint, file: &mut Vec
     // Room for the worst case, so that compressing into it fails only when zstd cannot
     // allocate; the bytes are those of `zstd::bulk::compress` at the same level.
     file.reserve(zstd::zstd_safe::compress_bound(body.len()) + 8);
-    let kept = spare::COMPRESSORS.lock().ok().and_then(|mut c| c.pop());
-    let mut compressor = kept.or_else(|| zstd::bulk::Compressor::new(ZSTD_LEVEL).ok());
+    let mut compressor = spare::COMPRESSORS
+        .pop()
+        .or_else(|| zstd::bulk::Compressor::new(ZSTD_LEVEL).ok());
     let packed = compressor.as_mut().and_then(|c| {
         let mut tail = std::io::Cursor::new(&mut *file);
         tail.set_position(at as u64);
@@ -185,10 +186,8 @@ pub fn encode_into(r: &RunResult, fingerprint: &ModelFingerprint, file: &mut Vec
         file.truncate(at);
         file.extend_from_slice(&zstd::bulk::compress(&body, ZSTD_LEVEL).unwrap_or_default());
     }
-    if let (Some(c), Ok(mut kept)) = (compressor, spare::COMPRESSORS.lock()) {
-        if kept.len() < spare::KEEP {
-            kept.push(c);
-        }
+    if let Some(c) = compressor {
+        spare::COMPRESSORS.keep(c);
     }
     spare::RUN_FILE_BODIES.give(body);
     let h = checksum(file);
@@ -576,14 +575,9 @@ fn decode_packed(
     body_len: u64,
     sink: QuorumSink<'_, '_>,
 ) -> Result<RunResult, DecodeError> {
-    let kept = spare::DECOMPRESSORS.lock().ok().and_then(|mut d| d.pop());
-    let mut context = kept.unwrap_or_else(DCtx::create);
+    let mut context = spare::DECOMPRESSORS.pop().unwrap_or_else(DCtx::create);
     let run = decode_body(BodyReader::new(packed, body_len, &mut context), sink);
-    if let Ok(mut kept) = spare::DECOMPRESSORS.lock() {
-        if kept.len() < spare::KEEP {
-            kept.push(context);
-        }
-    }
+    spare::DECOMPRESSORS.keep(context);
     run
 }
 

@@ -5,37 +5,67 @@
 use std::sync::Mutex;
 
 /// At most this many buffers of a kind are kept (two per worker of a 4-thread sweep).
-pub(crate) const KEEP: usize = 8;
+const KEEP: usize = 8;
+
+/// Values of one kind kept for later, at most [`KEEP`] of them.
+pub(crate) struct Kept<T>(Mutex<Vec<T>>);
+
+impl<T> Kept<T> {
+    pub(crate) const fn new() -> Self {
+        Kept(Mutex::new(Vec::new()))
+    }
+
+    /// A kept value, if any.
+    pub(crate) fn pop(&self) -> Option<T> {
+        self.0.lock().ok().and_then(|mut kept| kept.pop())
+    }
+
+    /// Keeps `v` (if fewer than `KEEP` are kept).
+    pub(crate) fn keep(&self, v: T) {
+        if let Ok(mut kept) = self.0.lock() {
+            if kept.len() < KEEP {
+                kept.push(v);
+            }
+        }
+    }
+
+    /// Frees every kept value.
+    pub(crate) fn clear(&self) {
+        if let Ok(mut kept) = self.0.lock() {
+            kept.clear();
+        }
+    }
+}
 
 /// Spare buffers of one kind.
-pub(crate) struct Spare<T>(Mutex<Vec<Vec<T>>>);
+pub(crate) struct Spare<T>(Kept<Vec<T>>);
 
 /// The accumulator's block of seconds.
-pub(crate) static BLOCKS: Spare<u16> = Spare(Mutex::new(Vec::new()));
+pub(crate) static BLOCKS: Spare<u16> = Spare(Kept::new());
 /// The accumulator's closed-episode histogram.
-pub(crate) static EPISODE_HISTS: Spare<u32> = Spare(Mutex::new(Vec::new()));
+pub(crate) static EPISODE_HISTS: Spare<u32> = Spare(Kept::new());
 /// A finished run's episode bins ([`crate::metrics::RunResult::episodes`]).
-pub(crate) static EPISODE_LISTS: Spare<crate::metrics::EpisodeBin> = Spare(Mutex::new(Vec::new()));
+pub(crate) static EPISODE_LISTS: Spare<crate::metrics::EpisodeBin> = Spare(Kept::new());
 /// The coded changes of each block of seconds, while a run goes.
-pub(crate) static BLOCK_CHANGES: Spare<u8> = Spare(Mutex::new(Vec::new()));
+pub(crate) static BLOCK_CHANGES: Spare<u8> = Spare(Kept::new());
 /// Where each row's part of a block's coded changes ends, while a run goes.
-pub(crate) static BLOCK_ENDS: Spare<usize> = Spare(Mutex::new(Vec::new()));
+pub(crate) static BLOCK_ENDS: Spare<usize> = Spare(Kept::new());
 /// A finished run's coded changes ([`crate::metrics::RunResult::quorum_changes`]).
-pub(crate) static RUN_CHANGES: Spare<u8> = Spare(Mutex::new(Vec::new()));
+pub(crate) static RUN_CHANGES: Spare<u8> = Spare(Kept::new());
 /// A run file's uncompressed body, while it is written ([`crate::runfile`]).
-pub(crate) static RUN_FILE_BODIES: Spare<u8> = Spare(Mutex::new(Vec::new()));
+pub(crate) static RUN_FILE_BODIES: Spare<u8> = Spare(Kept::new());
 /// A run file's bytes, while it is written or read.
-pub(crate) static RUN_FILES: Spare<u8> = Spare(Mutex::new(Vec::new()));
+pub(crate) static RUN_FILES: Spare<u8> = Spare(Kept::new());
 
 /// Run files' compression contexts ([`crate::runfile::encode_into`]): a fresh one maps and
 /// zeroes its tables for every run.
-pub(crate) static COMPRESSORS: Mutex<Vec<zstd::bulk::Compressor<'static>>> = Mutex::new(Vec::new());
+pub(crate) static COMPRESSORS: Kept<zstd::bulk::Compressor<'static>> = Kept::new();
 
 /// Run files' decompression contexts ([`crate::runfile`]'s readers), likewise.
-pub(crate) static DECOMPRESSORS: Mutex<Vec<zstd::zstd_safe::DCtx<'static>>> =
-    Mutex::new(Vec::new());
+pub(crate) static DECOMPRESSORS: Kept<zstd::zstd_safe::DCtx<'static>> = Kept::new();
 
-/// Frees every kept buffer and context; the sweep calls it before the merge, which needs the memory.
+/// Frees every kept buffer and context: the sweep calls it before the merge, and the merge
+/// after each scenario's decoding, as what follows needs the memory.
 pub(crate) fn release_all() {
     RUN_CHANGES.clear();
     BLOCK_CHANGES.clear();
@@ -45,19 +75,14 @@ pub(crate) fn release_all() {
     EPISODE_HISTS.clear();
     RUN_FILE_BODIES.clear();
     RUN_FILES.clear();
-    if let Ok(mut kept) = COMPRESSORS.lock() {
-        kept.clear();
-    }
-    if let Ok(mut kept) = DECOMPRESSORS.lock() {
-        kept.clear();
-    }
+    COMPRESSORS.clear();
+    DECOMPRESSORS.clear();
 }
 
 impl<T: Copy + Default> Spare<T> {
     /// A buffer of `len` elements: all zero if `zeroed`, else of unspecified values.
     pub(crate) fn take(&self, len: usize, zeroed: bool) -> Vec<T> {
-        let kept = self.0.lock().ok().and_then(|mut v| v.pop());
-        let mut v = kept.unwrap_or_default();
+        let mut v = self.0.pop().unwrap_or_default();
         if zeroed {
             v.clear();
         } else {
@@ -69,20 +94,13 @@ impl<T: Copy + Default> Spare<T> {
 
     /// Keeps `v` for a later [`Spare::take`] (if fewer than `KEEP` are kept).
     pub(crate) fn give(&self, v: Vec<T>) {
-        if v.capacity() == 0 {
-            return;
-        }
-        if let Ok(mut kept) = self.0.lock() {
-            if kept.len() < KEEP {
-                kept.push(v);
-            }
+        if v.capacity() > 0 {
+            self.0.keep(v);
         }
     }
 
     /// Frees every kept buffer.
     pub(crate) fn clear(&self) {
-        if let Ok(mut kept) = self.0.lock() {
-            kept.clear();
-        }
+        self.0.clear();
     }
 }
