@@ -12,7 +12,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 
 use crate::experiment::{Experiment, ExperimentFile, Scenario};
-use crate::metrics::{tables, Aggregate, Tables};
+use crate::metrics::{tables, Aggregate, QuorumSums, SumWord, Tables};
 use crate::runfile;
 use crate::shard;
 use crate::sweep::{recorded_shard_count, run_path};
@@ -132,13 +132,13 @@ pub fn merge_with_workers(exp: &Experiment, out: &Path, workers: usize) -> Resul
             if let Some(mut agg) =
                 merge_scenario_parallel(sc, exp.file.runs, out, &fingerprint, workers)
             {
-                runfile::integrate_changes(&mut agg.quorum_sum, sc.shape.duration_s);
+                integrate(&mut agg.quorum_sum, sc.shape.duration_s);
                 all.extend(agg.tables());
                 continue;
             }
         }
         // One thread, and every unreadable run named (after a parallel merge found one).
-        let mut agg = Aggregate::new(&sc.shape);
+        let mut agg = Aggregate::for_runs(&sc.shape, exp.file.runs);
         for run in 0..exp.file.runs {
             let path = run_path(out, &sc.shape.scenario, run);
             let damage = match std::fs::read(&path) {
@@ -151,7 +151,11 @@ pub fn merge_with_workers(exp: &Experiment, out: &Path, workers: usize) -> Resul
                     }
                     // Once a run is missing nothing is written; the rest are only checked.
                     Ok(_) if missing.is_empty() => {
-                        match runfile::decode_adding_changes(&bytes, &mut agg.quorum_sum) {
+                        let decoded = match &mut agg.quorum_sum {
+                            QuorumSums::Narrow(s) => runfile::decode_adding_changes(&bytes, s),
+                            QuorumSums::Wide(s) => runfile::decode_adding_changes(&bytes, s),
+                        };
+                        match decoded {
                             Err(e) => Some(Some(e.to_string())),
                             Ok((_, r)) => {
                                 agg.add_run_counted(&r)
@@ -174,7 +178,7 @@ pub fn merge_with_workers(exp: &Experiment, out: &Path, workers: usize) -> Resul
         }
         if missing.is_empty() {
             // `quorum_sum` holds the runs' summed changes until here.
-            runfile::integrate_changes(&mut agg.quorum_sum, sc.shape.duration_s);
+            integrate(&mut agg.quorum_sum, sc.shape.duration_s);
             all.extend(agg.tables());
         }
     }
@@ -202,9 +206,29 @@ fn merge_scenario_parallel(
     fingerprint: &runfile::ModelFingerprint,
     workers: usize,
 ) -> Option<Aggregate> {
-    let mut agg = Aggregate::new(&sc.shape);
+    let mut agg = Aggregate::for_runs(&sc.shape, runs);
     let mut sums = std::mem::take(&mut agg.quorum_sum);
-    let shared = runfile::SharedChanges::new(&mut sums, sc.shape.duration_s, MERGE_BANDS);
+    let agg = match &mut sums {
+        QuorumSums::Narrow(s) => add_runs_parallel(agg, s, sc, runs, out, fingerprint, workers),
+        QuorumSums::Wide(s) => add_runs_parallel(agg, s, sc, runs, out, fingerprint, workers),
+    };
+    agg.map(|mut agg| {
+        agg.quorum_sum = sums;
+        agg
+    })
+}
+
+/// [`merge_scenario_parallel`]'s decoding, into `sums` of either width (lent out of `agg`).
+fn add_runs_parallel<W: SumWord>(
+    agg: Aggregate,
+    sums: &mut [W],
+    sc: &Scenario,
+    runs: u32,
+    out: &Path,
+    fingerprint: &runfile::ModelFingerprint,
+    workers: usize,
+) -> Option<Aggregate> {
+    let shared = runfile::SharedChanges::new(sums, sc.shape.duration_s, MERGE_BANDS);
     let next_run = AtomicU32::new(0);
     let failed = AtomicBool::new(false);
     // The aggregate and the run whose turn it is to be added to it.
@@ -254,9 +278,16 @@ fn merge_scenario_parallel(
     if failed.load(Ordering::SeqCst) {
         return None;
     }
-    let (_, mut agg) = turn.into_inner().unwrap_or_else(PoisonError::into_inner);
-    agg.quorum_sum = sums;
+    let (_, agg) = turn.into_inner().unwrap_or_else(PoisonError::into_inner);
     Some(agg)
+}
+
+/// Summed changes ([`runfile::decode_adding_changes`]) into summed counts, in either width.
+fn integrate(sums: &mut QuorumSums, duration_s: u32) {
+    match sums {
+        QuorumSums::Narrow(s) => runfile::integrate_changes(s, duration_s),
+        QuorumSums::Wide(s) => runfile::integrate_changes(s, duration_s),
+    }
 }
 
 /// Writes the tables, summary, figures (unless `skip_figures`) and manifest into `out`. The

@@ -26,7 +26,7 @@ use std::path::Path;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use crate::metrics::quorum_changes::{read_coding, CodedBytes, CodingVisitor, Recoder};
-use crate::metrics::{EpisodeBin, QuorumChanges, RunResult};
+use crate::metrics::{EpisodeBin, QuorumChanges, RunResult, SumWord};
 use crate::spare;
 use crate::varint::{put_varint, read_varint, unzigzag, zigzag};
 use zstd::zstd_safe::DCtx;
@@ -353,23 +353,23 @@ impl CodedBytes for BodyReader<'_> {
 }
 
 /// Where a run's quorum counts go as they are decoded.
-enum QuorumSink<'s, 'c> {
+enum QuorumSink<'s, 'c, W: SumWord> {
     /// Into the returned run.
     Keep,
     /// Each change from one second to the next added (mod 2^32) into these sums at its second,
     /// the first second's count as its change from 0 (the merge's); the returned run's
     /// `quorum_changes` stay empty.
-    AddChanges(&'s mut [u32]),
+    AddChanges(&'s mut [W]),
     /// As `AddChanges`, into sums other threads add other runs into at the same time.
-    AddShared(&'s SharedChanges<'c>),
+    AddShared(&'s SharedChanges<'c, W>),
 }
 
 /// Summed changes ([`decode_adding_changes`]) that several threads add different runs into at
 /// once ([`decode_adding_changes_shared`]): split into bands of whole rows, each behind its own
 /// lock, which a decoding run takes one after another, so two runs decode side by side a band
 /// apart. Additions mod 2^32 commute, so the sums are the same bits in any order of the runs.
-pub struct SharedChanges<'c> {
-    bands: Vec<Mutex<&'c mut [u32]>>,
+pub struct SharedChanges<'c, W: SumWord> {
+    bands: Vec<Mutex<&'c mut [W]>>,
     /// Counts per band: a whole number of rows.
     band_len: usize,
     /// Counts per row: the seconds of a run.
@@ -377,9 +377,9 @@ pub struct SharedChanges<'c> {
     len: usize,
 }
 
-impl<'c> SharedChanges<'c> {
+impl<'c, W: SumWord> SharedChanges<'c, W> {
     /// `changes` (rows of `duration_s` seconds) split into about `bands` bands.
-    pub fn new(changes: &'c mut [u32], duration_s: u32, bands: usize) -> Self {
+    pub fn new(changes: &'c mut [W], duration_s: u32, bands: usize) -> Self {
         let row = (duration_s as usize).max(1);
         let len = changes.len();
         let band_len = len.div_ceil(row).div_ceil(bands.max(1)).max(1) * row;
@@ -393,20 +393,20 @@ impl<'c> SharedChanges<'c> {
 
     /// The band holding count `at`, locked (a panic elsewhere leaves the sums unusable anyway:
     /// the merge that owns them unwinds).
-    fn lock(&self, at: usize) -> Option<MutexGuard<'_, &'c mut [u32]>> {
+    fn lock(&self, at: usize) -> Option<MutexGuard<'_, &'c mut [W]>> {
         let band = self.bands.get(at / self.band_len)?;
         Some(band.lock().unwrap_or_else(PoisonError::into_inner))
     }
 }
 
 /// Adds a run's changes into the merge's sums ([`QuorumSink::AddChanges`]).
-struct AddingChanges<'s> {
-    sums: &'s mut [u32],
+struct AddingChanges<'s, W: SumWord> {
+    sums: &'s mut [W],
     /// The row's first count.
     start: usize,
 }
 
-impl CodingVisitor for AddingChanges<'_> {
+impl<W: SumWord> CodingVisitor for AddingChanges<'_, W> {
     fn row(&mut self, start: usize, _len: usize) -> Result<(), &'static str> {
         self.start = start;
         Ok(())
@@ -415,21 +415,21 @@ impl CodingVisitor for AddingChanges<'_> {
     fn change(&mut self, at: usize, _count: u16, change: i64) {
         // In range: the sums have the run's length (checked before the first row).
         if let Some(s) = self.sums.get_mut(self.start + at) {
-            *s = s.wrapping_add(change as u32);
+            *s = s.add_change(change);
         }
     }
 }
 
 /// Adds a run's changes into sums shared with other threads ([`QuorumSink::AddShared`]),
 /// holding one band's lock at a time.
-struct AddingShared<'s, 'c> {
-    shared: &'s SharedChanges<'c>,
-    band: Option<MutexGuard<'s, &'c mut [u32]>>,
+struct AddingShared<'s, 'c, W: SumWord> {
+    shared: &'s SharedChanges<'c, W>,
+    band: Option<MutexGuard<'s, &'c mut [W]>>,
     /// The row's first count within its band.
     from: usize,
 }
 
-impl CodingVisitor for AddingShared<'_, '_> {
+impl<W: SumWord> CodingVisitor for AddingShared<'_, '_, W> {
     fn row(&mut self, start: usize, len: usize) -> Result<(), &'static str> {
         let misfit = "quorum counts do not match the scenario";
         if start.is_multiple_of(self.shared.band_len) {
@@ -455,14 +455,14 @@ impl CodingVisitor for AddingShared<'_, '_> {
             .as_deref_mut()
             .and_then(|b| b.get_mut(self.from + at))
         {
-            *s = s.wrapping_add(change as u32);
+            *s = s.add_change(change);
         }
     }
 }
 
-fn decode_body(
+fn decode_body<W: SumWord>(
     mut r: BodyReader<'_>,
-    mut sink: QuorumSink<'_, '_>,
+    mut sink: QuorumSink<'_, '_, W>,
 ) -> Result<RunResult, DecodeError> {
     let name_len = r.len()?;
     let scenario = String::from_utf8(r.take(name_len)?)
@@ -570,10 +570,10 @@ fn decode_body(
 
 /// [`decode_body`] of the compressed body `packed`, with a kept decompression context (a fresh
 /// one maps and faults in its window for every file).
-fn decode_packed(
+fn decode_packed<W: SumWord>(
     packed: &[u8],
     body_len: u64,
-    sink: QuorumSink<'_, '_>,
+    sink: QuorumSink<'_, '_, W>,
 ) -> Result<RunResult, DecodeError> {
     let mut context = spare::DECOMPRESSORS.pop().unwrap_or_else(DCtx::create);
     let run = decode_body(BodyReader::new(packed, body_len, &mut context), sink);
@@ -616,21 +616,22 @@ pub fn fingerprint(bytes: &[u8]) -> Result<ModelFingerprint, DecodeError> {
 /// Decodes a run and the fingerprint of what made it; never panics on any bytes.
 pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError> {
     let (fingerprint, packed, body_len) = open(bytes)?;
-    let run = decode_packed(packed, body_len, QuorumSink::Keep)?;
+    let run = decode_packed(packed, body_len, QuorumSink::<u32>::Keep)?;
     Ok((fingerprint, run))
 }
 
 /// Decodes a run, adding the changes of its quorum counts into `changes` (the layout of
 /// [`crate::metrics::QuorumChanges::counts`], same length, or an error) instead of keeping the counts: at
-/// each second, the count minus the previous second's (the first second's minus 0), mod 2^32.
+/// each second, the count minus the previous second's (the first second's minus 0), mod the
+/// sums' width ([`SumWord`]).
 /// The returned run's `quorum_changes` are empty. Once every run is added,
 /// [`integrate_changes`] turns `changes` into the sums of the runs' counts. The merge uses it so
 /// that no run's counts are ever held whole and a run costs per change, not per second. An
 /// error after some changes were added (only a file with a valid checksum but a bad body)
 /// leaves `changes` partly added: the merge then writes nothing. Never panics on any bytes.
-pub fn decode_adding_changes(
+pub fn decode_adding_changes<W: SumWord>(
     bytes: &[u8],
-    changes: &mut [u32],
+    changes: &mut [W],
 ) -> Result<(ModelFingerprint, RunResult), DecodeError> {
     let (fingerprint, packed, body_len) = open(bytes)?;
     let run = decode_packed(packed, body_len, QuorumSink::AddChanges(changes))?;
@@ -640,9 +641,9 @@ pub fn decode_adding_changes(
 /// [`decode_adding_changes`] into sums other threads add other runs into at the same time:
 /// the same sums once every run is added, in whatever order. The sums must have this run's
 /// rows (its seconds), or it is an error.
-pub fn decode_adding_changes_shared(
+pub fn decode_adding_changes_shared<W: SumWord>(
     bytes: &[u8],
-    changes: &SharedChanges<'_>,
+    changes: &SharedChanges<'_, W>,
 ) -> Result<(ModelFingerprint, RunResult), DecodeError> {
     let (fingerprint, packed, body_len) = open(bytes)?;
     let run = decode_packed(packed, body_len, QuorumSink::AddShared(changes))?;
@@ -650,13 +651,13 @@ pub fn decode_adding_changes_shared(
 }
 
 /// Turns summed changes ([`decode_adding_changes`]) into summed counts, in place: a running
-/// sum along each row of `duration_s` seconds. Exact in u32 arithmetic mod 2^32, hence exact
-/// whenever the true sums fit in a u32 (runs x N < 2^32).
-pub fn integrate_changes(changes: &mut [u32], duration_s: u32) {
+/// sum along each row of `duration_s` seconds. Exact in the width's arithmetic (mod 2^16 or
+/// 2^32), hence exact whenever the true sums fit the width (runs x N below 2^16 or 2^32).
+pub fn integrate_changes<W: SumWord>(changes: &mut [W], duration_s: u32) {
     for row in changes.chunks_mut((duration_s as usize).max(1)) {
-        let mut sum = 0u32;
+        let mut sum = W::default();
         for c in row {
-            sum = sum.wrapping_add(*c);
+            sum = sum.wrapping_plus(*c);
             *c = sum;
         }
     }
@@ -833,6 +834,50 @@ mod tests {
         assert_eq!(changes, want);
         let mut short = vec![0u32; 11];
         assert!(decode_adding_changes(&encode(&runs[0], &fp()), &mut short).is_err());
+    }
+
+    /// Changes added mod 2^16 integrate to the exact sums whenever they are below 2^16, though
+    /// the summed changes wrap on the way (every fall is a change below 0); one run more, whose
+    /// sums pass 2^16, and the narrow sums are the wide ones mod 2^16 (why the merge sizes
+    /// them for its runs).
+    #[test]
+    fn narrow_sums_are_exact_below_their_width() {
+        let high = u16::MAX / 3;
+        let rows = [[0, high, 0], [high, high, 1], [high, 0, high], [1, 0, high]];
+        let counts: Vec<u16> = rows.concat();
+        let files: Vec<Vec<u8>> = (0..4)
+            .map(|k| {
+                let mut r = sample(u16::MAX);
+                r.run_index = k;
+                r.quorum_changes = coded(&counts, 3);
+                encode(&r, &fp())
+            })
+            .collect();
+        let (mut narrow, mut wide) = (vec![0u16; 12], vec![0u32; 12]);
+        for (k, f) in files.iter().enumerate() {
+            decode_adding_changes(f, &mut narrow).unwrap();
+            decode_adding_changes(f, &mut wide).unwrap();
+            let (mut n, mut w) = (narrow.clone(), wide.clone());
+            integrate_changes(&mut n, 3);
+            integrate_changes(&mut w, 3);
+            let runs = k as u32 + 1;
+            assert_eq!(
+                w,
+                counts
+                    .iter()
+                    .map(|&c| runs * u32::from(c))
+                    .collect::<Vec<_>>()
+            );
+            let fits = runs * u32::from(high) <= u32::from(u16::MAX);
+            assert_eq!(fits, k < 3);
+            let n: Vec<u32> = n.into_iter().map(u32::from).collect();
+            if fits {
+                assert_eq!(n, w, "{runs} runs");
+            } else {
+                assert_ne!(n, w);
+                assert_eq!(n, w.iter().map(|&x| x % 65536).collect::<Vec<_>>());
+            }
+        }
     }
 
     /// Runs added into shared sums by two threads at once, in bands of one row, give the sums a

@@ -1,7 +1,7 @@
 //! The statistics written in metrics::stats, against hand-computed cases and synthetic samples.
 
 use host_sim::metrics::stats::{
-    fit_weibull_censored, gamma, kaplan_meier, km_sup_distance, median, median_u32, Observation,
+    fit_weibull_censored, gamma, kaplan_meier, km_sup_distance, median, median_of, Observation,
     Weibull,
 };
 
@@ -220,7 +220,8 @@ fn medians() {
     assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
     assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
     assert_eq!(median(&[]), None);
-    assert_eq!(median_u32(&[900, 1, 900]), Some(900.0));
-    assert_eq!(median_u32(&[u32::MAX, u32::MAX]), Some(f64::from(u32::MAX)));
-    assert_eq!(median_u32(&[10, 3, 4, 1]), Some(3.5));
+    assert_eq!(median_of(&[900u32, 1, 900]), Some(900.0));
+    assert_eq!(median_of(&[900u16, 1, 7, 2]), Some(4.5));
+    assert_eq!(median_of(&[u32::MAX, u32::MAX]), Some(f64::from(u32::MAX)));
+    assert_eq!(median_of(&[10u32, 3, 4, 1]), Some(3.5));
 }

@@ -5,8 +5,8 @@
 use host_sim::metrics::resilience::ResilienceRow;
 use host_sim::metrics::tables::csv_files;
 use host_sim::metrics::{
-    isolines, latency, resilience, Aggregate, ConfigId, EpisodeBin, ProtocolName, RunAccumulator,
-    ScenarioShape, Tables,
+    isolines, latency, resilience, Aggregate, ConfigId, EpisodeBin, ProtocolName, QuorumSums,
+    RunAccumulator, ScenarioShape, Tables,
 };
 
 const AN: ConfigId = ConfigId {
@@ -84,6 +84,41 @@ fn run_counts_latency_and_episodes() {
     };
     assert_eq!(run.episodes, vec![bin(2), bin(3)]);
     assert_eq!(run.diversity_sum, vec![4, 8, 12, 16, 20, 24]);
+}
+
+/// An aggregate sized for its runs keeps 16-bit sums while runs x N fits them, widens them
+/// when more runs come than it was sized for (the same tables as 32-bit sums from the start),
+/// and refuses runs whose sums the caller added past its size (they would have wrapped).
+#[test]
+fn aggregate_sums_are_as_narrow_as_the_runs_allow() {
+    let tiny = tiny_shape();
+    let most = u32::from(u16::MAX) / u32::from(tiny.n);
+    let width = |runs| match Aggregate::for_runs(&tiny, runs).quorum_sum {
+        QuorumSums::Narrow(_) => 16,
+        QuorumSums::Wide(_) => 32,
+    };
+    assert_eq!((width(most), width(most + 1)), (16, 32));
+    assert!(matches!(
+        Aggregate::new(&tiny).quorum_sum,
+        QuorumSums::Wide(_)
+    ));
+
+    // 40,000 robots: one run fits 16 bits, two do not.
+    let shape = ScenarioShape { n: 40_000, ..tiny };
+    let runs: Vec<_> = (0..2).map(|k| tiny_run(&shape, k).finish()).collect();
+    let wide = Aggregate::merge(&shape, &runs).unwrap();
+    let mut sized = Aggregate::for_runs(&shape, 1);
+    assert!(matches!(sized.quorum_sum, QuorumSums::Narrow(_)));
+    sized.add_run(&runs[0]).unwrap();
+    assert!(matches!(sized.quorum_sum, QuorumSums::Narrow(_)));
+    sized.add_run(&runs[1]).unwrap();
+    assert!(matches!(sized.quorum_sum, QuorumSums::Wide(_)));
+    assert_eq!(sized, wide);
+    assert_eq!(sized.tables(), wide.tables());
+
+    let mut counted = Aggregate::for_runs(&shape, 1);
+    counted.add_run_counted(&runs[0]).unwrap();
+    assert!(counted.add_run_counted(&runs[1]).is_err());
 }
 
 #[test]

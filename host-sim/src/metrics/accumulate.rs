@@ -12,6 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::quorum_changes::{ChangeCoder, QuorumChanges};
 use super::resilience::{self, ResiliencePair};
+use super::sums::QuorumSums;
 use super::{MetricsError, ScenarioShape};
 use crate::spare;
 
@@ -681,10 +682,10 @@ pub struct Aggregate {
     pub shape: ScenarioShape,
     /// Run indices merged, ascending.
     pub run_indices: Vec<u32>,
-    /// Same layout as [`QuorumChanges::counts`], summed over runs. While a merge adds run
-    /// files' coded changes into it, it holds summed changes until the merge integrates them
-    /// along time once (`runfile::integrate_changes`).
-    pub quorum_sum: Vec<u32>,
+    /// Same layout as [`QuorumChanges::counts`], summed over runs, as narrow as the runs
+    /// allow. While a merge adds run files' coded changes into it, it holds summed changes
+    /// until the merge integrates them along time once (`runfile::integrate_changes`).
+    pub quorum_sum: QuorumSums,
     /// `[run][cell]`: each run's T_c per (config, G, tau), in run order.
     pub latency_by_run: Vec<Vec<u32>>,
     pub diversity_sum: Vec<u64>,
@@ -695,7 +696,18 @@ pub struct Aggregate {
 }
 
 impl Aggregate {
+    /// An aggregate for any number of runs (sums of 32 bits).
     pub fn new(shape: &ScenarioShape) -> Self {
+        Aggregate::with_sums(shape, u64::from(u32::MAX))
+    }
+
+    /// An aggregate for at most `runs` runs: sums of 16 bits when `runs` x N fits them.
+    pub fn for_runs(shape: &ScenarioShape, runs: u32) -> Self {
+        Aggregate::with_sums(shape, u64::from(runs) * u64::from(shape.n))
+    }
+
+    /// Quorum sums that hold `most`.
+    fn with_sums(shape: &ScenarioShape, most: u64) -> Self {
         let n_cfg = shape.configs.len();
         let cells = n_cfg * shape.g_percents.len() * shape.tau_percents.len();
         let duration = shape.duration_s as usize;
@@ -703,7 +715,7 @@ impl Aggregate {
         Aggregate {
             shape: shape.clone(),
             run_indices: Vec::new(),
-            quorum_sum: vec![0; cells * duration],
+            quorum_sum: QuorumSums::zeros(cells * duration, most),
             latency_by_run: Vec::new(),
             diversity_sum: vec![0; n_cfg * duration],
             episodes_closed: vec![0; episode_cells],
@@ -717,17 +729,39 @@ impl Aggregate {
             return Err(self.shape_error(run));
         }
         self.check(run)?;
-        run.quorum_changes.add_into(&mut self.quorum_sum);
+        if self.would_overflow() {
+            // More runs than the narrow sums were made for: widen them.
+            if let QuorumSums::Narrow(s) = &self.quorum_sum {
+                self.quorum_sum = QuorumSums::Wide(s.iter().map(|&x| u32::from(x)).collect());
+            }
+        }
+        match &mut self.quorum_sum {
+            QuorumSums::Narrow(s) => run.quorum_changes.add_into(s),
+            QuorumSums::Wide(s) => run.quorum_changes.add_into(s),
+        }
         self.add_rest(run);
         Ok(())
+    }
+
+    /// Whether one more run could take a sum past what `quorum_sum`'s width holds.
+    fn would_overflow(&self) -> bool {
+        (self.runs() as u64 + 1) * u64::from(self.shape.n) > self.quorum_sum.capacity()
     }
 
     /// Adds one run whose quorum counts the caller adds into [`Aggregate::quorum_sum`] itself
     /// (the merge adds their changes by [`crate::runfile::decode_adding_changes`], so that no
     /// run's counts are held whole, and integrates them once all runs are in); `run`'s own
     /// `quorum_changes` are ignored. The same checks as [`Aggregate::add_run`] otherwise.
+    /// An error, too, if the run could take a sum past the sums' width, which the caller's
+    /// additions would have wrapped: [`Aggregate::for_runs`] sizes them for every run.
     pub fn add_run_counted(&mut self, run: &RunResult) -> Result<(), MetricsError> {
         self.check(run)?;
+        if self.would_overflow() {
+            return Err(MetricsError::Shape(format!(
+                "run {} of scenario {}: more runs than the quorum sums were sized for",
+                run.run_index, run.scenario
+            )));
+        }
         self.add_rest(run);
         Ok(())
     }

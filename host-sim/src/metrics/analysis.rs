@@ -3,7 +3,7 @@
 use rayon::prelude::*;
 
 use super::accumulate::Aggregate;
-use super::stats::median_u32;
+use super::stats::median_of;
 use super::tables::{DiversityRow, IsolineRow, LatencyRow, QuorumMapRow, ScenarioMeta, Tables};
 use super::{isolines, latency, resilience, DETECT_LEVEL, REJECT_LEVEL};
 
@@ -46,8 +46,8 @@ impl Aggregate {
             for (gi, &g_pct) in s.g_percents.iter().enumerate() {
                 for (ti, &tau_pct) in s.tau_percents.iter().enumerate() {
                     let cell = (ci * n_g + gi) * n_tau + ti;
-                    let series = &self.quorum_sum[cell * duration..(cell + 1) * duration];
-                    let q = median_u32(series).unwrap_or(0.0) / r_n;
+                    let series = cell * duration..(cell + 1) * duration;
+                    let q = self.quorum_sum.median(series).unwrap_or(0.0) / r_n;
                     map[gi][ti] = q;
                     t.quorum_map.push(QuorumMapRow {
                         scenario: s.scenario.clone(),
@@ -72,7 +72,7 @@ impl Aggregate {
                     let cell = (ci * n_g + gi) * n_tau + ti;
                     let per_run: Vec<u32> =
                         self.latency_by_run.iter().map(|run| run[cell]).collect();
-                    median_u32(&per_run)
+                    median_of(&per_run)
                 });
                 t.latency.push(LatencyRow {
                     scenario: s.scenario.clone(),

@@ -43,11 +43,13 @@ pub mod quorum_changes;
 pub mod resilience;
 pub mod stats;
 pub mod summary;
+pub mod sums;
 pub mod tables;
 mod transpose;
 
 pub use accumulate::{recycle, Aggregate, EpisodeBin, RunAccumulator, RunResult};
 pub use quorum_changes::QuorumChanges;
+pub use sums::{QuorumSums, SumWord};
 pub use tables::Tables;
 
 use serde::{Deserialize, Serialize};

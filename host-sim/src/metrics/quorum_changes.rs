@@ -16,6 +16,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::sums::SumWord;
 use super::transpose::transpose_rows;
 use crate::spare;
 use crate::varint::{put_varint, read_varint, unzigzag, zigzag};
@@ -110,10 +111,10 @@ impl QuorumChanges {
 
     /// Adds every count into `sums` (the layout of [`QuorumChanges::counts`]; extra sums are
     /// left alone, missing ones ignored).
-    pub fn add_into(&self, sums: &mut [u32]) {
+    pub fn add_into<W: SumWord>(&self, sums: &mut [W]) {
         self.for_each_run(|at, end, count| {
             if let Some(s) = sums.get_mut(at..end) {
-                s.iter_mut().for_each(|s| *s += u32::from(count));
+                s.iter_mut().for_each(|s| *s = s.add_count(count));
             }
         });
     }

@@ -35,18 +35,20 @@ pub fn median(values: &[f64]) -> Option<f64> {
     })
 }
 
-/// Median of integers, exact: the two middle values are added as integers before halving.
-pub fn median_u32(values: &[u32]) -> Option<f64> {
+/// Median of integers of up to 32 bits, exact: the two middle values are added as integers
+/// before halving.
+pub fn median_of<T: Copy + Ord + Into<u32>>(values: &[T]) -> Option<f64> {
     if values.is_empty() {
         return None;
     }
     let mut sorted = values.to_vec();
     sorted.sort_unstable();
     let mid = sorted.len() / 2;
+    let wide = |k: usize| u64::from(sorted[k].into());
     Some(if sorted.len() % 2 == 1 {
-        f64::from(sorted[mid])
+        wide(mid) as f64
     } else {
-        (u64::from(sorted[mid - 1]) + u64::from(sorted[mid])) as f64 / 2.0
+        (wide(mid - 1) + wide(mid)) as f64 / 2.0
     })
 }
 
