@@ -5,8 +5,8 @@
 use host_sim::metrics::resilience::ResilienceRow;
 use host_sim::metrics::tables::csv_files;
 use host_sim::metrics::{
-    isolines, latency, resilience, Aggregate, ConfigId, EpisodeBin, ProtocolName, QuorumSums,
-    RunAccumulator, ScenarioShape, Tables,
+    isolines, latency, resilience, Aggregate, ConfigId, EpisodeBin, EpisodeSums, ProtocolName,
+    QuorumSums, RunAccumulator, ScenarioShape, Tables,
 };
 
 const AN: ConfigId = ConfigId {
@@ -113,12 +113,41 @@ fn aggregate_sums_are_as_narrow_as_the_runs_allow() {
     assert!(matches!(sized.quorum_sum, QuorumSums::Narrow(_)));
     sized.add_run(&runs[1]).unwrap();
     assert!(matches!(sized.quorum_sum, QuorumSums::Wide(_)));
-    assert_eq!(sized, wide);
+    assert_eq!(sized.quorum_sum, wide.quorum_sum);
     assert_eq!(sized.tables(), wide.tables());
 
     let mut counted = Aggregate::for_runs(&shape, 1);
     counted.add_run_counted(&runs[0]).unwrap();
     assert!(counted.add_run_counted(&runs[1]).is_err());
+
+    // Episode sums: 32 bits while runs x N x duration fits them (40,000 x 6 s a run here).
+    let episodes = |runs| match Aggregate::for_runs(&shape, runs).episodes {
+        EpisodeSums::Narrow { .. } => 32,
+        EpisodeSums::Wide { .. } => 64,
+    };
+    assert_eq!((episodes(17_895), episodes(17_896)), (32, 64));
+    assert!(matches!(wide.episodes, EpisodeSums::Wide { .. }));
+    // 60,000 robots for 40,000 s: one run fits 32 bits, two do not, and the sums widen.
+    let long = ScenarioShape {
+        n: 60_000,
+        duration_s: 40_000,
+        ..tiny_shape()
+    };
+    let runs: Vec<_> = (0..2).map(|k| tiny_run(&long, k).finish()).collect();
+    assert!(runs[0].episodes.iter().any(|b| b.closed + b.censored > 0));
+    let mut sized = Aggregate::for_runs(&long, 1);
+    sized.add_run(&runs[0]).unwrap();
+    assert!(matches!(sized.episodes, EpisodeSums::Narrow { .. }));
+    sized.add_run(&runs[1]).unwrap();
+    assert!(matches!(sized.episodes, EpisodeSums::Wide { .. }));
+    let wide = Aggregate::merge(&long, &runs).unwrap();
+    assert_eq!(sized, wide);
+    assert_eq!(sized.tables(), wide.tables());
+
+    // A run's bin holds at most N x duration episodes: more is a damaged run.
+    let mut damaged = tiny_run(&tiny_shape(), 0).finish();
+    damaged.episodes[0].closed = 5 * 6 + 1;
+    assert!(Aggregate::new(&tiny_shape()).add_run(&damaged).is_err());
 }
 
 #[test]

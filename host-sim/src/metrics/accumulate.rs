@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use super::quorum_changes::{ChangeCoder, QuorumChanges};
 use super::resilience::{self, ResiliencePair};
-use super::sums::QuorumSums;
+use super::sums::{EpisodeSums, QuorumSums};
 use super::{MetricsError, ScenarioShape};
 use crate::spare;
 
@@ -689,25 +689,25 @@ pub struct Aggregate {
     /// `[run][cell]`: each run's T_c per (config, G, tau), in run order.
     pub latency_by_run: Vec<Vec<u32>>,
     pub diversity_sum: Vec<u64>,
-    /// [(config * n_pairs + pair) * (duration + 1) + d]: recovered error episodes of length d, summed over runs.
-    pub episodes_closed: Vec<u64>,
-    /// Same layout: right-censored episodes observed for d seconds.
-    pub episodes_censored: Vec<u64>,
+    /// [(config * n_pairs + pair) * (duration + 1) + d]: recovered error episodes of length d,
+    /// and right-censored episodes observed for d seconds, summed over runs.
+    pub episodes: EpisodeSums,
 }
 
 impl Aggregate {
-    /// An aggregate for any number of runs (sums of 32 bits).
+    /// An aggregate for any number of runs (quorum sums of 32 bits, episode sums of 64).
     pub fn new(shape: &ScenarioShape) -> Self {
         Aggregate::with_sums(shape, u64::from(u32::MAX))
     }
 
-    /// An aggregate for at most `runs` runs: sums of 16 bits when `runs` x N fits them.
+    /// An aggregate for at most `runs` runs, its sums as narrow as that allows: quorum sums of
+    /// 16 bits when `runs` x N fits them, episode sums of 32 bits when `runs` x N x duration does.
     pub fn for_runs(shape: &ScenarioShape, runs: u32) -> Self {
-        Aggregate::with_sums(shape, u64::from(runs) * u64::from(shape.n))
+        Aggregate::with_sums(shape, u64::from(runs))
     }
 
-    /// Quorum sums that hold `most`.
-    fn with_sums(shape: &ScenarioShape, most: u64) -> Self {
+    /// Sums that hold `runs` runs.
+    fn with_sums(shape: &ScenarioShape, runs: u64) -> Self {
         let n_cfg = shape.configs.len();
         let cells = n_cfg * shape.g_percents.len() * shape.tau_percents.len();
         let duration = shape.duration_s as usize;
@@ -715,11 +715,10 @@ impl Aggregate {
         Aggregate {
             shape: shape.clone(),
             run_indices: Vec::new(),
-            quorum_sum: QuorumSums::zeros(cells * duration, most),
+            quorum_sum: QuorumSums::zeros(cells * duration, runs * u64::from(shape.n)),
             latency_by_run: Vec::new(),
             diversity_sum: vec![0; n_cfg * duration],
-            episodes_closed: vec![0; episode_cells],
-            episodes_censored: vec![0; episode_cells],
+            episodes: EpisodeSums::zeros(episode_cells, runs * Self::most_episodes(shape)),
         }
     }
 
@@ -746,6 +745,11 @@ impl Aggregate {
     /// Whether one more run could take a sum past what `quorum_sum`'s width holds.
     fn would_overflow(&self) -> bool {
         (self.runs() as u64 + 1) * u64::from(self.shape.n) > self.quorum_sum.capacity()
+    }
+
+    /// The most episodes a run puts in one bin: each of N robots at most one a second.
+    fn most_episodes(shape: &ScenarioShape) -> u64 {
+        u64::from(shape.n) * u64::from(shape.duration_s)
     }
 
     /// Adds one run whose quorum counts the caller adds into [`Aggregate::quorum_sum`] itself
@@ -788,10 +792,12 @@ impl Aggregate {
             && run.latency_s.len() * s.duration_s as usize == cells * s.duration_s as usize
             && run.diversity_sum.len() == self.diversity_sum.len();
         let stride = s.duration_s as usize + 1;
+        let most = Self::most_episodes(s);
         let bins_fit = run.episodes.iter().all(|b| {
             b.length_s >= 1
                 && b.length_s as usize <= s.duration_s as usize
-                && (b.cell as usize + 1) * stride <= self.episodes_closed.len()
+                && (b.cell as usize + 1) * stride <= self.episodes.len()
+                && u64::from(b.closed) + u64::from(b.censored) <= most
         });
         if !same_shape || !bins_fit {
             return Err(self.shape_error(run));
@@ -816,10 +822,13 @@ impl Aggregate {
         for (sum, &d) in self.diversity_sum.iter_mut().zip(&run.diversity_sum) {
             *sum += d;
         }
+        if (self.runs() as u64 + 1) * Self::most_episodes(&self.shape) > self.episodes.capacity() {
+            // More runs than the narrow sums were made for.
+            self.episodes.widen();
+        }
         for b in &run.episodes {
             let at = b.cell as usize * stride + b.length_s as usize;
-            self.episodes_closed[at] += u64::from(b.closed);
-            self.episodes_censored[at] += u64::from(b.censored);
+            self.episodes.add(at, b.closed, b.censored);
         }
         self.latency_by_run.push(run.latency_s.clone());
         self.run_indices.push(run.run_index);

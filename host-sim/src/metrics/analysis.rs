@@ -91,14 +91,8 @@ impl Aggregate {
                 .enumerate()
                 .map(|(pi, &pair)| {
                     let at = (ci * pairs.len() + pi) * stride;
-                    resilience::row(
-                        &s.scenario,
-                        config,
-                        pair,
-                        &self.episodes_closed[at..at + stride],
-                        &self.episodes_censored[at..at + stride],
-                        r_n,
-                    )
+                    let (closed, censored) = self.episodes.bins(at..at + stride);
+                    resilience::row(&s.scenario, config, pair, &closed, &censored, r_n)
                 })
                 .collect();
             t.resilience.extend(fitted);

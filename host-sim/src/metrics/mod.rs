@@ -49,7 +49,7 @@ mod transpose;
 
 pub use accumulate::{recycle, Aggregate, EpisodeBin, RunAccumulator, RunResult};
 pub use quorum_changes::QuorumChanges;
-pub use sums::{QuorumSums, SumWord};
+pub use sums::{EpisodeSums, QuorumSums, SumWord};
 pub use tables::Tables;
 
 use serde::{Deserialize, Serialize};
