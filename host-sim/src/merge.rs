@@ -349,3 +349,72 @@ pub fn merge_directory(out: &Path, skip_figures: bool) -> Result<MergeReport> {
         merge_s: started.elapsed().as_secs_f64(),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::{ConfigId, EpisodeSums, ProtocolName, RunAccumulator, ScenarioShape};
+
+    /// Two runs of a 6-second scenario whose robots 0..5 read changing percents (the rest of
+    /// its N never observed), written as run files under `out`.
+    fn write_runs(shape: &ScenarioShape, out: &Path, fp: &runfile::ModelFingerprint) {
+        for run in 0..2u32 {
+            let mut acc = RunAccumulator::new(shape, run);
+            for t in 1..=6u32 {
+                for robot in 0..5u16 {
+                    let pct = ((u32::from(robot) * 17 + t * 13 + run * 7) % 101) as u8;
+                    for g in 0..shape.g_percents.len() {
+                        acc.observe_second(t, robot, 0, g, Some(pct), t > 1);
+                    }
+                }
+            }
+            let path = run_path(out, &shape.scenario, run);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, runfile::encode(&acc.finish(), fp)).unwrap();
+        }
+    }
+
+    /// The parallel merge adds run files into 16-bit sums when runs x N fits them and 32-bit
+    /// ones when it does not (30,000 and 40,000 robots, two runs), and both give the tables of
+    /// the same runs merged in memory.
+    #[test]
+    fn parallel_merges_of_either_width_give_the_runs_tables() {
+        for (n, narrow) in [(30_000u16, true), (40_000, false)] {
+            let shape = ScenarioShape {
+                scenario: "tiny".into(),
+                n,
+                min_messages: 5,
+                configs: vec![ConfigId {
+                    protocol: ProtocolName::An,
+                    t_m_s: 0,
+                    k: 0,
+                }],
+                g_percents: vec![50, 60],
+                tau_percents: vec![50, 55, 60],
+                duration_s: 6,
+            };
+            let sc = Scenario {
+                shape: shape.clone(),
+                width_m: 1.0,
+                height_m: 1.0,
+                buffer_max: 10,
+                protocols: Vec::new(),
+            };
+            let out = tempfile::tempdir().unwrap();
+            let fp = runfile::ModelFingerprint::current("merge test");
+            write_runs(&shape, out.path(), &fp);
+            let runs: Vec<_> = (0..2)
+                .map(|run| {
+                    let bytes = std::fs::read(run_path(out.path(), "tiny", run)).unwrap();
+                    runfile::decode(&bytes).unwrap().1
+                })
+                .collect();
+            let mut merged = merge_scenario_parallel(&sc, 2, out.path(), &fp, 2).unwrap();
+            assert_eq!(matches!(merged.quorum_sum, QuorumSums::Narrow(_)), narrow);
+            assert!(matches!(merged.episodes, EpisodeSums::Narrow { .. }));
+            integrate(&mut merged.quorum_sum, shape.duration_s);
+            let in_memory = Aggregate::merge(&shape, &runs).unwrap();
+            assert_eq!(merged.tables(), in_memory.tables(), "N = {n}");
+        }
+    }
+}
