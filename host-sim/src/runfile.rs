@@ -500,11 +500,11 @@ fn decode_body<W: SumWord>(
     let read = {
         let bytes = &mut r;
         match &mut sink {
-            QuorumSink::Keep => read_coding(bytes, len, row, &mut keep),
+            QuorumSink::Keep => read_coding(bytes, len, row, n as u16, &mut keep),
             QuorumSink::AddChanges(sums) if sums.len() != len => return Err(misfit),
             QuorumSink::AddChanges(sums) => {
                 let mut adding = AddingChanges { sums, start: 0 };
-                read_coding(bytes, len, row, &mut adding)
+                read_coding(bytes, len, row, n as u16, &mut adding)
             }
             QuorumSink::AddShared(shared) if shared.len != len || shared.row != row => {
                 return Err(misfit)
@@ -515,7 +515,7 @@ fn decode_body<W: SumWord>(
                     band: None,
                     from: 0,
                 };
-                read_coding(bytes, len, row, &mut adding)
+                read_coding(bytes, len, row, n as u16, &mut adding)
             }
         }
     };
@@ -836,6 +836,22 @@ mod tests {
         assert!(decode_adding_changes(&encode(&runs[0], &fp()), &mut short).is_err());
     }
 
+    /// A count above the run's robots is a damaged file's (sums sized for runs x N rely on
+    /// it): refused by every reading, kept or added.
+    #[test]
+    fn counts_above_the_robots_are_refused() {
+        let mut r = sample(5);
+        r.quorum_changes = coded(&[0, 5, 5, 1, 2, 3, 0, 0, 0, 4, 5, 5], 3);
+        assert!(decode(&encode(&r, &fp())).is_ok());
+        r.quorum_changes = coded(&[0, 5, 5, 1, 2, 3, 0, 6, 0, 4, 5, 5], 3);
+        let file = encode(&r, &fp());
+        assert!(decode(&file).is_err());
+        assert!(decode_adding_changes(&file, &mut [0u16; 12]).is_err());
+        let mut sums = vec![0u32; 12];
+        let shared = SharedChanges::new(&mut sums, 3, 2);
+        assert!(decode_adding_changes_shared(&file, &shared).is_err());
+    }
+
     /// Changes added mod 2^16 integrate to the exact sums whenever they are below 2^16, though
     /// the summed changes wrap on the way (every fall is a change below 0); one run more, whose
     /// sums pass 2^16, and the narrow sums are the wide ones mod 2^16 (why the merge sizes
@@ -886,7 +902,7 @@ mod tests {
     fn shared_changes_add_like_one_thread() {
         let runs: Vec<RunResult> = (0..6u16)
             .map(|k| {
-                let mut r = sample(25 + k);
+                let mut r = sample(31 + k);
                 let counts: Vec<u16> = (0..12).map(|i| (i * 7 + k * 5) % 31).collect();
                 r.quorum_changes = coded(&counts, 3);
                 r

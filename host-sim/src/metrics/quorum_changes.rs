@@ -172,7 +172,8 @@ pub(crate) trait CodingVisitor {
 }
 
 /// Reads `len` counts coded in rows of `row_len` (see the module) from `bytes`, telling
-/// `visitor` what it finds; an error if they are not such a coding. Bytes after the coding are
+/// `visitor` what it finds; an error if they are not such a coding, or if a count exceeds
+/// `max_count` (a run's robots: sums sized for runs x N rely on it). Bytes after the coding are
 /// the caller's to check. The one reader of the coding: a run's own ([`QuorumChanges`]) and a
 /// run file's body, streamed ([`crate::runfile`]).
 #[inline]
@@ -180,6 +181,7 @@ pub(crate) fn read_coding(
     bytes: &mut impl CodedBytes,
     len: usize,
     row_len: usize,
+    max_count: u16,
     visitor: &mut impl CodingVisitor,
 ) -> Result<(), &'static str> {
     for start in (0..len).step_by(row_len.max(1)) {
@@ -214,6 +216,9 @@ pub(crate) fn read_coding(
                 .checked_add(change)
                 .and_then(|c| u16::try_from(c).ok())
                 .ok_or("quorum count out of range")?;
+            if count > max_count {
+                return Err("quorum count above the run's robots");
+            }
             visitor.change(at, count, change);
             at += 1;
         }
@@ -270,7 +275,7 @@ fn runs_of(
     }
     let mut rest = coded;
     let mut runs = Runs { start: 0, each };
-    read_coding(&mut rest, len, row_len, &mut runs)?;
+    read_coding(&mut rest, len, row_len, u16::MAX, &mut runs)?;
     if rest.is_empty() {
         Ok(())
     } else {

@@ -16,7 +16,8 @@ use serde::{Deserialize, Serialize};
 pub trait SumWord: Copy + Default + Send + Sync + 'static {
     /// `self + change` mod 2^bits: a change of a count, of either sign.
     fn add_change(self, change: i64) -> Self;
-    /// `self + count`: the width holds every sum, so this never wraps.
+    /// `self + count` mod 2^bits: exact, as the width holds every sum of counts of at most N
+    /// (a decoded run's are checked), and never a panic on a hand-made run's larger ones.
     fn add_count(self, count: u16) -> Self;
     /// `self + other` mod 2^bits.
     fn wrapping_plus(self, other: Self) -> Self;
@@ -29,7 +30,7 @@ impl SumWord for u16 {
     }
     #[inline(always)]
     fn add_count(self, count: u16) -> Self {
-        self + count
+        self.wrapping_add(count)
     }
     #[inline(always)]
     fn wrapping_plus(self, other: Self) -> Self {
@@ -44,7 +45,7 @@ impl SumWord for u32 {
     }
     #[inline(always)]
     fn add_count(self, count: u16) -> Self {
-        self + u32::from(count)
+        self.wrapping_add(u32::from(count))
     }
     #[inline(always)]
     fn wrapping_plus(self, other: Self) -> Self {
