@@ -102,6 +102,17 @@ fn aggregate_sums_are_as_narrow_as_the_runs_allow() {
         Aggregate::new(&tiny).quorum_sum,
         QuorumSums::Wide(_)
     ));
+    // Any number of runs of the most robots for long: wide, the bound not overflowing.
+    let long_and_large = ScenarioShape {
+        n: u16::MAX,
+        duration_s: 70_000,
+        g_percents: vec![50],
+        tau_percents: vec![50],
+        ..tiny_shape()
+    };
+    let any = Aggregate::new(&long_and_large);
+    assert!(matches!(any.episodes, EpisodeSums::Wide { .. }));
+    assert!(matches!(any.quorum_sum, QuorumSums::Wide(_)));
 
     // 40,000 robots: one run fits 16 bits, two do not.
     let shape = ScenarioShape { n: 40_000, ..tiny };

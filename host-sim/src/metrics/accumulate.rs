@@ -715,10 +715,13 @@ impl Aggregate {
         Aggregate {
             shape: shape.clone(),
             run_indices: Vec::new(),
-            quorum_sum: QuorumSums::zeros(cells * duration, runs * u64::from(shape.n)),
+            quorum_sum: QuorumSums::zeros(cells * duration, runs.saturating_mul(shape.n.into())),
             latency_by_run: Vec::new(),
             diversity_sum: vec![0; n_cfg * duration],
-            episodes: EpisodeSums::zeros(episode_cells, runs * Self::most_episodes(shape)),
+            episodes: EpisodeSums::zeros(
+                episode_cells,
+                runs.saturating_mul(Self::most_episodes(shape)),
+            ),
         }
     }
 
@@ -822,7 +825,8 @@ impl Aggregate {
         for (sum, &d) in self.diversity_sum.iter_mut().zip(&run.diversity_sum) {
             *sum += d;
         }
-        if (self.runs() as u64 + 1) * Self::most_episodes(&self.shape) > self.episodes.capacity() {
+        let most = (self.runs() as u64 + 1).saturating_mul(Self::most_episodes(&self.shape));
+        if most > self.episodes.capacity() {
             // More runs than the narrow sums were made for.
             self.episodes.widen();
         }
