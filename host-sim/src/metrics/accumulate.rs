@@ -732,10 +732,8 @@ impl Aggregate {
         }
         self.check(run)?;
         if self.would_overflow() {
-            // More runs than the narrow sums were made for: widen them.
-            if let QuorumSums::Narrow(s) = &self.quorum_sum {
-                self.quorum_sum = QuorumSums::Wide(s.iter().map(|&x| u32::from(x)).collect());
-            }
+            // More runs than the narrow sums were made for.
+            self.quorum_sum.widen();
         }
         match &mut self.quorum_sum {
             QuorumSums::Narrow(s) => run.quorum_changes.add_into(s),

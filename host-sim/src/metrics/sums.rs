@@ -97,6 +97,13 @@ impl QuorumSums {
         self.len() == 0
     }
 
+    /// The same sums in `u32`.
+    pub fn widen(&mut self) {
+        if let QuorumSums::Narrow(s) = self {
+            *self = QuorumSums::Wide(s.iter().map(|&x| u32::from(x)).collect());
+        }
+    }
+
     /// The sums `range` (a cell's seconds): their median, `None` if empty or out of range.
     pub fn median(&self, range: core::ops::Range<usize>) -> Option<f64> {
         match self {
