@@ -207,6 +207,54 @@ pub struct Bank<const CAP: usize> {
     g_index_of: Arc<[u8]>,
     /// This robot's own G-index.
     own_g_index: u8,
+    /// Receptions not yet handed to the sensors (see [`Bank::settle`]).
+    pending: PendingReceptions,
+}
+
+/// Most receptions a bank holds back before handing them on: a second's worth at ARGoS's
+/// limit of 3 robot frames per step and 10 steps a second is 30.
+const PENDING_CAP: usize = 32;
+
+/// The receptions a bank has taken since its sensors last saw any, in arrival order.
+///
+/// Why: a bank's six sensors are read once a simulated second, but written at every reception
+/// (6.5 a robot-second), and between two receptions of one robot the other robots' banks and
+/// the world go through the cache. Handing a second's receptions on together, family by family,
+/// just before that family's buffer is read, brings each buffer into the cache once a second
+/// instead of once a reception. Each sensor sees the same calls in the same order with the same
+/// clock values and its own stream, so its bits are those of receiving at once.
+#[derive(Clone, Debug)]
+struct PendingReceptions {
+    /// (kilo-tick, sender, on-air commitment) of each reception, oldest first.
+    list: [(u32, SenderTag, bool); PENDING_CAP],
+    len: u8,
+}
+
+impl Default for PendingReceptions {
+    fn default() -> Self {
+        PendingReceptions {
+            list: [(0, 0, false); PENDING_CAP],
+            len: 0,
+        }
+    }
+}
+
+impl PendingReceptions {
+    fn as_slice(&self) -> &[(u32, SenderTag, bool)] {
+        &self.list[..usize::from(self.len)]
+    }
+}
+
+impl<const CAP: usize> Family<CAP> {
+    /// Hands `pending` to this family's sensor, in order.
+    #[inline]
+    fn take(&mut self, pending: &[(u32, SenderTag, bool)]) {
+        for &(now, sender, committed) in pending {
+            self.sensor
+                .receive(committed, sender, now, &mut self.rng, &mut ());
+        }
+        self.changed |= !pending.is_empty();
+    }
 }
 
 /// Everything a view's reading ([`percents`]) is computed from besides the robot's own
@@ -417,7 +465,24 @@ impl<const CAP: usize> Bank<CAP> {
             by_masked: Vec::with_capacity(configs.len()),
             g_index_of: Arc::clone(g_index_of),
             own_g_index: g_index_of.get(own).copied().unwrap_or(MAX_G as u8),
+            pending: PendingReceptions::default(),
         })
+    }
+
+    /// Hands every held-back reception to the sensors. The readers that take `&self`
+    /// ([`Bank::buffer_of`], [`Bank::estimate_under`], [`Bank::estimate_of`], the LED's
+    /// [`QuorumSink::estimate`]) see the sensors as of the last settle; the observations settle
+    /// themselves.
+    pub fn settle(&mut self) {
+        for fam in &mut self.families {
+            fam.take(self.pending.as_slice());
+        }
+        self.pending.len = 0;
+    }
+
+    /// Receptions held back since the last settle.
+    pub fn unsettled(&self) -> usize {
+        usize::from(self.pending.len)
     }
 
     /// Number of configurations (views).
@@ -439,6 +504,7 @@ impl<const CAP: usize> Bank<CAP> {
         rule: QuorumRule,
         max_percent: &mut [Option<u8>],
     ) -> (u8, u8) {
+        self.settle();
         let Some(&(f, mask)) = self.views.get(c) else {
             max_percent.fill(None);
             return (0, 0);
@@ -460,8 +526,8 @@ impl<const CAP: usize> Bank<CAP> {
         out
     }
 
-    /// Observes every configuration whose family received a message since the last call (all of
-    /// them at the first call) and hands each whose reading's inputs (its `ViewKey`) changed to
+    /// Settles (see [`Bank::settle`]), then observes every configuration whose family received a
+    /// message since the last call (all of them at the first call) and hands each whose reading's inputs (its `ViewKey`) changed to
     /// `on_change(config, max_percent, stored)`; adds
     /// every configuration's distinct senders, changed or not, to `diversity[config]`. A
     /// configuration left out reads exactly as at its last observation. `marks` is the run's
@@ -481,9 +547,12 @@ impl<const CAP: usize> Bank<CAP> {
             last_read,
             by_masked,
             own_g_index,
+            pending,
             ..
         } = self;
         for (fam, views) in families.iter_mut().zip(family_views.iter()) {
+            // The second's receptions, just before the walk reads the buffer they went into.
+            fam.take(pending.as_slice());
             if !fam.changed {
                 continue;
             }
@@ -517,6 +586,7 @@ impl<const CAP: usize> Bank<CAP> {
                 },
             );
         }
+        pending.len = 0;
         for (d, &seen) in diversity.iter_mut().zip(distinct_seen.iter()) {
             *d += u64::from(seen);
         }
@@ -576,15 +646,16 @@ impl<const CAP: usize> Bank<CAP> {
     }
 }
 
-/// The behaviour's sink: every message into every family; the LED shows configuration 0.
+/// The behaviour's sink: every message into every family (held back until the next
+/// observation or settle); the LED shows configuration 0.
 impl<const CAP: usize> QuorumSink<SenderTag> for Bank<CAP> {
     #[inline]
     fn receive(&mut self, committed: bool, sender: SenderTag, now: u32) {
-        for fam in &mut self.families {
-            fam.sensor
-                .receive(committed, sender, now, &mut fam.rng, &mut ());
-            fam.changed = true;
+        if usize::from(self.pending.len) == PENDING_CAP {
+            self.settle();
         }
+        self.pending.list[usize::from(self.pending.len)] = (now, sender, committed);
+        self.pending.len += 1;
     }
     /// Nothing, on purpose: each sensor brings its clock to `now` itself when it receives
     /// (`QuorumSensor::receive` advances first, and advancing in one step or many gives the same
@@ -593,6 +664,7 @@ impl<const CAP: usize> QuorumSink<SenderTag> for Bank<CAP> {
     /// every kilo-tick touched each robot's sensors 31 times a second for nothing.
     #[inline]
     fn advance_to(&mut self, _now: u32) {}
+    /// As of the last [`Bank::settle`] (the simulator settles before an observer reads).
     fn estimate(&self) -> QuorumEstimate {
         self.estimate_of(0)
     }
@@ -698,6 +770,8 @@ mod tests {
                     fast.receive(on_air, sender, now);
                     every.receive(on_air, sender, now);
                 }
+                // `buffer_of` below reads what the sensors were handed.
+                every.settle();
                 now += 31;
                 let (mut d_fast, mut d_every) = (vec![0u64; 6], vec![0u64; 6]);
                 let mut mp = [None; 13];
@@ -718,6 +792,87 @@ mod tests {
                 "{changes}"
             );
         }
+    }
+
+    /// A bank that holds its receptions back reads, second by second, what a bank settled at
+    /// every reception reads: the same changed views with the same readings, the same
+    /// diversity, the same buffers and estimates; seconds with more receptions than it holds
+    /// back included (it hands them on early).
+    #[test]
+    fn held_back_receptions_read_as_received_at_once() {
+        let base = TimeBase { bits: 15, shift: 0 };
+        let m60 = TimeoutMean::from_seconds(60, base).unwrap();
+        let configs = [
+            ProtocolConfig {
+                protocol: Protocol::An,
+                time_base: base,
+            },
+            ProtocolConfig {
+                protocol: Protocol::AnT { mean: m60 },
+                time_base: base,
+            },
+            ProtocolConfig {
+                protocol: Protocol::AnTk {
+                    mean: m60,
+                    k: 3,
+                    mask_when_above_k: true,
+                },
+                time_base: base,
+            },
+        ];
+        let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
+        let n = 40u16;
+        let g_of: Vec<u8> = (0..n)
+            .map(|r| g_index_of_rank((r * 13) % n, n, &gs))
+            .collect();
+        let seed = |f: usize| RobotRng::seed_from_u64(31 + f as u64);
+        let mut held = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 2, 0).unwrap();
+        let mut at_once = held.clone();
+        let (mut marks_held, mut marks_at_once) =
+            (SenderMarks::new(&g_of), SenderMarks::new(&g_of));
+        let mut s = 77u64;
+        let mut now = 0u32;
+        let mut most_held = 0;
+        for _second in 0..2000 {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+            // Up to 79 receptions a second: more than twice what a bank holds back.
+            for _ in 0..((s >> 33) % 80) {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+                let sender = ((s >> 33) % u64::from(n)) as u16;
+                now += ((s >> 50) % 3) as u32;
+                held.receive(g_of[usize::from(sender)] == 0, sender, now);
+                at_once.receive(g_of[usize::from(sender)] == 0, sender, now);
+                at_once.settle();
+                assert!(held.unsettled() <= PENDING_CAP);
+                most_held = most_held.max(held.unsettled());
+            }
+            now += 31;
+            let mut mp = [None; 13];
+            let (mut d_held, mut d_at_once) = (vec![0u64; 3], vec![0u64; 3]);
+            let (mut seen_held, mut seen_at_once) = (Vec::new(), Vec::new());
+            held.observe_changed(
+                QuorumRule::PAPER,
+                &mut mp,
+                &mut d_held,
+                &mut marks_held,
+                |c, m, st| seen_held.push((c, m.to_vec(), st)),
+            );
+            at_once.observe_changed(
+                QuorumRule::PAPER,
+                &mut mp,
+                &mut d_at_once,
+                &mut marks_at_once,
+                |c, m, st| seen_at_once.push((c, m.to_vec(), st)),
+            );
+            assert_eq!(held.unsettled(), 0);
+            assert_eq!(seen_held, seen_at_once);
+            assert_eq!(d_held, d_at_once);
+            for c in 0..configs.len() {
+                assert_eq!(held.buffer_of(c), at_once.buffer_of(c), "config {c}");
+                assert_eq!(held.estimate_of(c), at_once.estimate_of(c), "config {c}");
+            }
+        }
+        assert_eq!(most_held, PENDING_CAP);
     }
 
     /// A walk counts each sender once, the next walk forgets the last one's marks, and so

@@ -125,6 +125,10 @@ pub fn simulate(
 /// Sees a run after every step without changing it (the replay records with one, see
 /// [`crate::replay`]); `()` sees nothing and compiles away.
 pub trait StepObserver {
+    /// Whether [`StepObserver::on_step`] reads the robots' sensors (their banks' buffers or
+    /// estimates): then every bank is settled ([`Bank::settle`]) before each call, so that it
+    /// reads every reception so far.
+    const READS_SENSORS: bool = true;
     /// Called for step 0 (the placement, before any tick) and at the end of every step, with
     /// that step's receptions.
     fn on_step<const CAP: usize>(
@@ -137,6 +141,7 @@ pub trait StepObserver {
 }
 
 impl StepObserver for () {
+    const READS_SENSORS: bool = false;
     #[inline(always)]
     fn on_step<const CAP: usize>(
         &mut self,
@@ -472,6 +477,9 @@ fn simulate_cap<const CAP: usize, O: StepObserver>(
             for (c, &d) in diversity.iter().enumerate() {
                 acc.observe_diversity(t, c, d);
             }
+        }
+        if O::READS_SENSORS {
+            robots.all.iter_mut().for_each(|r| r.sink_mut().settle());
         }
         // `channel.deliveries` holds this step's receptions only if someone transmitted.
         observer.on_step(

@@ -1,11 +1,16 @@
 //! The replay's recording: the run it re-simulates is the sweep's run byte for byte, and what
 //! the page shows per second (b_q count, diversity) is what the sweep observed.
 
+use host_sim::bank::Bank;
+use host_sim::channel::Delivery;
 use host_sim::experiment::ExperimentFile;
 use host_sim::replay::record::{LED_COMMITTED, LED_QUORUM};
 use host_sim::replay::{record_run, replay_page, ReplayChoice};
 use host_sim::runfile;
-use host_sim::sim::simulate;
+use host_sim::sim::{simulate, simulate_observed, StepObserver};
+use host_sim::trace::TraceRecorder;
+use host_sim::world::World;
+use qs_core::behaviour::Behaviour;
 
 /// hd25 for `duration_s`, with the paper's configurations.
 fn hd25(duration_s: u32) -> host_sim::experiment::Experiment {
@@ -244,4 +249,61 @@ fn replay_command_writes_the_page_and_names_bad_flags() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+/// What an observer that reads the sensors is owed at every step.
+#[derive(Default)]
+struct SensorReader {
+    /// Robot-steps at which a bank still held receptions back.
+    unsettled: usize,
+    /// Steps inside a second (no observation) with receptions.
+    mid_second_receptions: u64,
+    /// Robot-steps inside a second at which a robot's estimate moved.
+    mid_second_moves: u64,
+    last: Vec<qs_core::QuorumEstimate>,
+}
+
+impl StepObserver for SensorReader {
+    fn on_step<const CAP: usize>(
+        &mut self,
+        step: u64,
+        _: &World,
+        robots: &[Behaviour<Bank<CAP>, u16>],
+        deliveries: &[Delivery],
+    ) {
+        // hd25 steps 10 times a second; the observation closes each second.
+        let mid_second = !step.is_multiple_of(10);
+        self.mid_second_receptions += u64::from(mid_second && !deliveries.is_empty());
+        self.last.resize(robots.len(), Default::default());
+        for (robot, last) in robots.iter().zip(self.last.iter_mut()) {
+            self.unsettled += usize::from(robot.sink().unsettled() > 0);
+            let now = robot.sink().estimate_under(0, 6);
+            self.mid_second_moves += u64::from(mid_second && now != *last);
+            *last = now;
+        }
+    }
+}
+
+/// Banks hold receptions back until the second's observation, but an observer that reads the
+/// sensors (the replay's LEDs, every step) sees every reception so far at every step: the run
+/// settles the banks before calling it.
+#[test]
+fn observers_that_read_sensors_see_every_reception_so_far() {
+    let exp = hd25(60);
+    let mut reader = SensorReader::default();
+    simulate_observed(
+        &exp,
+        &exp.scenarios[0],
+        1,
+        &mut TraceRecorder::default(),
+        &mut reader,
+    )
+    .unwrap();
+    assert_eq!(reader.unsettled, 0);
+    assert!(
+        reader.mid_second_receptions > 100,
+        "{}",
+        reader.mid_second_receptions
+    );
+    assert!(reader.mid_second_moves > 100, "{}", reader.mid_second_moves);
 }

@@ -19,6 +19,7 @@ struct Moved {
 }
 
 impl StepObserver for Moved {
+    const READS_SENSORS: bool = false;
     fn on_step<const CAP: usize>(
         &mut self,
         step: u64,

@@ -186,6 +186,11 @@ impl StepObserver for ReplayRecorder {
             r.y_mm[k] = mm(by);
             r.heading[k] = heading_units(world.heading[i]);
             let bank = robot.sink();
+            debug_assert_eq!(
+                bank.unsettled(),
+                0,
+                "the run settles the banks for the recorder"
+            );
             let est = bank.estimate_under(r.config, r.g_index);
             let bq = est
                 .max_percent(self.rule, r.committed[i])
