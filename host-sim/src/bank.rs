@@ -676,6 +676,34 @@ mod tests {
     use super::*;
     use qs_core::{TimeBase, TimeoutMean};
 
+    /// The tests' time base: 15-bit timeouts in kilo-ticks.
+    const BASE: TimeBase = TimeBase { bits: 15, shift: 0 };
+
+    fn an() -> ProtocolConfig {
+        ProtocolConfig {
+            protocol: Protocol::An,
+            time_base: BASE,
+        }
+    }
+
+    fn an_t(mean: TimeoutMean) -> ProtocolConfig {
+        ProtocolConfig {
+            protocol: Protocol::AnT { mean },
+            time_base: BASE,
+        }
+    }
+
+    fn an_tk(mean: TimeoutMean, k: u8, mask_when_above_k: bool) -> ProtocolConfig {
+        ProtocolConfig {
+            protocol: Protocol::AnTk {
+                mean,
+                k,
+                mask_when_above_k,
+            },
+            time_base: BASE,
+        }
+    }
+
     /// The registers count what a byte array counts: every G-index, values above
     /// [`MAX_G`] masked, more than 255 entries of one G wrapping.
     #[test]
@@ -715,30 +743,15 @@ mod tests {
     /// `observe` of every configuration reads, every second, seconds without messages included.
     #[test]
     fn observe_changed_equals_observing_everything() {
-        let base = TimeBase { bits: 15, shift: 0 };
-        let m60 = TimeoutMean::from_seconds(60, base).unwrap();
-        let m300 = TimeoutMean::from_seconds(300, base).unwrap();
-        let tk = |mean, k, mask_when_above_k| ProtocolConfig {
-            protocol: Protocol::AnTk {
-                mean,
-                k,
-                mask_when_above_k,
-            },
-            time_base: base,
-        };
+        let m60 = TimeoutMean::from_seconds(60, BASE).unwrap();
+        let m300 = TimeoutMean::from_seconds(300, BASE).unwrap();
         let configs = [
-            tk(m60, 10, false),
-            ProtocolConfig {
-                protocol: Protocol::An,
-                time_base: base,
-            },
-            tk(m60, 1, false),
-            ProtocolConfig {
-                protocol: Protocol::AnT { mean: m60 },
-                time_base: base,
-            },
-            tk(m300, 5, true),
-            tk(m300, 2, false),
+            an_tk(m60, 10, false),
+            an(),
+            an_tk(m60, 1, false),
+            an_t(m60),
+            an_tk(m300, 5, true),
+            an_tk(m300, 2, false),
         ];
         let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
         let n = 25u16;
@@ -800,26 +813,8 @@ mod tests {
     /// back included (it hands them on early).
     #[test]
     fn held_back_receptions_read_as_received_at_once() {
-        let base = TimeBase { bits: 15, shift: 0 };
-        let m60 = TimeoutMean::from_seconds(60, base).unwrap();
-        let configs = [
-            ProtocolConfig {
-                protocol: Protocol::An,
-                time_base: base,
-            },
-            ProtocolConfig {
-                protocol: Protocol::AnT { mean: m60 },
-                time_base: base,
-            },
-            ProtocolConfig {
-                protocol: Protocol::AnTk {
-                    mean: m60,
-                    k: 3,
-                    mask_when_above_k: true,
-                },
-                time_base: base,
-            },
-        ];
+        let m60 = TimeoutMean::from_seconds(60, BASE).unwrap();
+        let configs = [an(), an_t(m60), an_tk(m60, 3, true)];
         let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
         let n = 40u16;
         let g_of: Vec<u8> = (0..n)
@@ -882,14 +877,7 @@ mod tests {
         let g_of = [0u8, 3, 12, 31];
         let mut marks = SenderMarks::new(&g_of);
         let entries: Vec<Entry<u16, SenderTag>> = {
-            let mut sensor = QuorumSensor::<u16, SenderTag, 8>::new(
-                ProtocolConfig {
-                    protocol: Protocol::An,
-                    time_base: TimeBase { bits: 15, shift: 0 },
-                },
-                0,
-            )
-            .unwrap();
+            let mut sensor = QuorumSensor::<u16, SenderTag, 8>::new(an(), 0).unwrap();
             let mut rng = RobotRng::seed_from_u64(1);
             for sender in [1u16, 2, 1, 3, 1, 9] {
                 sensor.receive(false, sender, 0, &mut rng, &mut ());
@@ -966,50 +954,15 @@ mod tests {
     /// messages with the family's timeout stream.
     #[test]
     fn views_equal_standalone_sensors() {
-        let base = TimeBase { bits: 15, shift: 0 };
-        let m60 = TimeoutMean::from_seconds(60, base).unwrap();
-        let m300 = TimeoutMean::from_seconds(300, base).unwrap();
+        let m60 = TimeoutMean::from_seconds(60, BASE).unwrap();
+        let m300 = TimeoutMean::from_seconds(300, BASE).unwrap();
         let configs = [
-            ProtocolConfig {
-                protocol: Protocol::An,
-                time_base: base,
-            },
-            ProtocolConfig {
-                protocol: Protocol::AnT { mean: m60 },
-                time_base: base,
-            },
-            ProtocolConfig {
-                protocol: Protocol::AnTk {
-                    mean: m60,
-                    k: 1,
-                    mask_when_above_k: false,
-                },
-                time_base: base,
-            },
-            ProtocolConfig {
-                protocol: Protocol::AnTk {
-                    mean: m60,
-                    k: 10,
-                    mask_when_above_k: false,
-                },
-                time_base: base,
-            },
-            ProtocolConfig {
-                protocol: Protocol::AnTk {
-                    mean: m300,
-                    k: 5,
-                    mask_when_above_k: false,
-                },
-                time_base: base,
-            },
-            ProtocolConfig {
-                protocol: Protocol::AnTk {
-                    mean: m300,
-                    k: 5,
-                    mask_when_above_k: true,
-                },
-                time_base: base,
-            },
+            an(),
+            an_t(m60),
+            an_tk(m60, 1, false),
+            an_tk(m60, 10, false),
+            an_tk(m300, 5, false),
+            an_tk(m300, 5, true),
         ];
         let (fams, index) = families(&configs);
         assert_eq!(fams.len(), 3);
