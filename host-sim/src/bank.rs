@@ -40,10 +40,12 @@ pub const MAX_G: usize = 31;
 /// Sender index, the instrumentation tag of every stored entry.
 pub type SenderTag = u16;
 
-/// The observations' per-sender scratch, one word per robot: its G-index (low 8 bits) and the
-/// stamp of the last buffer walk that met it (high 24 bits). One load and one store per entry
-/// walked find both the G-index and whether the sender is new to this walk, and a new walk
-/// forgets every mark by taking a new stamp instead of clearing the last walk's.
+/// The observations' per-sender scratch, one word per robot: its G-index as the byte offset of
+/// its row in [`GCounts`]' one-hot table (low 16 bits: G-index x 32) and the stamp of the last
+/// buffer walk that met it (high 16 bits). One load and one store per entry walked find both
+/// the row to add and whether the sender is new to this walk (its stamp is below the walk's:
+/// stamps only grow), and a new walk forgets every mark by taking a new stamp instead of
+/// clearing the last walk's.
 #[derive(Clone, Debug)]
 pub struct SenderMarks {
     words: Vec<u32>,
@@ -51,8 +53,11 @@ pub struct SenderMarks {
     stamp: u32,
 }
 
-/// Stamps are 24 bits; at the limit every mark is cleared and they start again.
-const STAMP_LIMIT: u32 = 1 << 24;
+/// Stamps are 16 bits; at the limit every mark is cleared and they start again.
+const STAMP_LIMIT: u32 = 1 << 16;
+
+/// Bytes of one G-index's row of counts (and of one-hot increments).
+const ROW_BYTES: u32 = (MAX_G + 1) as u32;
 
 impl SenderMarks {
     /// Marks for the senders whose G-indices `g_index_of` lists (each at most [`MAX_G`]).
@@ -60,7 +65,7 @@ impl SenderMarks {
         SenderMarks {
             words: g_index_of
                 .iter()
-                .map(|&g| u32::from(g.min(MAX_G as u8)))
+                .map(|&g| u32::from(g.min(MAX_G as u8)) * ROW_BYTES)
                 .collect(),
             stamp: 0,
         }
@@ -71,7 +76,7 @@ impl SenderMarks {
     fn next_walk(&mut self) -> u32 {
         self.stamp += 1;
         if self.stamp == STAMP_LIMIT {
-            self.words.iter_mut().for_each(|w| *w &= 0xff);
+            self.words.iter_mut().for_each(|w| *w &= 0xffff);
             self.stamp = 1;
         }
         self.stamp
@@ -330,23 +335,31 @@ impl Default for GCounts {
 impl GCounts {
     /// One more entry of G-index `g & MAX_G` (wrapping at 256, as `u8` addition does in a
     /// release build; a buffer holds far fewer entries).
-    #[inline(always)]
+    #[cfg(test)]
     fn add(&mut self, g: u8) {
-        let g = g & MAX_G as u8;
+        self.add_row(u32::from(g & MAX_G as u8) * ROW_BYTES);
+    }
+
+    /// One more entry of the G-index whose row starts `row` bytes into the table ([`SenderMarks`]'
+    /// low bits: G-index x 32; bits outside `MAX_G` x 32 are ignored).
+    #[inline(always)]
+    fn add_row(&mut self, row: u32) {
+        let row = (row & (MAX_G as u32 * ROW_BYTES)) as usize;
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: SSE2, part of x86-64; the two loads read row `g` (< 32) of `ONE_HOT`, 32
-        // bytes aligned to 16.
+        // SAFETY: SSE2, part of x86-64; `row` is a multiple of 32 below 32 x 32, so the two
+        // loads read one 32-byte row of `ONE_HOT` (1 KB, aligned to 16).
         unsafe {
             use core::arch::x86_64::*;
             // G's one-hot row added: two loads from a 1 KB table that stays in cache, where
             // broadcasting g and comparing it with every lane took eight instructions.
-            let row = ONE_HOT.0[usize::from(g)].as_ptr().cast::<__m128i>();
-            self.lanes[0] = _mm_add_epi8(self.lanes[0], _mm_load_si128(row));
-            self.lanes[1] = _mm_add_epi8(self.lanes[1], _mm_load_si128(row.add(1)));
+            let at = ONE_HOT.0.as_ptr().cast::<u8>().add(row).cast::<__m128i>();
+            self.lanes[0] = _mm_add_epi8(self.lanes[0], _mm_load_si128(at));
+            self.lanes[1] = _mm_add_epi8(self.lanes[1], _mm_load_si128(at.add(1)));
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
-            self.counts[usize::from(g)] = self.counts[usize::from(g)].wrapping_add(1);
+            let g = row / ROW_BYTES as usize;
+            self.counts[g] = self.counts[g].wrapping_add(1);
         }
     }
 
@@ -389,18 +402,17 @@ fn read_views(
     let stored = entries.len() as u8;
     let mut by_g = GCounts::default();
     let mut distinct = 0u8;
-    let stamp = marks.next_walk();
-    let stamped = stamp << 8;
+    let stamped = marks.next_walk() << 16;
     // entries[next..] are in `by_g` and `distinct`.
     let mut next = entries.len();
     for &(masked, c) in by_masked.iter().rev() {
         let m = usize::from(masked).min(next);
         for e in entries[m..next].iter().rev() {
             if let Some(w) = marks.words.get_mut(usize::from(e.tag)) {
-                let g = *w & 0xff;
-                by_g.add(g as u8);
-                distinct += u8::from(*w >> 8 != stamp);
-                *w = stamped | g;
+                let row = *w & (MAX_G as u32 * ROW_BYTES);
+                by_g.add_row(row);
+                distinct += u8::from(*w < stamped);
+                *w = stamped | row;
             }
         }
         next = m;
@@ -871,7 +883,7 @@ mod tests {
     }
 
     /// A walk counts each sender once, the next walk forgets the last one's marks, and so
-    /// does the walk after the 24-bit stamps run out (the G-indices survive the reset).
+    /// does the walk after the 16-bit stamps run out (the G-indices survive the reset).
     #[test]
     fn sender_marks_forget_between_walks_and_across_the_stamp_limit() {
         let g_of = [0u8, 3, 12, 31];
@@ -911,7 +923,11 @@ mod tests {
             assert_eq!(walk(&mut marks), (6, 3));
         }
         assert!(marks.stamp < 4, "the stamps started again");
-        let g_kept: Vec<u8> = marks.words.iter().map(|&w| (w & 0xff) as u8).collect();
+        let g_kept: Vec<u8> = marks
+            .words
+            .iter()
+            .map(|&w| ((w & 0xffff) / ROW_BYTES) as u8)
+            .collect();
         assert_eq!(g_kept, g_of);
     }
 
