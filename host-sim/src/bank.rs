@@ -41,7 +41,7 @@ pub const MAX_G: usize = 31;
 pub type SenderTag = u16;
 
 /// The observations' per-sender scratch, one word per robot: its G-index as the byte offset of
-/// its row in [`GCounts`]' one-hot table (low 16 bits: G-index x 32) and the stamp of the last
+/// its row in the walk's one-hot table (low 16 bits: G-index x 32) and the stamp of the last
 /// buffer walk that met it (high 16 bits). One load and one store per entry walked find both
 /// the row to add and whether the sender is new to this walk (its stamp is below the walk's:
 /// stamps only grow), and a new walk forgets every mark by taking a new stamp instead of
@@ -304,7 +304,7 @@ struct GCounts {
 // Two registers of 16 byte lanes hold every G-index.
 const _: () = assert!(MAX_G + 1 == 32);
 
-/// Row g: 1 in byte g, 0 elsewhere ([`GCounts::add`]'s increments).
+/// Row g: 1 in byte g, 0 elsewhere ([`GCounts::add_row`]'s increments).
 #[cfg(target_arch = "x86_64")]
 #[repr(C, align(16))]
 struct OneHot([[u8; MAX_G + 1]; MAX_G + 1]);
@@ -539,8 +539,8 @@ impl<const CAP: usize> Bank<CAP> {
     }
 
     /// Settles (see [`Bank::settle`]), then observes every configuration whose family received a
-    /// message since the last call (all of them at the first call) and hands each whose reading's inputs (its `ViewKey`) changed to
-    /// `on_change(config, max_percent, stored)`; adds
+    /// message since the last call (all of them at the first call) and hands each whose
+    /// reading's inputs (its `ViewKey`) changed to `on_change(config, max_percent, stored)`; adds
     /// every configuration's distinct senders, changed or not, to `diversity[config]`. A
     /// configuration left out reads exactly as at its last observation. `marks` is the run's
     /// scratch of senders ([`SenderMarks::new`] of the G-indices this bank was built with).
