@@ -705,6 +705,15 @@ mod tests {
         }
     }
 
+    /// The G-index of each of `n` senders under the paper's 13 G, sender r holding rank
+    /// (r x `stride`) mod n (`stride` coprime to n: every rank once).
+    fn paper_g_indices(n: u16, stride: u16) -> Vec<u8> {
+        let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
+        (0..n)
+            .map(|r| g_index_of_rank((r * stride) % n, n, &gs))
+            .collect()
+    }
+
     fn an_tk(mean: TimeoutMean, k: u8, mask_when_above_k: bool) -> ProtocolConfig {
         ProtocolConfig {
             protocol: Protocol::AnTk {
@@ -765,11 +774,8 @@ mod tests {
             an_tk(m300, 5, true),
             an_tk(m300, 2, false),
         ];
-        let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
         let n = 25u16;
-        let g_of: Vec<u8> = (0..n)
-            .map(|r| g_index_of_rank((r * 11) % n, n, &gs))
-            .collect();
+        let g_of = paper_g_indices(n, 11);
         for rule in [
             QuorumRule::PAPER,
             QuorumRule {
@@ -827,11 +833,8 @@ mod tests {
     fn held_back_receptions_read_as_received_at_once() {
         let m60 = TimeoutMean::from_seconds(60, BASE).unwrap();
         let configs = [an(), an_t(m60), an_tk(m60, 3, true)];
-        let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
         let n = 40u16;
-        let g_of: Vec<u8> = (0..n)
-            .map(|r| g_index_of_rank((r * 13) % n, n, &gs))
-            .collect();
+        let g_of = paper_g_indices(n, 13);
         let seed = |f: usize| RobotRng::seed_from_u64(31 + f as u64);
         let mut held = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 2, 0).unwrap();
         let mut at_once = held.clone();
@@ -982,11 +985,8 @@ mod tests {
         ];
         let (fams, index) = families(&configs);
         assert_eq!(fams.len(), 3);
-        let gs: Vec<u8> = (0..13).map(|j| 52 + 4 * j).collect();
         let n = 25u16;
-        let g_of: Vec<u8> = (0..n)
-            .map(|r| g_index_of_rank((r * 7) % n, n, &gs))
-            .collect();
+        let g_of = paper_g_indices(n, 7);
         let seed = |f: usize| RobotRng::seed_from_u64(1000 + f as u64);
         let mut bank = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 3, 0).unwrap();
         assert_eq!(bank.sensors(), 3);
