@@ -138,3 +138,117 @@ fn rejected_parameters_fail_the_build_with_the_reason() {
     assert!(!result.status.success());
     assert!(String::from_utf8_lossy(&result.stderr).contains("QS_TAU_PERCENT"));
 }
+
+/// Checkouts at these paths (under the temporary directory) gave images that differ from
+/// byte 3,315 on while cargo hashed qs-core's absolute path (before the link
+/// firmware-kilobot/qs-core): the test fails without the link.
+const OTHER_CHECKOUTS: [&str; 2] = ["qs-firmware-checkout/a", "qs-firmware-checkout/c"];
+
+/// A copy of the repository's files at `dir`, removed when dropped (also when the test fails).
+struct Checkout {
+    dir: std::path::PathBuf,
+}
+
+impl Checkout {
+    /// Every file git knows here, tracked or not yet (ignored ones aside), links as links.
+    fn copy_to(dir: std::path::PathBuf) -> Checkout {
+        let root = repo_root();
+        let _ = std::fs::remove_dir_all(&dir);
+        let listed = std::process::Command::new("git")
+            .args([
+                "ls-files",
+                "-z",
+                "--cached",
+                "--others",
+                "--exclude-standard",
+            ])
+            .current_dir(&root)
+            .output()
+            .expect("run git ls-files");
+        assert!(listed.status.success(), "git ls-files failed");
+        let checkout = Checkout { dir };
+        for name in listed.stdout.split(|&b| b == 0).filter(|n| !n.is_empty()) {
+            let name = std::str::from_utf8(name).unwrap();
+            let (from, to) = (root.join(name), checkout.dir.join(name));
+            let Ok(meta) = std::fs::symlink_metadata(&from) else {
+                continue; // deleted in the working tree
+            };
+            std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+            if meta.file_type().is_symlink() {
+                std::os::unix::fs::symlink(std::fs::read_link(&from).unwrap(), &to).unwrap();
+            } else {
+                std::fs::copy(&from, &to).unwrap();
+            }
+        }
+        checkout
+    }
+}
+
+impl Drop for Checkout {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// The documented image is the same bytes whichever path the repository is checked out at, so
+/// that a researcher's HEX can be compared with CI's or a colleague's byte for byte. (cargo
+/// puts a path dependency's path into its crates' symbol hashes, and LTO orders the functions
+/// by them; qs-core lies inside the firmware's workspace through a link, so the hashed path is
+/// relative.)
+#[test]
+fn the_image_does_not_depend_on_the_checkout_path() {
+    let here = std::fs::read(default_elf().with_extension("hex")).unwrap();
+    for name in OTHER_CHECKOUTS {
+        let checkout = Checkout::copy_to(std::env::temp_dir().join(name));
+        let out = checkout.dir.join("target/kilobot");
+        let status = std::process::Command::new(checkout.dir.join("scripts/build-firmware.sh"))
+            .arg(&out)
+            .env(
+                "FIRMWARE_TARGET_DIR",
+                checkout.dir.join("firmware-kilobot/target"),
+            )
+            .env_remove("FIRMWARE_FEATURES")
+            .status()
+            .expect("run the copy's scripts/build-firmware.sh");
+        assert!(
+            status.success(),
+            "firmware build at {}",
+            checkout.dir.display()
+        );
+        let there = std::fs::read(out.join("firmware-kilobot.hex")).unwrap();
+        let first = here.iter().zip(&there).position(|(a, b)| a != b);
+        assert!(
+            here == there,
+            "the HEX built at {} differs from {}'s (lengths {} and {}, first difference at byte {})",
+            checkout.dir.display(),
+            repo_root().display(),
+            there.len(),
+            here.len(),
+            first.map_or("none: one is a prefix of the other".into(), |p| (p + 1).to_string())
+        );
+    }
+}
+
+/// qs-core's manifest writes out what the other members inherit (the firmware's workspace
+/// reads it through its link and has nothing to inherit from): the same values.
+#[test]
+fn qs_core_manifest_matches_the_workspace_package() {
+    let read = |p: &str| std::fs::read_to_string(repo_root().join(p)).unwrap();
+    let (root, qs_core) = (read("Cargo.toml"), read("qs-core/Cargo.toml"));
+    let value = |text: &str, section: &str, key: &str| -> String {
+        let start = text.find(section).unwrap_or_else(|| panic!("{section}")) + section.len();
+        let body = &text[start..];
+        let body = &body[..body.find("\n[").unwrap_or(body.len())];
+        body.lines()
+            .find_map(|l| l.strip_prefix(key)?.trim_start().strip_prefix('='))
+            .map(|v| v.trim().to_string())
+            .unwrap_or_else(|| panic!("{key} in {section}"))
+    };
+    for key in ["version", "edition", "rust-version", "license"] {
+        assert_eq!(
+            value(&qs_core, "[package]", key),
+            value(&root, "[workspace.package]", key),
+            "qs-core's {key}"
+        );
+    }
+}
