@@ -1,4 +1,5 @@
-//! The firmware image: no panic path, flash below the bootloader, build-time parameters.
+//! The firmware image: no panic path, flash below the bootloader, build-time parameters, the
+//! same bytes from any checkout path.
 
 use integration_tests::firmware::{
     boot, build, build_command, default_elf, probe, repo_root, start_running, TICK_CYCLES,
@@ -139,9 +140,9 @@ fn rejected_parameters_fail_the_build_with_the_reason() {
     assert!(String::from_utf8_lossy(&result.stderr).contains("QS_TAU_PERCENT"));
 }
 
-/// Checkouts at these paths (under the temporary directory) gave images that differ from
-/// byte 3,315 on while cargo hashed qs-core's absolute path (before the link
-/// firmware-kilobot/qs-core): the test fails without the link.
+/// While cargo hashed qs-core's absolute path (before the link firmware-kilobot/qs-core),
+/// checkouts at these two paths under the temporary directory gave images that differ from each
+/// other from byte 3,315 on, so the test fails without the link.
 const OTHER_CHECKOUTS: [&str; 2] = ["qs-firmware-checkout/a", "qs-firmware-checkout/c"];
 
 /// A copy of the repository's files at `dir`, removed when dropped (also when the test fails).
