@@ -138,6 +138,10 @@ pub struct Dynamics {
     island_start: Vec<u32>,
     island_cstart: Vec<u32>,
     fill: Vec<u32>,
+    /// Scratch for the islands: the touching robots, and the touching contacts as (index,
+    /// robot, other robot or wall).
+    touched: Vec<u32>,
+    touched_contacts: Vec<[u32; 3]>,
     /// The general islands being solved side by side: their robots and contacts one island
     /// after another, and each robot's place in its island.
     nodes: Vec<Node>,
@@ -238,6 +242,8 @@ impl Dynamics {
             island_start: Vec::with_capacity(n + 1),
             island_cstart: Vec::with_capacity(n + 1),
             fill: Vec::with_capacity(n),
+            touched: Vec::with_capacity(n),
+            touched_contacts: Vec::with_capacity(6 * n),
             nodes: Vec::with_capacity(n),
             links: Vec::with_capacity(6 * n),
             local_of: vec![0; n],
@@ -461,12 +467,11 @@ impl Dynamics {
 
     /// Groups the touching robots into islands (robots linked by touching contacts; walls
     /// link nothing), numbered in order of their lowest robot, each with its robots and
-    /// contacts in the global order.
+    /// contacts in the global order. Two thirds of hd100's solving sub-steps rebuild them, so
+    /// the touching robots and contacts are first listed without a branch on each (six
+    /// candidates in ten touch, in no order a predictor can learn), and the contacts' 104 bytes
+    /// are read once, not three times.
     fn build_islands(&mut self) {
-        // Union-find over the touching robots.
-        for &k in &self.active_list {
-            self.root[k as usize] = k;
-        }
         fn find(root: &mut [u32], mut i: u32) -> u32 {
             while root[i as usize] != i {
                 let up = root[root[i as usize] as usize];
@@ -475,9 +480,29 @@ impl Dynamics {
             }
             i
         }
-        for c in &self.contacts {
-            if c.touching && c.j < WALL {
-                let (a, b) = (find(&mut self.root, c.i), find(&mut self.root, c.j));
+        // The touching robots in the active list's (ascending) order, each its own root.
+        let mut robots = core::mem::take(&mut self.touched);
+        robots.resize(self.active_list.len(), 0);
+        let mut count = 0;
+        for &k in &self.active_list {
+            self.root[k as usize] = k;
+            robots[count] = k;
+            count += usize::from(self.touching[k as usize]);
+        }
+        robots.truncate(count);
+        // The touching contacts in the global order: index, robot, other robot or wall.
+        let mut contacts = core::mem::take(&mut self.touched_contacts);
+        contacts.resize(self.contacts.len(), [0; 3]);
+        let mut count = 0;
+        for (idx, c) in self.contacts.iter().enumerate() {
+            contacts[count] = [idx as u32, c.i, c.j];
+            count += usize::from(c.touching);
+        }
+        contacts.truncate(count);
+        // Union-find over the robot-robot contacts.
+        for &[_, i, j] in &contacts {
+            if j < WALL {
+                let (a, b) = (find(&mut self.root, i), find(&mut self.root, j));
                 if a != b {
                     // The lower index roots the island (any fixed rule will do).
                     let (lo, hi) = if a < b { (a, b) } else { (b, a) };
@@ -486,66 +511,55 @@ impl Dynamics {
             }
         }
         // Number the islands in order of their lowest robot, which is their root (a union
-        // keeps the lower root) and comes first in the sorted active list; count robots and
+        // keeps the lower root) and comes first in the ascending list; count robots and
         // contacts.
-        self.island_robots.clear();
-        self.island_contacts.clear();
         self.island_start.clear();
-        self.island_start.push(0);
+        self.island_start.resize(robots.len() + 1, 0);
         let mut islands = 0u32;
-        for a in 0..self.active_list.len() {
-            let i = self.active_list[a];
-            if !self.touching[i as usize] {
-                continue;
-            }
+        for &i in &robots {
             let r = find(&mut self.root, i);
-            let k = if r == i {
-                self.island_start.push(0);
-                islands += 1;
-                islands - 1
+            let new = r == i;
+            let k = if new {
+                islands
             } else {
                 self.island_of[r as usize]
             };
+            islands += u32::from(new);
             self.island_of[i as usize] = k;
             self.island_start[k as usize + 1] += 1;
         }
+        self.island_start.truncate(islands as usize + 1);
         self.island_cstart.clear();
         self.island_cstart.resize(islands as usize + 1, 0);
-        for c in &self.contacts {
-            if c.touching {
-                self.island_cstart[self.island_of[c.i as usize] as usize + 1] += 1;
-            }
+        for &[_, i, _] in &contacts {
+            self.island_cstart[self.island_of[i as usize] as usize + 1] += 1;
         }
         for k in 0..islands as usize {
             self.island_start[k + 1] += self.island_start[k];
             self.island_cstart[k + 1] += self.island_cstart[k];
         }
-        self.island_robots
-            .resize(self.island_start[islands as usize] as usize, 0);
-        self.island_contacts
-            .resize(self.island_cstart[islands as usize] as usize, 0);
+        self.island_robots.clear();
+        self.island_robots.resize(robots.len(), 0);
+        self.island_contacts.clear();
+        self.island_contacts.resize(contacts.len(), 0);
         // Scatter, keeping the global order inside each island.
         self.fill.clear();
         self.fill
             .extend_from_slice(&self.island_start[..islands as usize]);
-        for a in 0..self.active_list.len() {
-            let i = self.active_list[a];
-            if self.touching[i as usize] {
-                let k = self.island_of[i as usize] as usize;
-                self.island_robots[self.fill[k] as usize] = i;
-                self.fill[k] += 1;
-            }
+        for &i in &robots {
+            let k = self.island_of[i as usize] as usize;
+            self.island_robots[self.fill[k] as usize] = i;
+            self.fill[k] += 1;
         }
         self.fill.clear();
         self.fill
             .extend_from_slice(&self.island_cstart[..islands as usize]);
-        for (idx, c) in self.contacts.iter().enumerate() {
-            if c.touching {
-                let k = self.island_of[c.i as usize] as usize;
-                self.island_contacts[self.fill[k] as usize] = idx as u32;
-                self.fill[k] += 1;
-            }
+        for &[idx, i, _] in &contacts {
+            let k = self.island_of[i as usize] as usize;
+            self.island_contacts[self.fill[k] as usize] = idx;
+            self.fill[k] += 1;
         }
+        (self.touched, self.touched_contacts) = (robots, contacts);
     }
 
     /// The touching robots, island by island: warm start with the previous sub-step's
@@ -1269,4 +1283,130 @@ fn clamp_within(x: f64, cap: f64) -> f64 {
         x = cap;
     }
     x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn next(r: &mut u64) -> u64 {
+        *r ^= *r << 13;
+        *r ^= *r >> 7;
+        *r ^= *r << 17;
+        *r
+    }
+
+    /// `build_islands` gives the connected components of the touching robot-robot contacts
+    /// (walls link nothing), numbered by their lowest robot, each with its robots ascending
+    /// and its touching contacts (walls included) in the global order: what the solver's
+    /// order, hence every bit, rests on. Checked against label propagation on random crowds.
+    #[test]
+    fn islands_are_the_touching_components_in_order() {
+        let mut r = 0x9e37_79b9_7f4a_7c15u64;
+        let mut shapes = [0usize; 4];
+        for round in 0..400 {
+            let n = 1 + (next(&mut r) % 40) as usize;
+            let mut d = Dynamics::new(n);
+            // Candidates in (i, j) order, some touching; about a fifth of the robots idle.
+            let active: Vec<bool> = (0..n).map(|_| !next(&mut r).is_multiple_of(5)).collect();
+            for i in 0..n {
+                for j in i + 1..n {
+                    if active[i] && active[j] && next(&mut r).is_multiple_of(n as u64 / 4 + 2) {
+                        d.contacts
+                            .push(candidate(i, j as u32, !next(&mut r).is_multiple_of(3)));
+                    }
+                }
+                for side in 0..4 {
+                    if active[i] && next(&mut r).is_multiple_of(12) {
+                        d.contacts
+                            .push(candidate(i, WALL + side, next(&mut r).is_multiple_of(2)));
+                    }
+                }
+            }
+            d.active_list = (0..n as u32).filter(|&i| active[i as usize]).collect();
+            for c in &d.contacts {
+                if c.touching {
+                    d.touching[c.i as usize] = true;
+                    if c.j < WALL {
+                        d.touching[c.j as usize] = true;
+                    }
+                }
+            }
+            // Twice on the same Dynamics: the scratch of one build must not leak into the next.
+            for _ in 0..2 {
+                d.build_islands();
+                let (robots, contacts) = reference_islands(&d, n);
+                let got_robots: Vec<Vec<u32>> = d
+                    .island_start
+                    .windows(2)
+                    .map(|w| d.island_robots[w[0] as usize..w[1] as usize].to_vec())
+                    .collect();
+                let got_contacts: Vec<Vec<u32>> = d
+                    .island_cstart
+                    .windows(2)
+                    .map(|w| d.island_contacts[w[0] as usize..w[1] as usize].to_vec())
+                    .collect();
+                assert_eq!(got_robots, robots, "round {round}: robots");
+                assert_eq!(got_contacts, contacts, "round {round}: contacts");
+            }
+            for island in reference_islands(&d, n).0 {
+                shapes[island.len().min(4) - 1] += 1;
+            }
+        }
+        // The crowds had lone robots, pairs, chains and larger islands.
+        assert!(shapes.iter().all(|&s| s > 50), "{shapes:?}");
+    }
+
+    fn candidate(i: usize, j: u32, touching: bool) -> Contact {
+        Contact {
+            i: i as u32,
+            j,
+            jn: 0.0,
+            jt: 0.0,
+            touching,
+            at: ContactPoint::default(),
+        }
+    }
+
+    /// Each touching robot labelled with the lowest robot it is linked to, by relaxing the
+    /// labels over the contacts until nothing changes; islands in order of their label.
+    fn reference_islands(d: &Dynamics, n: usize) -> (Vec<Vec<u32>>, Vec<Vec<u32>>) {
+        let mut label: Vec<u32> = (0..n as u32).collect();
+        loop {
+            let mut changed = false;
+            for c in d.contacts.iter().filter(|c| c.touching && c.j < WALL) {
+                let (a, b) = (c.i as usize, c.j as usize);
+                let low = label[a].min(label[b]);
+                changed |= label[a] != low || label[b] != low;
+                (label[a], label[b]) = (low, low);
+            }
+            if !changed {
+                break;
+            }
+        }
+        let mut roots: Vec<u32> = (0..n as u32)
+            .filter(|&i| d.touching[i as usize] && label[i as usize] == i)
+            .collect();
+        roots.sort_unstable();
+        let robots = roots
+            .iter()
+            .map(|&root| {
+                (0..n as u32)
+                    .filter(|&i| d.touching[i as usize] && label[i as usize] == root)
+                    .collect()
+            })
+            .collect();
+        let contacts = roots
+            .iter()
+            .map(|&root| {
+                (0..d.contacts.len() as u32)
+                    .filter(|&k| {
+                        let c = &d.contacts[k as usize];
+                        c.touching && label[c.i as usize] == root
+                    })
+                    .collect()
+            })
+            .collect();
+        (robots, contacts)
+    }
 }
