@@ -517,7 +517,10 @@ impl Dynamics {
         self.island_start.resize(robots.len() + 1, 0);
         let mut islands = 0u32;
         for &i in &robots {
-            let r = find(&mut self.root, i);
+            // Every link points to a lower robot, so robot i's points to one already done
+            // here, whose own link now names its root: one look-up instead of a walk.
+            let r = self.root[self.root[i as usize] as usize];
+            self.root[i as usize] = r;
             let new = r == i;
             let k = if new {
                 islands
