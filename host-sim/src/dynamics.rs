@@ -313,13 +313,16 @@ impl Dynamics {
             let first = self.contacts.len();
             // The 3 x 3 block of cells around robot i, row by row (`Grid::near`'s order).
             for (start, end) in grid.row_spans_of(i) {
+                // One branch on both tests, seldom taken: a branch on `j > i` alone goes
+                // either way about half the time, in no order a predictor learns (about a
+                // third of them mispredicted, by cachegrind's model). `black_box` keeps the
+                // optimiser from splitting the test back into two branches; it changes which
+                // candidates are found in no case, only the speed (README, session 18).
                 for &j in &items[start..end] {
-                    if (j as usize) <= i {
-                        continue;
-                    }
                     let o = self.centre[j as usize];
                     let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
-                    if dx * dx + dy * dy < reach * reach {
+                    let near = u8::from(dx * dx + dy * dy < reach * reach);
+                    if core::hint::black_box(near & u8::from(j as usize > i)) != 0 {
                         self.contacts.push(blank(i, j));
                     }
                 }
