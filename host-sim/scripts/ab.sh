@@ -7,10 +7,12 @@
 #   host-sim/scripts/ab.sh [--rounds N] OLD NEW [BENCH_ARG ...]
 #
 # OLD and NEW are host-sim binaries (copy each build's target/release/host-sim aside first).
-# BENCH_ARGs go to every `bench` (default: --runs 2 --jobs 1, the bank in all three scenarios;
-# add --single for one configuration, --scenario S to time fewer). Odd rounds run OLD first,
-# even rounds NEW first. Prints, per scenario, each build's median robot-s per core-s, the
-# median and quartiles of the rounds' NEW / OLD, and in how many rounds NEW was ahead.
+# BENCH_ARGs go to every `bench`, with --runs 2 and --jobs 1 unless they name those (so by
+# default the bank in all three scenarios on one thread, issue 13's measure; add --single for
+# one configuration, --scenario S to time fewer). Odd rounds run OLD first, even rounds NEW
+# first; each round reports itself on stderr. Prints, per scenario, each build's median robot-s
+# per core-s, the median and quartiles (nearest rank) of the rounds' NEW / OLD, and in how many
+# rounds NEW was ahead.
 set -euo pipefail
 
 usage() {
@@ -31,7 +33,13 @@ for bin in "$old" "$new"; do
   [ -x "$bin" ] || { echo "ab: $bin is not an executable host-sim" >&2; exit 2; }
 done
 args=("$@")
-[ ${#args[@]} -gt 0 ] || args=(--runs 2 --jobs 1)
+given() {
+  local a
+  for a in "${args[@]}"; do [[ "$a" == "$1" || "$a" == "$1="* ]] && return 0; done
+  return 1
+}
+given --runs || args+=(--runs 2)
+given --jobs || args+=(--jobs 1)
 
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT

@@ -55,6 +55,40 @@ fn ab_compares_two_builds_round_by_round() {
     }
 }
 
+/// Without `--runs` or `--jobs` among its bench arguments, `ab.sh` times two runs on one thread
+/// (issue 13's measure), and never passes either twice (bench refuses that).
+#[test]
+fn ab_times_two_runs_on_one_thread_unless_told() {
+    let bin = env!("CARGO_BIN_EXE_host-sim");
+    let header = |args: &[&str]| {
+        let out = ab(args);
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(out.status.success(), "{args:?}: {stdout}");
+        stdout.lines().next().unwrap_or_default().to_string()
+    };
+    let common = [
+        "--rounds",
+        "1",
+        bin,
+        bin,
+        "--single",
+        "--duration",
+        "5",
+        "--scenario",
+        "ld25",
+    ];
+    let plain = header(&common);
+    assert!(
+        plain.contains("bench --single --duration 5 --scenario ld25 --runs 2 --jobs 1"),
+        "{plain}"
+    );
+    let told = header(&[&common[..], &["--runs=1", "--jobs", "2"]].concat());
+    assert!(
+        told.ends_with(&format!("--runs=1 --jobs 2, OLD {bin}, NEW {bin}")),
+        "{told}"
+    );
+}
+
 #[test]
 fn ab_refuses_what_it_cannot_time() {
     let bin = env!("CARGO_BIN_EXE_host-sim");
@@ -72,6 +106,6 @@ fn ab_refuses_what_it_cannot_time() {
     refused(
         &["--rounds", "1", bin, bin, "--runs", "zero"],
         1,
-        "bench --runs zero failed",
+        "bench --runs zero --jobs 1 failed",
     );
 }
