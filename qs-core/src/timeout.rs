@@ -50,23 +50,37 @@ impl TimeBase {
     pub const fn units_between(self, from: u32, to: u32) -> u32 {
         // A valid base has shift <= 15; clamp so that no input can overflow the shift.
         let shift = if self.shift > 31 { 31 } else { self.shift };
-        // The three shifts by `shift` in one loop: the AVR has no barrel shifter, so each
-        // variable shift would be a loop of its own.
-        let (mut to_units, mut from_units, mut mask) = (to, from, u32::MAX);
-        let mut i = 0;
-        while i < shift {
-            to_units >>= 1;
-            from_units >>= 1;
-            mask >>= 1;
-            i += 1;
+        #[cfg(target_arch = "avr")]
+        {
+            shift_loop(from, to, shift)
         }
-        to_units.wrapping_sub(from_units) & mask
+        // The host has a barrel shifter: the same three shifts, one instruction each (every
+        // reception of the host's six sensors a family runs this).
+        #[cfg(not(target_arch = "avr"))]
+        {
+            (to >> shift).wrapping_sub(from >> shift) & (u32::MAX >> shift)
+        }
     }
 
     /// Whether the fields are in range.
     pub const fn is_valid(self) -> bool {
         self.bits >= 1 && self.bits <= MAX_TIMEOUT_BITS && self.shift <= 15
     }
+}
+
+/// [`TimeBase::units_between`] on the robot: the three shifts by `shift` in one loop, as the
+/// AVR has no barrel shifter and each variable shift would be a loop of its own.
+#[cfg(any(target_arch = "avr", test))]
+const fn shift_loop(from: u32, to: u32, shift: u8) -> u32 {
+    let (mut to_units, mut from_units, mut mask) = (to, from, u32::MAX);
+    let mut i = 0;
+    while i < shift {
+        to_units >>= 1;
+        from_units >>= 1;
+        mask >>= 1;
+        i += 1;
+    }
+    to_units.wrapping_sub(from_units) & mask
 }
 
 /// The mean T_m of the exponential timeout, in timeout units with 8 fractional bits.
@@ -284,6 +298,46 @@ mod tests {
     use rand_xorshift::XorShiftRng;
     extern crate std;
     use std::vec::Vec;
+
+    /// The host's shifts give the robot's loop's units for every shift a base can hold (and
+    /// the clamped ones beyond), across the wrap of the tick counter.
+    #[test]
+    fn units_between_equals_the_robots_shift_loop() {
+        let mut rng = XorShiftRng::seed_from_u64(17);
+        let edges = [
+            0,
+            1,
+            2,
+            30,
+            31,
+            u32::MAX - 1,
+            u32::MAX,
+            1 << 16,
+            (1 << 16) - 1,
+        ];
+        for shift in 0..=40u8 {
+            let base = TimeBase { bits: 10, shift };
+            for _ in 0..2000 {
+                let (a, b) = (rng.next_u32(), rng.next_u32());
+                let near = a.wrapping_add(b % 4096);
+                for (from, to) in [(a, b), (b, a), (a, near), (near, a)] {
+                    assert_eq!(
+                        base.units_between(from, to),
+                        shift_loop(from, to, shift.min(31)),
+                        "shift {shift}, from {from}, to {to}"
+                    );
+                }
+            }
+            for &from in &edges {
+                for &to in &edges {
+                    assert_eq!(
+                        base.units_between(from, to),
+                        shift_loop(from, to, shift.min(31))
+                    );
+                }
+            }
+        }
+    }
 
     /// The formulation with 32-bit mantissa products and `fixed`'s multiply, as it was before
     /// the 16-bit one: the reference the robot's results are held to.
