@@ -17,7 +17,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::sums::SumWord;
-use super::transpose::transpose_rows;
+use super::transpose::{prefetch_rows, transpose_rows};
 use crate::spare;
 use crate::varint::{put_varint, read_varint, unzigzag, zigzag};
 
@@ -381,6 +381,9 @@ impl ChangeCoder {
         tile.resize(TILE_ROWS * seconds, 0);
         for first in (0..*rows).step_by(TILE_ROWS) {
             let group = first..(*rows).min(first + TILE_ROWS);
+            // The next group's counts are on their way while this one is coded.
+            let next = group.end..(*rows).min(group.end + TILE_ROWS);
+            prefetch_rows(block, *rows, next);
             transpose_rows(block, *rows, group.clone(), tile);
             for (row, coder) in tile.chunks_exact(seconds).zip(&mut row_coders[group]) {
                 let before = coder.count;

@@ -38,6 +38,38 @@ pub(crate) fn transpose_rows(src: &[u16], rows: usize, rs: Range<usize>, out: &m
     plain(src, rows, r..rs.end, 0..seconds, &mut out[at..]);
 }
 
+/// Asks the cache for the counts [`transpose_rows`]`(src, rows, rs, ..)` reads: for every
+/// second, rows `rs` of it, one second's counts apart (27.8 KB in the paper's grid). No
+/// hardware prefetcher follows 64 streams that far apart, and the block has left the L2 cache
+/// since those seconds were written, so the transposes waited on each line (perf: about half
+/// of `add_block`'s samples in hd25's bank). Reads and changes nothing.
+pub(crate) fn prefetch_rows(src: &[u16], rows: usize, rs: Range<usize>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if rows == 0 || rs.is_empty() || rs.end > rows {
+            return;
+        }
+        let ask = |c: &u16| {
+            // SAFETY: a prefetch is a hint: it reads no value, writes nothing and cannot fault;
+            // `c` is a count of `src` besides. SSE is part of x86-64.
+            unsafe {
+                use core::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+                _mm_prefetch::<_MM_HINT_T0>((c as *const u16).cast());
+            }
+        };
+        for second in src.chunks_exact(rows) {
+            let counts = &second[rs.clone()];
+            // One every 64 bytes, and the last: every line the counts touch.
+            counts.iter().step_by(32).for_each(ask);
+            if let Some(last) = counts.last() {
+                ask(last);
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (src, rows, rs);
+}
+
 /// [`transpose_rows`] count by count over rows `rs` (written from `out`'s start) and seconds
 /// `ks`: the edges the tiles leave, and the tiles themselves without SSE2.
 fn plain(src: &[u16], rows: usize, rs: Range<usize>, ks: Range<usize>, out: &mut [u16]) {
