@@ -54,8 +54,8 @@ impl TimeBase {
         {
             shift_loop(from, to, shift)
         }
-        // The host has a barrel shifter: the same three shifts, one instruction each (every
-        // reception of the host's six sensors a family runs this).
+        // The host has a barrel shifter: the same three shifts, one instruction each (the
+        // simulator's bank runs this at every reception, in each of its six sensors).
         #[cfg(not(target_arch = "avr"))]
         {
             (to >> shift).wrapping_sub(from >> shift) & (u32::MAX >> shift)
