@@ -12,7 +12,8 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 
 use crate::experiment::{Experiment, ExperimentFile, Scenario};
-use crate::metrics::{tables, Aggregate, QuorumSums, SumWord, Tables};
+use crate::metrics::quorum_levels::counts_of_level_changes;
+use crate::metrics::{tables, Aggregate, LevelShape, QuorumSums, SumWord, Tables};
 use crate::runfile;
 use crate::shard;
 use crate::sweep::{recorded_shard_count, run_path};
@@ -132,7 +133,7 @@ pub fn merge_with_workers(exp: &Experiment, out: &Path, workers: usize) -> Resul
             if let Some(mut agg) =
                 merge_scenario_parallel(sc, exp.file.runs, out, &fingerprint, workers)
             {
-                integrate(&mut agg.quorum_sum, sc.shape.duration_s);
+                integrate(&mut agg.quorum_sum, sc.shape.level_shape());
                 all.extend(agg.tables());
                 continue;
             }
@@ -178,7 +179,7 @@ pub fn merge_with_workers(exp: &Experiment, out: &Path, workers: usize) -> Resul
         }
         if missing.is_empty() {
             // `quorum_sum` holds the runs' summed changes until here.
-            integrate(&mut agg.quorum_sum, sc.shape.duration_s);
+            integrate(&mut agg.quorum_sum, sc.shape.level_shape());
             all.extend(agg.tables());
         }
     }
@@ -228,7 +229,8 @@ fn add_runs_parallel<W: SumWord>(
     fingerprint: &runfile::ModelFingerprint,
     workers: usize,
 ) -> Option<Aggregate> {
-    let shared = runfile::SharedChanges::new(sums, sc.shape.duration_s, MERGE_BANDS);
+    let rows = sc.shape.level_shape().rows as usize;
+    let shared = runfile::SharedChanges::new(sums, rows, MERGE_BANDS);
     let next_run = AtomicU32::new(0);
     let failed = AtomicBool::new(false);
     // The aggregate and the run whose turn it is to be added to it.
@@ -282,11 +284,12 @@ fn add_runs_parallel<W: SumWord>(
     Some(agg)
 }
 
-/// Summed changes ([`runfile::decode_adding_changes`]) into summed counts, in either width.
-fn integrate(sums: &mut QuorumSums, duration_s: u32) {
+/// Summed level changes ([`runfile::decode_adding_changes`], second-major) into summed counts
+/// (row-major), in either width.
+fn integrate(sums: &mut QuorumSums, shape: LevelShape) {
     match sums {
-        QuorumSums::Narrow(s) => runfile::integrate_changes(s, duration_s),
-        QuorumSums::Wide(s) => runfile::integrate_changes(s, duration_s),
+        QuorumSums::Narrow(s) => *s = counts_of_level_changes(s, shape),
+        QuorumSums::Wide(s) => *s = counts_of_level_changes(s, shape),
     }
 }
 
@@ -412,7 +415,7 @@ mod tests {
             let mut merged = merge_scenario_parallel(&sc, 2, out.path(), &fp, 2).unwrap();
             assert_eq!(matches!(merged.quorum_sum, QuorumSums::Narrow(_)), narrow);
             assert!(matches!(merged.episodes, EpisodeSums::Narrow { .. }));
-            integrate(&mut merged.quorum_sum, shape.duration_s);
+            integrate(&mut merged.quorum_sum, shape.level_shape());
             let in_memory = Aggregate::merge(&shape, &runs).unwrap();
             assert_eq!(merged.tables(), in_memory.tables(), "N = {n}");
         }

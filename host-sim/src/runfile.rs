@@ -1,19 +1,19 @@
 //! One finished run on disk: a compact binary file, written atomically.
 //!
-//! Layout (little-endian): magic `QSRUN\0\0\x06`; the [`ModelFingerprint`] (crate version as a
+//! Layout (little-endian): magic `QSRUN\0\0\x07`; the [`ModelFingerprint`] (crate version as a
 //! u32 length and UTF-8, the model source hash and the experiment hash as u64); the body's
 //! length as u64; the body compressed with zstd; a CRC-32 (IEEE) of everything before it, as a
 //! u64.
 //! The body holds the scalar fields of [`RunResult`], then each array as a varint length and
 //! its elements as LEB128 varints: the quorum counts as the run coded them
-//! ([`crate::metrics::quorum_changes`]: row by row, one (config, G, tau) over time starting
-//! from 0, each change as the seconds that repeat the previous count and the zigzag difference
-//! of the next, one byte for both when they are small); `diversity_sum` as
+//! ([`crate::metrics::quorum_levels`]: second by second, the net changes of the robots'
+//! quorum levels in each (config, G) cell, each as the rows skipped since the last and the
+//! zigzag difference, one byte for both when they are small); `diversity_sum` as
 //! zigzag differences; each episode bin as (cell difference, length or its difference within a
-//! cell, closed, censored). Only 12-27 % of the paper grid's per-second counts differ from the
-//! previous second's, so a body is a few MB and reading it costs per change, not per second:
-//! the merge adds each run's changes ([`decode_adding_changes`]) and turns their sums into the
-//! counts' sums once per scenario ([`integrate_changes`]). A file that is truncated, corrupted or of
+//! cell, closed, censored). A 900 s run of the paper's grid has 0.5-3.6 M level changes, so a
+//! body is a few MB and reading it costs per change, not per second: the merge adds each run's
+//! changes ([`decode_adding_changes`]) and turns their sums into the counts' sums once per
+//! scenario ([`crate::metrics::quorum_levels::counts_of_level_changes`]). A file that is truncated, corrupted or of
 //! another version reads as an error, and `--resume` simulates that run again; one of another
 //! build or experiment reads back with its fingerprint, and is stale ([`ModelFingerprint`]).
 //!
@@ -25,16 +25,19 @@ use std::io::Write;
 use std::path::Path;
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
-use crate::metrics::quorum_changes::{read_coding, CodedBytes, CodingVisitor, Recoder};
-use crate::metrics::{EpisodeBin, QuorumChanges, RunResult, SumWord};
+use crate::metrics::quorum_levels::{
+    read_levels, AddingChanges, CodedBytes, LevelCoder, LevelVisitor, Recoder,
+};
+use crate::metrics::{EpisodeBin, LevelShape, QuorumLevels, RunResult, SumWord};
 use crate::spare;
 use crate::varint::{put_varint, read_varint, unzigzag, zigzag};
 use zstd::zstd_safe::DCtx;
 
-/// Version 6: the fingerprint, the body change-coded (short changes packed a byte each, see
-/// [`crate::metrics::quorum_changes`]) and zstd-compressed, and a CRC-32 (version 5 coded every
-/// change as two varints; version 4 had an FNV-1a-64 checksum).
-const MAGIC: &[u8; 8] = b"QSRUN\0\0\x06";
+/// Version 7: the fingerprint, the body's quorum counts as level changes (see
+/// [`crate::metrics::quorum_levels`]; version 6 coded each (config, G, tau) row's count
+/// changes, short ones packed a byte each; version 5 two varints a change), zstd-compressed,
+/// and a CRC-32 (version 4 had an FNV-1a-64 checksum).
+const MAGIC: &[u8; 8] = b"QSRUN\0\0\x07";
 /// zstd level: on the paper grid's bodies (two runs of each scenario) level 1 packed 2 % tighter
 /// than level 3 and compressed 1.6 times as fast (decompressing 1.2 times slower).
 const ZSTD_LEVEL: i32 = 1;
@@ -42,6 +45,9 @@ const ZSTD_LEVEL: i32 = 1;
 const MAX_BODY: u64 = 1 << 31;
 /// More quorum counts than this are refused before any is read (the paper's grid has 12.5 M).
 const MAX_QUORUM_COUNTS: u64 = 1 << 28;
+/// More (config, G, tau) rows than this are refused before any is read, whatever the seconds
+/// (the paper's grid has 13,923; reading holds a level per row).
+const MAX_QUORUM_ROWS: u64 = 1 << 24;
 
 fn fnv(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -92,16 +98,21 @@ impl core::fmt::Display for ModelFingerprint {
 
 /// The uncompressed body, into `b` (emptied first).
 fn encode_body(r: &RunResult, b: &mut Vec<u8>) {
-    // The body's rows are the run's seconds. A run's own counts are coded so; counts
-    // put together by hand in other rows are coded again, or the file would not decode.
+    // A run's levels are coded as the body keeps them; levels put together by hand in
+    // another shape are coded again, or the file would not decode.
+    let shape = LevelShape {
+        rows: r.n_configs.wrapping_mul(r.n_g).wrapping_mul(r.n_tau),
+        n_tau: r.n_tau,
+        seconds: r.duration_s,
+    };
     let recoded;
-    let changes = if r.quorum_changes.row_len() == (r.duration_s as usize).max(1) {
-        &r.quorum_changes
+    let levels = if r.quorum_levels.shape() == shape {
+        &r.quorum_levels
     } else {
-        recoded = QuorumChanges::from_counts(&r.quorum_changes.counts(), r.duration_s as usize);
+        recoded = QuorumLevels::from_counts(&r.quorum_levels.counts(), shape);
         &recoded
     };
-    let coded = changes.coded();
+    let coded = levels.coded();
     b.clear();
     b.reserve(coded.len() + 4 * r.episodes.len() + 1024);
     let b = &mut *b;
@@ -117,8 +128,7 @@ fn encode_body(r: &RunResult, b: &mut Vec<u8>) {
     ] {
         put_varint(b, u64::from(v));
     }
-    // The run's counts are already coded as the body keeps them.
-    put_varint(b, changes.len() as u64);
+    put_varint(b, levels.len() as u64);
     b.extend_from_slice(coded);
     put_varint(b, r.latency_s.len() as u64);
     r.latency_s
@@ -356,42 +366,43 @@ impl CodedBytes for BodyReader<'_> {
 enum QuorumSink<'s, 'c, W: SumWord> {
     /// Into the returned run.
     Keep,
-    /// Each change from one second to the next added (mod 2^32) into these sums at its second,
-    /// the first second's count as its change from 0 (the merge's); the returned run's
-    /// `quorum_changes` stay empty.
+    /// Each level change added (mod the width) into these sums at its second and row,
+    /// second-major (`[second * rows + row]`, the merge's); the returned run's
+    /// `quorum_levels` stay empty.
     AddChanges(&'s mut [W]),
     /// As `AddChanges`, into sums other threads add other runs into at the same time.
     AddShared(&'s SharedChanges<'c, W>),
 }
 
-/// Summed changes ([`decode_adding_changes`]) that several threads add different runs into at
-/// once ([`decode_adding_changes_shared`]): split into bands of whole rows, each behind its own
-/// lock, which a decoding run takes one after another, so two runs decode side by side a band
-/// apart. Additions mod 2^32 commute, so the sums are the same bits in any order of the runs.
+/// Summed level changes ([`decode_adding_changes`], second-major) that several threads add
+/// different runs into at once ([`decode_adding_changes_shared`]): split into bands of whole
+/// seconds, each behind its own lock, which a decoding run takes one after another, so two
+/// runs decode side by side a band apart. Additions mod 2^16 or 2^32 commute, so the sums are
+/// the same bits in any order of the runs.
 pub struct SharedChanges<'c, W: SumWord> {
     bands: Vec<Mutex<&'c mut [W]>>,
-    /// Counts per band: a whole number of rows.
+    /// Sums per band: a whole number of seconds.
     band_len: usize,
-    /// Counts per row: the seconds of a run.
-    row: usize,
+    /// Sums per second: the scenario's rows.
+    rows: usize,
     len: usize,
 }
 
 impl<'c, W: SumWord> SharedChanges<'c, W> {
-    /// `changes` (rows of `duration_s` seconds) split into about `bands` bands.
-    pub fn new(changes: &'c mut [W], duration_s: u32, bands: usize) -> Self {
-        let row = (duration_s as usize).max(1);
+    /// `changes` (seconds of `rows` sums) split into about `bands` bands.
+    pub fn new(changes: &'c mut [W], rows: usize, bands: usize) -> Self {
+        let rows = rows.max(1);
         let len = changes.len();
-        let band_len = len.div_ceil(row).div_ceil(bands.max(1)).max(1) * row;
+        let band_len = len.div_ceil(rows).div_ceil(bands.max(1)).max(1) * rows;
         SharedChanges {
             bands: changes.chunks_mut(band_len).map(Mutex::new).collect(),
             band_len,
-            row,
+            rows,
             len,
         }
     }
 
-    /// The band holding count `at`, locked (a panic elsewhere leaves the sums unusable anyway:
+    /// The band holding sum `at`, locked (a panic elsewhere leaves the sums unusable anyway:
     /// the merge that owns them unwinds).
     fn lock(&self, at: usize) -> Option<MutexGuard<'_, &'c mut [W]>> {
         let band = self.bands.get(at / self.band_len)?;
@@ -399,39 +410,19 @@ impl<'c, W: SumWord> SharedChanges<'c, W> {
     }
 }
 
-/// Adds a run's changes into the merge's sums ([`QuorumSink::AddChanges`]).
-struct AddingChanges<'s, W: SumWord> {
-    sums: &'s mut [W],
-    /// The row's first count.
-    start: usize,
-}
-
-impl<W: SumWord> CodingVisitor for AddingChanges<'_, W> {
-    fn row(&mut self, start: usize, _len: usize) -> Result<(), &'static str> {
-        self.start = start;
-        Ok(())
-    }
-    #[inline]
-    fn change(&mut self, at: usize, _count: u16, change: i64) {
-        // In range: the sums have the run's length (checked before the first row).
-        if let Some(s) = self.sums.get_mut(self.start + at) {
-            *s = s.add_change(change);
-        }
-    }
-}
-
-/// Adds a run's changes into sums shared with other threads ([`QuorumSink::AddShared`]),
-/// holding one band's lock at a time.
+/// Adds a run's level changes into sums shared with other threads
+/// ([`QuorumSink::AddShared`]), holding one band's lock at a time.
 struct AddingShared<'s, 'c, W: SumWord> {
     shared: &'s SharedChanges<'c, W>,
     band: Option<MutexGuard<'s, &'c mut [W]>>,
-    /// The row's first count within its band.
+    /// The second's first sum within its band.
     from: usize,
 }
 
-impl<W: SumWord> CodingVisitor for AddingShared<'_, '_, W> {
-    fn row(&mut self, start: usize, len: usize) -> Result<(), &'static str> {
+impl<W: SumWord> LevelVisitor for AddingShared<'_, '_, W> {
+    fn second(&mut self, second: usize) -> Result<(), &'static str> {
         let misfit = "quorum counts do not match the scenario";
+        let start = second * self.shared.rows;
         if start.is_multiple_of(self.shared.band_len) {
             // The last band released before the next is waited for.
             drop(self.band.take());
@@ -441,21 +432,21 @@ impl<W: SumWord> CodingVisitor for AddingShared<'_, '_, W> {
         match self
             .band
             .as_deref()
-            .and_then(|b| b.get(self.from..self.from + len))
+            .and_then(|b| b.get(self.from..self.from + self.shared.rows))
         {
             Some(_) => Ok(()),
             None => Err(misfit),
         }
     }
     #[inline]
-    fn change(&mut self, at: usize, _count: u16, change: i64) {
-        // In range: `row` checked the row's sums are in the band.
+    fn change(&mut self, _second: usize, row: usize, change: i32) {
+        // In range: `second` checked the second's sums are in the band.
         if let Some(s) = self
             .band
             .as_deref_mut()
-            .and_then(|b| b.get_mut(self.from + at))
+            .and_then(|b| b.get_mut(self.from + row))
         {
-            *s = s.add_change(change);
+            *s = s.add_change(i64::from(change));
         }
     }
 }
@@ -478,35 +469,43 @@ fn decode_body<W: SumWord>(
     if n > u32::from(u16::MAX) {
         return Err(DecodeError("robot count out of range"));
     }
-    // A row of repeats takes one byte whatever its length, so the length is checked against
-    // the shape instead of the bytes left.
+    // A second without changes takes one byte whatever its rows, so the length is checked
+    // against the shape instead of the bytes left.
     let len = r.varint()?;
-    let shape_len = [n_configs, n_g, n_tau]
+    let rows = [n_g, n_tau]
         .iter()
-        .try_fold(u64::from(duration_s), |a, &b| a.checked_mul(u64::from(b)));
-    if shape_len != Some(len) || len > MAX_QUORUM_COUNTS {
+        .try_fold(n_configs, |a, &b| a.checked_mul(b))
+        .filter(|&rows| u64::from(rows) <= MAX_QUORUM_ROWS);
+    let shape_len = rows.and_then(|rows| u64::from(rows).checked_mul(u64::from(duration_s)));
+    let (Some(rows), true) = (rows, shape_len == Some(len) && len <= MAX_QUORUM_COUNTS) else {
         return Err(DecodeError("quorum counts do not match the run's shape"));
-    }
-    let len = len as usize;
-    let row = (duration_s as usize).max(1);
-    let misfit = DecodeError("quorum counts do not match the scenario");
-    // What the returned run keeps: the counts as read, or none when they were added.
-    let mut keep = Recoder::default();
-    let kept_len = if matches!(sink, QuorumSink::Keep) {
-        len
-    } else {
-        0
     };
+    let shape = LevelShape {
+        rows,
+        n_tau,
+        seconds: duration_s,
+    };
+    let misfit = DecodeError("quorum counts do not match the scenario");
+    // What the returned run keeps: the levels as read, or none when they were added.
+    let keeping = matches!(sink, QuorumSink::Keep);
+    let mut keep = Recoder(LevelCoder::new(if keeping {
+        spare::RUN_CHANGES.take(0, true)
+    } else {
+        Vec::new()
+    }));
     let read = {
         let bytes = &mut r;
         match &mut sink {
-            QuorumSink::Keep => read_coding(bytes, len, row, n as u16, &mut keep),
-            QuorumSink::AddChanges(sums) if sums.len() != len => return Err(misfit),
+            QuorumSink::Keep => read_levels(bytes, shape, n as u16, &mut keep),
+            QuorumSink::AddChanges(sums) if sums.len() != shape.len() => return Err(misfit),
             QuorumSink::AddChanges(sums) => {
-                let mut adding = AddingChanges { sums, start: 0 };
-                read_coding(bytes, len, row, n as u16, &mut adding)
+                let rows = shape.rows as usize;
+                let mut adding = AddingChanges { sums, rows };
+                read_levels(bytes, shape, n as u16, &mut adding)
             }
-            QuorumSink::AddShared(shared) if shared.len != len || shared.row != row => {
+            QuorumSink::AddShared(shared)
+                if shared.len != shape.len() || shared.rows != (shape.rows as usize).max(1) =>
+            {
                 return Err(misfit)
             }
             QuorumSink::AddShared(shared) => {
@@ -515,7 +514,7 @@ fn decode_body<W: SumWord>(
                     band: None,
                     from: 0,
                 };
-                read_coding(bytes, len, row, n as u16, &mut adding)
+                read_levels(bytes, shape, n as u16, &mut adding)
             }
         }
     };
@@ -561,7 +560,11 @@ fn decode_body<W: SumWord>(
         n_g,
         n_tau,
         duration_s,
-        quorum_changes: QuorumChanges::from_coded(kept_len, row, keep.coded),
+        quorum_levels: keep.0.finish(if keeping {
+            shape
+        } else {
+            LevelShape::default()
+        }),
         latency_s,
         diversity_sum,
         episodes,
@@ -620,15 +623,14 @@ pub fn decode(bytes: &[u8]) -> Result<(ModelFingerprint, RunResult), DecodeError
     Ok((fingerprint, run))
 }
 
-/// Decodes a run, adding the changes of its quorum counts into `changes` (the layout of
-/// [`crate::metrics::QuorumChanges::counts`], same length, or an error) instead of keeping the counts: at
-/// each second, the count minus the previous second's (the first second's minus 0), mod the
-/// sums' width ([`SumWord`]).
-/// The returned run's `quorum_changes` are empty. Once every run is added,
-/// [`integrate_changes`] turns `changes` into the sums of the runs' counts. The merge uses it so
-/// that no run's counts are ever held whole and a run costs per change, not per second. An
-/// error after some changes were added (only a file with a valid checksum but a bad body)
-/// leaves `changes` partly added: the merge then writes nothing. Never panics on any bytes.
+/// Decodes a run, adding its quorum level changes into `changes` (second-major,
+/// `[second * rows + row]`, as long as the counts, or an error) instead of keeping them, mod
+/// the sums' width ([`SumWord`]). The returned run's `quorum_levels` are empty. Once every run
+/// is added, [`crate::metrics::quorum_levels::counts_of_level_changes`] turns `changes` into the
+/// sums of the runs' counts. The merge uses it so that no run's counts are ever held whole and
+/// a run costs per change, not per second. An error after some changes were added (only a file
+/// with a valid checksum but a bad body) leaves `changes` partly added: the merge then writes
+/// nothing. Never panics on any bytes.
 pub fn decode_adding_changes<W: SumWord>(
     bytes: &[u8],
     changes: &mut [W],
@@ -640,7 +642,7 @@ pub fn decode_adding_changes<W: SumWord>(
 
 /// [`decode_adding_changes`] into sums other threads add other runs into at the same time:
 /// the same sums once every run is added, in whatever order. The sums must have this run's
-/// rows (its seconds), or it is an error.
+/// rows and seconds, or it is an error.
 pub fn decode_adding_changes_shared<W: SumWord>(
     bytes: &[u8],
     changes: &SharedChanges<'_, W>,
@@ -648,19 +650,6 @@ pub fn decode_adding_changes_shared<W: SumWord>(
     let (fingerprint, packed, body_len) = open(bytes)?;
     let run = decode_packed(packed, body_len, QuorumSink::AddShared(changes))?;
     Ok((fingerprint, run))
-}
-
-/// Turns summed changes ([`decode_adding_changes`]) into summed counts, in place: a running
-/// sum along each row of `duration_s` seconds. Exact in the width's arithmetic (mod 2^16 or
-/// 2^32), hence exact whenever the true sums fit the width (runs x N below 2^16 or 2^32).
-pub fn integrate_changes<W: SumWord>(changes: &mut [W], duration_s: u32) {
-    for row in changes.chunks_mut((duration_s as usize).max(1)) {
-        let mut sum = W::default();
-        for c in row {
-            sum = sum.wrapping_plus(*c);
-            *c = sum;
-        }
-    }
 }
 
 /// Writes `bytes` to `path` atomically (temporary file, sync, rename).
@@ -719,9 +708,41 @@ pub fn read(path: &Path) -> anyhow::Result<(ModelFingerprint, RunResult)> {
 mod tests {
     use super::*;
 
-    /// `counts` in rows of `duration_s` seconds.
-    fn coded(counts: &[u16], duration_s: u32) -> QuorumChanges {
-        QuorumChanges::from_counts(counts, duration_s as usize)
+    use crate::metrics::quorum_levels::counts_of_level_changes;
+
+    /// `counts` in rows of `duration_s` seconds, cells of `n_tau` rows.
+    fn coded(counts: &[u16], n_tau: u32, duration_s: u32) -> QuorumLevels {
+        let rows = (counts.len() / duration_s.max(1) as usize) as u32;
+        QuorumLevels::from_counts(
+            counts,
+            LevelShape {
+                rows,
+                n_tau,
+                seconds: duration_s,
+            },
+        )
+    }
+
+    /// Counts a run could have ([row * duration + second]): in each cell and second at most
+    /// `n`, falling with tau.
+    fn draw_counts(
+        next: &mut impl FnMut() -> u64,
+        cells: usize,
+        n_tau: usize,
+        duration: usize,
+        n: u16,
+    ) -> Vec<u16> {
+        let mut counts = vec![0u16; cells * n_tau * duration];
+        for cell in 0..cells {
+            for s in 0..duration {
+                let mut c = (next() % (u64::from(n) + 1)) as u16;
+                for j in 0..n_tau {
+                    counts[(cell * n_tau + j) * duration + s] = c;
+                    c -= (next() % (u64::from(c) + 1)) as u16;
+                }
+            }
+        }
+        counts
     }
 
     fn sample(n: u16) -> RunResult {
@@ -733,7 +754,25 @@ mod tests {
             n_g: 1,
             n_tau: 2,
             duration_s: 3,
-            quorum_changes: coded(&(0..12).map(|i| i * n / 12).collect::<Vec<_>>(), 3),
+            // Cells (config 0, config 1) of taus (0, 1), three seconds each.
+            quorum_levels: coded(
+                &[
+                    n / 4,
+                    n / 2,
+                    n,
+                    0,
+                    n / 3,
+                    n / 2, // config 0
+                    n,
+                    n,
+                    n / 5,
+                    n / 2,
+                    0,
+                    n / 5, // config 1
+                ],
+                2,
+                3,
+            ),
             latency_s: vec![3, 1, 2, 3],
             diversity_sum: vec![1, 2, 3, 4, 5, 6],
             episodes: vec![
@@ -769,8 +808,9 @@ mod tests {
     #[test]
     fn round_trip_extremes() {
         let mut r = sample(u16::MAX);
-        r.quorum_changes = coded(
+        r.quorum_levels = coded(
             &[u16::MAX, 0, u16::MAX, 7, 0, 0, 1, u16::MAX, 2, 0, 0, 0],
+            2,
             3,
         );
         r.diversity_sum = vec![u64::MAX, 0, 1, u64::MAX - 1, 5, 5];
@@ -804,68 +844,75 @@ mod tests {
         assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
     }
 
+    /// The sample's shape: 4 rows (2 cells of 2 taus), 3 seconds.
+    const SAMPLE: LevelShape = LevelShape {
+        rows: 4,
+        n_tau: 2,
+        seconds: 3,
+    };
+
     #[test]
-    fn added_changes_integrate_to_the_sums_of_the_counts() {
+    fn added_changes_turn_into_the_sums_of_the_counts() {
         let mut runs = vec![sample(25), sample(u16::MAX)];
-        runs[1].quorum_changes = coded(
-            &[u16::MAX, 0, u16::MAX, 7, 7, 0, 1, u16::MAX, 2, 0, 0, 0],
+        runs[1].quorum_levels = coded(
+            &[u16::MAX, 0, u16::MAX, 7, 0, 0, 1, u16::MAX, 2, 0, 0, 0],
+            2,
             3,
         );
         let mut changes = vec![0u32; 12];
         for r in &runs {
             let (_, back) = decode_adding_changes(&encode(r, &fp()), &mut changes).unwrap();
-            assert!(back.quorum_changes.is_empty());
+            assert!(back.quorum_levels.is_empty());
             assert_eq!(
                 RunResult {
-                    quorum_changes: r.quorum_changes.clone(),
+                    quorum_levels: r.quorum_levels.clone(),
                     ..back
                 },
                 *r
             );
         }
-        integrate_changes(&mut changes, 3);
         let want: Vec<u32> = (0..12)
             .map(|i| {
                 runs.iter()
-                    .map(|r| u32::from(r.quorum_changes.counts()[i]))
+                    .map(|r| u32::from(r.quorum_levels.counts()[i]))
                     .sum()
             })
             .collect();
-        assert_eq!(changes, want);
+        assert_eq!(counts_of_level_changes(&changes, SAMPLE), want);
         let mut short = vec![0u32; 11];
         assert!(decode_adding_changes(&encode(&runs[0], &fp()), &mut short).is_err());
     }
 
-    /// A count above the run's robots is a damaged file's (sums sized for runs x N rely on
-    /// it): refused by every reading, kept or added.
+    /// A cell with more robots than the run has is a damaged file's (sums sized for runs x N
+    /// rely on it): refused by every reading, kept or added.
     #[test]
     fn counts_above_the_robots_are_refused() {
         let mut r = sample(5);
-        r.quorum_changes = coded(&[0, 5, 5, 1, 2, 3, 0, 0, 0, 4, 5, 5], 3);
+        r.quorum_levels = coded(&[1, 5, 5, 1, 2, 3, 0, 4, 5, 0, 4, 5], 2, 3);
         assert!(decode(&encode(&r, &fp())).is_ok());
-        r.quorum_changes = coded(&[0, 5, 5, 1, 2, 3, 0, 6, 0, 4, 5, 5], 3);
+        r.quorum_levels = coded(&[1, 6, 5, 1, 2, 3, 0, 4, 5, 0, 4, 5], 2, 3);
         let file = encode(&r, &fp());
         assert!(decode(&file).is_err());
         assert!(decode_adding_changes(&file, &mut [0u16; 12]).is_err());
         let mut sums = vec![0u32; 12];
-        let shared = SharedChanges::new(&mut sums, 3, 2);
+        let shared = SharedChanges::new(&mut sums, 4, 2);
         assert!(decode_adding_changes_shared(&file, &shared).is_err());
     }
 
-    /// Changes added mod 2^16 integrate to the exact sums whenever they are below 2^16, though
+    /// Changes added mod 2^16 turn into the exact sums whenever they are below 2^16, though
     /// the summed changes wrap on the way (every fall is a change below 0); one run more, whose
     /// sums pass 2^16, and the narrow sums are the wide ones mod 2^16 (why the merge sizes
     /// them for its runs).
     #[test]
     fn narrow_sums_are_exact_below_their_width() {
         let high = u16::MAX / 3;
-        let rows = [[0, high, 0], [high, high, 1], [high, 0, high], [1, 0, high]];
+        let rows = [[high, high, 1], [0, high, 0], [high, 0, high], [1, 0, high]];
         let counts: Vec<u16> = rows.concat();
         let files: Vec<Vec<u8>> = (0..4)
             .map(|k| {
                 let mut r = sample(u16::MAX);
                 r.run_index = k;
-                r.quorum_changes = coded(&counts, 3);
+                r.quorum_levels = coded(&counts, 2, 3);
                 encode(&r, &fp())
             })
             .collect();
@@ -873,9 +920,8 @@ mod tests {
         for (k, f) in files.iter().enumerate() {
             decode_adding_changes(f, &mut narrow).unwrap();
             decode_adding_changes(f, &mut wide).unwrap();
-            let (mut n, mut w) = (narrow.clone(), wide.clone());
-            integrate_changes(&mut n, 3);
-            integrate_changes(&mut w, 3);
+            let n = counts_of_level_changes(&narrow, SAMPLE);
+            let w = counts_of_level_changes(&wide, SAMPLE);
             let runs = k as u32 + 1;
             assert_eq!(
                 w,
@@ -896,15 +942,15 @@ mod tests {
         }
     }
 
-    /// Runs added into shared sums by two threads at once, in bands of one row, give the sums a
-    /// one-thread merge gives; sums of another row length are refused.
+    /// Runs added into shared sums by two threads at once, in bands of one second, give the
+    /// sums a one-thread merge gives; sums of another row count are refused.
     #[test]
     fn shared_changes_add_like_one_thread() {
+        let mut next = crate::test_draws::xorshift64(0x5ba7ed);
         let runs: Vec<RunResult> = (0..6u16)
             .map(|k| {
                 let mut r = sample(31 + k);
-                let counts: Vec<u16> = (0..12).map(|i| (i * 7 + k * 5) % 31).collect();
-                r.quorum_changes = coded(&counts, 3);
+                r.quorum_levels = coded(&draw_counts(&mut next, 2, 2, 3, 31 + k), 2, 3);
                 r
             })
             .collect();
@@ -914,52 +960,51 @@ mod tests {
             decode_adding_changes(f, &mut alone).unwrap();
         }
         let mut together = vec![0u32; 12];
-        let shared = SharedChanges::new(&mut together, 3, 4);
+        let shared = SharedChanges::new(&mut together, 4, 4);
         std::thread::scope(|s| {
             for half in files.chunks(3) {
                 let shared = &shared;
                 s.spawn(move || {
                     for f in half {
                         let (_, back) = decode_adding_changes_shared(f, shared).unwrap();
-                        assert!(back.quorum_changes.is_empty());
+                        assert!(back.quorum_levels.is_empty());
                     }
                 });
             }
         });
         let mut other_rows = vec![0u32; 12];
-        let misfit = SharedChanges::new(&mut other_rows, 4, 3);
+        let misfit = SharedChanges::new(&mut other_rows, 3, 3);
         assert!(decode_adding_changes_shared(&files[0], &misfit).is_err());
         drop((shared, misfit));
         assert_eq!(together, alone);
-        integrate_changes(&mut together, 3);
         let want: Vec<u32> = (0..12)
             .map(|i| {
                 runs.iter()
-                    .map(|r| u32::from(r.quorum_changes.counts()[i]))
+                    .map(|r| u32::from(r.quorum_levels.counts()[i]))
                     .sum()
             })
             .collect();
-        assert_eq!(together, want);
+        assert_eq!(counts_of_level_changes(&together, SAMPLE), want);
     }
 
     /// Rows of repeats, of changes every second, and of both, each with a count returning to a
-    /// previous one, read back; so do rows of one second.
+    /// previous one, read back; so do runs of one second.
     #[test]
-    fn change_coding_round_trips_every_row_shape() {
+    fn level_coding_round_trips_every_row_shape() {
         let mut r = sample(25);
         r.duration_s = 5;
         let counts = [
-            0, 0, 0, 0, 0, // all repeats of the start
             3, 3, 3, 3, 3, // one change, then repeats to the end
-            1, 2, 3, 4, 5, // a change every second, ending on one
+            0, 0, 0, 0, 0, // all repeats of the start
             9, 9, 0, 0, 9, // back to 0 and up again
+            1, 2, 0, 0, 5, // a change every second but two
         ];
-        r.quorum_changes = coded(&counts, 5);
+        r.quorum_levels = coded(&counts, 2, 5);
         r.latency_s = vec![5; 4];
         r.diversity_sum = vec![0; 10];
         assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
         r.duration_s = 1;
-        r.quorum_changes = coded(&[0, 5, 0, 7], 1);
+        r.quorum_levels = coded(&[5, 0, 7, 7], 2, 1);
         r.diversity_sum = vec![0; 2];
         assert_eq!(decode(&encode(&r, &fp())).unwrap().1, r);
     }
@@ -987,10 +1032,8 @@ mod tests {
         let mut next = crate::test_draws::xorshift64(0xc0ffee);
         let mut large = sample(100);
         (large.n_configs, large.n_g, large.n_tau, large.duration_s) = (3, 5, 7, 900);
-        let counts: Vec<u16> = (0..3 * 5 * 7 * 900)
-            .map(|_| (next() % 101) as u16)
-            .collect();
-        large.quorum_changes = coded(&counts, 900);
+        let counts = draw_counts(&mut next, 3 * 5, 7, 900, 100);
+        large.quorum_levels = coded(&counts, 7, 900);
         large.latency_s = vec![900; 3 * 5 * 7];
         large.diversity_sum = (0..3 * 900).map(|_| next() % 5000).collect();
         let mut file = vec![0xaa; 100];
@@ -1024,19 +1067,20 @@ mod tests {
         body
     }
 
-    /// Counts coded in rows other than the run's seconds (a run put together by hand) are
-    /// written in rows of its seconds, and read back as the same counts.
+    /// Levels coded in a shape other than the run's (a run put together by hand) are coded
+    /// again in the run's, and read back as the same counts.
     #[test]
-    fn counts_in_other_rows_are_coded_again() {
+    fn levels_of_another_shape_are_coded_again() {
         let mut r = sample(25);
-        let counts = r.quorum_changes.counts();
-        for row_len in [1, 2, 4, 12, 20] {
-            r.quorum_changes = coded(&counts, row_len);
+        let counts = r.quorum_levels.counts();
+        for (n_tau, seconds) in [(1, 12), (1, 3)] {
+            r.quorum_levels = coded(&counts, n_tau, seconds);
+            assert_eq!(r.quorum_levels.counts(), counts);
             let back = decode(&encode(&r, &fp())).unwrap().1;
             assert_eq!(
-                back.quorum_changes,
-                coded(&counts, r.duration_s),
-                "{row_len}"
+                back.quorum_levels,
+                coded(&counts, 2, 3),
+                "{n_tau} {seconds}"
             );
         }
     }
@@ -1059,12 +1103,14 @@ mod tests {
 
     #[test]
     fn the_old_format_is_refused() {
-        let mut b = encode(&sample(25), &fp());
-        b[7] = 2;
-        assert_eq!(
-            decode(&b).unwrap_err(),
-            DecodeError("not a run file of this version")
-        );
+        for old in [2, 6] {
+            let mut b = encode(&sample(25), &fp());
+            b[7] = old;
+            assert_eq!(
+                decode(&b).unwrap_err(),
+                DecodeError("not a run file of this version")
+            );
+        }
     }
 
     #[test]

@@ -40,17 +40,11 @@ impl<T> Kept<T> {
 /// Spare buffers of one kind.
 pub(crate) struct Spare<T>(Kept<Vec<T>>);
 
-/// The accumulator's block of seconds.
-pub(crate) static BLOCKS: Spare<u16> = Spare(Kept::new());
 /// The accumulator's closed-episode histogram.
 pub(crate) static EPISODE_HISTS: Spare<u32> = Spare(Kept::new());
 /// A finished run's episode bins ([`crate::metrics::RunResult::episodes`]).
 pub(crate) static EPISODE_LISTS: Spare<crate::metrics::EpisodeBin> = Spare(Kept::new());
-/// The coded changes of each block of seconds, while a run goes.
-pub(crate) static BLOCK_CHANGES: Spare<u8> = Spare(Kept::new());
-/// Where each row's part of a block's coded changes ends, while a run goes.
-pub(crate) static BLOCK_ENDS: Spare<usize> = Spare(Kept::new());
-/// A finished run's coded changes ([`crate::metrics::RunResult::quorum_changes`]).
+/// A finished run's coded changes ([`crate::metrics::RunResult::quorum_levels`]).
 pub(crate) static RUN_CHANGES: Spare<u8> = Spare(Kept::new());
 /// A run file's uncompressed body, while it is written ([`crate::runfile`]).
 pub(crate) static RUN_FILE_BODIES: Spare<u8> = Spare(Kept::new());
@@ -68,10 +62,7 @@ pub(crate) static DECOMPRESSORS: Kept<zstd::zstd_safe::DCtx<'static>> = Kept::ne
 /// after each scenario's decoding, as what follows needs the memory.
 pub(crate) fn release_all() {
     RUN_CHANGES.clear();
-    BLOCK_CHANGES.clear();
-    BLOCK_ENDS.clear();
     EPISODE_LISTS.clear();
-    BLOCKS.clear();
     EPISODE_HISTS.clear();
     RUN_FILE_BODIES.clear();
     RUN_FILES.clear();

@@ -47,7 +47,7 @@ fn another_seed_changes_the_runs() {
     let (r2, _) = host_sim::sim::simulate(&exp2, &exp2.scenarios[0], 0).unwrap();
     let (r1b, _) = host_sim::sim::simulate(&exp1, &exp1.scenarios[0], 0).unwrap();
     assert_eq!(r1, r1b);
-    assert_ne!(r1.quorum_changes, r2.quorum_changes);
+    assert_ne!(r1.quorum_levels, r2.quorum_levels);
 }
 
 /// The earlier model of the paper's text stays a working, deterministic option: jobs 1 and 2
@@ -67,7 +67,7 @@ fn the_paper_text_model_is_deterministic_and_distinct() {
     let authors = small_experiment(2, 40).resolve().unwrap();
     let (pt, _) = host_sim::sim::simulate(&exp, &exp.scenarios[0], 0).unwrap();
     let (au, _) = host_sim::sim::simulate(&authors, &authors.scenarios[0], 0).unwrap();
-    assert_ne!(pt.quorum_changes, au.quorum_changes);
+    assert_ne!(pt.quorum_levels, au.quorum_levels);
     // A misspelt model is refused by name.
     let mut bad = small_experiment(1, 10);
     bad.model = "paper".into();

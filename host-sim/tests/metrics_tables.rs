@@ -52,7 +52,7 @@ fn tiny_run(shape: &ScenarioShape, run_index: u32) -> RunAccumulator {
 fn run_counts_latency_and_episodes() {
     let shape = tiny_shape();
     let run = tiny_run(&shape, 0).finish();
-    let counts = run.quorum_changes.counts();
+    let counts = run.quorum_levels.counts();
     let count = |g: usize, tau: usize, t: usize| counts[((g * 3) + tau) * 6 + t - 1];
     // G = 50: all five at 52 -> tau 50 yes, 55 and 60 no.
     assert_eq!(

@@ -44,7 +44,7 @@ fn check_against_sweep(exp: &host_sim::experiment::Experiment, run: u32, choice:
         .unwrap();
     let base = ((rec.config * n_g + rec.g_index) * n_tau + tau) * duration;
     let mut some_quorum = false;
-    let sweep_counts = sweep_run.quorum_changes.counts();
+    let sweep_counts = sweep_run.quorum_levels.counts();
     for t in 1..=duration {
         assert_eq!(
             rec.quorum_count[t],

@@ -30,7 +30,7 @@ fn hd100_run_has_the_ark_period_and_moving_robots() {
     let (n_g, n_tau, d) = (13, 51, 60);
     let (config, g, tau) = (0usize, 12usize, 0usize); // AN, G = 1.00, tau = 0.50
     let idx = ((config * n_g + g) * n_tau + tau) * d + (d - 1);
-    let count = result.quorum_changes.counts()[idx];
+    let count = result.quorum_levels.counts()[idx];
     assert!(count > 50, "{count}");
 }
 

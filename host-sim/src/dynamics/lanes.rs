@@ -226,6 +226,7 @@ pub(super) struct PairLanes {
 
 impl PairLanes {
     /// Lane `l` takes island `p` (warm-started, no iteration yet).
+    #[inline]
     pub(super) fn put(&mut self, l: usize, p: &PairIsland) {
         self.a.set(l, &p.a);
         self.b.set(l, &p.b);
@@ -236,6 +237,7 @@ impl PairLanes {
     }
 
     /// Lane `l`'s island as solved.
+    #[inline]
     pub(super) fn take(&self, l: usize) -> PairIsland {
         let (i, j, k) = self.place[l];
         PairIsland {
@@ -418,6 +420,7 @@ pub(super) struct ChainLanes {
 
 impl ChainLanes {
     /// Lane `l` takes chain `c` (warm-started, no iteration yet).
+    #[inline]
     pub(super) fn put(&mut self, l: usize, c: &ChainIsland) {
         for (lanes, n) in self.nodes.iter_mut().zip(&c.nodes) {
             lanes.set(l, n);
@@ -433,6 +436,7 @@ impl ChainLanes {
     }
 
     /// Lane `l`'s chain as solved.
+    #[inline]
     pub(super) fn take(&self, l: usize) -> ChainIsland {
         let (robots, contacts) = self.place[l];
         let middle_is_a = [self.middle_is_a[0][l], self.middle_is_a[1][l]];

@@ -1,8 +1,9 @@
 //! Per-run accumulators fed once per simulated second, and their merge across runs.
 //!
-//! The hot path is `robots x configs x G` calls per second. Each call bumps one histogram bin over
-//! `max_percent` (0..=100, plus "none"); at the end of the second the histogram's suffix sums give, for every
-//! tau at once, how many robots have b_q = 1. Only pairs with |G - tau| <= 0.05 keep per-robot state (error
+//! The hot path is `robots x configs x G` calls per second. A robot whose `max_percent` moved changes its
+//! quorum level (the highest tau it meets, [`super::quorum_levels`]) in its (config, G) cell, and each
+//! second's net level changes are coded as the run goes; the count of robots with b_q = 1 at a tau is the
+//! sum of the cell's levels from that tau up, which the merge takes once per scenario. Only pairs with |G - tau| <= 0.05 keep per-robot state (error
 //! episodes), and their episode-length histograms are kept per (configuration, pair), as the authors'
 //! analysis fits each pair on its own. Every sum is an integer, so merging runs gives the same bits in any
 //! order; runs are still required in ascending run order so that floating-point steps downstream see one
@@ -10,23 +11,24 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::quorum_changes::{ChangeCoder, QuorumChanges};
+use super::quorum_levels::{LevelCoder, LevelShape, QuorumLevels};
 use super::resilience::{self, ResiliencePair};
 use super::sums::{EpisodeSums, QuorumSums};
 use super::{MetricsError, ScenarioShape};
 use crate::spare;
 
-/// Histogram bins per (config, G): max_percent 0..=100 and one for "fewer than B_m messages".
-const BINS: usize = 102;
+/// Inputs' bins: max_percent 0..=100 and one for "fewer than B_m messages".
 const BIN_NONE: usize = 101;
+/// The slot of an input at no level (meeting no tau) in a cell's [`RunAccumulator::levels`];
+/// level k is at slot k + 1.
+const NO_LEVEL: u8 = 0;
+/// A cell's slots in [`RunAccumulator::levels`] come in multiples of this (one 16-byte
+/// register of i16), so a second's changes are scanned eight at a time.
+const SLOT_STEP: usize = 8;
 /// A `last_input` value no observation produces (bins are <= 101, the ready flag is bit 7).
 const NO_INPUT: u8 = 0x7f;
 /// Episode lengths (seconds) counted in [`RunAccumulator::closed_short`].
 const SHORT: usize = 128;
-/// Seconds of counts kept second-major before their changes are coded
-/// ([`super::quorum_changes`]): 64 x 13,923 counts (1.8 MB) for the paper's grid, instead of a
-/// whole run's 25 MB.
-const BLOCK_S: usize = 64;
 
 /// Everything one run contributes; fed by the simulator, consumed by [`Aggregate::add_run`].
 pub struct RunAccumulator {
@@ -38,26 +40,30 @@ pub struct RunAccumulator {
     duration: usize,
     /// Second whose histograms are being filled; 0 before the first observation.
     current_t: u32,
-    /// [(config * n_g + g) * BINS + bin]: robots per max_percent bin now (each robot in the bin of its
-    /// last observed state; a robot never observed is in none).
-    hist: Vec<u16>,
-    /// [((t - 1) % BLOCK_S) * rows + (config * n_g + g) * n_tau + tau]: robots with b_q = 1 in
-    /// the last seconds, second-major so that each second's flush writes one contiguous row;
-    /// every [`BLOCK_S`] seconds (and at the end) their changes are coded into `changes`.
-    block: Vec<u16>,
-    /// First second in `block` not yet coded.
-    block_from: u32,
-    /// [`RunResult::quorum_changes`], coded a block of seconds at a time.
-    changes: ChangeCoder,
+    /// [(config * n_g + g) * slots + 1 + level]: robots at that quorum level at the end of the
+    /// last second closed (each robot at the level of its last observed state). Slot 0 of a
+    /// cell ([`NO_LEVEL`]) stands for no level and stays 0, as do the slots past the cell's last
+    /// level.
+    levels: Vec<u16>,
+    /// Same layout: this second's net change of `levels`, coded and applied when the second
+    /// closes. A move is two adds and no test: slot 0 takes the changes of robots at no level
+    /// (never observed included), which are dropped.
+    level_changes: Vec<i16>,
+    /// Slots per cell: n_tau + 1 up to a multiple of [`SLOT_STEP`].
+    slots: usize,
+    /// [`RunResult::quorum_levels`], coded a second at a time.
+    coder: LevelCoder,
+    /// Per input byte ([`input_of`]): the slot of its level, [`NO_LEVEL`] below the lowest
+    /// tau, with too few messages, or [`NO_INPUT`].
+    level_of_input: [u8; 256],
     /// [(config * n_g + g) * n_tau + tau]: first second with >= 0.8 N robots at b_q = 1; 0 = not yet.
     first_detect_s: Vec<u32>,
     /// [config * n_g + g]: how many of the lowest taus have been detected (their `first_detect_s`
     /// set); the detected taus are always a prefix, as the counts fall with tau.
     detected: Vec<u8>,
-    /// Per tau index: its histogram bin (tau percent, at most 100).
-    tau_bins: Vec<u8>,
-    /// The lowest tau's bin when the taus are every percent from it to 100.
-    tau_bin_run: Option<usize>,
+    /// [config * n_g + g]: robots with b_q = 1 at the lowest undetected tau (at its level or
+    /// above) at the end of the last second closed.
+    undetected_count: Vec<u16>,
     /// [config * duration + (t - 1)]: distinct senders summed over robots.
     diversity_sum: Vec<u64>,
     /// Resilience pairs, G-major; those of G index g are `pairs[pair_start[g]..pair_start[g + 1]]`.
@@ -108,7 +114,7 @@ pub struct EpisodeBin {
 /// The serialisable outcome of one run (write it atomically per run; reload it on --resume).
 ///
 /// Size: the paper's grid has 21 x 13 x 51 x 900 = 12.5 M (config, G, tau, second) counts whatever N
-/// is, kept as their changes (3.7-8.5 MB a run, as 12-27 % of them change); the episode bins add
+/// is, kept as the changes of the robots' quorum levels (0.5-3.6 M a run); the episode bins add
 /// 16 bytes per occurring (config, pair, length). A runner that does not want to keep them per run
 /// can keep an [`Aggregate`] instead, which is serialisable too.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -120,9 +126,9 @@ pub struct RunResult {
     pub n_g: u32,
     pub n_tau: u32,
     pub duration_s: u32,
-    /// Robots with b_q = 1 at each second: [`QuorumChanges::counts`]`[((config * n_g + g) *
+    /// Robots with b_q = 1 at each second: [`QuorumLevels::counts`]`[((config * n_g + g) *
     /// n_tau + tau) * duration + (t - 1)]` is that count at second t.
-    pub quorum_changes: QuorumChanges,
+    pub quorum_levels: QuorumLevels,
     /// [(config * n_g + g) * n_tau + tau]: T_c of this run (duration_s if never reached).
     pub latency_s: Vec<u32>,
     /// [config * duration + (t - 1)]: distinct senders among unmasked entries, summed over robots.
@@ -148,6 +154,8 @@ impl RunAccumulator {
             pair_start[g + 1] += pair_start[g];
         }
         let n_pairs = pairs.len();
+        let rows = n_cfg * n_g * n_tau;
+        let slots = (n_tau + 1).next_multiple_of(SLOT_STEP);
         RunAccumulator {
             shape: shape.clone(),
             run_index,
@@ -156,20 +164,14 @@ impl RunAccumulator {
             n_tau,
             duration,
             current_t: 0,
-            hist: vec![0; n_cfg * n_g * BINS],
-            // No need to zero it: every second's counts are written before they are read, and
-            // the seconds a run never reached are coded as 0.
-            block: spare::BLOCKS.take(n_cfg * n_g * n_tau * BLOCK_S.min(duration), false),
-            block_from: 1,
-            changes: ChangeCoder::new(n_cfg * n_g * n_tau, duration, BLOCK_S),
-            first_detect_s: vec![0; n_cfg * n_g * n_tau],
+            levels: vec![0; n_cfg * n_g * slots],
+            level_changes: vec![0; n_cfg * n_g * slots],
+            slots,
+            coder: LevelCoder::new(coded_buffer(rows * duration)),
+            level_of_input: levels_of_inputs(&shape.tau_percents),
+            first_detect_s: vec![0; rows],
             detected: vec![0; n_cfg * n_g],
-            tau_bins: shape.tau_percents.iter().map(|&p| p.min(100)).collect(),
-            tau_bin_run: shape
-                .tau_percents
-                .first()
-                .map(|&lo| usize::from(lo))
-                .filter(|&lo| shape.tau_percents.iter().copied().eq(lo as u8..=100)),
+            undetected_count: vec![0; n_cfg * n_g],
             diversity_sum: vec![0; n_cfg * duration],
             open_since: OpenSince::new(n_cfg * n_pairs * n, shape.duration_s),
             last_input: vec![NO_INPUT; n_cfg * n * n_g],
@@ -308,12 +310,13 @@ impl RunAccumulator {
             return;
         }
         *last = input;
-        let cell = config * self.n_g + g_index;
-        let hist = &mut self.hist[cell * BINS..][..BINS];
-        if previous != NO_INPUT {
-            hist[usize::from(previous & 0x7f)] -= 1;
+        let (from, to) = (
+            self.level_of_input[usize::from(previous)],
+            self.level_of_input[usize::from(input)],
+        );
+        if from != to {
+            self.move_level(config * self.n_g + g_index, from, to);
         }
-        hist[usize::from(input & 0x7f)] += 1;
 
         // This robot's episode states for the pairs of this G are contiguous: [config][robot][pair].
         let (first, last) = (self.pair_start[g_index], self.pair_start[g_index + 1]);
@@ -357,6 +360,14 @@ impl RunAccumulator {
         }
     }
 
+    /// One robot of `cell` moves from slot `from` to slot `to` (either [`NO_LEVEL`]).
+    #[inline]
+    fn move_level(&mut self, cell: usize, from: u8, to: u8) {
+        let changes = &mut self.level_changes[cell * self.slots..][..self.slots];
+        changes[usize::from(from)] = changes[usize::from(from)].wrapping_sub(1);
+        changes[usize::from(to)] = changes[usize::from(to)].wrapping_add(1);
+    }
+
     /// Counts a finished episode of `length` seconds (>= 1) of episode cell `cell` (config, pair).
     #[inline]
     fn close_episode(&mut self, cell: usize, length: u32) {
@@ -386,71 +397,69 @@ impl RunAccumulator {
         self.diversity_sum[config * self.duration + (t as usize - 1)] += distinct_senders_sum;
     }
 
-    /// Turns the standing histograms (every robot's current state) into the per-tau robot counts and
-    /// detection times of second `t`.
+    /// Closes second `t`: applies its observations, codes its net level changes (rows
+    /// ascending) and records the taus first detected at it.
     fn flush(&mut self, t: u32) {
         if t == 0 {
             return;
         }
         self.apply_inputs(t);
-        let n_tau = self.n_tau;
-        let cells = self.shape.configs.len() * self.n_g;
-        let rows = cells * n_tau;
-        let slot = (t as usize - 1) % BLOCK_S;
-        let second = &mut self.block[slot * rows..][..rows];
+        let (n_tau, slots) = (self.n_tau, self.slots);
         let threshold = 4 * self.n;
-        for (cell, ((counts, hist), detected)) in second
-            .chunks_exact_mut(n_tau)
-            .zip(self.hist.chunks_exact(BINS))
-            .zip(self.detected.iter_mut())
+        for (cell, (changes, levels)) in self
+            .level_changes
+            .chunks_exact_mut(slots)
+            .zip(self.levels.chunks_exact_mut(slots))
             .enumerate()
         {
-            // Robots with max_percent >= tau, for every tau from the highest down: one running
-            // sum over the bins from 100 down to the lowest tau's.
-            let mut running = 0u16;
-            if let Some(bins) = self.tau_bin_run.and_then(|lo| hist.get(lo..BIN_NONE)) {
-                // Every percent from the lowest tau to 100 is a tau (the paper's grid).
-                suffix_sums(bins, counts);
-            } else {
-                let mut bin = BIN_NONE;
-                for (count, &tau_bin) in counts.iter_mut().zip(&self.tau_bins).rev() {
-                    while bin > usize::from(tau_bin) {
-                        bin -= 1;
-                        running += hist[bin];
-                    }
-                    *count = running;
+            // Slot 0 (no level) is not coded.
+            changes[usize::from(NO_LEVEL)] = 0;
+            // Robots at the lowest undetected tau j's level or above: slots above j.
+            let j = usize::from(self.detected[cell]);
+            let count = &mut self.undetected_count[cell];
+            let mut changed = nonzero_slots(changes);
+            while changed != 0 {
+                let slot = changed.trailing_zeros() as usize;
+                changed &= changed - 1;
+                let change = std::mem::take(&mut changes[slot]);
+                levels[slot] = levels[slot].wrapping_add_signed(change);
+                if slot > j {
+                    *count = count.wrapping_add_signed(change);
                 }
+                self.coder
+                    .change((cell * n_tau + slot - 1) as u32, i32::from(change));
             }
             // The counts fall as tau rises, so the taus ever detected are a prefix of the
             // ascending list: only the first undetected one can be detected now.
-            while let Some(&count) = counts.get(usize::from(*detected)) {
-                if 5 * usize::from(count) < threshold {
-                    break;
-                }
+            let detected = &mut self.detected[cell];
+            while usize::from(*detected) < n_tau && 5 * usize::from(*count) >= threshold {
                 self.first_detect_s[cell * n_tau + usize::from(*detected)] = t;
+                // The next tau's count: without the robots at this one's level.
+                *count = count.wrapping_sub(levels[1 + usize::from(*detected)]);
                 *detected += 1;
             }
         }
-        if slot + 1 == BLOCK_S || t as usize == self.duration {
-            self.move_block(t);
-        }
-    }
-
-    /// Codes the changes of the block's seconds `block_from..=last`.
-    fn move_block(&mut self, last: u32) {
-        let rows = self.shape.configs.len() * self.n_g * self.n_tau;
-        let seconds = last as usize + 1 - self.block_from as usize;
-        self.changes.add_block(&self.block[..seconds * rows]);
-        self.block_from = last + 1;
+        self.coder.end_second();
     }
 
     /// Closes the last second and the open episodes (right-censored at the end of the run).
     pub fn finish(mut self) -> RunResult {
         self.flush(self.current_t);
-        if self.block_from <= self.current_t {
-            self.move_block(self.current_t);
+        // Seconds the run never reached count no robot: every level back to 0 at the first.
+        for second in self.current_t as usize..self.duration {
+            if second == self.current_t as usize {
+                let (n_tau, slots) = (self.n_tau, self.slots);
+                for (cell, levels) in self.levels.chunks_exact(slots).enumerate() {
+                    for (level, &robots) in levels[1..=n_tau].iter().enumerate() {
+                        if robots != 0 {
+                            let row = (cell * n_tau + level) as u32;
+                            self.coder.change(row, -i32::from(robots));
+                        }
+                    }
+                }
+            }
+            self.coder.end_second();
         }
-        spare::BLOCKS.give(std::mem::take(&mut self.block));
         let end = self.shape.duration_s + 1;
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
@@ -485,8 +494,11 @@ impl RunAccumulator {
             n_g: self.n_g as u32,
             n_tau: self.n_tau as u32,
             duration_s,
-            // Seconds the run never reached count no robot.
-            quorum_changes: self.changes.finish(),
+            quorum_levels: self.coder.finish(LevelShape {
+                rows: (self.detected.len() * self.n_tau) as u32,
+                n_tau: self.n_tau as u32,
+                seconds: duration_s,
+            }),
             latency_s: self
                 .first_detect_s
                 .iter()
@@ -534,53 +546,71 @@ impl OpenSince {
     }
 }
 
-/// `counts[i] = bins[i..].sum()` (mod 2^16) for the last `min(len)` elements of each (aligned
-/// at their ends): robots at or above each tau's bin. Indexed over slices cut to one length, so
-/// the loop carries no bounds check (the zipped reverse iterators kept two compares per count).
-/// On x86-64 eight at a time from the top: a chain of 51 dependent adds per cell, every second,
-/// was a fifth of `flush`.
-#[inline]
-fn suffix_sums(bins: &[u16], counts: &mut [u16]) {
-    let len = bins.len().min(counts.len());
-    let bins = &bins[bins.len() - len..];
-    let from = counts.len() - len;
-    let counts = &mut counts[from..];
-    #[cfg(target_arch = "x86_64")]
-    let (mut running, end) = suffix_sums_eight_at_a_time(bins, counts);
-    #[cfg(not(target_arch = "x86_64"))]
-    let (mut running, end) = (0u16, len);
-    for i in (0..end).rev() {
-        running = running.wrapping_add(bins[i]);
-        counts[i] = running;
+/// A buffer for a run's coded levels ([`RunResult::quorum_levels`]) of `counts` counts,
+/// recycled if one is kept. It holds a byte a count, more than a run's changes take unless
+/// every level changes nearly every second (the paper's grid: 0.04-0.3 bytes a count), so
+/// that a run allocates as much whatever its length; pages never written take no memory.
+fn coded_buffer(counts: usize) -> Vec<u8> {
+    let mut coded = spare::RUN_CHANGES.take(0, true);
+    if coded.capacity() < counts {
+        coded.reserve_exact(counts);
     }
+    coded
 }
 
-/// [`suffix_sums`] of the top multiple of eight of `bins` (as long as `counts`), in SSE2
-/// registers: within each eight the sums of the lanes above are added in three shifted adds,
-/// then the running sum of the eights above. Returns that running sum and where the eights
-/// stopped. Wrapping u16 adds in any order give the scalar loop's sums.
-#[cfg(target_arch = "x86_64")]
-#[inline]
-fn suffix_sums_eight_at_a_time(bins: &[u16], counts: &mut [u16]) -> (u16, usize) {
-    use core::arch::x86_64::*;
-    let mut end = bins.len().min(counts.len());
-    let mut running = 0u16;
-    while end >= 8 {
-        let (b, c) = (&bins[end - 8..end], &mut counts[end - 8..end]);
-        // SAFETY: `b` and `c` hold the 8 u16 (16 bytes) loaded and stored; the rest is
-        // register-only SSE2, which every x86-64 processor has.
-        running = unsafe {
-            let v = _mm_loadu_si128(b.as_ptr().cast());
-            let v = _mm_add_epi16(v, _mm_srli_si128::<2>(v));
-            let v = _mm_add_epi16(v, _mm_srli_si128::<4>(v));
-            let v = _mm_add_epi16(v, _mm_srli_si128::<8>(v));
-            let v = _mm_add_epi16(v, _mm_set1_epi16(running as i16));
-            _mm_storeu_si128(c.as_mut_ptr().cast(), v);
-            _mm_extract_epi16::<0>(v) as u16
-        };
-        end -= 8;
+/// [`RunAccumulator::level_of_input`] for strictly ascending `tau_percents` (at most 101 of
+/// them): an input's level is the index of the highest tau at or below its max_percent, at
+/// that index's slot plus 1.
+fn levels_of_inputs(tau_percents: &[u8]) -> [u8; 256] {
+    let mut table = [NO_LEVEL; 256];
+    for (input, level) in table.iter_mut().enumerate() {
+        let bin = input & 0x7f;
+        if input == usize::from(NO_INPUT) || bin >= BIN_NONE {
+            continue;
+        }
+        let met = tau_percents
+            .iter()
+            .take_while(|&&p| usize::from(p) <= bin)
+            .count();
+        *level = met as u8;
     }
-    (running, end)
+    table
+}
+
+/// Bit i set iff `changes[i]` is not 0, for a cell's slots (at most 128: 101 taus and slot 0,
+/// up to a multiple of 8, are 104). On x86-64 eight at a time: most of a second's slots did
+/// not change.
+#[inline]
+fn nonzero_slots(changes: &[i16]) -> u128 {
+    debug_assert!(changes.len() <= 128);
+    let mut mask = 0u128;
+    #[cfg(target_arch = "x86_64")]
+    let scanned = {
+        use core::arch::x86_64::*;
+        let mut i = 0;
+        while i + 8 <= changes.len().min(128) {
+            let eight = &changes[i..i + 8];
+            // SAFETY: `eight` holds the 8 i16 (16 bytes) loaded; the compare, pack and mask
+            // are register-only SSE2, which every x86-64 processor has.
+            let zero = unsafe {
+                let v = _mm_loadu_si128(eight.as_ptr().cast());
+                let eq = _mm_cmpeq_epi16(v, _mm_setzero_si128());
+                // Each i16 of all ones or zeros packed to a byte: one mask bit a slot.
+                _mm_movemask_epi8(_mm_packs_epi16(eq, eq)) as u32 & 0xff
+            };
+            mask |= u128::from(!zero & 0xff) << i;
+            i += 8;
+        }
+        i
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let scanned = 0;
+    for (k, &c) in changes.iter().enumerate().take(128).skip(scanned) {
+        if c != 0 {
+            mask |= 1 << k;
+        }
+    }
+    mask
 }
 
 /// The byte a (robot, config, G) state is kept as: the histogram bin (max_percent 0..=100, or
@@ -682,9 +712,10 @@ pub struct Aggregate {
     pub shape: ScenarioShape,
     /// Run indices merged, ascending.
     pub run_indices: Vec<u32>,
-    /// Same layout as [`QuorumChanges::counts`], summed over runs, as narrow as the runs
-    /// allow. While a merge adds run files' coded changes into it, it holds summed changes
-    /// until the merge integrates them along time once (`runfile::integrate_changes`).
+    /// Same layout as [`QuorumLevels::counts`], summed over runs, as narrow as the runs
+    /// allow. While a merge adds run files' coded level changes into it, it holds their sums
+    /// second-major until the merge turns them into the counts' sums once
+    /// ([`super::quorum_levels::counts_of_level_changes`]).
     pub quorum_sum: QuorumSums,
     /// `[run][cell]`: each run's T_c per (config, G, tau), in run order.
     pub latency_by_run: Vec<Vec<u32>>,
@@ -727,7 +758,7 @@ impl Aggregate {
 
     /// Adds one run; runs must come in strictly ascending run index and match the shape.
     pub fn add_run(&mut self, run: &RunResult) -> Result<(), MetricsError> {
-        if run.quorum_changes.len() != self.quorum_sum.len() {
+        if run.quorum_levels.len() != self.quorum_sum.len() {
             return Err(self.shape_error(run));
         }
         self.check(run)?;
@@ -736,8 +767,8 @@ impl Aggregate {
             self.quorum_sum.widen();
         }
         match &mut self.quorum_sum {
-            QuorumSums::Narrow(s) => run.quorum_changes.add_into(s),
-            QuorumSums::Wide(s) => run.quorum_changes.add_into(s),
+            QuorumSums::Narrow(s) => run.quorum_levels.add_counts_into(s),
+            QuorumSums::Wide(s) => run.quorum_levels.add_counts_into(s),
         }
         self.add_rest(run);
         Ok(())
@@ -754,9 +785,9 @@ impl Aggregate {
     }
 
     /// Adds one run whose quorum counts the caller adds into [`Aggregate::quorum_sum`] itself
-    /// (the merge adds their changes by [`crate::runfile::decode_adding_changes`], so that no
-    /// run's counts are held whole, and integrates them once all runs are in); `run`'s own
-    /// `quorum_changes` are ignored. The same checks as [`Aggregate::add_run`] otherwise.
+    /// (the merge adds their level changes by [`crate::runfile::decode_adding_changes`], so
+    /// that no run's counts are held whole, and turns them into counts once all runs are in); `run`'s own
+    /// `quorum_levels` are ignored. The same checks as [`Aggregate::add_run`] otherwise.
     /// An error, too, if the run could take a sum past the sums' width, which the caller's
     /// additions would have wrapped: [`Aggregate::for_runs`] sizes them for every run.
     pub fn add_run_counted(&mut self, run: &RunResult) -> Result<(), MetricsError> {
@@ -859,7 +890,7 @@ impl Aggregate {
 /// simulates run after run then touches few fresh pages. Optional: a run not recycled is
 /// simply freed.
 pub fn recycle(run: RunResult) {
-    spare::RUN_CHANGES.give(run.quorum_changes.into_coded());
+    spare::RUN_CHANGES.give(run.quorum_levels.into_coded());
     spare::EPISODE_LISTS.give(run.episodes);
 }
 
@@ -867,8 +898,8 @@ pub fn recycle(run: RunResult) {
 mod tests {
     use super::*;
 
-    /// Counts written a block of seconds at a time into a recycled buffer full of stale values
-    /// come out as written: every second reached, zeros after a run that stopped early.
+    /// A run coded into a recycled buffer full of stale bytes comes out as observed: every
+    /// second reached, zeros after a run that stopped early.
     #[test]
     fn recycled_buffers_hold_no_stale_count() {
         let shape = ScenarioShape::paper("hd25", 25, 200);
@@ -886,23 +917,9 @@ mod tests {
             acc.finish()
         };
         for reached in [200, 150, 64, 1] {
-            // The spare pools are the process's: a test running alongside may take the stale
-            // buffers first, so try until this run got the stale block, and fail if it never did.
-            let mut got_stale = None;
-            for _ in 0..100 {
-                let stale = vec![u16::MAX; 21 * n_g * n_tau * BLOCK_S];
-                let stale_at = stale.as_ptr();
-                spare::BLOCKS.give(stale);
-                spare::BLOCK_CHANGES.give(vec![0xff; 4096]);
-                spare::RUN_CHANGES.give(vec![0xff; 4096]);
-                let acc = RunAccumulator::new(&shape, 0);
-                if acc.block.as_ptr() == stale_at {
-                    got_stale = Some(run(acc, reached));
-                    break;
-                }
-            }
-            let r = got_stale.expect("a run took the recycled stale block");
-            let counts = r.quorum_changes.counts();
+            spare::RUN_CHANGES.give(vec![0xff; 1 << 16]);
+            let r = run(RunAccumulator::new(&shape, 0), reached);
+            let counts = r.quorum_levels.counts();
             for (i, &tau) in shape.tau_percents.iter().enumerate() {
                 for t in 1..=200u32 {
                     let want = if t <= reached {
@@ -921,57 +938,82 @@ mod tests {
         }
     }
 
-    /// The suffix sums equal summing each tail on its own, the slices aligned at their ends
-    /// whichever is longer.
+    /// The coded levels give every count and T_c that the robots' observed states give when
+    /// counted one by one: taus not every percent (from 0, up to 100), states with too few
+    /// messages, seconds nobody is observed in, robots observed twice a second, runs that stop
+    /// early.
     #[test]
-    fn suffix_sums_equal_the_tails_sums() {
-        let bins: Vec<u16> = (0..51u16).map(|i| (i * 37 + 11) % 26).collect();
-        for (skip_bins, skip_counts) in [(0, 0), (3, 0), (0, 5)] {
-            let bins = &bins[skip_bins..];
-            let mut counts = vec![u16::MAX; 51 - skip_counts];
-            suffix_sums(bins, &mut counts);
-            let len = bins.len().min(counts.len());
-            for k in 1..=len {
-                let tail: u16 = bins[bins.len() - k..].iter().sum();
-                assert_eq!(counts[counts.len() - k], tail, "tail of {k}");
-            }
-            assert!(counts[..counts.len() - len].iter().all(|&c| c == u16::MAX));
-        }
-    }
-
-    /// The eight-at-a-time suffix sums equal the count-by-count loop's, wrapping included, for
-    /// every length around the steps of eight and either slice the longer.
-    #[test]
-    fn suffix_sums_equal_the_count_by_count_loop() {
-        let mut next = crate::test_draws::xorshift64(0x2545_f491_4f6c_dd1d);
-        for len in 0..=70usize {
-            for extra in [0usize, 1, 9] {
-                for big in [false, true] {
-                    let bins: Vec<u16> = (0..len + extra)
-                        .map(|_| {
-                            if big {
-                                next() as u16
-                            } else {
-                                (next() % 30) as u16
+    fn levels_give_the_counts_and_latencies_of_the_states() {
+        let mut next = crate::test_draws::xorshift64(0x7a75_1e7e);
+        for (taus, n, duration, reached) in [
+            (vec![0u8, 37, 50, 99, 100], 7u16, 40u32, 40u32),
+            (vec![50, 51, 52], 5, 30, 17),
+            ((0..=100).collect::<Vec<u8>>(), 9, 25, 25),
+            (vec![100], 4, 12, 12),
+        ] {
+            let mut shape = ScenarioShape::paper("t", n, duration);
+            shape.tau_percents = taus.clone();
+            shape.configs.truncate(2);
+            shape.g_percents.truncate(3);
+            shape.validate().unwrap();
+            let (n_cfg, n_g, n_tau) = (2usize, 3usize, taus.len());
+            let nn = usize::from(n);
+            let mut acc = RunAccumulator::new(&shape, 0);
+            // [(config * n + robot) * n_g + g]: the state in force (max_percent), None at first.
+            let mut state = vec![None::<u8>; n_cfg * nn * n_g];
+            let mut want = vec![0u16; n_cfg * n_g * n_tau * duration as usize];
+            let mut latency = vec![duration; n_cfg * n_g * n_tau];
+            for t in 1..=reached {
+                let quiet = t > 1 && next().is_multiple_of(5);
+                for robot in 0..n {
+                    for config in 0..n_cfg {
+                        for g in 0..n_g {
+                            if quiet || (t > 1 && next().is_multiple_of(3)) {
+                                continue;
                             }
-                        })
-                        .collect();
-                    let mut want = vec![0xABCDu16; len];
-                    let mut running = 0u16;
-                    for i in (0..len).rev() {
-                        running = running.wrapping_add(bins[extra + i]);
-                        want[i] = running;
+                            for _ in 0..1 + next() % 2 {
+                                let m = match next() % 4 {
+                                    0 => None,
+                                    _ => Some((next() % 110) as u8),
+                                };
+                                state[(config * nn + usize::from(robot)) * n_g + g] = m;
+                                acc.observe_second(
+                                    t,
+                                    robot,
+                                    config,
+                                    g,
+                                    m,
+                                    next().is_multiple_of(2),
+                                );
+                            }
+                        }
                     }
-                    let mut got = vec![0xABCDu16; len];
-                    suffix_sums(&bins, &mut got);
-                    assert_eq!(got, want, "len {len} extra {extra}");
-                    // Counts the longer: only their last `len` are written.
-                    let mut longer = vec![0xABCDu16; len + extra];
-                    suffix_sums(&bins[extra..], &mut longer);
-                    assert_eq!(&longer[extra..], &want[..], "len {len} extra {extra}");
-                    assert!(longer[..extra].iter().all(|&c| c == 0xABCD));
+                }
+                if quiet {
+                    acc.begin_second(t);
+                }
+                for config in 0..n_cfg {
+                    for g in 0..n_g {
+                        for (j, &tau) in taus.iter().enumerate() {
+                            let count = (0..nn)
+                                .filter(|&r| {
+                                    state[(config * nn + r) * n_g + g]
+                                        .is_some_and(|m| m.min(100) >= tau)
+                                })
+                                .count();
+                            let row = (config * n_g + g) * n_tau + j;
+                            want[row * duration as usize + t as usize - 1] = count as u16;
+                            if 5 * count >= 4 * nn && latency[row] == duration {
+                                latency[row] = t;
+                            }
+                        }
+                    }
                 }
             }
+            let run = acc.finish();
+            let what = format!("taus {taus:?}, {reached} of {duration} s");
+            assert_eq!(run.quorum_levels.counts(), want, "{what}");
+            assert_eq!(run.latency_s, latency, "{what}");
         }
     }
 

@@ -39,16 +39,15 @@ pub mod isolines;
 pub mod latency;
 pub mod manifest;
 pub mod paper;
-pub mod quorum_changes;
+pub mod quorum_levels;
 pub mod resilience;
 pub mod stats;
 pub mod summary;
 pub mod sums;
 pub mod tables;
-mod transpose;
 
 pub use accumulate::{recycle, Aggregate, EpisodeBin, RunAccumulator, RunResult};
-pub use quorum_changes::QuorumChanges;
+pub use quorum_levels::{LevelShape, QuorumLevels};
 pub use sums::{EpisodeSums, QuorumSums, SumWord};
 pub use tables::Tables;
 
@@ -112,6 +111,15 @@ pub struct ScenarioShape {
 }
 
 impl ScenarioShape {
+    /// The rows and seconds of a run's quorum counts: a row per (configuration, G, tau).
+    pub fn level_shape(&self) -> LevelShape {
+        LevelShape {
+            rows: (self.configs.len() * self.g_percents.len() * self.tau_percents.len()) as u32,
+            n_tau: self.tau_percents.len() as u32,
+            seconds: self.duration_s,
+        }
+    }
+
     /// The paper's grid for a swarm of `n` robots: AN; AN_t x T_m; AN_t^k x {1, N/5, 2N/5} x T_m
     /// (21 configurations, AN_t^k ordered k-major then T_m), G = 52..=100 step 4, tau = 50..=100.
     pub fn paper(scenario: &str, n: u16, duration_s: u32) -> Self {

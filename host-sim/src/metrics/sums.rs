@@ -3,10 +3,11 @@
 //! halves the merge's largest table (25 MB instead of 50 MB for HD100, and the merge's peak
 //! memory with it), else `u32`.
 //!
-//! While a merge adds run files into them they hold summed *changes* (each second's count minus
-//! the one before), mod 2^16 or 2^32, and the merge integrates them once along time
-//! ([`crate::runfile::integrate_changes`]): the running sums of changes are the sums of counts
-//! mod the width, which are exact because the width holds every true sum.
+//! While a merge adds run files into them they hold summed *level changes* (second-major, see
+//! [`super::quorum_levels`]), mod 2^16 or 2^32, and the merge turns them into the counts' sums
+//! once ([`super::quorum_levels::counts_of_level_changes`]): running sums along time and down
+//! each cell's taus, which are exact mod the width, and so exact because the width holds every
+//! true sum.
 
 use std::borrow::Cow;
 
@@ -53,7 +54,7 @@ impl SumWord for u32 {
     }
 }
 
-/// Summed quorum counts, in the layout of [`super::QuorumChanges::counts`] (see the module).
+/// Summed quorum counts, in the layout of [`super::QuorumLevels::counts`] (see the module).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum QuorumSums {
     /// Every sum below 2^16.
