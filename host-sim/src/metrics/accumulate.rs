@@ -95,6 +95,11 @@ pub struct RunAccumulator {
     /// this 360 KB); a full bin (255) moves into `closed_hist`, and [`RunAccumulator::finish`] adds the
     /// rest.
     closed_short: Vec<u8>,
+    /// [config * pairs.len() + pair]: the cell's row of `closed_hist` holds episodes (long ones,
+    /// or a full short bin's). The other rows are all 0, which [`RunAccumulator::finish`] then
+    /// neither reads nor clears: `closed_hist` comes from [`spare::EPISODE_HISTS`] all 0 and goes
+    /// back so.
+    long_cells: Vec<bool>,
 }
 
 /// Error episodes of one (configuration, resilience pair) and one length, as a run file keeps them: only
@@ -180,8 +185,10 @@ impl RunAccumulator {
             error_masks: error_masks(&pairs, &pair_start),
             pairs,
             pair_start,
-            closed_hist: spare::EPISODE_HISTS.take(n_cfg * n_pairs * (duration + 1), true),
+            // Given back all 0 (`long_cells`), so taken without clearing.
+            closed_hist: spare::EPISODE_HISTS.take(n_cfg * n_pairs * (duration + 1), false),
             closed_short: vec![0; n_cfg * n_pairs * SHORT],
+            long_cells: vec![false; n_cfg * n_pairs],
         }
     }
 
@@ -377,11 +384,13 @@ impl RunAccumulator {
             let short = &mut self.closed_short[cell * SHORT + length - 1];
             if *short == u8::MAX {
                 self.closed_hist[cell * stride + length] += u32::from(u8::MAX);
+                self.long_cells[cell] = true;
                 *short = 0;
             }
             *short += 1;
         } else {
             self.closed_hist[cell * stride + length] += 1;
+            self.long_cells[cell] = true;
         }
     }
 
@@ -464,6 +473,9 @@ impl RunAccumulator {
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
         for (cell, short) in self.closed_short.chunks_exact(SHORT).enumerate() {
+            if !self.long_cells[cell] {
+                continue;
+            }
             // No episode outlasts the run: bins past the duration are empty.
             for (d, &count) in short.iter().enumerate().take(self.duration) {
                 self.closed_hist[cell * stride + d + 1] += u32::from(count);
@@ -483,7 +495,14 @@ impl RunAccumulator {
                 }
             }
         };
-        let episodes = occupied_bins(&self.closed_hist, stride, n, censored_of);
+        let closed = ClosedEpisodes {
+            hist: &mut self.closed_hist,
+            long_cells: &self.long_cells,
+            short: &self.closed_short,
+            stride,
+        };
+        let episodes = occupied_bins(closed, n, censored_of);
+        // All 0 again: `occupied_bins` cleared the rows it read.
         spare::EPISODE_HISTS.give(std::mem::take(&mut self.closed_hist));
         let duration_s = self.shape.duration_s;
         RunResult {
@@ -650,29 +669,57 @@ fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
     masks
 }
 
-/// The episode bins of a run: every (cell, length) with a closed or censored episode, from the
-/// dense per-cell histogram of closed ones (`stride` = duration + 1 lengths each) and
-/// `censored_of(cell, row, touched)`, which adds each of the cell's (at most `per_cell`)
-/// censored episodes to `row` at its length and lists that length in `touched`; ascending. A
-/// censored row is made for one cell at a time and cleared where touched, so the censored
-/// episodes never take a run-sized table (10 MB of fresh pages a run for the paper's grid).
-/// Most long lengths are empty, so eight at a time are skipped with one test; the bins are
+/// A run's finished episodes per (configuration, pair) cell and length: in `hist`'s row of
+/// the cell (`stride` = duration + 1 lengths) for `long_cells`, the short ones added in; in
+/// `short` (lengths 1..=[`SHORT`]) for the others, whose rows are all 0.
+struct ClosedEpisodes<'a> {
+    hist: &'a mut [u32],
+    long_cells: &'a [bool],
+    short: &'a [u8],
+    stride: usize,
+}
+
+/// The episode bins of a run: every (cell, length) with a closed or censored episode, from
+/// `closed` and `censored_of(cell, row, touched)`, which adds each of the cell's (at most
+/// `per_cell`) censored episodes to `row` at its length and lists that length in `touched`;
+/// ascending. A censored row is made for one cell at a time and cleared where touched, so the
+/// censored episodes never take a run-sized table (10 MB of fresh pages a run for the paper's
+/// grid); a cell without long episodes is read from its short bins and its censored lengths
+/// only, so `hist` (10 MB) is read, and cleared, only in the rows that hold episodes. Most
+/// long lengths are empty, so eight at a time are skipped with one test; the bins are
 /// counted first, so the list is one allocation whatever the run's length.
 fn occupied_bins(
-    closed: &[u32],
-    stride: usize,
+    closed: ClosedEpisodes<'_>,
     per_cell: usize,
     censored_of: impl Fn(usize, &mut [u32], &mut Vec<usize>),
 ) -> Vec<EpisodeBin> {
     const SPAN: usize = 8;
+    let stride = closed.stride;
+    let short_lengths = SHORT.min(stride.saturating_sub(1));
     let mut censored = vec![0u32; stride];
+    // A short cell's closed episodes: lengths 1..=short_lengths written for each, the rest 0.
+    let mut from_short = vec![0u32; stride];
     let mut touched = Vec::with_capacity(per_cell);
     let mut episodes = spare::EPISODE_LISTS.take(0, true);
     for counting in [true, false] {
         let mut occupied = 0;
-        for (cell, closed) in closed.chunks_exact(stride).enumerate() {
+        for (cell, &long) in closed.long_cells.iter().enumerate() {
             censored_of(cell, &mut censored, &mut touched);
-            for (span, (c8, z8)) in closed.chunks(SPAN).zip(censored.chunks(SPAN)).enumerate() {
+            let (row, lengths): (&mut [u32], usize) = if long {
+                (&mut closed.hist[cell * stride..][..stride], stride)
+            } else {
+                let short = &closed.short[cell * SHORT..][..short_lengths];
+                for (c, &s) in from_short[1..].iter_mut().zip(short) {
+                    *c = u32::from(s);
+                }
+                let last = touched.iter().fold(short_lengths, |m, &d| m.max(d));
+                (&mut from_short[..], last + 1)
+            };
+            for (span, (c8, z8)) in row[..lengths]
+                .chunks(SPAN)
+                .zip(censored[..lengths].chunks(SPAN))
+                .enumerate()
+            {
                 let any = c8.iter().zip(z8).fold(0, |any, (&c, &z)| any | c | z);
                 if any == 0 {
                     continue;
@@ -692,6 +739,9 @@ fn occupied_bins(
                         });
                     }
                 }
+            }
+            if long && !counting {
+                row.fill(0);
             }
             for &d in &touched {
                 censored[d] = 0;
