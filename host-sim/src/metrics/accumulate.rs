@@ -3,7 +3,8 @@
 //! The hot path is `robots x configs x G` calls per second. A robot whose `max_percent` moved changes its
 //! quorum level (the highest tau it meets, [`super::quorum_levels`]) in its (config, G) cell, and each
 //! second's net level changes are coded as the run goes; the count of robots with b_q = 1 at a tau is the
-//! sum of the cell's levels from that tau up, which the merge takes once per scenario. Only pairs with |G - tau| <= 0.05 keep per-robot state (error
+//! sum of the cell's levels from that tau up, which the merge takes once per scenario. Only pairs with
+//! |G - tau| <= 0.05 keep per-robot state (error
 //! episodes), and their episode-length histograms are kept per (configuration, pair), as the authors'
 //! analysis fits each pair on its own. Every sum is an integer, so merging runs gives the same bits in any
 //! order; runs are still required in ascending run order so that floating-point steps downstream see one

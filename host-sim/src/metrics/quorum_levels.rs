@@ -28,9 +28,9 @@ use super::sums::SumWord;
 use crate::varint::{put_varint, read_varint, unzigzag, zigzag};
 
 /// Ends a second's changes.
-pub(crate) const END: u8 = 0x81;
+pub const END: u8 = 0x81;
 /// Starts a change coded as varints.
-pub(crate) const ESCAPE: u8 = 0x80;
+pub const ESCAPE: u8 = 0x80;
 
 /// The rows and seconds of a run's counts: `cells * n_tau` rows of `seconds`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -377,8 +377,9 @@ impl<W: SumWord> LevelVisitor for AddingChanges<'_, W> {
 const BLOCK_S: usize = 64;
 
 /// The counts' sums ([row * seconds + second]) from summed level changes (second-major, as
-/// [`AddingChanges`] adds them): along time the running sums of the changes are the levels'
-/// sums, and down each cell from its highest tau their running sums are the counts' sums. All
+/// [`crate::runfile::decode_adding_changes`] adds them): along time the running sums of the
+/// changes are the levels' sums, and down each cell from its highest tau their running sums are
+/// the counts' sums. All
 /// in the width's arithmetic (mod 2^16 or 2^32), hence exact whenever the true sums fit the
 /// width. Works a block of seconds at a time, so the second-major sums are read once.
 pub fn counts_of_level_changes<W: SumWord>(changes: &[W], shape: LevelShape) -> Vec<W> {
@@ -497,6 +498,44 @@ mod tests {
             }
             let want: Vec<u16> = counts.iter().zip(&other).map(|(a, b)| a + b).collect();
             assert_eq!(counts_of_level_changes(&changes, shape), want, "{shape:?}");
+        }
+    }
+
+    /// Any bytes read as a coding of any shape give a coding or an error, never a panic:
+    /// random bytes with the end of a second sprinkled in, and good codings with a byte
+    /// changed. What reads without error also deserialises and gives counts.
+    #[test]
+    fn any_bytes_read_without_panic() {
+        let mut next = crate::test_draws::xorshift64(0xbad_b17e5);
+        for _ in 0..3000 {
+            let n_tau = 1 + (next() % 4) as u32;
+            let shape = LevelShape {
+                rows: n_tau * (next() % 4) as u32,
+                n_tau,
+                seconds: (next() % 6) as u32,
+            };
+            let mut bytes: Vec<u8> = if next().is_multiple_of(2) {
+                let counts = draw_counts(&mut next, shape, 3);
+                QuorumLevels::from_counts(&counts, shape).coded().to_vec()
+            } else {
+                (0..next() % 24)
+                    .map(|_| {
+                        if next().is_multiple_of(3) {
+                            END
+                        } else {
+                            next() as u8
+                        }
+                    })
+                    .collect()
+            };
+            if let Some(b) = bytes.first_mut() {
+                *b ^= (next() % 256) as u8;
+            }
+            let mut rest = bytes.as_slice();
+            if read_levels(&mut rest, shape, 3, &mut NoVisitor).is_ok() && rest.is_empty() {
+                let q = QuorumLevels::from_coded(shape, bytes.clone());
+                assert_eq!(q.counts().len(), shape.len());
+            }
         }
     }
 
