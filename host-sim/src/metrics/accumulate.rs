@@ -39,7 +39,7 @@ pub struct RunAccumulator {
     n_g: usize,
     n_tau: usize,
     duration: usize,
-    /// Second whose histograms are being filled; 0 before the first observation.
+    /// Second being observed; 0 before the first observation.
     current_t: u32,
     /// [(config * n_g + g) * slots + 1 + level]: robots at that quorum level at the end of the
     /// last second closed (each robot at the level of its last observed state). Slot 0 of a
@@ -308,8 +308,7 @@ impl RunAccumulator {
     }
 
     /// Records `input` (see [`input_of`]) as the state of (robot, config, G) from second `t` on: the
-    /// standing histogram moves the robot between bins, and the error episodes whose state flips open or
-    /// close.
+    /// robot moves between quorum levels, and the error episodes whose state flips open or close.
     #[inline]
     fn set_input(&mut self, t: u32, robot: usize, config: usize, g_index: usize, input: u8) {
         let last = &mut self.last_input[(config * self.n + robot) * self.n_g + g_index];
@@ -633,7 +632,7 @@ fn nonzero_slots(changes: &[i16]) -> u128 {
     mask
 }
 
-/// The byte a (robot, config, G) state is kept as: the histogram bin (max_percent 0..=100, or
+/// The byte a (robot, config, G) state is kept as: its bin (max_percent 0..=100, or
 /// [`BIN_NONE`]) with the ready flag in bit 7.
 #[inline]
 fn input_of(max_percent: Option<u8>, buffer_ready: bool) -> u8 {
