@@ -96,11 +96,11 @@ pub struct RunAccumulator {
     /// this 360 KB); a full bin (255) moves into `closed_hist`, and [`RunAccumulator::finish`] adds the
     /// rest.
     closed_short: Vec<u8>,
-    /// [config * pairs.len() + pair]: the cell's row of `closed_hist` holds episodes (long ones,
-    /// or a full short bin's). The other rows are all 0, which [`RunAccumulator::finish`] then
-    /// neither reads nor clears: `closed_hist` comes from [`spare::EPISODE_HISTS`] all 0 and goes
-    /// back so.
-    long_cells: Vec<bool>,
+    /// [config * pairs.len() + pair]: one past the longest length the cell's row of
+    /// `closed_hist` holds (long episodes, or a full short bin's); 0 when the row is all 0.
+    /// [`RunAccumulator::finish`] reads and clears each row only that far: `closed_hist` comes
+    /// from [`spare::EPISODE_HISTS`] all 0 and goes back so.
+    long_end: Vec<u32>,
 }
 
 /// Error episodes of one (configuration, resilience pair) and one length, as a run file keeps them: only
@@ -186,10 +186,10 @@ impl RunAccumulator {
             error_masks: error_masks(&pairs, &pair_start),
             pairs,
             pair_start,
-            // Given back all 0 (`long_cells`), so taken without clearing.
+            // Given back all 0 (`long_end`), so taken without clearing.
             closed_hist: spare::EPISODE_HISTS.take(n_cfg * n_pairs * (duration + 1), false),
             closed_short: vec![0; n_cfg * n_pairs * SHORT],
-            long_cells: vec![false; n_cfg * n_pairs],
+            long_end: vec![0; n_cfg * n_pairs],
         }
     }
 
@@ -384,13 +384,13 @@ impl RunAccumulator {
             let short = &mut self.closed_short[cell * SHORT + length - 1];
             if *short == u8::MAX {
                 self.closed_hist[cell * stride + length] += u32::from(u8::MAX);
-                self.long_cells[cell] = true;
+                self.long_end[cell] = self.long_end[cell].max(length as u32 + 1);
                 *short = 0;
             }
             *short += 1;
         } else {
             self.closed_hist[cell * stride + length] += 1;
-            self.long_cells[cell] = true;
+            self.long_end[cell] = self.long_end[cell].max(length as u32 + 1);
         }
     }
 
@@ -426,17 +426,24 @@ impl RunAccumulator {
             // Robots at the lowest undetected tau j's level or above: slots above j.
             let j = usize::from(self.detected[cell]);
             let count = &mut self.undetected_count[cell];
-            let mut changed = nonzero_slots(changes);
-            while changed != 0 {
-                let slot = changed.trailing_zeros() as usize;
-                changed &= changed - 1;
-                let change = std::mem::take(&mut changes[slot]);
-                levels[slot] = levels[slot].wrapping_add_signed(change);
-                if slot > j {
-                    *count = count.wrapping_add_signed(change);
+            for (eight, (changes, levels)) in changes
+                .chunks_exact_mut(SLOT_STEP)
+                .zip(levels.chunks_exact_mut(SLOT_STEP))
+                .enumerate()
+            {
+                let mut changed = nonzero_eight(changes);
+                while changed != 0 {
+                    let i = changed.trailing_zeros() as usize;
+                    changed &= changed - 1;
+                    let slot = eight * SLOT_STEP + i;
+                    let change = std::mem::take(&mut changes[i]);
+                    levels[i] = levels[i].wrapping_add_signed(change);
+                    if slot > j {
+                        *count = count.wrapping_add_signed(change);
+                    }
+                    self.coder
+                        .change((cell * n_tau + slot - 1) as u32, i32::from(change));
                 }
-                self.coder
-                    .change((cell * n_tau + slot - 1) as u32, i32::from(change));
             }
             // The counts fall as tau rises, so the taus ever detected are a prefix of the
             // ascending list: only the first undetected one can be detected now.
@@ -473,13 +480,15 @@ impl RunAccumulator {
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
         for (cell, short) in self.closed_short.chunks_exact(SHORT).enumerate() {
-            if !self.long_cells[cell] {
+            if self.long_end[cell] == 0 {
                 continue;
             }
             // No episode outlasts the run: bins past the duration are empty.
             for (d, &count) in short.iter().enumerate().take(self.duration) {
                 self.closed_hist[cell * stride + d + 1] += u32::from(count);
             }
+            let end = SHORT.min(self.duration) as u32 + 1;
+            self.long_end[cell] = self.long_end[cell].max(end);
         }
         // The episodes still open at the end, observed for d seconds, one cell (configuration,
         // pair) at a time: its robots' open episodes, into a row of the cell's lengths.
@@ -497,7 +506,7 @@ impl RunAccumulator {
         };
         let closed = ClosedEpisodes {
             hist: &mut self.closed_hist,
-            long_cells: &self.long_cells,
+            long_end: &self.long_end,
             short: &self.closed_short,
             stride,
         };
@@ -596,40 +605,28 @@ fn levels_of_inputs(tau_percents: &[u8]) -> [u8; 256] {
     table
 }
 
-/// Bit i set iff `changes[i]` is not 0, for a cell's slots (at most 128: 101 taus and slot 0,
-/// up to a multiple of 8, are 104). On x86-64 eight at a time: most of a second's slots did
-/// not change.
+/// Bit i set iff `changes[i]` is not 0, for [`SLOT_STEP`] (8) slots of a cell. On x86-64 in
+/// one SSE2 compare: most of a second's slots did not change.
 #[inline]
-fn nonzero_slots(changes: &[i16]) -> u128 {
-    debug_assert!(changes.len() <= 128);
-    let mut mask = 0u128;
+fn nonzero_eight(changes: &[i16]) -> u32 {
     #[cfg(target_arch = "x86_64")]
-    let scanned = {
+    if let Ok(eight) = <&[i16; 8]>::try_from(changes) {
         use core::arch::x86_64::*;
-        let mut i = 0;
-        while i + 8 <= changes.len().min(128) {
-            let eight = &changes[i..i + 8];
-            // SAFETY: `eight` holds the 8 i16 (16 bytes) loaded; the compare, pack and mask
-            // are register-only SSE2, which every x86-64 processor has.
-            let zero = unsafe {
-                let v = _mm_loadu_si128(eight.as_ptr().cast());
-                let eq = _mm_cmpeq_epi16(v, _mm_setzero_si128());
-                // Each i16 of all ones or zeros packed to a byte: one mask bit a slot.
-                _mm_movemask_epi8(_mm_packs_epi16(eq, eq)) as u32 & 0xff
-            };
-            mask |= u128::from(!zero & 0xff) << i;
-            i += 8;
-        }
-        i
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let scanned = 0;
-    for (k, &c) in changes.iter().enumerate().take(128).skip(scanned) {
-        if c != 0 {
-            mask |= 1 << k;
-        }
+        // SAFETY: `eight` holds the 8 i16 (16 bytes) loaded; the compare, pack and mask are
+        // register-only SSE2, which every x86-64 processor has.
+        let zero = unsafe {
+            let v = _mm_loadu_si128(eight.as_ptr().cast());
+            let eq = _mm_cmpeq_epi16(v, _mm_setzero_si128());
+            // Each i16 of all ones or zeros packed to a byte: one mask bit a slot.
+            _mm_movemask_epi8(_mm_packs_epi16(eq, eq)) as u32 & 0xff
+        };
+        return !zero & 0xff;
     }
-    mask
+    changes
+        .iter()
+        .take(32)
+        .enumerate()
+        .fold(0, |mask, (i, &c)| mask | (u32::from(c != 0) << i))
 }
 
 /// The byte a (robot, config, G) state is kept as: its bin (max_percent 0..=100, or
@@ -670,11 +667,11 @@ fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
 }
 
 /// A run's finished episodes per (configuration, pair) cell and length: in `hist`'s row of
-/// the cell (`stride` = duration + 1 lengths) for `long_cells`, the short ones added in; in
-/// `short` (lengths 1..=[`SHORT`]) for the others, whose rows are all 0.
+/// the cell (`stride` = duration + 1 lengths) up to its `long_end`, the short ones added in,
+/// when that is not 0; else in `short` (lengths 1..=[`SHORT`]), the row all 0.
 struct ClosedEpisodes<'a> {
     hist: &'a mut [u32],
-    long_cells: &'a [bool],
+    long_end: &'a [u32],
     short: &'a [u8],
     stride: usize,
 }
@@ -684,8 +681,9 @@ struct ClosedEpisodes<'a> {
 /// `per_cell`) censored episodes to `row` at its length and lists that length in `touched`;
 /// ascending. A censored row is made for one cell at a time and cleared where touched, so the
 /// censored episodes never take a run-sized table (10 MB of fresh pages a run for the paper's
-/// grid); a cell without long episodes is read from its short bins and its censored lengths
-/// only, so `hist` (10 MB) is read, and cleared, only in the rows that hold episodes. Most
+/// grid); a cell is read from its short bins or its row up to the longest closed episode, and
+/// up to its longest censored one, so `hist` (10 MB) is read, and cleared, only where it holds
+/// episodes. Most
 /// long lengths are empty, so eight at a time are skipped with one test; the bins are
 /// counted first, so the list is one allocation whatever the run's length.
 fn occupied_bins(
@@ -703,10 +701,12 @@ fn occupied_bins(
     let mut episodes = spare::EPISODE_LISTS.take(0, true);
     for counting in [true, false] {
         let mut occupied = 0;
-        for (cell, &long) in closed.long_cells.iter().enumerate() {
+        for (cell, &end) in closed.long_end.iter().enumerate() {
             censored_of(cell, &mut censored, &mut touched);
-            let (row, lengths): (&mut [u32], usize) = if long {
-                (&mut closed.hist[cell * stride..][..stride], stride)
+            let end = end as usize;
+            let (row, lengths): (&mut [u32], usize) = if end > 0 {
+                let last = touched.iter().fold(end - 1, |m, &d| m.max(d));
+                (&mut closed.hist[cell * stride..][..stride], last + 1)
             } else {
                 let short = &closed.short[cell * SHORT..][..short_lengths];
                 for (c, &s) in from_short[1..].iter_mut().zip(short) {
@@ -740,8 +740,8 @@ fn occupied_bins(
                     }
                 }
             }
-            if long && !counting {
-                row.fill(0);
+            if end > 0 && !counting {
+                row[..end].fill(0);
             }
             for &d in &touched {
                 censored[d] = 0;
@@ -1065,6 +1065,70 @@ mod tests {
             assert_eq!(run.quorum_levels.counts(), want, "{what}");
             assert_eq!(run.latency_s, latency, "{what}");
         }
+    }
+
+    /// The episode bins of runs with long episodes, short ones and full short bins, each run
+    /// after the other in one process (the closed-episode table passed from run to run, which
+    /// `finish` clears only where it wrote): every run gives the bins the same run gives first,
+    /// and they are those the robots' episodes give when counted one by one.
+    #[test]
+    fn recycled_episode_tables_hold_no_stale_episode() {
+        let shape = ScenarioShape::paper("hd25", 5, 700);
+        let n_g = shape.g_percents.len();
+        // Robot r of configuration c: 100 % for the seconds of a square wave of period p(r, c),
+        // else 0 %, so every resilience pair has episodes of p / 2 seconds, up to 300 s.
+        let period = |robot: u32, config: u32| [2, 6, 40, 260, 600][robot as usize] + 2 * config;
+        let run = |k: u32| {
+            let mut acc = RunAccumulator::new(&shape, k);
+            for t in 1..=700u32 {
+                for robot in 0..5u16 {
+                    for config in 0..shape.configs.len() {
+                        let p = period(u32::from(robot), config as u32);
+                        let m = if (t / (p / 2)) % 2 == 1 { 100 } else { 0 };
+                        acc.observe_robot(t, robot, config, &vec![Some(m); n_g], true);
+                    }
+                }
+            }
+            acc.finish()
+        };
+        let first = run(0).episodes;
+        assert!(first.iter().any(|b| b.length_s > 128 && b.closed > 0));
+        for k in 1..4 {
+            assert_eq!(run(k).episodes, first, "run {k}");
+        }
+        // Each pair counts one robot's episodes: robot r's half periods, in each configuration.
+        let closed: u32 = first.iter().map(|b| b.closed).sum();
+        let censored: u32 = first.iter().map(|b| b.censored).sum();
+        let mut want = (0u32, 0u32);
+        for config in 0..shape.configs.len() as u32 {
+            for robot in 0..5 {
+                let half = period(robot, config) / 2;
+                // Its error episodes under the pairs where 100 % is wrong, then where 0 % is:
+                // closed when the wave turns, the last one censored if still open at 700 s.
+                let in_error = |t: u32, wrong_high: bool| ((t / half) % 2 == 1) == wrong_high;
+                for wrong_high in [false, true] {
+                    let mut open = false;
+                    let mut episodes = (0, 0);
+                    for t in 1..=700u32 {
+                        let e = in_error(t, wrong_high);
+                        if open && !e {
+                            episodes.0 += 1;
+                        }
+                        open = e;
+                    }
+                    if open {
+                        episodes.1 += 1;
+                    }
+                    let pairs_wrong = resilience::pairs(&shape)
+                        .iter()
+                        .filter(|p| p.error_is_detection() == wrong_high)
+                        .count() as u32;
+                    want.0 += episodes.0 * pairs_wrong;
+                    want.1 += episodes.1 * pairs_wrong;
+                }
+            }
+        }
+        assert_eq!((closed, censored), want);
     }
 
     /// Hundreds of episodes of one length in one cell (more than a short bin holds) are all
