@@ -109,8 +109,8 @@ impl fmt::Display for Incomplete {
 impl std::error::Error for Incomplete {}
 
 /// Bands the summed changes of a scenario are split into for a parallel merge
-/// ([`runfile::SharedChanges`]): about 200 KB each at the paper's grid, so the threads seldom
-/// wait for one another.
+/// ([`runfile::SharedChanges`]): bands of whole seconds, 4 s (about 110 KB of u16 sums) each
+/// at the paper's grid, so the threads seldom wait for one another.
 const MERGE_BANDS: usize = 256;
 
 /// Merges every scenario's runs, in run order, into the tables, decoding with one thread per

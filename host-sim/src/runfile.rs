@@ -10,12 +10,13 @@
 //! quorum levels in each (config, G) cell, each as the rows skipped since the last and the
 //! zigzag difference, one byte for both when they are small); `diversity_sum` as
 //! zigzag differences; each episode bin as (cell difference, length or its difference within a
-//! cell, closed, censored). A 900 s run of the paper's grid has 0.5-3.6 M level changes, so a
+//! cell, closed, censored). A 900 s run of the paper's grid has 0.5-3.5 M level changes, so a
 //! body is a few MB and reading it costs per change, not per second: the merge adds each run's
 //! changes ([`decode_adding_changes`]) and turns their sums into the counts' sums once per
 //! scenario ([`crate::metrics::quorum_levels::counts_of_level_changes`]). A file that is
-//! truncated, corrupted or of another version reads as an error, and `--resume` simulates that run again; one of another
-//! build or experiment reads back with its fingerprint, and is stale ([`ModelFingerprint`]).
+//! truncated, corrupted or of another version reads as an error, and `--resume` simulates that
+//! run again; one of another build or experiment reads back with its fingerprint, and is stale
+//! ([`ModelFingerprint`]).
 //!
 //! Atomic write: the bytes go to `NAME.tmp`, are synced, and the file is renamed to `NAME`,
 //! so a run file either is complete or does not exist.

@@ -12,7 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::quorum_levels::{LevelCoder, LevelShape, QuorumLevels};
+use super::quorum_levels::{LevelCoder, QuorumLevels};
 use super::resilience::{self, ResiliencePair};
 use super::sums::{EpisodeSums, QuorumSums};
 use super::{MetricsError, ScenarioShape};
@@ -120,7 +120,7 @@ pub struct EpisodeBin {
 /// The serialisable outcome of one run (write it atomically per run; reload it on --resume).
 ///
 /// Size: the paper's grid has 21 x 13 x 51 x 900 = 12.5 M (config, G, tau, second) counts whatever N
-/// is, kept as the changes of the robots' quorum levels (0.5-3.6 M a run); the episode bins add
+/// is, kept as the changes of the robots' quorum levels (0.5-3.5 M a run); the episode bins add
 /// 16 bytes per occurring (config, pair, length). A runner that does not want to keep them per run
 /// can keep an [`Aggregate`] instead, which is serialisable too.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -462,18 +462,18 @@ impl RunAccumulator {
     pub fn finish(mut self) -> RunResult {
         self.flush(self.current_t);
         // Seconds the run never reached count no robot: every level back to 0 at the first.
-        for second in self.current_t as usize..self.duration {
-            if second == self.current_t as usize {
-                let (n_tau, slots) = (self.n_tau, self.slots);
-                for (cell, levels) in self.levels.chunks_exact(slots).enumerate() {
-                    for (level, &robots) in levels[1..=n_tau].iter().enumerate() {
-                        if robots != 0 {
-                            let row = (cell * n_tau + level) as u32;
-                            self.coder.change(row, -i32::from(robots));
-                        }
+        if (self.current_t as usize) < self.duration {
+            let (n_tau, slots) = (self.n_tau, self.slots);
+            for (cell, levels) in self.levels.chunks_exact(slots).enumerate() {
+                for (level, &robots) in levels[1..=n_tau].iter().enumerate() {
+                    if robots != 0 {
+                        let row = (cell * n_tau + level) as u32;
+                        self.coder.change(row, -i32::from(robots));
                     }
                 }
             }
+        }
+        for _ in self.current_t as usize..self.duration {
             self.coder.end_second();
         }
         let end = self.shape.duration_s + 1;
@@ -522,11 +522,7 @@ impl RunAccumulator {
             n_g: self.n_g as u32,
             n_tau: self.n_tau as u32,
             duration_s,
-            quorum_levels: self.coder.finish(LevelShape {
-                rows: (self.detected.len() * self.n_tau) as u32,
-                n_tau: self.n_tau as u32,
-                seconds: duration_s,
-            }),
+            quorum_levels: self.coder.finish(self.shape.level_shape()),
             latency_s: self
                 .first_detect_s
                 .iter()
@@ -576,7 +572,7 @@ impl OpenSince {
 
 /// A buffer for a run's coded levels ([`RunResult::quorum_levels`]) of `counts` counts,
 /// recycled if one is kept. It holds a byte a count, more than a run's changes take unless
-/// every level changes nearly every second (the paper's grid: 0.04-0.3 bytes a count), so
+/// every level changes nearly every second (the paper's grid: 0.06-0.35 bytes a count), so
 /// that a run allocates as much whatever its length; pages never written take no memory.
 fn coded_buffer(counts: usize) -> Vec<u8> {
     let mut coded = spare::RUN_CHANGES.take(0, true);
@@ -624,7 +620,7 @@ fn nonzero_eight(changes: &[i16]) -> u32 {
     }
     changes
         .iter()
-        .take(32)
+        .take(SLOT_STEP)
         .enumerate()
         .fold(0, |mask, (i, &c)| mask | (u32::from(c != 0) << i))
 }
@@ -683,9 +679,8 @@ struct ClosedEpisodes<'a> {
 /// censored episodes never take a run-sized table (10 MB of fresh pages a run for the paper's
 /// grid); a cell is read from its short bins or its row up to the longest closed episode, and
 /// up to its longest censored one, so `hist` (10 MB) is read, and cleared, only where it holds
-/// episodes. Most
-/// long lengths are empty, so eight at a time are skipped with one test; the bins are
-/// counted first, so the list is one allocation whatever the run's length.
+/// episodes. Most long lengths are empty, so eight at a time are skipped with one test; the
+/// bins are counted first, so the list is one allocation whatever the run's length.
 fn occupied_bins(
     closed: ClosedEpisodes<'_>,
     per_cell: usize,

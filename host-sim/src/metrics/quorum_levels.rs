@@ -1,15 +1,15 @@
 //! A run's per-second quorum counts as the changes of its robots' quorum levels, coded while
 //! the run goes, second by second (12.5 M counts for the paper's grid, 25 MB as u16, against
-//! 0.7-4.5 MB coded).
+//! 0.7-4.4 MB coded).
 //!
 //! A robot's *level* in a (configuration, G) cell is the index of the highest tau whose b_q it
 //! meets; a robot that meets none (or has too few messages) is at no level. Row
 //! `cell * n_tau + k` counts the cell's robots at level k, so the count of robots with b_q = 1
 //! at tau index j is the sum of the cell's rows `k >= j`. A robot whose estimate moves changes
-//! two rows, where the counts it moves change every tau between them: the paper's grid has
-//! 0.5-3.6 M level changes in a 900 s run against 2-3.6 M count changes, and the run codes each
-//! second's as they happen, without the per-second counts, their transposes or a scan for
-//! their changes.
+//! two rows, where the counts it moves change every tau between them: a 900 s run of the
+//! paper's grid has 0.48 M (ld25), 0.65 M (hd25) or 3.5 M (hd100) level changes, and the run
+//! codes each second's as they happen, without the per-second counts, their transposes or a
+//! scan for their changes.
 //!
 //! The coding, which a run file's body holds as it is: the seconds in order, each its net
 //! level changes, rows ascending, then the byte [`END`]. A change is the number `g` of rows
@@ -379,9 +379,9 @@ const BLOCK_S: usize = 64;
 /// The counts' sums ([row * seconds + second]) from summed level changes (second-major, as
 /// [`crate::runfile::decode_adding_changes`] adds them): along time the running sums of the
 /// changes are the levels' sums, and down each cell from its highest tau their running sums are
-/// the counts' sums. All
-/// in the width's arithmetic (mod 2^16 or 2^32), hence exact whenever the true sums fit the
-/// width. Works a block of seconds at a time, so the second-major sums are read once.
+/// the counts' sums. All in the width's arithmetic (mod 2^16 or 2^32), hence exact whenever the
+/// true sums fit the width. Works a block of seconds at a time, so the second-major sums are
+/// read once.
 pub fn counts_of_level_changes<W: SumWord>(changes: &[W], shape: LevelShape) -> Vec<W> {
     let (rows, n_tau, seconds) = (
         shape.rows as usize,
@@ -412,13 +412,10 @@ pub fn counts_of_level_changes<W: SumWord>(changes: &[W], shape: LevelShape) -> 
                 }
             }
         }
-        // Row-major, eight rows at a time so that each row's seconds are written in a stretch.
-        for first in (0..rows).step_by(8) {
-            for row in first..rows.min(first + 8) {
-                let out = &mut out[row * seconds + from..][..n];
-                for (k, o) in out.iter_mut().enumerate() {
-                    *o = block[k * rows + row];
-                }
+        // Row-major: each row's seconds of the block written in one stretch.
+        for (row, out) in out.chunks_exact_mut(seconds).enumerate() {
+            for (k, o) in out[from..from + n].iter_mut().enumerate() {
+                *o = block[k * rows + row];
             }
         }
     }

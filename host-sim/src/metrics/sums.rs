@@ -17,9 +17,6 @@ use serde::{Deserialize, Serialize};
 pub trait SumWord: Copy + Default + Send + Sync + 'static {
     /// `self + change` mod 2^bits: a change of a count, of either sign.
     fn add_change(self, change: i64) -> Self;
-    /// `self + count` mod 2^bits: exact, as the width holds every sum of counts of at most N
-    /// (a decoded run's are checked), and never a panic on a hand-made run's larger ones.
-    fn add_count(self, count: u16) -> Self;
     /// `self + other` mod 2^bits.
     fn wrapping_plus(self, other: Self) -> Self;
 }
@@ -28,10 +25,6 @@ impl SumWord for u16 {
     #[inline(always)]
     fn add_change(self, change: i64) -> Self {
         self.wrapping_add(change as u16)
-    }
-    #[inline(always)]
-    fn add_count(self, count: u16) -> Self {
-        self.wrapping_add(count)
     }
     #[inline(always)]
     fn wrapping_plus(self, other: Self) -> Self {
@@ -43,10 +36,6 @@ impl SumWord for u32 {
     #[inline(always)]
     fn add_change(self, change: i64) -> Self {
         self.wrapping_add(change as u32)
-    }
-    #[inline(always)]
-    fn add_count(self, count: u16) -> Self {
-        self.wrapping_add(u32::from(count))
     }
     #[inline(always)]
     fn wrapping_plus(self, other: Self) -> Self {
