@@ -123,6 +123,11 @@ pub struct Dynamics {
     active_list: Vec<u32>,
     /// Scratch: body centres at the step's start, for finding the candidates.
     centre: Vec<[f64; 2]>,
+    /// Scratch: the same centres in the grid's item order, so that a row of cells reads
+    /// them contiguously.
+    centre_by_slot: Vec<[f64; 2]>,
+    /// Scratch: one robot's neighbours within reach and above it, before they are sorted.
+    near: Vec<u32>,
     /// Scratch: heading cosines and sines of active robots this sub-step.
     cs: Vec<[f64; 2]>,
     /// Scratch: whether each active robot touches something this sub-step.
@@ -232,6 +237,8 @@ impl Dynamics {
             previous: Vec::with_capacity(6 * n),
             active_list: Vec::with_capacity(n),
             centre: Vec::with_capacity(n),
+            centre_by_slot: Vec::with_capacity(n),
+            near: vec![0; n],
             cs: vec![[0.0; 2]; n],
             touching: vec![false; n],
             turning: Vec::with_capacity(n),
@@ -284,63 +291,13 @@ impl Dynamics {
             moment,
             inv_i: 1.0 / moment,
         };
-        let diameter = 2.0 * body.radius;
 
         // Candidates: body pairs and body-wall pairs that could touch within the step.
         core::mem::swap(&mut self.contacts, &mut self.previous);
         self.contacts.clear();
         self.active.iter_mut().for_each(|a| *a = false);
         self.active_list.clear();
-        let reach = diameter + CANDIDATE_MARGIN;
-        self.centre.clear();
-        self.centre.extend((0..n).map(|i| {
-            [
-                x[i] + body.offset * heading_cs[i][0],
-                y[i] + body.offset * heading_cs[i][1],
-            ]
-        }));
-        let blank = |i: usize, j: u32| Contact {
-            i: i as u32,
-            j,
-            jn: 0.0,
-            jt: 0.0,
-            touching: false,
-            at: ContactPoint::default(),
-        };
-        let items = grid.items();
-        for i in 0..n {
-            let c = self.centre[i];
-            let first = self.contacts.len();
-            // The 3 x 3 block of cells around robot i, row by row (`Grid::near`'s order).
-            for (start, end) in grid.row_spans_of(i) {
-                // One branch on both tests, seldom taken: a branch on `j > i` alone goes
-                // either way about half the time, in no order a predictor learns (about a
-                // third of them mispredicted, by cachegrind's model). `black_box` keeps the
-                // optimiser from splitting the test back into two branches; it changes which
-                // candidates are found in no case, only the speed (README, session 18).
-                for &j in &items[start..end] {
-                    let o = self.centre[j as usize];
-                    let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
-                    let near = u8::from(dx * dx + dy * dy < reach * reach);
-                    if core::hint::black_box(near & u8::from(j as usize > i)) != 0 {
-                        self.contacts.push(blank(i, j));
-                    }
-                }
-            }
-            let near_wall = [
-                c[0] - walls.faces[0],
-                walls.faces[1] - c[0],
-                c[1] - walls.faces[2],
-                walls.faces[3] - c[1],
-            ];
-            for (side, gap) in near_wall.iter().enumerate() {
-                if *gap < body.radius + CANDIDATE_MARGIN {
-                    self.contacts.push(blank(i, WALL + side as u32));
-                }
-            }
-            // Grid order within a robot's block is not index order: sort its own entries.
-            self.contacts[first..].sort_unstable_by_key(|k| k.j);
-        }
+        self.list_candidates(x, y, heading_cs, grid, body, walls);
         // Carry impulses of contacts that were touching at the end of the previous step.
         {
             let mut p = 0;
@@ -465,6 +422,77 @@ impl Dynamics {
                 islands_stale = false;
             }
             self.solve_islands(&target, caps);
+        }
+    }
+
+    /// This step's candidates into `contacts` (empty before), sorted by (i, j) with no
+    /// impulses: each pair of bodies whose centres are closer than a diameter plus
+    /// [`CANDIDATE_MARGIN`], and each body within its radius plus the margin of a wall.
+    /// `grid` must be built from `x` and `y`, with cells at least as wide as that reach plus
+    /// twice the body's offset.
+    fn list_candidates(
+        &mut self,
+        x: &[f64],
+        y: &[f64],
+        heading_cs: &[[f64; 2]],
+        grid: &Grid,
+        body: Body,
+        walls: Walls,
+    ) {
+        let n = x.len();
+        let reach = 2.0 * body.radius + CANDIDATE_MARGIN;
+        self.centre.clear();
+        self.centre.extend((0..n).map(|i| {
+            [
+                x[i] + body.offset * heading_cs[i][0],
+                y[i] + body.offset * heading_cs[i][1],
+            ]
+        }));
+        let blank = |i: usize, j: u32| Contact {
+            i: i as u32,
+            j,
+            jn: 0.0,
+            jt: 0.0,
+            touching: false,
+            at: ContactPoint::default(),
+        };
+        let items = grid.items();
+        self.centre_by_slot.clear();
+        self.centre_by_slot
+            .extend(items.iter().map(|&j| self.centre[j as usize]));
+        self.near.resize(n, 0);
+        let (centre, centre_by_slot) = (&self.centre[..n], &self.centre_by_slot[..n]);
+        let near_buf = &mut self.near[..n];
+        for (i, &c) in centre.iter().enumerate() {
+            // The 3 x 3 block of cells around robot i, row by row (`Grid::near`'s order):
+            // every robot's index is written and kept only when it is within reach and above
+            // i, so there is no branch on either test (they go either way in no order a
+            // predictor learns; README, session 18). The block holds at most the n robots.
+            let mut found = 0;
+            for (start, end) in grid.row_spans_of(i) {
+                for (&j, o) in items[start..end].iter().zip(&centre_by_slot[start..end]) {
+                    let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
+                    let near = (dx * dx + dy * dy < reach * reach) & (j as usize > i);
+                    near_buf[found] = j;
+                    found += usize::from(near);
+                }
+            }
+            // Grid order within a robot's block is not index order: its own entries sorted
+            // (the walls below come after every robot, as `WALL + side` is above them all).
+            let near = &mut near_buf[..found];
+            near.sort_unstable();
+            self.contacts.extend(near.iter().map(|&j| blank(i, j)));
+            let near_wall = [
+                c[0] - walls.faces[0],
+                walls.faces[1] - c[0],
+                c[1] - walls.faces[2],
+                walls.faces[3] - c[1],
+            ];
+            for (side, gap) in near_wall.iter().enumerate() {
+                if *gap < body.radius + CANDIDATE_MARGIN {
+                    self.contacts.push(blank(i, WALL + side as u32));
+                }
+            }
         }
     }
 
@@ -1300,6 +1328,61 @@ mod tests {
         *r ^= *r >> 7;
         *r ^= *r << 17;
         *r
+    }
+
+    /// The candidates found through the grid are every pair of bodies within reach and every
+    /// body near a wall, in (i, j) order, as a check of all pairs finds them: crowds from
+    /// sparse to packed, robots in one cell and across the arena's edges, any heading.
+    #[test]
+    fn candidates_are_every_pair_within_reach_in_order() {
+        let body = Body {
+            radius: 0.0165,
+            offset: 0.0092,
+        };
+        let reach = 2.0 * body.radius + CANDIDATE_MARGIN;
+        let mut r = 0x9e37_79b9_7f4a_7c15u64;
+        let unit = |r: &mut u64| (next(r) >> 11) as f64 / (1u64 << 53) as f64;
+        let mut d = Dynamics::new(0);
+        for case in 0..300 {
+            let n = 1 + case % 60;
+            let side = [0.12, 0.3, 0.5, 1.1][case % 4];
+            let walls = Walls {
+                faces: [0.0, side, 0.0, side],
+            };
+            let (mut x, mut y, mut cs) = (vec![], vec![], vec![]);
+            for _ in 0..n {
+                x.push(unit(&mut r) * side);
+                y.push(unit(&mut r) * side);
+                let a = unit(&mut r) * core::f64::consts::TAU;
+                cs.push([a.cos(), a.sin()]);
+            }
+            let mut grid = Grid::new(side, side, 0.1, n);
+            grid.rebuild(&x, &y);
+            d.contacts.clear();
+            d.list_candidates(&x, &y, &cs, &grid, body, walls);
+            let centre: Vec<[f64; 2]> = (0..n)
+                .map(|i| [x[i] + body.offset * cs[i][0], y[i] + body.offset * cs[i][1]])
+                .collect();
+            let mut want = vec![];
+            for i in 0..n {
+                let c = centre[i];
+                for (j, o) in centre.iter().enumerate().skip(i + 1) {
+                    let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
+                    if dx * dx + dy * dy < reach * reach {
+                        want.push((i as u32, j as u32));
+                    }
+                }
+                let gaps = [c[0], side - c[0], c[1], side - c[1]];
+                for (side, gap) in gaps.iter().enumerate() {
+                    if *gap < body.radius + CANDIDATE_MARGIN {
+                        want.push((i as u32, WALL + side as u32));
+                    }
+                }
+            }
+            let got: Vec<(u32, u32)> = d.contacts.iter().map(|c| (c.i, c.j)).collect();
+            assert_eq!(got, want, "case {case}: {n} robots in {side} m");
+            assert!(d.contacts.iter().all(|c| !c.touching && c.jn == 0.0));
+        }
     }
 
     /// `build_islands` gives the connected components of the touching robot-robot contacts

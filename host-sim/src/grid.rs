@@ -15,6 +15,8 @@ pub struct Grid {
     start: Vec<u32>,
     items: Vec<u32>,
     cell_of_robot: Vec<u32>,
+    /// Each robot's cell as (column, row): the block around it without a division.
+    cell_xy_of_robot: Vec<[u32; 2]>,
     /// Where each robot sits in `items`.
     slot_of_robot: Vec<u32>,
     /// Each robot's position, stored in `items` order: a scan of a row of cells reads it
@@ -39,6 +41,7 @@ impl Grid {
             start: vec![0; nx * ny + 1],
             items: vec![0; robots],
             cell_of_robot: vec![0; robots],
+            cell_xy_of_robot: vec![[0; 2]; robots],
             slot_of_robot: vec![0; robots],
             items_xy: vec![[0.0; 2]; robots],
             built_x: Vec::with_capacity(robots),
@@ -75,6 +78,7 @@ impl Grid {
         if self.items.len() != n {
             self.items.resize(n, 0);
             self.cell_of_robot.resize(n, 0);
+            self.cell_xy_of_robot.resize(n, [0; 2]);
             self.slot_of_robot.resize(n, 0);
             self.items_xy.resize(n, [0.0; 2]);
         }
@@ -86,6 +90,7 @@ impl Grid {
             let (cx, cy) = self.cell_of(x[i], y[i]);
             let c = cy * self.nx + cx;
             self.cell_of_robot[i] = c as u32;
+            self.cell_xy_of_robot[i] = [cx as u32, cy as u32];
             self.start[c] += 1;
         }
         for c in 1..cells {
@@ -136,13 +141,16 @@ impl Grid {
         let x0 = cx.saturating_sub(1);
         let x1 = (cx + 1).min(self.nx - 1);
         let y0 = cy.saturating_sub(1);
-        let y1 = (cy + 1).min(self.ny - 1);
+        let rows = (cy + 1).min(self.ny - 1) + 1 - y0;
         let mut spans = [(0, 0); 3];
-        for (span, gy) in spans.iter_mut().zip(y0..=y1) {
-            *span = (
-                self.start[gy * self.nx + x0] as usize,
-                self.start[gy * self.nx + x1 + 1] as usize,
-            );
+        for (k, span) in spans.iter_mut().enumerate() {
+            if k < rows {
+                let row = (y0 + k) * self.nx;
+                *span = (
+                    self.start[row + x0] as usize,
+                    self.start[row + x1 + 1] as usize,
+                );
+            }
         }
         spans
     }
@@ -176,8 +184,8 @@ impl Grid {
     /// [`Grid::row_spans`] of the block around robot `i`'s cell.
     #[inline]
     pub fn row_spans_of(&self, i: usize) -> [(usize, usize); 3] {
-        let c = self.cell_of_robot[i] as usize;
-        self.row_spans(c % self.nx, c / self.nx)
+        let [cx, cy] = self.cell_xy_of_robot[i];
+        self.row_spans(cx as usize, cy as usize)
     }
 
     /// Robots near robot `i` (candidates within one cell width; the caller checks distance).
