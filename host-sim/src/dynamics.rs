@@ -808,10 +808,22 @@ impl Dynamics {
             // Contact q of every island in turn, then the drives: each island's iteration in
             // its order, the islands' chains of contacts close together.
             let mut changed = [false; LOCAL_TOGETHER];
-            for q in 0..longest {
-                for k in 0..islands.len() {
-                    if islands[k].live && q < links[k].len() {
-                        changed[k] |= links[k][q].solve(nodes[k], caps);
+            if let ([island], [links], [nodes]) = (&*islands, &mut links[..1], &mut nodes[..1]) {
+                // One island (most of hd25's groups): its contacts in order, without the
+                // interleaving's bookkeeping.
+                if island.live {
+                    let mut c = false;
+                    for l in links.iter_mut() {
+                        c |= l.solve(nodes, caps);
+                    }
+                    changed[0] = c;
+                }
+            } else {
+                for q in 0..longest {
+                    for k in 0..islands.len() {
+                        if islands[k].live && q < links[k].len() {
+                            changed[k] |= links[k][q].solve(nodes[k], caps);
+                        }
                     }
                 }
             }
@@ -1328,6 +1340,147 @@ mod tests {
         *r ^= *r >> 7;
         *r ^= *r << 17;
         *r
+    }
+
+    /// General islands solved side by side, in groups of one to [`LOCAL_TOGETHER`] (one alone
+    /// takes its own path), end with the bits and iterations each gets solved alone: every
+    /// contact in order, then every drive, until an iteration changes nothing. Chains, stars,
+    /// triangles and robots on walls, some at rest.
+    #[test]
+    fn general_islands_solve_as_alone_in_any_group() {
+        let caps = Caps {
+            lin: MAX_FORCE * 0.01,
+            ang: MAX_TORQUE * 0.01,
+            inv_m: 1.0 / MASS,
+            moment: 1e-6,
+            inv_i: 1e6,
+        };
+        let mut r = 0x2545_f491_4f6c_dd1du64;
+        let value = |r: &mut u64, scale: f64| {
+            ((next(r) >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * scale
+        };
+        let mut iterations_seen = [false; SOLVER_ITERATIONS as usize + 1];
+        for group in 0..600 {
+            let count = 1 + group % LOCAL_TOGETHER;
+            // Each island: its nodes and links, robots in the global order.
+            let mut alone: Vec<(Vec<Node>, Vec<Link>)> = vec![];
+            for _ in 0..count {
+                let robots = 1 + (next(&mut r) % 5) as usize;
+                let at_rest = value(&mut r, 1.0) > 0.6;
+                let nodes: Vec<Node> = (0..robots)
+                    .map(|_| {
+                        let mut n = Node {
+                            v: [value(&mut r, 0.02), value(&mut r, 0.02)],
+                            w: value(&mut r, 1.0),
+                            j_lin: [value(&mut r, caps.lin), value(&mut r, caps.lin)],
+                            j_ang: value(&mut r, caps.ang),
+                            vc: [value(&mut r, 0.01), value(&mut r, 0.01)],
+                            wc: value(&mut r, 0.8),
+                        };
+                        if at_rest {
+                            (n.v, n.w, n.vc, n.wc) = ([0.0; 2], 0.0, [0.0; 2], 0.0);
+                        }
+                        n
+                    })
+                    .collect();
+                // A tree linking every robot to a lower one, maybe a triangle's third side,
+                // maybe a wall.
+                let mut ends: Vec<(u32, u32)> = (1..robots as u32)
+                    .map(|b| ((next(&mut r) % u64::from(b)) as u32, b))
+                    .collect();
+                if robots >= 3 && value(&mut r, 1.0) > 0.5 {
+                    ends.push((1, 2));
+                }
+                if robots == 1 || value(&mut r, 1.0) > 0.6 {
+                    ends.push((0, NO_NODE));
+                }
+                let links = ends
+                    .iter()
+                    .map(|&(a, b)| {
+                        let angle = value(&mut r, 4.0);
+                        Link {
+                            a,
+                            b,
+                            jn: value(&mut r, 1e-4).abs(),
+                            jt: value(&mut r, 5e-5),
+                            at: ContactPoint {
+                                n: [angle.cos(), angle.sin()],
+                                r1_perp: [value(&mut r, 0.03), value(&mut r, 0.03)],
+                                r2_perp: [value(&mut r, 0.03), value(&mut r, 0.03)],
+                                n_mass: 0.004 + value(&mut r, 0.001),
+                                t_mass: 0.003 + value(&mut r, 0.001),
+                                friction: ROBOT_FRICTION,
+                            },
+                        }
+                    })
+                    .collect();
+                alone.push((nodes, links));
+            }
+            // The group through the solver: robot q and contact q of the group are global
+            // robot q and contact q.
+            let robots: usize = alone.iter().map(|(n, _)| n.len()).sum();
+            let contacts: usize = alone.iter().map(|(_, l)| l.len()).sum();
+            let mut d = Dynamics::new(robots);
+            d.island_robots = (0..robots as u32).collect();
+            d.island_contacts = (0..contacts as u32).collect();
+            d.contacts = (0..contacts).map(|k| candidate(k, 0, true)).collect();
+            let mut islands: Vec<LocalIsland> = vec![];
+            for (nodes, links) in &alone {
+                let (n0, l0) = (d.nodes.len(), d.links.len());
+                d.nodes.extend_from_slice(nodes);
+                d.links.extend_from_slice(links);
+                islands.push(LocalIsland {
+                    robots: n0..d.nodes.len(),
+                    contacts: l0..d.links.len(),
+                    nodes: n0..d.nodes.len(),
+                    links: l0..d.links.len(),
+                    iterations: 0,
+                    live: true,
+                });
+            }
+            d.solve_local_islands(&mut islands, caps);
+            let (mut q, mut k) = (0, 0);
+            for (i, (mut nodes, mut links)) in alone.into_iter().enumerate() {
+                let mut iterations = 0;
+                for _ in 0..SOLVER_ITERATIONS {
+                    let mut changed = false;
+                    for l in links.iter_mut() {
+                        changed |= l.solve(&mut nodes, caps);
+                    }
+                    for n in nodes.iter_mut() {
+                        changed |= n.drive_iteration(caps);
+                    }
+                    iterations += 1;
+                    if !changed {
+                        break;
+                    }
+                }
+                iterations_seen[iterations] = true;
+                for n in &nodes {
+                    let got = [d.v[q][0], d.v[q][1], d.w[q], d.j_lin[q][0], d.j_lin[q][1]];
+                    let want = [n.v[0], n.v[1], n.w, n.j_lin[0], n.j_lin[1]];
+                    assert_eq!(
+                        got.map(f64::to_bits),
+                        want.map(f64::to_bits),
+                        "group {group} island {i} robot {q}"
+                    );
+                    assert_eq!(d.j_ang[q].to_bits(), n.j_ang.to_bits());
+                    q += 1;
+                }
+                for l in &links {
+                    let c = &d.contacts[k];
+                    assert_eq!(
+                        [c.jn, c.jt].map(f64::to_bits),
+                        [l.jn, l.jt].map(f64::to_bits),
+                        "group {group} island {i} contact {k}"
+                    );
+                    k += 1;
+                }
+            }
+            assert_eq!(d.work.islands, count as u64);
+        }
+        // The inputs stop islands early and late.
+        assert!(iterations_seen[1..].iter().filter(|&&x| x).count() >= 5);
     }
 
     /// The candidates found through the grid are every pair of bodies within reach and every
