@@ -428,8 +428,8 @@ impl Dynamics {
     /// This step's candidates into `contacts` (empty before), sorted by (i, j) with no
     /// impulses: each pair of bodies whose centres are closer than a diameter plus
     /// [`CANDIDATE_MARGIN`], and each body within its radius plus the margin of a wall.
-    /// `grid` must be built from `x` and `y`, with cells at least as wide as that reach plus
-    /// twice the body's offset.
+    /// `grid` must be built from `x` and `y`, with cells wider than that reach plus twice the
+    /// body's offset.
     fn list_candidates(
         &mut self,
         x: &[f64],
@@ -463,13 +463,16 @@ impl Dynamics {
         self.near.resize(n, 0);
         let (centre, centre_by_slot) = (&self.centre[..n], &self.centre_by_slot[..n]);
         let near_buf = &mut self.near[..n];
+        // Bodies within reach have reference points closer than the reach plus twice the
+        // offset along each axis: the cells that close to robot i's reference point, about
+        // half of its 3 x 3 block.
+        let around = reach + 2.0 * body.offset.abs();
         for (i, &c) in centre.iter().enumerate() {
-            // The 3 x 3 block of cells around robot i, row by row (`Grid::near`'s order):
-            // every robot's index is written and kept only when it is within reach and above
+            // Every robot's index is written and kept only when it is within reach and above
             // i, so there is no branch on either test (they go either way in no order a
-            // predictor learns; README, session 18). The block holds at most the n robots.
+            // predictor learns; README, session 18). The cells hold at most the n robots.
             let mut found = 0;
-            for (start, end) in grid.row_spans_of(i) {
+            for (start, end) in grid.row_spans_around(x[i], y[i], around) {
                 for (&j, o) in items[start..end].iter().zip(&centre_by_slot[start..end]) {
                     let (dx, dy) = (o[0] - c[0], o[1] - c[1]);
                     let near = (dx * dx + dy * dy < reach * reach) & (j as usize > i);

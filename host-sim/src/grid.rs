@@ -155,6 +155,34 @@ impl Grid {
         spans
     }
 
+    /// The cells within `r` (below the cell width) of the point (x, y) along each axis, as up
+    /// to 3 ranges of item positions, one per row of cells (an absent row is an empty range):
+    /// every robot closer than `r` along both axes is in them, as a robot's cell is the same
+    /// monotone function of its coordinates. Fewer cells than [`Grid::row_spans`]' 3 x 3
+    /// block when `r` is small against the cell.
+    #[inline]
+    pub fn row_spans_around(&self, x: f64, y: f64, r: f64) -> [(usize, usize); 3] {
+        debug_assert!(
+            r < self.cell,
+            "a reach of {r} m in cells of {} m",
+            self.cell
+        );
+        let (x0, y0) = self.cell_of(x - r, y - r);
+        let (x1, y1) = self.cell_of(x + r, y + r);
+        let mut spans = [(0, 0); 3];
+        for (k, span) in spans.iter_mut().enumerate() {
+            let gy = y0 + k;
+            if gy <= y1 {
+                let row = gy * self.nx;
+                *span = (
+                    self.start[row + x0] as usize,
+                    self.start[row + x1 + 1] as usize,
+                );
+            }
+        }
+        spans
+    }
+
     /// The positions of the last rebuild in item order (`items_xy()[slot_of(i)]` is robot
     /// `i`'s, the same bits as the x and y it was built from).
     #[inline]
@@ -199,6 +227,40 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `row_spans_around` holds every robot closer than `r` along both axes, and only robots
+    /// of the 3 x 3 block, points inside and outside the grid's edges included.
+    #[test]
+    fn row_spans_around_hold_every_robot_that_close() {
+        let mut s = 7u64;
+        let mut r = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let n = 200;
+        let (x, y): (Vec<f64>, Vec<f64>) =
+            (0..n).map(|_| (r() * 0.7 - 0.05, r() * 0.7 - 0.05)).unzip();
+        let mut g = Grid::new(0.6, 0.6, 0.1, n);
+        g.rebuild(&x, &y);
+        for _ in 0..2000 {
+            let (px, py, reach) = (r() * 0.8 - 0.1, r() * 0.8 - 0.1, r() * 0.0999);
+            let inside: Vec<u32> = g
+                .row_spans_around(px, py, reach)
+                .iter()
+                .flat_map(|&(a, b)| (a..b).map(|k| g.item(k)))
+                .collect();
+            let (cx, cy) = g.cell_of(px, py);
+            let block: Vec<u32> = g.neighbours(cx, cy).collect();
+            for i in 0..n {
+                if (x[i] - px).abs() < reach && (y[i] - py).abs() < reach {
+                    assert!(inside.contains(&(i as u32)), "robot {i} near ({px}, {py})");
+                }
+            }
+            assert!(inside.iter().all(|j| block.contains(j)));
+        }
+    }
 
     #[test]
     fn row_spans_and_slots_walk_the_neighbours_in_their_order() {
