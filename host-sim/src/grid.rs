@@ -228,17 +228,21 @@ impl Grid {
 mod tests {
     use super::*;
 
-    /// `row_spans_around` holds every robot closer than `r` along both axes, and only robots
-    /// of the 3 x 3 block, points inside and outside the grid's edges included.
-    #[test]
-    fn row_spans_around_hold_every_robot_that_close() {
-        let mut s = 7u64;
-        let mut r = || {
+    /// Uniform draws in [0, 1) from a 64-bit LCG seeded with `seed`.
+    fn uniform(mut s: u64) -> impl FnMut() -> f64 {
+        move || {
             s = s
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        }
+    }
+
+    /// `row_spans_around` holds every robot closer than `r` along both axes, and only robots
+    /// of the 3 x 3 block, points inside and outside the grid's edges included.
+    #[test]
+    fn row_spans_around_hold_every_robot_that_close() {
+        let mut r = uniform(7);
         let n = 200;
         let (x, y): (Vec<f64>, Vec<f64>) =
             (0..n).map(|_| (r() * 0.7 - 0.05, r() * 0.7 - 0.05)).unzip();
@@ -264,13 +268,8 @@ mod tests {
 
     #[test]
     fn row_spans_and_slots_walk_the_neighbours_in_their_order() {
-        let mut s = 99u64;
-        let mut r = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64 * 0.55
-        };
+        let mut u = uniform(99);
+        let mut r = || u() * 0.55;
         let (x, y): (Vec<f64>, Vec<f64>) = (0..120).map(|_| (r(), r())).unzip();
         let mut g = Grid::new(0.55, 0.55, 0.1, 120);
         g.rebuild(&x, &y);
@@ -291,13 +290,7 @@ mod tests {
 
     #[test]
     fn finds_every_pair_within_one_cell() {
-        let mut s = 12345u64;
-        let mut r = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut r = uniform(12345);
         let (x, y): (Vec<f64>, Vec<f64>) = (0..300).map(|_| (r(), r())).unzip();
         let mut g = Grid::new(1.0, 1.0, 0.1, 300);
         g.rebuild(&x, &y);
