@@ -339,23 +339,28 @@ impl Dynamics {
         };
 
         // Free robots: nothing within reach all step, so every sub-step is the closed form.
-        for i in 0..n {
-            if self.active[i] {
-                continue;
+        {
+            let (xs, ys, headings) = (&mut x[..n], &mut y[..n], &mut heading[..n]);
+            let (vs, ws, active) = (&mut self.v[..n], &mut self.w[..n], &self.active[..n]);
+            let (j_lin, j_ang) = (&mut self.j_lin[..n], &mut self.j_ang[..n]);
+            for i in 0..n {
+                if active[i] {
+                    continue;
+                }
+                let (vc, wc) = target(i);
+                let (mut xi, mut yi, mut a) = (xs[i], ys[i], headings[i]);
+                let (mut v, mut w) = (vs[i], ws[i]);
+                let mut j = (j_lin[i], j_ang[i]);
+                for _ in 0..SUBSTEPS {
+                    xi += v[0] * h;
+                    yi += v[1] * h;
+                    a += w * h;
+                    j = drive_alone(&mut v, &mut w, vc, wc, caps);
+                }
+                (xs[i], ys[i], headings[i]) = (xi, yi, a);
+                (vs[i], ws[i]) = (v, w);
+                (j_lin[i], j_ang[i]) = j;
             }
-            let (vc, wc) = target(i);
-            let (mut xi, mut yi, mut a) = (x[i], y[i], heading[i]);
-            let (mut v, mut w) = (self.v[i], self.w[i]);
-            let mut j = (self.j_lin[i], self.j_ang[i]);
-            for _ in 0..SUBSTEPS {
-                xi += v[0] * h;
-                yi += v[1] * h;
-                a += w * h;
-                j = drive_alone(&mut v, &mut w, vc, wc, caps);
-            }
-            (x[i], y[i], heading[i]) = (xi, yi, a);
-            (self.v[i], self.w[i]) = (v, w);
-            (self.j_lin[i], self.j_ang[i]) = j;
         }
         if self.active_list.is_empty() {
             return;
@@ -370,15 +375,20 @@ impl Dynamics {
         let mut islands_stale = true;
         for _ in 0..SUBSTEPS {
             self.turning.clear();
-            for &k in &self.active_list {
-                let i = k as usize;
-                x[i] += self.v[i][0] * h;
-                y[i] += self.v[i][1] * h;
-                if self.w[i] != 0.0 {
-                    heading[i] += self.w[i] * h;
-                    self.turning.push(k);
+            {
+                // All n long, so that one test of each index stands for the six.
+                let (x, y, heading) = (&mut x[..n], &mut y[..n], &mut heading[..n]);
+                let (v, w, touching) = (&self.v[..n], &self.w[..n], &mut self.touching[..n]);
+                for &k in &self.active_list {
+                    let i = k as usize;
+                    x[i] += v[i][0] * h;
+                    y[i] += v[i][1] * h;
+                    if w[i] != 0.0 {
+                        heading[i] += w[i] * h;
+                        self.turning.push(k);
+                    }
+                    touching[i] = false;
                 }
-                self.touching[i] = false;
             }
             // The turned headings' cosines and sines, several at a time (libm's bits).
             trig::cos_sin_of(&self.turning, heading, &mut self.cs);
@@ -406,12 +416,15 @@ impl Dynamics {
                 },
             );
             // Robots touching nothing now: the closed form, as free robots.
-            for a in 0..self.active_list.len() {
-                let i = self.active_list[a] as usize;
-                if !self.touching[i] {
-                    let (vc, wc) = target(i);
-                    (self.j_lin[i], self.j_ang[i]) =
-                        drive_alone(&mut self.v[i], &mut self.w[i], vc, wc, caps);
+            {
+                let (v, w, touching) = (&mut self.v[..n], &mut self.w[..n], &self.touching[..n]);
+                let (j_lin, j_ang) = (&mut self.j_lin[..n], &mut self.j_ang[..n]);
+                for &k in &self.active_list {
+                    let i = k as usize;
+                    if !touching[i] {
+                        let (vc, wc) = target(i);
+                        (j_lin[i], j_ang[i]) = drive_alone(&mut v[i], &mut w[i], vc, wc, caps);
+                    }
                 }
             }
             if !any {
