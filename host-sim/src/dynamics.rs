@@ -103,17 +103,25 @@ struct ContactPoint {
     friction: f64,
 }
 
+/// A robot's velocity and drive impulses, together: the solver loads and stores them together,
+/// from one cache line and with one index test.
+#[derive(Clone, Copy, Debug, Default)]
+struct Motion {
+    /// Linear velocity of the reference point, m/s.
+    v: [f64; 2],
+    /// Angular velocity, rad/s.
+    w: f64,
+    /// Accumulated drive impulse (pivot joint), N s.
+    j_lin: [f64; 2],
+    /// Accumulated drive angular impulse (gear joint), N m s.
+    j_ang: f64,
+}
+
 /// The velocity state and solver scratch for every robot.
 #[derive(Clone, Debug, Default)]
 pub struct Dynamics {
-    /// Linear velocity of each reference point, m/s.
-    v: Vec<[f64; 2]>,
-    /// Angular velocity, rad/s.
-    w: Vec<f64>,
-    /// Accumulated drive impulses (pivot joint), N s.
-    j_lin: Vec<[f64; 2]>,
-    /// Accumulated drive angular impulses (gear joint), N m s.
-    j_ang: Vec<f64>,
+    /// Each robot's velocity and drive impulses.
+    motion: Vec<Motion>,
     /// This step's candidates, sorted by (i, j).
     contacts: Vec<Contact>,
     /// The previous step's, for carrying impulses over.
@@ -226,10 +234,7 @@ impl Dynamics {
     /// State for `n` robots at rest.
     pub fn new(n: usize) -> Dynamics {
         Dynamics {
-            v: vec![[0.0; 2]; n],
-            w: vec![0.0; n],
-            j_lin: vec![[0.0; 2]; n],
-            j_ang: vec![0.0; n],
+            motion: vec![Motion::default(); n],
             active: vec![false; n],
             // Without overlap a body has at most 6 neighbours within reach (each pair listed
             // once) and 2 walls: the step loop grows these only for a crowd packed deeper.
@@ -260,7 +265,8 @@ impl Dynamics {
 
     /// Robot `i`'s velocity (m/s) and turn rate (rad/s).
     pub fn velocity(&self, i: usize) -> ([f64; 2], f64) {
-        (self.v[i], self.w[i])
+        let m = &self.motion[i];
+        (m.v, m.w)
     }
 
     /// One control step of `dt` seconds. `heading_cs` holds each robot's (cos, sin) of its
@@ -279,7 +285,7 @@ impl Dynamics {
         dt: f64,
     ) {
         let n = x.len();
-        if self.v.len() != n {
+        if self.motion.len() != n {
             *self = Dynamics::new(n);
         }
         let h = dt / SUBSTEPS as f64;
@@ -341,16 +347,16 @@ impl Dynamics {
         // Free robots: nothing within reach all step, so every sub-step is the closed form.
         {
             let (xs, ys, headings) = (&mut x[..n], &mut y[..n], &mut heading[..n]);
-            let (vs, ws, active) = (&mut self.v[..n], &mut self.w[..n], &self.active[..n]);
-            let (j_lin, j_ang) = (&mut self.j_lin[..n], &mut self.j_ang[..n]);
+            let (motion, active) = (&mut self.motion[..n], &self.active[..n]);
             for i in 0..n {
                 if active[i] {
                     continue;
                 }
                 let (vc, wc) = target(i);
                 let (mut xi, mut yi, mut a) = (xs[i], ys[i], headings[i]);
-                let (mut v, mut w) = (vs[i], ws[i]);
-                let mut j = (j_lin[i], j_ang[i]);
+                let m = &mut motion[i];
+                let (mut v, mut w) = (m.v, m.w);
+                let mut j = (m.j_lin, m.j_ang);
                 for _ in 0..SUBSTEPS {
                     xi += v[0] * h;
                     yi += v[1] * h;
@@ -358,8 +364,8 @@ impl Dynamics {
                     j = drive_alone(&mut v, &mut w, vc, wc, caps);
                 }
                 (xs[i], ys[i], headings[i]) = (xi, yi, a);
-                (vs[i], ws[i]) = (v, w);
-                (j_lin[i], j_ang[i]) = j;
+                (m.v, m.w) = (v, w);
+                (m.j_lin, m.j_ang) = j;
             }
         }
         if self.active_list.is_empty() {
@@ -376,15 +382,16 @@ impl Dynamics {
         for _ in 0..SUBSTEPS {
             self.turning.clear();
             {
-                // All n long, so that one test of each index stands for the six.
+                // All n long, so that one test of each index stands for the five.
                 let (x, y, heading) = (&mut x[..n], &mut y[..n], &mut heading[..n]);
-                let (v, w, touching) = (&self.v[..n], &self.w[..n], &mut self.touching[..n]);
+                let (motion, touching) = (&self.motion[..n], &mut self.touching[..n]);
                 for &k in &self.active_list {
                     let i = k as usize;
-                    x[i] += v[i][0] * h;
-                    y[i] += v[i][1] * h;
-                    if w[i] != 0.0 {
-                        heading[i] += w[i] * h;
+                    let (v, w) = (motion[i].v, motion[i].w);
+                    x[i] += v[0] * h;
+                    y[i] += v[1] * h;
+                    if w != 0.0 {
+                        heading[i] += w * h;
                         self.turning.push(k);
                     }
                     touching[i] = false;
@@ -417,13 +424,13 @@ impl Dynamics {
             );
             // Robots touching nothing now: the closed form, as free robots.
             {
-                let (v, w, touching) = (&mut self.v[..n], &mut self.w[..n], &self.touching[..n]);
-                let (j_lin, j_ang) = (&mut self.j_lin[..n], &mut self.j_ang[..n]);
+                let (motion, touching) = (&mut self.motion[..n], &self.touching[..n]);
                 for &k in &self.active_list {
                     let i = k as usize;
                     if !touching[i] {
                         let (vc, wc) = target(i);
-                        (j_lin[i], j_ang[i]) = drive_alone(&mut v[i], &mut w[i], vc, wc, caps);
+                        let m = &mut motion[i];
+                        (m.j_lin, m.j_ang) = drive_alone(&mut m.v, &mut m.w, vc, wc, caps);
                     }
                 }
             }
@@ -693,11 +700,12 @@ impl Dynamics {
     #[inline(always)]
     fn node_of(&self, i: usize, target: &impl Fn(usize) -> ([f64; 2], f64)) -> Node {
         let (vc, wc) = target(i);
+        let m = self.motion[i];
         Node {
-            v: self.v[i],
-            w: self.w[i],
-            j_lin: self.j_lin[i],
-            j_ang: self.j_ang[i],
+            v: m.v,
+            w: m.w,
+            j_lin: m.j_lin,
+            j_ang: m.j_ang,
             vc,
             wc,
         }
@@ -878,10 +886,12 @@ impl Dynamics {
     /// A solved robot's velocities and drive impulses back in place.
     #[inline(always)]
     fn store_robot(&mut self, i: usize, n: &Node) {
-        self.v[i] = n.v;
-        self.w[i] = n.w;
-        self.j_lin[i] = n.j_lin;
-        self.j_ang[i] = n.j_ang;
+        self.motion[i] = Motion {
+            v: n.v,
+            w: n.w,
+            j_lin: n.j_lin,
+            j_ang: n.j_ang,
+        };
     }
 
     /// A solved contact's impulses back in place.
@@ -1473,14 +1483,15 @@ mod tests {
                 }
                 iterations_seen[iterations] = true;
                 for n in &nodes {
-                    let got = [d.v[q][0], d.v[q][1], d.w[q], d.j_lin[q][0], d.j_lin[q][1]];
+                    let m = d.motion[q];
+                    let got = [m.v[0], m.v[1], m.w, m.j_lin[0], m.j_lin[1]];
                     let want = [n.v[0], n.v[1], n.w, n.j_lin[0], n.j_lin[1]];
                     assert_eq!(
                         got.map(f64::to_bits),
                         want.map(f64::to_bits),
                         "group {group} island {i} robot {q}"
                     );
-                    assert_eq!(d.j_ang[q].to_bits(), n.j_ang.to_bits());
+                    assert_eq!(m.j_ang.to_bits(), n.j_ang.to_bits());
                     q += 1;
                 }
                 for l in &links {
