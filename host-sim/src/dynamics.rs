@@ -700,12 +700,8 @@ impl Dynamics {
     #[inline(always)]
     fn node_of(&self, i: usize, target: &impl Fn(usize) -> ([f64; 2], f64)) -> Node {
         let (vc, wc) = target(i);
-        let m = self.motion[i];
         Node {
-            v: m.v,
-            w: m.w,
-            j_lin: m.j_lin,
-            j_ang: m.j_ang,
+            motion: self.motion[i],
             vc,
             wc,
         }
@@ -886,12 +882,7 @@ impl Dynamics {
     /// A solved robot's velocities and drive impulses back in place.
     #[inline(always)]
     fn store_robot(&mut self, i: usize, n: &Node) {
-        self.motion[i] = Motion {
-            v: n.v,
-            w: n.w,
-            j_lin: n.j_lin,
-            j_ang: n.j_ang,
-        };
+        self.motion[i] = n.motion;
     }
 
     /// A solved contact's impulses back in place.
@@ -1097,13 +1088,11 @@ fn drive_alone(
     (jl, ja)
 }
 
-/// A robot of the island being solved: its velocity, drive impulses and drive target.
+/// A robot of the island being solved: its velocity and drive impulses, and its drive's
+/// target (the control body's velocity and turn rate).
 #[derive(Clone, Copy, Debug, Default)]
 struct Node {
-    v: [f64; 2],
-    w: f64,
-    j_lin: [f64; 2],
-    j_ang: f64,
+    motion: Motion,
     vc: [f64; 2],
     wc: f64,
 }
@@ -1125,31 +1114,34 @@ impl Node {
     /// The warm start of the robot's drive: the previous sub-step's impulses, applied again.
     #[inline]
     fn warm_start(&mut self, caps: Caps) {
-        self.v[0] -= self.j_lin[0] * caps.inv_m;
-        self.v[1] -= self.j_lin[1] * caps.inv_m;
-        self.w -= self.j_ang * caps.inv_i;
+        let m = &mut self.motion;
+        m.v[0] -= m.j_lin[0] * caps.inv_m;
+        m.v[1] -= m.j_lin[1] * caps.inv_m;
+        m.w -= m.j_ang * caps.inv_i;
     }
 
     /// One solver iteration of the robot's pivot and gear joints (Chipmunk's accumulated,
     /// clamped impulses). Returns whether either impulse changed.
     #[inline(always)]
     fn drive_iteration(&mut self, caps: Caps) -> bool {
-        let v = self.v;
-        let old = self.j_lin;
+        let (vc, wc) = (self.vc, self.wc);
+        let m = &mut self.motion;
+        let v = m.v;
+        let old = m.j_lin;
         let acc = clamp_len(
             [
-                old[0] + MASS * (v[0] - self.vc[0]),
-                old[1] + MASS * (v[1] - self.vc[1]),
+                old[0] + MASS * (v[0] - vc[0]),
+                old[1] + MASS * (v[1] - vc[1]),
             ],
             caps.lin,
         );
-        self.v[0] -= (acc[0] - old[0]) * caps.inv_m;
-        self.v[1] -= (acc[1] - old[1]) * caps.inv_m;
-        self.j_lin = acc;
-        let old_ang = self.j_ang;
-        let acc_ang = clamp_within(old_ang + caps.moment * (self.w - self.wc), caps.ang);
-        self.w -= (acc_ang - old_ang) * caps.inv_i;
-        self.j_ang = acc_ang;
+        m.v[0] -= (acc[0] - old[0]) * caps.inv_m;
+        m.v[1] -= (acc[1] - old[1]) * caps.inv_m;
+        m.j_lin = acc;
+        let old_ang = m.j_ang;
+        let acc_ang = clamp_within(old_ang + caps.moment * (m.w - wc), caps.ang);
+        m.w -= (acc_ang - old_ang) * caps.inv_i;
+        m.j_ang = acc_ang;
         acc_ang != old_ang || acc != old
     }
 }
@@ -1194,10 +1186,11 @@ impl Link {
     /// whether either impulse changed.
     #[inline(always)]
     fn solve_between(&mut self, a: &mut Node, b: Option<&mut Node>, caps: Caps) -> bool {
-        let (vi, wi) = (a.v, a.w);
+        let (vi, wi) = (a.motion.v, a.motion.w);
         let (p1, p2) = (self.at.r1_perp, self.at.r2_perp);
         let mut vr = [-(vi[0] + wi * p1[0]), -(vi[1] + wi * p1[1])];
         if let Some(o) = &b {
+            let o = &o.motion;
             vr[0] += o.v[0] + o.w * p2[0];
             vr[1] += o.v[1] + o.w * p2[1];
         }
@@ -1219,11 +1212,13 @@ impl Link {
     /// Applies impulse `jv`: -jv to robot `a`, +jv to robot `b` (`None`: walls are fixed).
     #[inline(always)]
     fn apply_between(&self, a: &mut Node, b: Option<&mut Node>, jv: [f64; 2], caps: Caps) {
+        let a = &mut a.motion;
         a.v[0] -= jv[0] * caps.inv_m;
         a.v[1] -= jv[1] * caps.inv_m;
         let p1 = self.at.r1_perp;
         a.w -= (p1[1] * jv[1] + p1[0] * jv[0]) * caps.inv_i;
         if let Some(b) = b {
+            let b = &mut b.motion;
             b.v[0] += jv[0] * caps.inv_m;
             b.v[1] += jv[1] * caps.inv_m;
             let p2 = self.at.r2_perp;
@@ -1396,15 +1391,18 @@ mod tests {
                 let nodes: Vec<Node> = (0..robots)
                     .map(|_| {
                         let mut n = Node {
-                            v: [value(&mut r, 0.02), value(&mut r, 0.02)],
-                            w: value(&mut r, 1.0),
-                            j_lin: [value(&mut r, caps.lin), value(&mut r, caps.lin)],
-                            j_ang: value(&mut r, caps.ang),
+                            motion: Motion {
+                                v: [value(&mut r, 0.02), value(&mut r, 0.02)],
+                                w: value(&mut r, 1.0),
+                                j_lin: [value(&mut r, caps.lin), value(&mut r, caps.lin)],
+                                j_ang: value(&mut r, caps.ang),
+                            },
                             vc: [value(&mut r, 0.01), value(&mut r, 0.01)],
                             wc: value(&mut r, 0.8),
                         };
                         if at_rest {
-                            (n.v, n.w, n.vc, n.wc) = ([0.0; 2], 0.0, [0.0; 2], 0.0);
+                            (n.motion.v, n.motion.w) = ([0.0; 2], 0.0);
+                            (n.vc, n.wc) = ([0.0; 2], 0.0);
                         }
                         n
                     })
@@ -1483,7 +1481,7 @@ mod tests {
                 }
                 iterations_seen[iterations] = true;
                 for n in &nodes {
-                    let m = d.motion[q];
+                    let (m, n) = (d.motion[q], n.motion);
                     let got = [m.v[0], m.v[1], m.w, m.j_lin[0], m.j_lin[1]];
                     let want = [n.v[0], n.v[1], n.w, n.j_lin[0], n.j_lin[1]];
                     assert_eq!(

@@ -21,7 +21,7 @@
 //! its own island's arithmetic. The robots' drives touch nothing but their own robot, so
 //! their order within an iteration changes no bit.
 
-use super::{Caps, Link, Node, PairIsland, SOLVER_ITERATIONS};
+use super::{Caps, Link, Motion, Node, PairIsland, SOLVER_ITERATIONS};
 
 /// Two-robot islands per group: two AVX2 registers of f64, their chains side by side (sixteen,
 /// four registers, were slower: alternated timings, README).
@@ -62,10 +62,12 @@ impl<const N: usize> NodeLanes<N> {
     #[inline(always)]
     fn get(&self, l: usize) -> Node {
         Node {
-            v: [self.v[0][l], self.v[1][l]],
-            w: self.w[l],
-            j_lin: [self.j_lin[0][l], self.j_lin[1][l]],
-            j_ang: self.j_ang[l],
+            motion: Motion {
+                v: [self.v[0][l], self.v[1][l]],
+                w: self.w[l],
+                j_lin: [self.j_lin[0][l], self.j_lin[1][l]],
+                j_ang: self.j_ang[l],
+            },
             vc: [self.vc[0][l], self.vc[1][l]],
             wc: self.wc[l],
         }
@@ -83,12 +85,13 @@ impl<const N: usize> NodeLanes<N> {
 
     #[inline(always)]
     fn update(&mut self, l: usize, n: &Node, live: bool) {
-        keep_if(&mut self.v[0][l], n.v[0], live);
-        keep_if(&mut self.v[1][l], n.v[1], live);
-        keep_if(&mut self.w[l], n.w, live);
-        keep_if(&mut self.j_lin[0][l], n.j_lin[0], live);
-        keep_if(&mut self.j_lin[1][l], n.j_lin[1], live);
-        keep_if(&mut self.j_ang[l], n.j_ang, live);
+        let m = &n.motion;
+        keep_if(&mut self.v[0][l], m.v[0], live);
+        keep_if(&mut self.v[1][l], m.v[1], live);
+        keep_if(&mut self.w[l], m.w, live);
+        keep_if(&mut self.j_lin[0][l], m.j_lin[0], live);
+        keep_if(&mut self.j_lin[1][l], m.j_lin[1], live);
+        keep_if(&mut self.j_ang[l], m.j_ang, live);
     }
 }
 
@@ -780,10 +783,12 @@ mod tests {
 
     fn node(r: &mut u64, caps: Caps) -> Node {
         Node {
-            v: [value(r, 0.02), value(r, 0.02)],
-            w: value(r, 1.0),
-            j_lin: [value(r, 2.0 * caps.lin), value(r, 2.0 * caps.lin)],
-            j_ang: value(r, 2.0 * caps.ang),
+            motion: Motion {
+                v: [value(r, 0.02), value(r, 0.02)],
+                w: value(r, 1.0),
+                j_lin: [value(r, 2.0 * caps.lin), value(r, 2.0 * caps.lin)],
+                j_ang: value(r, 2.0 * caps.ang),
+            },
             vc: [value(r, 0.01), value(r, 0.01)],
             wc: value(r, 0.8),
         }
@@ -794,7 +799,8 @@ mod tests {
     fn maybe_at_rest(r: &mut u64, nodes: &mut [Node]) {
         if value(r, 1.0) > 0.5 {
             for n in nodes {
-                (n.v, n.w, n.vc, n.wc) = ([0.0; 2], 0.0, [0.0; 2], 0.0);
+                (n.motion.v, n.motion.w) = ([0.0; 2], 0.0);
+                (n.vc, n.wc) = ([0.0; 2], 0.0);
             }
         }
     }
@@ -848,7 +854,8 @@ mod tests {
     }
 
     fn node_bits(n: &Node) -> [u64; 6] {
-        [n.v[0], n.v[1], n.w, n.j_lin[0], n.j_lin[1], n.j_ang].map(f64::to_bits)
+        let m = &n.motion;
+        [m.v[0], m.v[1], m.w, m.j_lin[0], m.j_lin[1], m.j_ang].map(f64::to_bits)
     }
 
     fn bits(p: &PairIsland) -> Vec<u64> {
