@@ -14,8 +14,8 @@ pub struct Grid {
     /// `start[c]..start[c + 1]` indexes `items` for cell c.
     start: Vec<u32>,
     items: Vec<u32>,
-    cell_of_robot: Vec<u32>,
-    /// Each robot's cell as (column, row): the block around it without a division.
+    /// Each robot's cell as (column, row): the block around it without a division; the
+    /// cell's index is `row * nx + column`.
     cell_xy_of_robot: Vec<[u32; 2]>,
     /// Where each robot sits in `items`.
     slot_of_robot: Vec<u32>,
@@ -40,7 +40,6 @@ impl Grid {
             ny,
             start: vec![0; nx * ny + 1],
             items: vec![0; robots],
-            cell_of_robot: vec![0; robots],
             cell_xy_of_robot: vec![[0; 2]; robots],
             slot_of_robot: vec![0; robots],
             items_xy: vec![[0.0; 2]; robots],
@@ -77,7 +76,6 @@ impl Grid {
         let n = x.len();
         if self.items.len() != n {
             self.items.resize(n, 0);
-            self.cell_of_robot.resize(n, 0);
             self.cell_xy_of_robot.resize(n, [0; 2]);
             self.slot_of_robot.resize(n, 0);
             self.items_xy.resize(n, [0.0; 2]);
@@ -88,17 +86,16 @@ impl Grid {
         self.start.iter_mut().for_each(|s| *s = 0);
         for i in 0..n {
             let (cx, cy) = self.cell_of(x[i], y[i]);
-            let c = cy * self.nx + cx;
-            self.cell_of_robot[i] = c as u32;
             self.cell_xy_of_robot[i] = [cx as u32, cy as u32];
-            self.start[c] += 1;
+            self.start[cy * self.nx + cx] += 1;
         }
         for c in 1..cells {
             self.start[c] += self.start[c - 1];
         }
         self.start[cells] = n as u32;
         for i in (0..n).rev() {
-            let c = self.cell_of_robot[i] as usize;
+            let [cx, cy] = self.cell_xy_of_robot[i];
+            let c = cy as usize * self.nx + cx as usize;
             self.start[c] -= 1;
             let at = self.start[c] as usize;
             self.items[at] = i as u32;
@@ -219,8 +216,8 @@ impl Grid {
     /// Robots near robot `i` (candidates within one cell width; the caller checks distance).
     #[inline]
     pub fn near(&self, i: usize) -> impl Iterator<Item = u32> + '_ {
-        let c = self.cell_of_robot[i] as usize;
-        self.neighbours(c % self.nx, c / self.nx)
+        let [cx, cy] = self.cell_xy_of_robot[i];
+        self.neighbours(cx as usize, cy as usize)
     }
 }
 
