@@ -6,7 +6,8 @@
 //! Each lane does the scalar solver's operations ([`Link::solve_between`] for each contact in
 //! the island's order, then [`Node::drive_iteration`] of each robot) on the values of its
 //! island: without AVX2 by running that very code lane by lane (`step_lanes`; the compiler
-//! does not vectorize it), with AVX2 in intrinsics, four lanes to a register. An IEEE add,
+//! does not vectorize it), with AVX2 in intrinsics, four lanes to a register, and for the
+//! pairs with AVX-512 eight to a register when more than four lanes are live. An IEEE add,
 //! subtract, multiply, divide, square root or compare in a lane gives the bits it gives alone
 //! (no FMA contraction, no reassociation: Rust allows neither). A branch of the scalar code
 //! becomes a blend computing the same value (`clamp_len`'s square root and division are
@@ -23,8 +24,8 @@
 
 use super::{Caps, Link, Motion, Node, PairIsland, SOLVER_ITERATIONS};
 
-/// Two-robot islands per group: two AVX2 registers of f64, their chains side by side (sixteen,
-/// four registers, were slower: alternated timings, README).
+/// Two-robot islands per group: one AVX-512 register of f64, or two AVX2 registers with their
+/// chains side by side (sixteen, four AVX2 registers, were slower: alternated timings, README).
 pub(super) const LANES: usize = 8;
 
 /// Three-robot chains per group: one AVX2 register (a quarter as many as the pairs: in HD100
@@ -282,6 +283,38 @@ impl PairLanes {
     }
 }
 
+impl PairLanes {
+    /// [`PairLanes::step_lanes`] with each field of all eight lanes in one AVX-512 register:
+    /// half the instructions of two AVX2 registers, for the same operations in each lane. The
+    /// lanes that are not live keep their values (masked stores) and count no iteration.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512dq")]
+    fn step_avx512(&mut self, caps: Caps) -> bool {
+        use avx512::*;
+        const _: () = assert!(LANES == 8);
+        let live_in = self
+            .live
+            .iter()
+            .enumerate()
+            .fold(0u8, |m, (l, &x)| m | (u8::from(x) << l));
+        let k = Consts::new(caps);
+        let (a, b) = (load_node(&self.a), load_node(&self.b));
+        let (a, b, jn, jt, contact_changed) = contact(&k, &self.link, a, b);
+        let (a_new, a_changed) = drive(&k, &self.a, a);
+        let (b_new, b_changed) = drive(&k, &self.b, b);
+        store_node(&mut self.a, a_new, live_in);
+        store_node(&mut self.b, b_new, live_in);
+        store(&mut self.link.jn, jn, live_in);
+        store(&mut self.link.jt, jt, live_in);
+        let live_out = live_in & (contact_changed | a_changed | b_changed);
+        for l in 0..LANES {
+            self.iterations[l] += self.live[l] as u64;
+            self.live[l] = live_out & (1 << l) != 0;
+        }
+        live_out != 0
+    }
+}
+
 impl LaneGroup for PairLanes {
     fn live_mut(&mut self) -> &mut [bool] {
         &mut self.live
@@ -305,19 +338,42 @@ impl LaneGroup for PairLanes {
         }
     }
 
-    /// [`PairLanes::step_lanes`] four lanes to an AVX2 register.
+    /// [`PairLanes::step_lanes`] four lanes to an AVX2 register, or all eight in AVX-512
+    /// registers ([`PairLanes::step_avx512`]) where the processor has them and the upper four
+    /// lanes hold a live island. With only the lower four live, one register of either width
+    /// does the work, and the AVX2 one was as fast or faster (hd25, ld25; host-sim/README.md).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn step_avx2(&mut self, caps: Caps) -> bool {
+        let upper = self.live[4..].iter().any(|&x| x);
+        if upper
+            && std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512dq")
+        {
+            // SAFETY: the processor has AVX-512F and AVX-512DQ, all `step_avx512` enables.
+            return unsafe { self.step_avx512(caps) };
+        }
+        self.step_avx2_halves(caps, upper)
+    }
+}
+
+impl PairLanes {
+    /// [`PairLanes::step_lanes`] four lanes to an AVX2 register, the upper four only if
+    /// `upper` (some of them are live).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn step_avx2_halves(&mut self, caps: Caps, upper: bool) -> bool {
         // Four stopped or empty lanes would only blend their values back. The register's
         // first lane is a constant, so that no lane's index needs checking.
         const _: () = assert!(LANES == 8);
         let mut live = 0;
         if self.live[..4].iter().any(|&x| x) {
-            live |= self.iterate_avx2_lanes::<0>(caps);
+            // SAFETY: AVX2 is enabled here, all `iterate_avx2_lanes` needs.
+            live |= unsafe { self.iterate_avx2_lanes::<0>(caps) };
         }
-        if self.live[4..].iter().any(|&x| x) {
-            live |= self.iterate_avx2_lanes::<4>(caps);
+        if upper {
+            // SAFETY: as above.
+            live |= unsafe { self.iterate_avx2_lanes::<4>(caps) };
         }
         // From the registers: a read of the flags just stored byte by byte would have to wait
         // for those stores (one wide load cannot be forwarded from several narrow stores).
@@ -748,6 +804,183 @@ mod avx2 {
     }
 }
 
+/// [`avx2`]'s contact and drive steps on all eight lanes of [`PairLanes`] in AVX-512
+/// registers: the same operations in the same order (`_mm512_max_pd` and `_mm512_min_pd` select
+/// as their AVX2 forms do, comparisons give masks of the same predicates), each a lane's IEEE
+/// result.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    pub(super) use core::arch::x86_64::*;
+
+    use super::{Caps, Lane, LinkLanes, NodeLanes, LANES};
+
+    /// A robot's velocity on eight lanes: `v[0]`, `v[1]`, `w`.
+    pub(super) type Velocity = [__m512d; 3];
+
+    /// The sub-step's constants, broadcast.
+    pub(super) struct Consts {
+        sign: __m512d,
+        zero: __m512d,
+        one: __m512d,
+        inv_m: __m512d,
+        inv_i: __m512d,
+        lin: __m512d,
+        lin_sq: __m512d,
+        ang: __m512d,
+        moment: __m512d,
+        mass: __m512d,
+    }
+
+    impl Consts {
+        #[target_feature(enable = "avx512f")]
+        #[inline]
+        pub(super) fn new(caps: Caps) -> Consts {
+            Consts {
+                sign: _mm512_set1_pd(-0.0),
+                zero: _mm512_setzero_pd(),
+                one: _mm512_set1_pd(1.0),
+                inv_m: _mm512_set1_pd(caps.inv_m),
+                inv_i: _mm512_set1_pd(caps.inv_i),
+                lin: _mm512_set1_pd(caps.lin),
+                lin_sq: _mm512_set1_pd(caps.lin * caps.lin),
+                ang: _mm512_set1_pd(caps.ang),
+                moment: _mm512_set1_pd(caps.moment),
+                mass: _mm512_set1_pd(super::super::MASS),
+            }
+        }
+    }
+
+    /// All eight lanes of `x`.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn lane(x: &Lane<LANES>) -> __m512d {
+        // SAFETY: `x` holds the eight f64 read.
+        unsafe { _mm512_loadu_pd(x.as_ptr()) }
+    }
+
+    /// The lanes of `x` in `live` take `new`; the others keep their values.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) fn store(x: &mut Lane<LANES>, new: __m512d, live: __mmask8) {
+        // SAFETY: `x` holds the eight f64 read and written.
+        unsafe {
+            let at = x.as_mut_ptr();
+            _mm512_storeu_pd(
+                at,
+                _mm512_mask_blend_pd(live, opaque(_mm512_loadu_pd(at)), new),
+            );
+        }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    fn opaque(mut x: __m512d) -> __m512d {
+        // SAFETY: the instruction string is empty (a comment naming the register): nothing is
+        // executed, read or written; the register keeps its value.
+        unsafe {
+            core::arch::asm!("/* {0} */", inout(zmm_reg) x, options(pure, nomem, nostack, preserves_flags));
+        }
+        x
+    }
+
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) fn load_node(n: &NodeLanes<LANES>) -> Velocity {
+        [lane(&n.v[0]), lane(&n.v[1]), lane(&n.w)]
+    }
+
+    /// A robot's iteration results ([`drive`]'s) stored where `live`.
+    #[target_feature(enable = "avx512f")]
+    #[inline]
+    pub(super) fn store_node(n: &mut NodeLanes<LANES>, new: [__m512d; 6], live: __mmask8) {
+        let [v0, v1, w, j0, j1, ja] = new;
+        store(&mut n.v[0], v0, live);
+        store(&mut n.v[1], v1, live);
+        store(&mut n.w, w, live);
+        store(&mut n.j_lin[0], j0, live);
+        store(&mut n.j_lin[1], j1, live);
+        store(&mut n.j_ang, ja, live);
+    }
+
+    /// [`Link::solve_between`](super::Link) of every lane of `k` between robots `a` and `b`:
+    /// their new velocities, the new impulses and the lanes where either changed.
+    #[target_feature(enable = "avx512f,avx512dq")]
+    #[inline]
+    pub(super) fn contact(
+        c: &Consts,
+        k: &LinkLanes<LANES>,
+        a: Velocity,
+        b: Velocity,
+    ) -> (Velocity, Velocity, __m512d, __m512d, __mmask8) {
+        let [mut av0, mut av1, mut aw] = a;
+        let [mut bv0, mut bv1, mut bw] = b;
+        let (sign, zero) = (c.sign, c.zero);
+        let (n0, n1) = (lane(&k.n[0]), lane(&k.n[1]));
+        let (p10, p11) = (lane(&k.r1_perp[0]), lane(&k.r1_perp[1]));
+        let (p20, p21) = (lane(&k.r2_perp[0]), lane(&k.r2_perp[1]));
+        let (jn_old, jt_old) = (lane(&k.jn), lane(&k.jt));
+
+        let mut vr0 = _mm512_xor_pd(_mm512_add_pd(av0, _mm512_mul_pd(aw, p10)), sign);
+        let mut vr1 = _mm512_xor_pd(_mm512_add_pd(av1, _mm512_mul_pd(aw, p11)), sign);
+        vr0 = _mm512_add_pd(vr0, _mm512_add_pd(bv0, _mm512_mul_pd(bw, p20)));
+        vr1 = _mm512_add_pd(vr1, _mm512_add_pd(bv1, _mm512_mul_pd(bw, p21)));
+        let (t0, t1) = (_mm512_xor_pd(n1, sign), n0);
+        let vrn = _mm512_add_pd(_mm512_mul_pd(vr0, n0), _mm512_mul_pd(vr1, n1));
+        let vrt = _mm512_add_pd(_mm512_mul_pd(vr0, t0), _mm512_mul_pd(vr1, t1));
+        let jn = _mm512_max_pd(
+            _mm512_sub_pd(jn_old, _mm512_mul_pd(vrn, lane(&k.n_mass))),
+            zero,
+        );
+        let jt_max = _mm512_mul_pd(lane(&k.friction), jn);
+        let jt = _mm512_sub_pd(jt_old, _mm512_mul_pd(vrt, lane(&k.t_mass)));
+        let jt = _mm512_min_pd(jt_max, _mm512_max_pd(_mm512_xor_pd(jt_max, sign), jt));
+        let (djn, djt) = (_mm512_sub_pd(jn, jn_old), _mm512_sub_pd(jt, jt_old));
+        let jv0 = _mm512_add_pd(_mm512_mul_pd(n0, djn), _mm512_mul_pd(t0, djt));
+        let jv1 = _mm512_add_pd(_mm512_mul_pd(n1, djn), _mm512_mul_pd(t1, djt));
+        // Link::apply_between.
+        av0 = _mm512_sub_pd(av0, _mm512_mul_pd(jv0, c.inv_m));
+        av1 = _mm512_sub_pd(av1, _mm512_mul_pd(jv1, c.inv_m));
+        let moment_a = _mm512_add_pd(_mm512_mul_pd(p11, jv1), _mm512_mul_pd(p10, jv0));
+        aw = _mm512_sub_pd(aw, _mm512_mul_pd(moment_a, c.inv_i));
+        bv0 = _mm512_add_pd(bv0, _mm512_mul_pd(jv0, c.inv_m));
+        bv1 = _mm512_add_pd(bv1, _mm512_mul_pd(jv1, c.inv_m));
+        let moment_b = _mm512_add_pd(_mm512_mul_pd(p21, jv1), _mm512_mul_pd(p20, jv0));
+        bw = _mm512_add_pd(bw, _mm512_mul_pd(moment_b, c.inv_i));
+        let changed = _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(djn, zero)
+            | _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(djt, zero);
+        ([av0, av1, aw], [bv0, bv1, bw], jn, jt, changed)
+    }
+
+    /// [`Node::drive_iteration`](super::Node) of every lane of robot `n` at velocity `v`: its
+    /// new velocity and drive impulses (`v[0]`, `v[1]`, `w`, `j_lin[0]`, `j_lin[1]`,
+    /// `j_ang`) and the lanes where an impulse changed.
+    #[target_feature(enable = "avx512f,avx512dq")]
+    #[inline]
+    pub(super) fn drive(c: &Consts, n: &NodeLanes<LANES>, v: Velocity) -> ([__m512d; 6], __mmask8) {
+        let [v0, v1, w] = v;
+        let (j0, j1, ja) = (lane(&n.j_lin[0]), lane(&n.j_lin[1]), lane(&n.j_ang));
+        let want0 = _mm512_add_pd(j0, _mm512_mul_pd(c.mass, _mm512_sub_pd(v0, lane(&n.vc[0]))));
+        let want1 = _mm512_add_pd(j1, _mm512_mul_pd(c.mass, _mm512_sub_pd(v1, lane(&n.vc[1]))));
+        // clamp_len.
+        let l2 = _mm512_add_pd(_mm512_mul_pd(want0, want0), _mm512_mul_pd(want1, want1));
+        let s = _mm512_mask_blend_pd(
+            _mm512_cmp_pd_mask::<_CMP_GT_OQ>(l2, c.lin_sq),
+            c.one,
+            _mm512_div_pd(c.lin, _mm512_sqrt_pd(l2)),
+        );
+        let (acc0, acc1) = (_mm512_mul_pd(want0, s), _mm512_mul_pd(want1, s));
+        let v0 = _mm512_sub_pd(v0, _mm512_mul_pd(_mm512_sub_pd(acc0, j0), c.inv_m));
+        let v1 = _mm512_sub_pd(v1, _mm512_mul_pd(_mm512_sub_pd(acc1, j1), c.inv_m));
+        let want_a = _mm512_add_pd(ja, _mm512_mul_pd(c.moment, _mm512_sub_pd(w, lane(&n.wc))));
+        let acc_a = _mm512_min_pd(c.ang, _mm512_max_pd(_mm512_xor_pd(c.ang, c.sign), want_a));
+        let w = _mm512_sub_pd(w, _mm512_mul_pd(_mm512_sub_pd(acc_a, ja), c.inv_i));
+        let changed = _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(acc_a, ja)
+            | _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(acc0, j0)
+            | _mm512_cmp_pd_mask::<_CMP_NEQ_UQ>(acc1, j1);
+        ([v0, v1, w, acc0, acc1, acc_a], changed)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::{Body, ContactPoint, MASS, MAX_FORCE, MAX_TORQUE, ROBOT_FRICTION};
@@ -887,13 +1120,14 @@ mod tests {
         (scalar, avx2)
     }
 
-    /// Every lane, on the scalar path and on AVX2 where the processor has it, ends with the
-    /// bits and iteration count of its island solved alone, groups full or not.
+    /// Every lane, on the scalar path and on AVX2 and AVX-512 where the processor has them,
+    /// ends with the bits and iteration count of its island solved alone, groups full or not.
     #[test]
     fn lanes_solve_each_island_as_alone() {
         let caps = caps();
         let mut r = 0x2545_F491_4F6C_DD1D;
         let mut iterations_seen = [false; SOLVER_ITERATIONS as usize + 1];
+        let mut avx512_checked = false;
         for group in 0..4000 {
             let count = 1 + group % LANES;
             let islands: Vec<PairIsland> = (0..count).map(|_| island(&mut r, caps)).collect();
@@ -903,6 +1137,32 @@ mod tests {
             }
             lanes.clear_from(count);
             let (scalar, avx2) = both_paths(lanes, caps);
+            // Each width on its own (`step_avx2` picks one per iteration).
+            #[cfg(target_arch = "x86_64")]
+            let (avx2_halves, avx512) = (
+                std::is_x86_feature_detected!("avx2").then(|| {
+                    let mut v = lanes;
+                    for _ in 0..SOLVER_ITERATIONS {
+                        let upper = v.live[4..].iter().any(|&x| x);
+                        // SAFETY: the processor has AVX2, as just checked.
+                        unsafe { v.step_avx2_halves(caps, upper) };
+                    }
+                    v
+                }),
+                (std::is_x86_feature_detected!("avx512f")
+                    && std::is_x86_feature_detected!("avx512dq"))
+                .then(|| {
+                    let mut v = lanes;
+                    for _ in 0..SOLVER_ITERATIONS {
+                        // SAFETY: the processor has both features, as just checked.
+                        unsafe { v.step_avx512(caps) };
+                    }
+                    v
+                }),
+            );
+            #[cfg(not(target_arch = "x86_64"))]
+            let (avx2_halves, avx512): (Option<PairLanes>, Option<PairLanes>) = (None, None);
+            avx512_checked |= avx512.is_some();
             for (l, p) in islands.iter().enumerate() {
                 let mut alone = *p;
                 solve_alone(&mut alone, caps);
@@ -919,10 +1179,20 @@ mod tests {
                         "AVX2 group {group} lane {l}"
                     );
                 }
+                for (path, v) in [("AVX2 halves", &avx2_halves), ("AVX-512", &avx512)] {
+                    if let Some(v) = v {
+                        assert_eq!(
+                            bits(&v.take(l)),
+                            bits(&alone),
+                            "{path} group {group} lane {l}"
+                        );
+                    }
+                }
             }
         }
         // The inputs stop islands early and late, not all after the same iteration.
         assert!(iterations_seen[1..].iter().filter(|&&x| x).count() >= 5);
+        eprintln!("pair lanes checked against the island alone with AVX-512: {avx512_checked}");
     }
 
     /// A chain as the general islands solve it: robots in the global order, contacts between
