@@ -180,8 +180,9 @@ impl RunAccumulator {
             undetected_count: vec![0; n_cfg * n_g],
             diversity_sum: vec![0; n_cfg * duration],
             open_since: OpenSince::new(n_cfg * n_pairs * n, shape.duration_s),
-            last_input: vec![NO_INPUT; n_cfg * n * n_g],
-            next_input: vec![NO_INPUT; n_cfg * n * n_g],
+            // 16 bytes more: `apply_inputs` reads a robot's states 16 at a time.
+            last_input: vec![NO_INPUT; n_cfg * n * n_g + 16],
+            next_input: vec![NO_INPUT; n_cfg * n * n_g + 16],
             observed: vec![false; n_cfg * n],
             error_masks: error_masks(&pairs, &pair_start),
             pairs,
@@ -265,12 +266,19 @@ impl RunAccumulator {
                     continue;
                 }
                 let at = (config * n + robot) * n_g;
-                if self.next_input[at..at + n_g] == self.last_input[at..at + n_g] {
-                    continue;
-                }
-                for g in 0..n_g {
-                    let input = self.next_input[at + g];
-                    if self.last_input[at + g] != input {
+                for from in (0..n_g).step_by(16) {
+                    // Both arrays hold 16 bytes past their last state, so these reads fit.
+                    let sixteen = |v: &[u8]| {
+                        let bytes: [u8; 16] = v[at + from..][..16].try_into().unwrap_or([0; 16]);
+                        u128::from_le_bytes(bytes)
+                    };
+                    let mut changed =
+                        nonzero_bytes(sixteen(&self.next_input) ^ sixteen(&self.last_input))
+                            & (u32::MAX >> (32 - (n_g - from).min(16)));
+                    while changed != 0 {
+                        let g = from + changed.trailing_zeros() as usize;
+                        changed &= changed - 1;
+                        let input = self.next_input[at + g];
                         self.set_input(t, robot, config, g, input);
                     }
                 }
@@ -623,6 +631,20 @@ fn nonzero_eight(changes: &[i16]) -> u32 {
         .take(SLOT_STEP)
         .enumerate()
         .fold(0, |mask, (i, &c)| mask | (u32::from(c != 0) << i))
+}
+
+/// Bit k set iff byte k of `d` (little-endian) is not 0: a robot's states that changed, found
+/// sixteen at a time (most of a robot's G keep theirs from one second to the next).
+#[inline]
+fn nonzero_bytes(d: u128) -> u32 {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    let eight = |d: u64| {
+        // Each byte's high bit: set iff the byte is not 0 (its low seven bits plus 0x7f carry
+        // into it, or it was set); the multiply gathers the eight into the top byte.
+        let high = (((d & LOW7) + LOW7) | d) & !LOW7;
+        ((high >> 7).wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32
+    };
+    eight(d as u64) | (eight((d >> 64) as u64) << 8)
 }
 
 /// The byte a (robot, config, G) state is kept as: its bin (max_percent 0..=100, or
@@ -980,6 +1002,40 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// `nonzero_bytes` marks exactly the bytes that are not 0: each byte value in each of the
+    /// sixteen places (0x80 and 0x7f are where the carry trick could go wrong), and
+    /// pseudo-random mixes of zero and nonzero bytes.
+    #[test]
+    fn nonzero_bytes_marks_each_nonzero_byte() {
+        let naive =
+            |d: u128| (0..16).fold(0u32, |m, k| m | (u32::from((d >> (8 * k)) as u8 != 0) << k));
+        for k in 0..16 {
+            for v in 0..=255u128 {
+                let d = v << (8 * k);
+                assert_eq!(nonzero_bytes(d), naive(d), "byte {k} = {v:#x}");
+                let others = !(0xffu128 << (8 * k)) & 0x0180_7f01_80ff_0001_7f80_0102_0300_ff01;
+                assert_eq!(
+                    nonzero_bytes(d | others),
+                    naive(d | others),
+                    "byte {k} = {v:#x}"
+                );
+            }
+        }
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..10_000 {
+            let mut d = 0u128;
+            for k in 0..16 {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                if x & 3 == 0 {
+                    d |= u128::from((x >> 8) as u8) << (8 * k);
+                }
+            }
+            assert_eq!(nonzero_bytes(d), naive(d), "{d:#034x}");
         }
     }
 
