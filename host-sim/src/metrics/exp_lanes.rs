@@ -9,16 +9,18 @@
 //! by 2^k (k from -1022 to 1022). The rest (tiny, huge, the underflow to subnormals and zero,
 //! non-finite) goes to `libm::exp` itself, lane by lane.
 
-/// `out[i] = libm::exp(rho * ls[i])` for every `i` (`out` is cleared first).
+/// `out[i] = libm::exp(rho * ls[i])` for every `i`; `out` takes `ls`'s length, whatever it held.
 pub(crate) fn exp_of_products(rho: f64, ls: &[f64], out: &mut Vec<f64>) {
-    out.clear();
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
+        // Every element is written below: a buffer of the right length (the fits' bisection
+        // calls this ~60 times on the same `ls`) is not cleared and zeroed again first.
         out.resize(ls.len(), 0.0);
         // SAFETY: the processor has AVX2, the only feature the function enables.
         unsafe { exp_of_products_avx2(rho, ls, out) };
         return;
     }
+    out.clear();
     out.extend(ls.iter().map(|&l| libm::exp(rho * l)));
 }
 
@@ -182,7 +184,8 @@ mod tests {
     }
 
     fn check(rho: f64, ls: &[f64]) {
-        let mut got = Vec::new();
+        // A reused buffer, longer or shorter than `ls`, full of a value no lane gives.
+        let mut got = vec![-12_345.678; 9];
         exp_of_products(rho, ls, &mut got);
         assert_eq!(got.len(), ls.len());
         for (i, (&l, &g)) in ls.iter().zip(&got).enumerate() {
