@@ -224,4 +224,48 @@ fn medians() {
     assert_eq!(median_of(&[900u16, 1, 7, 2]), Some(4.5));
     assert_eq!(median_of(&[u32::MAX, u32::MAX]), Some(f64::from(u32::MAX)));
     assert_eq!(median_of(&[10u32, 3, 4, 1]), Some(3.5));
+    assert_eq!(median_of::<u16>(&[]), None);
+}
+
+/// `median_of` selects the middle values: for any count, odd or even, with many ties or
+/// none, it gives the median of the sorted values, and leaves its input as it was.
+#[test]
+fn median_of_is_the_sorted_median() {
+    let mut x = 0x853c_49e6_748f_ea9bu64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    for round in 0..3_000u64 {
+        let len = (next() % 40) as usize + 1 + if round % 100 == 0 { 900 } else { 0 };
+        // Values from a narrow range (ties) or a wide one.
+        let span = if round % 2 == 0 {
+            5
+        } else {
+            u64::from(u32::MAX)
+        };
+        let values: Vec<u32> = (0..len).map(|_| (next() % span) as u32).collect();
+        let kept = values.clone();
+        let mut sorted = values.clone();
+        sorted.sort_unstable();
+        let mid = len / 2;
+        let want = if len % 2 == 1 {
+            f64::from(sorted[mid])
+        } else {
+            (u64::from(sorted[mid - 1]) + u64::from(sorted[mid])) as f64 / 2.0
+        };
+        assert_eq!(median_of(&values), Some(want), "{values:?}");
+        assert_eq!(values, kept);
+        let narrow: Vec<u16> = values.iter().map(|&v| v as u16).collect();
+        let mut sorted: Vec<u16> = narrow.clone();
+        sorted.sort_unstable();
+        let want = if len % 2 == 1 {
+            f64::from(sorted[mid])
+        } else {
+            (f64::from(sorted[mid - 1]) + f64::from(sorted[mid])) / 2.0
+        };
+        assert_eq!(median_of(&narrow), Some(want), "{narrow:?}");
+    }
 }

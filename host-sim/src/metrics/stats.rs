@@ -36,19 +36,22 @@ pub fn median(values: &[f64]) -> Option<f64> {
 }
 
 /// Median of integers of up to 32 bits, exact: the two middle values are added as integers
-/// before halving.
+/// before halving. The middle values are selected, not sorted for (the merge takes the median
+/// of every cell's seconds).
 pub fn median_of<T: Copy + Ord + Into<u32>>(values: &[T]) -> Option<f64> {
     if values.is_empty() {
         return None;
     }
-    let mut sorted = values.to_vec();
-    sorted.sort_unstable();
-    let mid = sorted.len() / 2;
-    let wide = |k: usize| u64::from(sorted[k].into());
-    Some(if sorted.len() % 2 == 1 {
-        wide(mid) as f64
+    let mut order = values.to_vec();
+    let mid = order.len() / 2;
+    let (below, &mut upper, _) = order.select_nth_unstable(mid);
+    let upper = u64::from(upper.into());
+    Some(if values.len() % 2 == 1 {
+        upper as f64
     } else {
-        (wide(mid - 1) + wide(mid)) as f64 / 2.0
+        // The lower middle value: the largest of those at or below the upper one.
+        let lower = below.iter().max().map_or(upper, |&v| u64::from(v.into()));
+        (lower + upper) as f64 / 2.0
     })
 }
 
