@@ -286,7 +286,8 @@ impl PairLanes {
 impl PairLanes {
     /// [`PairLanes::step_lanes`] with each field of all eight lanes in one AVX-512 register:
     /// half the instructions of two AVX2 registers, for the same operations in each lane. The
-    /// lanes that are not live keep their values (masked stores) and count no iteration.
+    /// lanes that are not live keep their values (blended back before each store) and count
+    /// no iteration.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512dq")]
     fn step_avx512(&mut self, caps: Caps) -> bool {
@@ -872,6 +873,10 @@ mod avx512 {
         }
     }
 
+    /// `x`, with its origin hidden from the compiler, so that [`store`]'s load, blend and
+    /// plain store stay as written instead of folding into one masked store: the next
+    /// iteration loads the whole field again, and a full-width load is forwarded from a plain
+    /// store, as on the AVX2 path.
     #[target_feature(enable = "avx512f")]
     #[inline]
     fn opaque(mut x: __m512d) -> __m512d {
