@@ -361,6 +361,16 @@ impl CodedBytes for BodyReader<'_> {
     fn varint(&mut self) -> Result<u64, &'static str> {
         BodyReader::varint(self).map_err(|e| e.0)
     }
+
+    #[inline(always)]
+    fn at_hand(&self) -> &[u8] {
+        self.buf.get(self.pos..self.end).unwrap_or_default()
+    }
+
+    #[inline(always)]
+    fn consume(&mut self, n: usize) {
+        self.pos = self.pos.saturating_add(n).min(self.end);
+    }
 }
 
 /// Where a run's quorum counts go as they are decoded.

@@ -241,6 +241,11 @@ pub(crate) trait CodedBytes {
     fn byte(&mut self) -> Result<u8, &'static str>;
     /// The next LEB128 varint.
     fn varint(&mut self) -> Result<u64, &'static str>;
+    /// The bytes already at hand, next first (empty when the next needs a refill): a reader
+    /// that walks them itself skips the refill test of every [`CodedBytes::byte`].
+    fn at_hand(&self) -> &[u8];
+    /// The first `n` bytes at hand are read (at most all of them).
+    fn consume(&mut self, n: usize);
 }
 
 impl CodedBytes for &[u8] {
@@ -254,6 +259,16 @@ impl CodedBytes for &[u8] {
     #[inline]
     fn varint(&mut self) -> Result<u64, &'static str> {
         read_varint(|| self.byte(), "varint longer than 64 bits")
+    }
+
+    #[inline]
+    fn at_hand(&self) -> &[u8] {
+        self
+    }
+
+    #[inline]
+    fn consume(&mut self, n: usize) {
+        *self = self.get(n..).unwrap_or_default();
     }
 }
 
@@ -272,7 +287,7 @@ pub(crate) trait LevelVisitor {
 /// Reads a coding of `shape` (see the module) from `bytes`, telling `visitor` what it finds; an
 /// error if it is not such a coding, or if a level or a cell's sum of levels goes below 0 or
 /// above `max` (a run's robots: sums sized for runs x N rely on it). Bytes after the coding are
-/// the caller's to check. The one reader of the coding: a run's own ([`QuorumLevels`]) and a
+/// the caller's to check; after an error `bytes` may stand anywhere. The one reader of the coding: a run's own ([`QuorumLevels`]) and a
 /// run file's body, streamed ([`crate::runfile`]).
 #[inline]
 pub(crate) fn read_levels(
@@ -284,17 +299,48 @@ pub(crate) fn read_levels(
     shape.check()?;
     let (rows, n_tau) = (shape.rows as usize, (shape.n_tau as usize).max(1));
     let mut levels = vec![0u16; rows];
-    // Checked as each cell's changes of a second end: a robot that moves down may come
-    // after one that moves up.
     let mut cell_sums = vec![0i64; rows / n_tau];
-    let crowded = "more robots in a cell than the run has";
     let max = i32::from(max);
-    let over = "quorum level out of range";
     for second in 0..shape.seconds as usize {
         visitor.second(second)?;
         // The next row a change may name, and the cell whose sum the changes move.
-        let (mut next, mut cell, mut cell_end) = (0usize, 0usize, n_tau);
+        let mut at = SecondAt {
+            next: 0,
+            cell: 0,
+            cell_end: n_tau,
+        };
         loop {
+            // The changes at hand, read without a refill test per byte: packed ones, and
+            // escaped ones whose two varints are a byte each. The first byte that is neither
+            // (an END, a longer varint, a change cut by the end of what is at hand) goes the
+            // general way, with the same tests in the same order.
+            let hand = bytes.at_hand();
+            let mut used = 0;
+            while let Some(&first) = hand.get(used) {
+                let (row, change) = if first < ESCAPE {
+                    used += 1;
+                    let row = at.row(usize::from(first & 0x1f), rows)?;
+                    (row, PACKED_CHANGE[usize::from(first >> 5)])
+                } else {
+                    let (Some(&gap), Some(&z)) = (hand.get(used + 1), hand.get(used + 2)) else {
+                        break;
+                    };
+                    if first != ESCAPE || gap >= 0x80 || z >= 0x80 {
+                        break;
+                    }
+                    used += 3;
+                    let row = at.row(usize::from(gap), rows)?;
+                    // Below 128, so within -64..=63.
+                    let change = unzigzag(u64::from(z)) as i32;
+                    if change == 0 {
+                        return Err(ZERO_CHANGE);
+                    }
+                    (row, change)
+                };
+                at.apply(row, change, &mut levels, &mut cell_sums, max, n_tau)?;
+                visitor.change(second, row, change);
+            }
+            bytes.consume(used);
             let first = bytes.byte()?;
             let (gap, z) = match first {
                 0..ESCAPE => (usize::from(first & 0x1f), u64::from(first >> 5) + 1),
@@ -305,41 +351,94 @@ pub(crate) fn read_levels(
                 END => break,
                 _ => return Err("not a quorum level change"),
             };
-            let row = next
-                .checked_add(gap)
-                .filter(|&r| r < rows)
-                .ok_or("quorum level change past the last row")?;
-            let change = i32::try_from(unzigzag(z)).map_err(|_| over)?;
+            let row = at.row(gap, rows)?;
+            let change = i32::try_from(unzigzag(z)).map_err(|_| OVER)?;
             if change == 0 {
-                return Err("a quorum level change of 0");
+                return Err(ZERO_CHANGE);
             }
-            if row >= cell_end {
-                if !(0..=i64::from(max)).contains(&cell_sums[cell]) {
-                    return Err(crowded);
-                }
-                cell = row / n_tau;
-                cell_end = (cell + 1) * n_tau;
-            }
-            let level = i32::from(levels[row]) + change;
-            if !(0..=max).contains(&level) {
-                return Err(over);
-            }
-            levels[row] = level as u16;
-            // At most 65,535 before the second, and a cell's changes (fewer than 2^32) of at
-            // most 65,535 each: no overflow.
-            cell_sums[cell] += i64::from(change);
+            at.apply(row, change, &mut levels, &mut cell_sums, max, n_tau)?;
             visitor.change(second, row, change);
-            next = row + 1;
         }
         if cell_sums
-            .get(cell)
+            .get(at.cell)
             .is_some_and(|s| !(0..=i64::from(max)).contains(s))
         {
-            return Err(crowded);
+            return Err(CROWDED);
         }
         visitor.second_end(second);
     }
     Ok(())
+}
+
+/// The change of a packed byte `0zzg gggg` by its `zz` (z - 1): `unzigzag(z)` for z = 1..=4,
+/// never 0 and always an `i32`, so the packed path skips those tests.
+static PACKED_CHANGE: [i32; 4] = [-1, 1, -2, 2];
+
+/// A change that changes nothing (the coder never writes one).
+const ZERO_CHANGE: &str = "a quorum level change of 0";
+/// A cell with more robots than the run has, by its sum of levels.
+const CROWDED: &str = "more robots in a cell than the run has";
+/// A level below 0 or above the run's robots, or a change no level can take.
+const OVER: &str = "quorum level out of range";
+
+/// Where [`read_levels`] is within a second: the next row a change may name, and the cell
+/// whose sum the changes move.
+struct SecondAt {
+    next: usize,
+    cell: usize,
+    cell_end: usize,
+}
+
+impl SecondAt {
+    /// The row `gap` rows after the next, if the coding has it.
+    #[inline(always)]
+    fn row(&self, gap: usize, rows: usize) -> Result<usize, &'static str> {
+        self.next
+            .checked_add(gap)
+            .filter(|&r| r < rows)
+            .ok_or("quorum level change past the last row")
+    }
+
+    /// Row `row` (from [`SecondAt::row`]) changes by `change`: checks the cell left behind
+    /// and the row's new level, then moves both.
+    #[inline(always)]
+    fn apply(
+        &mut self,
+        row: usize,
+        change: i32,
+        levels: &mut [u16],
+        cell_sums: &mut [i64],
+        max: i32,
+        n_tau: usize,
+    ) -> Result<(), &'static str> {
+        if row >= self.cell_end {
+            // Checked as each cell's changes of a second end: a robot that moves down may
+            // come after one that moves up.
+            if !cell_sums
+                .get(self.cell)
+                .is_some_and(|s| (0..=i64::from(max)).contains(s))
+            {
+                return Err(CROWDED);
+            }
+            self.cell = row / n_tau;
+            self.cell_end = (self.cell + 1) * n_tau;
+        }
+        let Some(level) = levels.get_mut(row) else {
+            return Err(OVER);
+        };
+        let new = i32::from(*level) + change;
+        if !(0..=max).contains(&new) {
+            return Err(OVER);
+        }
+        *level = new as u16;
+        // At most 65,535 before the second, and a cell's changes (fewer than 2^32) of at
+        // most 65,535 each: no overflow.
+        if let Some(sum) = cell_sums.get_mut(self.cell) {
+            *sum += i64::from(change);
+        }
+        self.next = row + 1;
+        Ok(())
+    }
 }
 
 /// Codes what [`read_levels`] reads again: the same bytes for any coding a [`LevelCoder`]
@@ -581,5 +680,108 @@ mod tests {
             seconds: 1,
         };
         assert!(read_levels(&mut &[END][..], not_whole, 3, &mut NoVisitor).is_err());
+    }
+
+    /// A coding's bytes handed over at most `limits[call % len]` at a time by `at_hand`
+    /// (0: none, so every byte goes through `byte`).
+    struct Trickle<'a> {
+        rest: &'a [u8],
+        limits: Vec<usize>,
+        calls: usize,
+    }
+
+    impl CodedBytes for Trickle<'_> {
+        fn byte(&mut self) -> Result<u8, &'static str> {
+            self.rest.byte()
+        }
+        fn varint(&mut self) -> Result<u64, &'static str> {
+            self.rest.varint()
+        }
+        fn at_hand(&self) -> &[u8] {
+            let limit = self.limits[self.calls % self.limits.len()];
+            &self.rest[..limit.min(self.rest.len())]
+        }
+        fn consume(&mut self, n: usize) {
+            self.calls += 1;
+            self.rest.consume(n);
+        }
+    }
+
+    /// Every change read, in order.
+    #[derive(Default, PartialEq, Debug)]
+    struct Record(Vec<(usize, usize, i32)>);
+
+    impl LevelVisitor for Record {
+        fn change(&mut self, second: usize, row: usize, change: i32) {
+            self.0.push((second, row, change));
+        }
+    }
+
+    /// The changes read from the bytes at hand are those read a byte at a time, with the same
+    /// error, or the same bytes left after the coding, however the bytes come in: good codings (with escapes,
+    /// some of several bytes), the same with bytes changed, and random bytes rich in escapes.
+    #[test]
+    fn the_bytes_at_hand_read_as_one_at_a_time() {
+        let mut next = crate::test_draws::xorshift64(0x0a7_4a2d);
+        let mut errors = std::collections::BTreeSet::new();
+        for _ in 0..4000 {
+            let n_tau = 1 + (next() % 5) as u32;
+            let shape = LevelShape {
+                rows: n_tau * (next() % 12) as u32,
+                n_tau,
+                seconds: 1 + (next() % 6) as u32,
+            };
+            let robots = 1 + (next() % 90) as u16;
+            let mut bytes: Vec<u8> = if next().is_multiple_of(4) {
+                (0..next() % 40)
+                    .map(|_| match next() % 6 {
+                        0 => END,
+                        1 => ESCAPE,
+                        2 => (next() % 8) as u8,
+                        3 => 0x80 | (next() % 4) as u8,
+                        _ => next() as u8,
+                    })
+                    .collect()
+            } else {
+                let counts = draw_counts(&mut next, shape, robots);
+                QuorumLevels::from_counts(&counts, shape).coded().to_vec()
+            };
+            for _ in 0..next() % 3 {
+                if !bytes.is_empty() {
+                    let at = (next() as usize) % bytes.len();
+                    bytes[at] = match next() % 3 {
+                        0 => ESCAPE,
+                        1 => (next() % 130) as u8,
+                        _ => next() as u8,
+                    };
+                }
+            }
+            let max = if next().is_multiple_of(3) { 2 } else { robots };
+            let mut plain = Record::default();
+            let mut one_by_one = Trickle {
+                rest: &bytes,
+                limits: vec![0],
+                calls: 0,
+            };
+            let want = read_levels(&mut one_by_one, shape, max, &mut plain);
+            let limits = (0..1 + next() % 4).map(|_| (next() % 9) as usize).collect();
+            let mut at_hand = Record::default();
+            let mut trickle = Trickle {
+                rest: &bytes,
+                limits,
+                calls: 0,
+            };
+            let got = read_levels(&mut trickle, shape, max, &mut at_hand);
+            assert_eq!(got, want, "{bytes:?} {shape:?}");
+            assert_eq!(at_hand, plain, "{bytes:?} {shape:?}");
+            if want.is_ok() {
+                assert_eq!(trickle.rest.len(), one_by_one.rest.len(), "{bytes:?}");
+            }
+            let mut whole = bytes.as_slice();
+            assert_eq!(read_levels(&mut whole, shape, max, &mut NoVisitor), want);
+            errors.insert(want.err());
+        }
+        // Every way a coding can be refused came up.
+        assert!(errors.len() >= 7, "{errors:?}");
     }
 }
