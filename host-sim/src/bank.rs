@@ -407,13 +407,23 @@ fn read_views(
     let mut next = entries.len();
     for &(masked, c) in by_masked.iter().rev() {
         let m = usize::from(masked).min(next);
-        for e in entries[m..next].iter().rev() {
-            if let Some(w) = marks.words.get_mut(usize::from(e.tag)) {
+        let mut visit = |tag: SenderTag| {
+            if let Some(w) = marks.words.get_mut(usize::from(tag)) {
                 let row = *w & (MAX_G as u32 * ROW_BYTES);
                 by_g.add_row(row);
                 distinct += u8::from(*w < stamped);
                 *w = stamped | row;
             }
+        };
+        // Two entries a turn (highest first, as one at a time), which halves the loop's own
+        // instructions.
+        let mut pairs = entries[m..next].rchunks_exact(2);
+        for pair in &mut pairs {
+            visit(pair[1].tag);
+            visit(pair[0].tag);
+        }
+        if let [e] = pairs.remainder() {
+            visit(e.tag);
         }
         next = m;
         let c = usize::from(c);

@@ -969,13 +969,24 @@ impl Dynamics {
         target: &impl Fn(usize) -> ([f64; 2], f64),
         caps: Caps,
     ) -> ChainIsland {
-        let robots = [0, 1, 2].map(|r| self.island_robots[q + r] as usize);
-        let mut nodes = robots.map(|i| self.node_of(i, target));
-        let contacts = [0, 1].map(|c| self.island_contacts[kq + c] as usize);
+        // Arrays written out rather than `map`ped: `map` goes through `try_map`, which the
+        // compiler inlines in some builds and not in others (about 0.8 % of the bank's hd100
+        // instructions once, after an unrelated change).
+        let robot = |r: usize| self.island_robots[q + r] as usize;
+        let robots = [robot(0), robot(1), robot(2)];
+        let mut nodes = [
+            self.node_of(robots[0], target),
+            self.node_of(robots[1], target),
+            self.node_of(robots[2], target),
+        ];
+        let contacts = [
+            self.island_contacts[kq] as usize,
+            self.island_contacts[kq + 1] as usize,
+        ];
         // A robot's place in the island (robots in the global order, so a contact's `a` is
         // below its `b`).
         let local = |i: u32| robots.iter().position(|&r| r == i as usize).unwrap_or(0) as u32;
-        let links = contacts.map(|k| {
+        let link = |k: usize| {
             let c = &self.contacts[k];
             Link {
                 a: local(c.i),
@@ -984,7 +995,8 @@ impl Dynamics {
                 jt: c.jt,
                 at: c.at,
             }
-        });
+        };
+        let links = [link(contacts[0]), link(contacts[1])];
         for l in &links {
             l.apply(&mut nodes, l.warm_impulse(), caps);
         }

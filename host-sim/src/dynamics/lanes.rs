@@ -420,11 +420,16 @@ impl ChainIsland {
             l0.b
         };
         let end_of = |l: &Link| if l.a == middle { l.b } else { l.a };
-        let order = [middle, end_of(l0), end_of(l1)].map(|n| n as usize % 3);
+        // Written out, not `map`ped (see `Dynamics::load_chain`).
+        let order = [
+            middle as usize % 3,
+            end_of(l0) as usize % 3,
+            end_of(l1) as usize % 3,
+        ];
         ChainIsland {
-            robots: order.map(|n| robots[n]),
+            robots: [robots[order[0]], robots[order[1]], robots[order[2]]],
             contacts,
-            nodes: order.map(|n| nodes[n]),
+            nodes: [nodes[order[0]], nodes[order[1]], nodes[order[2]]],
             links,
             middle_is_a: [l0.a == middle, l1.a == middle],
             iterations: 0,
@@ -503,11 +508,18 @@ impl ChainLanes {
         ChainIsland {
             robots,
             contacts,
-            nodes: [0, 1, 2].map(|n| self.nodes[n].get(l)),
-            links: [0, 1].map(|q| {
-                let (a, b) = chain_ends(q, middle_is_a[q]);
-                self.links[q].get(l, a, b)
-            }),
+            nodes: [
+                self.nodes[0].get(l),
+                self.nodes[1].get(l),
+                self.nodes[2].get(l),
+            ],
+            links: {
+                let link = |q: usize| {
+                    let (a, b) = chain_ends(q, middle_is_a[q]);
+                    self.links[q].get(l, a, b)
+                };
+                [link(0), link(1)]
+            },
             middle_is_a,
             iterations: self.iterations[l],
         }
@@ -647,7 +659,11 @@ mod avx2 {
     #[target_feature(enable = "avx2")]
     #[inline]
     pub(super) fn pick(mask: __m256d, yes: Velocity, no: Velocity) -> Velocity {
-        [0, 1, 2].map(|r| _mm256_blendv_pd(no[r], yes[r], mask))
+        [
+            _mm256_blendv_pd(no[0], yes[0], mask),
+            _mm256_blendv_pd(no[1], yes[1], mask),
+            _mm256_blendv_pd(no[2], yes[2], mask),
+        ]
     }
 
     #[target_feature(enable = "avx2")]
