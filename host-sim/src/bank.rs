@@ -415,8 +415,8 @@ fn read_views(
                 *w = stamped | row;
             }
         };
-        // Two entries a turn (highest first, as one at a time), which halves the loop's own
-        // instructions.
+        // Two entries a turn (highest first, as one at a time): half the loop's own counting
+        // and branching per entry (callgrind: about 14 instructions an entry, from 17).
         let mut pairs = entries[m..next].rchunks_exact(2);
         for pair in &mut pairs {
             visit(pair[1].tag);

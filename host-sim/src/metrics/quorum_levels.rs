@@ -287,8 +287,8 @@ pub(crate) trait LevelVisitor {
 /// Reads a coding of `shape` (see the module) from `bytes`, telling `visitor` what it finds; an
 /// error if it is not such a coding, or if a level or a cell's sum of levels goes below 0 or
 /// above `max` (a run's robots: sums sized for runs x N rely on it). Bytes after the coding are
-/// the caller's to check; after an error `bytes` may stand anywhere. The one reader of the coding: a run's own ([`QuorumLevels`]) and a
-/// run file's body, streamed ([`crate::runfile`]).
+/// the caller's to check; after an error `bytes` may stand anywhere. The one reader of the
+/// coding: a run's own ([`QuorumLevels`]) and a run file's body, streamed ([`crate::runfile`]).
 #[inline]
 pub(crate) fn read_levels(
     bytes: &mut impl CodedBytes,
