@@ -228,7 +228,7 @@ fn medians() {
 }
 
 /// `median_of` selects the middle values: for any count, odd or even, with many ties or
-/// none, it gives the median of the sorted values, and leaves its input as it was.
+/// none, it gives the median of the sorted values.
 #[test]
 fn median_of_is_the_sorted_median() {
     let mut x = 0x853c_49e6_748f_ea9bu64;
@@ -247,7 +247,6 @@ fn median_of_is_the_sorted_median() {
             u64::from(u32::MAX)
         };
         let values: Vec<u32> = (0..len).map(|_| (next() % span) as u32).collect();
-        let kept = values.clone();
         let mut sorted = values.clone();
         sorted.sort_unstable();
         let mid = len / 2;
@@ -257,7 +256,6 @@ fn median_of_is_the_sorted_median() {
             (u64::from(sorted[mid - 1]) + u64::from(sorted[mid])) as f64 / 2.0
         };
         assert_eq!(median_of(&values), Some(want), "{values:?}");
-        assert_eq!(values, kept);
         let narrow: Vec<u16> = values.iter().map(|&v| v as u16).collect();
         let mut sorted: Vec<u16> = narrow.clone();
         sorted.sort_unstable();

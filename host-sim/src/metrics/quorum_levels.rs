@@ -359,12 +359,7 @@ pub(crate) fn read_levels(
             at.apply(row, change, &mut levels, &mut cell_sums, max, n_tau)?;
             visitor.change(second, row, change);
         }
-        if cell_sums
-            .get(at.cell)
-            .is_some_and(|s| !(0..=i64::from(max)).contains(s))
-        {
-            return Err(CROWDED);
-        }
+        at.check_cell(&cell_sums, max)?;
         visitor.second_end(second);
     }
     Ok(())
@@ -399,6 +394,17 @@ impl SecondAt {
             .ok_or("quorum level change past the last row")
     }
 
+    /// The cell whose changes end here holds at most `max` robots. Checked as each cell's
+    /// changes of a second end, not at each change: a robot that moves down may come after
+    /// one that moves up.
+    #[inline(always)]
+    fn check_cell(&self, cell_sums: &[i64], max: i32) -> Result<(), &'static str> {
+        match cell_sums.get(self.cell) {
+            Some(s) if !(0..=i64::from(max)).contains(s) => Err(CROWDED),
+            _ => Ok(()),
+        }
+    }
+
     /// Row `row` (from [`SecondAt::row`]) changes by `change`: checks the cell left behind
     /// and the row's new level, then moves both.
     #[inline(always)]
@@ -412,14 +418,7 @@ impl SecondAt {
         n_tau: usize,
     ) -> Result<(), &'static str> {
         if row >= self.cell_end {
-            // Checked as each cell's changes of a second end: a robot that moves down may
-            // come after one that moves up.
-            if !cell_sums
-                .get(self.cell)
-                .is_some_and(|s| (0..=i64::from(max)).contains(s))
-            {
-                return Err(CROWDED);
-            }
+            self.check_cell(cell_sums, max)?;
             self.cell = row / n_tau;
             self.cell_end = (self.cell + 1) * n_tau;
         }
@@ -718,8 +717,9 @@ mod tests {
     }
 
     /// The changes read from the bytes at hand are those read a byte at a time, with the same
-    /// error, or the same bytes left after the coding, however the bytes come in: good codings (with escapes,
-    /// some of several bytes), the same with bytes changed, and random bytes rich in escapes.
+    /// error, or the same bytes left after the coding, however the bytes come in: good codings
+    /// (with escapes, some of several bytes), the same with bytes changed, and random bytes
+    /// rich in escapes. Every outcome, success and each error, comes up.
     #[test]
     fn the_bytes_at_hand_read_as_one_at_a_time() {
         let mut next = crate::test_draws::xorshift64(0x0a7_4a2d);
@@ -781,7 +781,16 @@ mod tests {
             assert_eq!(read_levels(&mut whole, shape, max, &mut NoVisitor), want);
             errors.insert(want.err());
         }
-        // Every way a coding can be refused came up.
-        assert!(errors.len() >= 7, "{errors:?}");
+        let every = [
+            None,
+            Some(ZERO_CHANGE),
+            Some(CROWDED),
+            Some("not a quorum level change"),
+            Some("quorum level change past the last row"),
+            Some(OVER),
+            Some("quorum levels truncated"),
+            Some("varint longer than 64 bits"),
+        ];
+        assert_eq!(errors, every.into_iter().collect(), "{errors:?}");
     }
 }
