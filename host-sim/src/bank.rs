@@ -16,12 +16,15 @@
 //! Robots carry fixed random ranks; under G_j the committed robots are those with
 //! rank < ceil(G_j N), nested across G, so each sender has a *G-index*, the first G_j under
 //! which it is committed. An observation (once a second, and only for a family whose buffer
-//! took a message since the last one) walks the family's buffer once from its highest entry
-//! down, building the histogram of the counted entries by G-index and the number of distinct
-//! senders (message diversity, with a run-wide scratch of seen senders); at each view's masked
-//! count it reads that view: the committed count under G_j is a prefix sum of the histogram,
-//! so one buffer answers for every G and every mask at once. Nothing is kept per sender, so a
-//! bank is O(B_M) whatever N is.
+//! took a message since the last one) needs, for each view, the histogram of its counted
+//! entries by G-index and the number of distinct senders among them (message diversity): the
+//! committed count under G_j is a prefix sum of the histogram, so one buffer answers for every
+//! G and every mask at once. In swarms of up to [`COUNTED_SWARM_MAX`] robots each family keeps
+//! its buffer's histogram and its senders' entry counts as receptions store and evict (qs-core's
+//! `Tally`), and a view takes its few masked entries out of them. In larger swarms nothing is
+//! kept per sender, so that a bank stays O(B_M) whatever N is: the observation walks the
+//! family's buffer once from its highest entry down, with a run-wide scratch of seen senders,
+//! and reads each view at its masked count. Both give the same readings (a test checks).
 //!
 //! The commitment bit each message carries on the air, and hence the sensors' own committed
 //! counts and [`QuorumSink::estimate`], follow the reference G (the first one); they serve the
@@ -32,6 +35,7 @@ use std::sync::Arc;
 use qs_core::behaviour::QuorumSink;
 use qs_core::{
     Entry, Mask, Protocol, ProtocolConfig, QuorumEstimate, QuorumRule, QuorumSensor, RobotRng,
+    Tally,
 };
 
 /// Most G values one experiment can sweep.
@@ -189,6 +193,82 @@ struct Family<const CAP: usize> {
     /// else changes what an observation reads: the passing of time only moves the expired
     /// count and the clock, never the entries or their order.
     changed: bool,
+    /// The buffer's senders, kept at each reception; `None` for swarms of more than
+    /// [`COUNTED_SWARM_MAX`] robots, whose observations walk the buffer instead.
+    senders: Option<SenderCounts>,
+}
+
+/// Largest swarm whose banks keep each family's senders counted ([`SenderCounts`]): that
+/// takes 2 N bytes a family, 3 KB a robot for the paper's six families at N = 256 (768 KB for
+/// the swarm), and would take 1.2 GB at N = 10,000. Larger swarms' observations walk the
+/// buffers, which is O(B_M) whatever N is.
+pub const COUNTED_SWARM_MAX: usize = 256;
+
+/// A family's stored entries by G-index and by sender, kept by qs-core's [`Tally`] as each
+/// reception stores and evicts.
+///
+/// Why: an observation then reads a view from these and the view's few masked entries
+/// instead of walking the whole buffer (99 entries in hd100, about 14 instructions each).
+/// Every entry of a family's buffer counts (a family's mask is [`Mask::None`]); a view masking
+/// its m lowest takes those m out (see [`read_views_counted`]). Tags of no robot are not
+/// counted, as the walk leaves them out.
+#[derive(Clone, Debug)]
+struct SenderCounts {
+    /// Stored entries by G-index.
+    by_g: [u8; MAX_G + 1],
+    /// Senders with at least one stored entry.
+    distinct: u8,
+    /// [sender]: its G-index (clamped to [`MAX_G`]) and its stored entries (at most
+    /// B_M <= 255), side by side so that one bounds test and one line give both.
+    per_sender: Box<[[u8; 2]]>,
+}
+
+impl SenderCounts {
+    fn new(g_index_of: &[u8]) -> Self {
+        SenderCounts {
+            by_g: [0; MAX_G + 1],
+            distinct: 0,
+            per_sender: g_index_of
+                .iter()
+                .map(|&g| [g.min(MAX_G as u8), 0])
+                .collect(),
+        }
+    }
+
+    /// One more stored entry from `tag`; nothing for a tag of no robot.
+    #[inline(always)]
+    fn add(&mut self, tag: SenderTag) {
+        if let Some([g, n]) = self.per_sender.get_mut(usize::from(tag)) {
+            let g = usize::from(*g) & MAX_G;
+            self.by_g[g] = self.by_g[g].wrapping_add(1);
+            self.distinct = self.distinct.wrapping_add(u8::from(*n == 0));
+            *n = n.wrapping_add(1);
+        }
+    }
+
+    /// One stored entry less from `tag`; nothing for a tag of no robot.
+    #[inline(always)]
+    fn remove(&mut self, tag: SenderTag) {
+        if let Some([g, n]) = self.per_sender.get_mut(usize::from(tag)) {
+            let g = usize::from(*g) & MAX_G;
+            self.by_g[g] = self.by_g[g].wrapping_sub(1);
+            *n = n.wrapping_sub(1);
+            self.distinct = self.distinct.wrapping_sub(u8::from(*n == 0));
+        }
+    }
+}
+
+/// The sensor's [`Tally`]: every entry of a family's buffer counts.
+impl Tally<u16, SenderTag> for SenderCounts {
+    #[inline]
+    fn count(&mut self, e: &Entry<u16, SenderTag>) {
+        self.add(e.tag);
+    }
+
+    #[inline]
+    fn uncount(&mut self, e: &Entry<u16, SenderTag>) {
+        self.remove(e.tag);
+    }
 }
 
 /// Every protocol configuration of one robot, fed the same messages.
@@ -251,12 +331,23 @@ impl PendingReceptions {
 }
 
 impl<const CAP: usize> Family<CAP> {
-    /// Hands `pending` to this family's sensor, in order.
+    /// Hands `pending` to this family's sensor, in order, counting its senders if it keeps
+    /// them.
     #[inline]
     fn take(&mut self, pending: &[(u32, SenderTag, bool)]) {
-        for &(now, sender, committed) in pending {
-            self.sensor
-                .receive(committed, sender, now, &mut self.rng, &mut ());
+        match &mut self.senders {
+            Some(senders) => {
+                for &(now, sender, committed) in pending {
+                    self.sensor
+                        .receive(committed, sender, now, &mut self.rng, senders);
+                }
+            }
+            None => {
+                for &(now, sender, committed) in pending {
+                    self.sensor
+                        .receive(committed, sender, now, &mut self.rng, &mut ());
+                }
+            }
         }
         self.changed |= !pending.is_empty();
     }
@@ -444,6 +535,61 @@ fn read_views(
     }
 }
 
+/// [`read_views`] from a family's [`SenderCounts`] instead of a walk: the views in ascending
+/// masked count, each the counts with the entries below its masked count taken out (their
+/// senders' counts lowered in place, and raised again at the end). The same keys, readings,
+/// stored and distinct counts as the walk, for each view (`view` is called in ascending masked
+/// count, the walk's reverse; each call concerns its own configuration).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn read_views_counted(
+    entries: &[Entry<u16, SenderTag>],
+    by_masked: &[(u8, u16)],
+    senders: &mut SenderCounts,
+    own_g_index: u8,
+    rule: QuorumRule,
+    max_percent: &mut [Option<u8>],
+    mut is_new: impl FnMut(usize, &ViewKey) -> bool,
+    mut view: impl FnMut(usize, Option<&[Option<u8>]>, u8, u8),
+) {
+    let stored = entries.len() as u8;
+    let mut by_g = senders.by_g;
+    let mut distinct = senders.distinct;
+    // entries[..next] are out of `by_g`, `distinct` and their senders' counts until the end.
+    let mut next = 0;
+    for &(masked, c) in by_masked {
+        let m = usize::from(masked).min(entries.len()).max(next);
+        for e in &entries[next..m] {
+            if let Some([g, n]) = senders.per_sender.get_mut(usize::from(e.tag)) {
+                let g = usize::from(*g) & MAX_G;
+                by_g[g] = by_g[g].wrapping_sub(1);
+                *n = n.wrapping_sub(1);
+                distinct = distinct.wrapping_sub(u8::from(*n == 0));
+            }
+        }
+        next = m;
+        let c = usize::from(c);
+        let key = ViewKey {
+            by_g,
+            stored,
+            counted: stored - m as u8,
+            min_messages: rule.min_messages,
+            count_own_state: rule.count_own_state,
+        };
+        if is_new(c, &key) {
+            percents(&by_g, stored, key.counted, own_g_index, rule, max_percent);
+            view(c, Some(max_percent), stored, distinct);
+        } else {
+            view(c, None, stored, distinct);
+        }
+    }
+    for e in &entries[..next] {
+        if let Some([_, n]) = senders.per_sender.get_mut(usize::from(e.tag)) {
+            *n = n.wrapping_add(1);
+        }
+    }
+}
+
 impl<const CAP: usize> Bank<CAP> {
     /// A bank for one robot. `configs` must already be validated for `CAP`; `rng_for(f)` gives
     /// the timeout stream of family `f` (see [`families`]).
@@ -467,6 +613,8 @@ impl<const CAP: usize> Bank<CAP> {
                     sensor: QuorumSensor::new(c, now)?,
                     rng: rng_for(f),
                     changed: true,
+                    senders: (g_index_of.len() <= COUNTED_SWARM_MAX)
+                        .then(|| SenderCounts::new(g_index_of)),
                 })
             })
             .collect::<Result<Vec<_>, qs_core::ConfigError>>()?;
@@ -573,7 +721,7 @@ impl<const CAP: usize> Bank<CAP> {
             ..
         } = self;
         for (fam, views) in families.iter_mut().zip(family_views.iter()) {
-            // The second's receptions, just before the walk reads the buffer they went into.
+            // The second's receptions, just before the buffer they went into is read.
             fam.take(pending.as_slice());
             if !fam.changed {
                 continue;
@@ -588,25 +736,39 @@ impl<const CAP: usize> Bank<CAP> {
                     .map(|&(mask, c)| (mask.masked(stored, CAP as u8), c)),
             );
             by_masked.sort_unstable();
-            read_views(
-                entries,
-                by_masked,
-                marks,
-                *own_g_index,
-                rule,
-                max_percent,
-                |c, key| {
-                    let new = last_read[c] != *key;
-                    last_read[c] = *key;
-                    new
-                },
-                |c, reading, stored, distinct| {
-                    distinct_seen[c] = distinct;
-                    if let Some(mp) = reading {
-                        on_change(c, mp, stored);
-                    }
-                },
-            );
+            let is_new = |c: usize, key: &ViewKey| {
+                let new = last_read[c] != *key;
+                last_read[c] = *key;
+                new
+            };
+            let view = |c: usize, reading: Option<&[Option<u8>]>, stored: u8, distinct: u8| {
+                distinct_seen[c] = distinct;
+                if let Some(mp) = reading {
+                    on_change(c, mp, stored);
+                }
+            };
+            match &mut fam.senders {
+                Some(senders) => read_views_counted(
+                    entries,
+                    by_masked,
+                    senders,
+                    *own_g_index,
+                    rule,
+                    max_percent,
+                    is_new,
+                    view,
+                ),
+                None => read_views(
+                    entries,
+                    by_masked,
+                    marks,
+                    *own_g_index,
+                    rule,
+                    max_percent,
+                    is_new,
+                    view,
+                ),
+            }
         }
         pending.len = 0;
         for (d, &seen) in diversity.iter_mut().zip(distinct_seen.iter()) {
@@ -770,10 +932,18 @@ mod tests {
         }
     }
 
-    /// `observe_changed` (each changed family walked once, unchanged ones skipped) reads what
-    /// `observe` of every configuration reads, every second, seconds without messages included.
+    /// `observe_changed` (each changed family read once, from its sender counts or by a walk,
+    /// unchanged ones skipped) reads what `observe` (a walk) of every configuration reads,
+    /// every second, seconds without messages included, tags of no robot included.
     #[test]
     fn observe_changed_equals_observing_everything() {
+        // 25 robots: the counts; one robot more than the counts are kept for: the walk.
+        for n in [25, COUNTED_SWARM_MAX as u16 + 1] {
+            observe_changed_equals_observing_everything_of(n);
+        }
+    }
+
+    fn observe_changed_equals_observing_everything_of(n: u16) {
         let m60 = TimeoutMean::from_seconds(60, BASE).unwrap();
         let m300 = TimeoutMean::from_seconds(300, BASE).unwrap();
         let configs = [
@@ -784,7 +954,6 @@ mod tests {
             an_tk(m300, 5, true),
             an_tk(m300, 2, false),
         ];
-        let n = 25u16;
         let g_of = paper_g_indices(n, 11);
         for rule in [
             QuorumRule::PAPER,
@@ -795,6 +964,8 @@ mod tests {
         ] {
             let seed = |f: usize| RobotRng::seed_from_u64(7 + f as u64);
             let mut fast = Bank::<24>::new(&configs, seed, &g_of.clone().into(), 4, 0).unwrap();
+            let counted = usize::from(n) <= COUNTED_SWARM_MAX;
+            assert!(fast.families.iter().all(|f| f.senders.is_some() == counted));
             let mut every = fast.clone();
             let mut marks = SenderMarks::new(&g_of);
             let mut seen = vec![[None; 13]; configs.len()];
@@ -806,8 +977,10 @@ mod tests {
                 // 0..3 messages a second, so some seconds have none.
                 for _ in 0..(s >> 62) {
                     s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
-                    let sender = ((s >> 33) % 25) as u16;
-                    let on_air = g_of[sender as usize] == 0;
+                    // Senders 0..25, and now and then a tag of no robot (n and above).
+                    let sender = ((s >> 33) % 28) as u16;
+                    let sender = if sender < 25 { sender } else { n + sender };
+                    let on_air = g_of.get(usize::from(sender)) == Some(&0);
                     fast.receive(on_air, sender, now);
                     every.receive(on_air, sender, now);
                 }
