@@ -198,7 +198,7 @@ struct Family<const CAP: usize> {
     senders: Option<SenderCounts>,
 }
 
-/// Largest swarm whose banks keep each family's senders counted ([`SenderCounts`]): that
+/// Largest swarm whose banks keep each family's senders counted (`SenderCounts`): that
 /// takes 2 N bytes a family, 3 KB a robot for the paper's six families at N = 256 (768 KB for
 /// the swarm), and would take 1.2 GB at N = 10,000. Larger swarms' observations walk the
 /// buffers, which is O(B_M) whatever N is.
@@ -218,7 +218,7 @@ struct SenderCounts {
     by_g: [u8; MAX_G + 1],
     /// Senders with at least one stored entry.
     distinct: u8,
-    /// [sender]: its G-index (clamped to [`MAX_G`]) and its stored entries (at most
+    /// Indexed by sender: its G-index (clamped to [`MAX_G`]) and its stored entries (at most
     /// B_M <= 255), side by side so that one bounds test and one line give both.
     per_sender: Box<[[u8; 2]]>,
 }
