@@ -471,22 +471,66 @@ impl GCounts {
     }
 }
 
+/// What a robot's views are read with: its own G-index, the quorum rule, and the scratch
+/// each reading is written to (`max_percent`, one per G).
+struct Reading<'a> {
+    own_g_index: u8,
+    rule: QuorumRule,
+    max_percent: &'a mut [Option<u8>],
+}
+
+impl Reading<'_> {
+    /// Reads configuration `c`'s view from its counted entries' histogram `by_g` (`counted` of
+    /// `stored`, `distinct` senders): calls `view(c, reading, stored, distinct)`, where
+    /// `reading` is `max_percent` written for every G, or None when `is_new(c, key)` says the
+    /// view's [`ViewKey`] gives the reading it had (nothing computed).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn hand(
+        &mut self,
+        c: usize,
+        by_g: [u8; MAX_G + 1],
+        stored: u8,
+        counted: u8,
+        distinct: u8,
+        is_new: &mut impl FnMut(usize, &ViewKey) -> bool,
+        view: &mut impl FnMut(usize, Option<&[Option<u8>]>, u8, u8),
+    ) {
+        let key = ViewKey {
+            by_g,
+            stored,
+            counted,
+            min_messages: self.rule.min_messages,
+            count_own_state: self.rule.count_own_state,
+        };
+        if is_new(c, &key) {
+            let max_percent = &mut *self.max_percent;
+            percents(
+                &by_g,
+                stored,
+                counted,
+                self.own_g_index,
+                self.rule,
+                max_percent,
+            );
+            view(c, Some(max_percent), stored, distinct);
+        } else {
+            view(c, None, stored, distinct);
+        }
+    }
+}
+
 /// Reads one family's buffer for each of its views, given as (masked count, configuration)
 /// in ascending masked count: walks `entries` once from the highest down, keeping the counted
 /// entries' histogram by G-index and their distinct senders (`marks`), and at each view's
-/// masked count calls `view(config, reading, stored, distinct)`, where `reading` is
-/// `max_percent` written for every G, or None when `is_new(config, key)` says the view's
-/// [`ViewKey`] gives the reading it had (nothing computed).
+/// masked count reads the view ([`Reading::hand`]).
 /// Tags of no robot count in `stored` and `counted` only.
 #[inline]
-#[allow(clippy::too_many_arguments)]
 fn read_views(
     entries: &[Entry<u16, SenderTag>],
     by_masked: &[(u8, u16)],
     marks: &mut SenderMarks,
-    own_g_index: u8,
-    rule: QuorumRule,
-    max_percent: &mut [Option<u8>],
+    reading: &mut Reading,
     mut is_new: impl FnMut(usize, &ViewKey) -> bool,
     mut view: impl FnMut(usize, Option<&[Option<u8>]>, u8, u8),
 ) {
@@ -517,21 +561,16 @@ fn read_views(
             visit(e.tag);
         }
         next = m;
-        let c = usize::from(c);
-        let by_g = by_g.get();
-        let key = ViewKey {
-            by_g,
+        let counted = stored - m as u8;
+        reading.hand(
+            usize::from(c),
+            by_g.get(),
             stored,
-            counted: stored - m as u8,
-            min_messages: rule.min_messages,
-            count_own_state: rule.count_own_state,
-        };
-        if is_new(c, &key) {
-            percents(&by_g, stored, key.counted, own_g_index, rule, max_percent);
-            view(c, Some(max_percent), stored, distinct);
-        } else {
-            view(c, None, stored, distinct);
-        }
+            counted,
+            distinct,
+            &mut is_new,
+            &mut view,
+        );
     }
 }
 
@@ -541,14 +580,11 @@ fn read_views(
 /// stored and distinct counts as the walk, for each view (`view` is called in ascending masked
 /// count, the walk's reverse; each call concerns its own configuration).
 #[inline]
-#[allow(clippy::too_many_arguments)]
 fn read_views_counted(
     entries: &[Entry<u16, SenderTag>],
     by_masked: &[(u8, u16)],
     senders: &mut SenderCounts,
-    own_g_index: u8,
-    rule: QuorumRule,
-    max_percent: &mut [Option<u8>],
+    reading: &mut Reading,
     mut is_new: impl FnMut(usize, &ViewKey) -> bool,
     mut view: impl FnMut(usize, Option<&[Option<u8>]>, u8, u8),
 ) {
@@ -568,20 +604,16 @@ fn read_views_counted(
             }
         }
         next = m;
-        let c = usize::from(c);
-        let key = ViewKey {
+        let counted = stored - m as u8;
+        reading.hand(
+            usize::from(c),
             by_g,
             stored,
-            counted: stored - m as u8,
-            min_messages: rule.min_messages,
-            count_own_state: rule.count_own_state,
-        };
-        if is_new(c, &key) {
-            percents(&by_g, stored, key.counted, own_g_index, rule, max_percent);
-            view(c, Some(max_percent), stored, distinct);
-        } else {
-            view(c, None, stored, distinct);
-        }
+            counted,
+            distinct,
+            &mut is_new,
+            &mut view,
+        );
     }
     for e in &entries[..next] {
         if let Some([_, n]) = senders.per_sender.get_mut(usize::from(e.tag)) {
@@ -683,13 +715,16 @@ impl<const CAP: usize> Bank<CAP> {
         let masked = mask.masked(entries.len() as u8, CAP as u8);
         let mut marks = SenderMarks::new(&self.g_index_of);
         let mut out = (entries.len() as u8, 0);
+        let mut reading = Reading {
+            own_g_index: self.own_g_index,
+            rule,
+            max_percent,
+        };
         read_views(
             entries,
             &[(masked, c as u16)],
             &mut marks,
-            self.own_g_index,
-            rule,
-            max_percent,
+            &mut reading,
             |_, _| true,
             |_, _, stored, distinct| out = (stored, distinct),
         );
@@ -720,6 +755,11 @@ impl<const CAP: usize> Bank<CAP> {
             pending,
             ..
         } = self;
+        let mut reading = Reading {
+            own_g_index: *own_g_index,
+            rule,
+            max_percent,
+        };
         for (fam, views) in families.iter_mut().zip(family_views.iter()) {
             // The second's receptions, just before the buffer they went into is read.
             fam.take(pending.as_slice());
@@ -748,26 +788,10 @@ impl<const CAP: usize> Bank<CAP> {
                 }
             };
             match &mut fam.senders {
-                Some(senders) => read_views_counted(
-                    entries,
-                    by_masked,
-                    senders,
-                    *own_g_index,
-                    rule,
-                    max_percent,
-                    is_new,
-                    view,
-                ),
-                None => read_views(
-                    entries,
-                    by_masked,
-                    marks,
-                    *own_g_index,
-                    rule,
-                    max_percent,
-                    is_new,
-                    view,
-                ),
+                Some(senders) => {
+                    read_views_counted(entries, by_masked, senders, &mut reading, is_new, view)
+                }
+                None => read_views(entries, by_masked, marks, &mut reading, is_new, view),
             }
         }
         pending.len = 0;
@@ -1089,13 +1113,16 @@ mod tests {
         let walk = |marks: &mut SenderMarks| {
             let mut mp = [None; 13];
             let mut got = (0, 0);
+            let mut reading = Reading {
+                own_g_index: 0,
+                rule,
+                max_percent: &mut mp,
+            };
             read_views(
                 &entries,
                 &[(0, 0)],
                 marks,
-                0,
-                rule,
-                &mut mp,
+                &mut reading,
                 |_, _| true,
                 |_, _, stored, distinct| got = (stored, distinct),
             );
