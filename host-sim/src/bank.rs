@@ -184,7 +184,7 @@ pub fn families(configs: &[ProtocolConfig]) -> (Vec<ProtocolConfig>, Vec<u8>) {
     (fams, index)
 }
 
-/// One sensor and whether the bank has seen its buffer.
+/// One sensor, whether the bank has seen its buffer, and its senders (if counted).
 #[derive(Clone, Debug)]
 struct Family<const CAP: usize> {
     sensor: QuorumSensor<u16, SenderTag, CAP>,
@@ -249,12 +249,29 @@ impl SenderCounts {
     /// One stored entry less from `tag`; nothing for a tag of no robot.
     #[inline(always)]
     fn remove(&mut self, tag: SenderTag) {
-        if let Some([g, n]) = self.per_sender.get_mut(usize::from(tag)) {
-            let g = usize::from(*g) & MAX_G;
-            self.by_g[g] = self.by_g[g].wrapping_sub(1);
-            *n = n.wrapping_sub(1);
-            self.distinct = self.distinct.wrapping_sub(u8::from(*n == 0));
-        }
+        take_out(
+            &mut self.per_sender,
+            tag,
+            &mut self.by_g,
+            &mut self.distinct,
+        );
+    }
+}
+
+/// One entry from `tag` out of `by_g` and `distinct` and out of its sender's count in
+/// `per_sender` ([`SenderCounts`]' layout); nothing for a tag of no robot.
+#[inline(always)]
+fn take_out(
+    per_sender: &mut [[u8; 2]],
+    tag: SenderTag,
+    by_g: &mut [u8; MAX_G + 1],
+    distinct: &mut u8,
+) {
+    if let Some([g, n]) = per_sender.get_mut(usize::from(tag)) {
+        let g = usize::from(*g) & MAX_G;
+        by_g[g] = by_g[g].wrapping_sub(1);
+        *n = n.wrapping_sub(1);
+        *distinct = distinct.wrapping_sub(u8::from(*n == 0));
     }
 }
 
@@ -596,12 +613,7 @@ fn read_views_counted(
     for &(masked, c) in by_masked {
         let m = usize::from(masked).min(entries.len()).max(next);
         for e in &entries[next..m] {
-            if let Some([g, n]) = senders.per_sender.get_mut(usize::from(e.tag)) {
-                let g = usize::from(*g) & MAX_G;
-                by_g[g] = by_g[g].wrapping_sub(1);
-                *n = n.wrapping_sub(1);
-                distinct = distinct.wrapping_sub(u8::from(*n == 0));
-            }
+            take_out(&mut senders.per_sender, e.tag, &mut by_g, &mut distinct);
         }
         next = m;
         let counted = stored - m as u8;
