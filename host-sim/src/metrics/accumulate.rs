@@ -72,7 +72,7 @@ pub struct RunAccumulator {
     pair_start: Vec<usize>,
     /// [(config * n + robot) * pairs.len() + pair]: second the open error episode began; 0 = none
     /// open. Configuration-major, as the changes are applied: one configuration's episode
-    /// tables (`open_since`, `closed_short`) stay in cache while its robots are applied.
+    /// starts stay in cache while its robots are applied.
     open_since: OpenSince,
     /// [(config * n + robot) * n_g + g]: the (bin | ready << 7) in force (applied); NO_INPUT before
     /// the first.
@@ -91,10 +91,12 @@ pub struct RunAccumulator {
     /// [(config * pairs.len() + pair) * (duration + 1) + d]: finished episodes lasting d seconds, but
     /// those counted in `closed_short` yet.
     closed_hist: Vec<u32>,
-    /// [(config * pairs.len() + pair) * SHORT + d - 1]: finished episodes of d = 1..=SHORT seconds, most
-    /// of them, in a table small enough to stay in cache (`closed_hist` is 10 MB for the paper's grid,
-    /// this 360 KB); a full bin (255) moves into `closed_hist`, and [`RunAccumulator::finish`] adds the
-    /// rest.
+    /// [(d - 1) * cells + config * pairs.len() + pair], `cells` = configs x pairs: finished episodes
+    /// of d = 1..=SHORT seconds, most of them, in a table small enough to stay in cache
+    /// (`closed_hist` is 10 MB for the paper's grid, this 360 KB); a full bin (255) moves into
+    /// `closed_hist`, and [`RunAccumulator::finish`] adds the rest. Length-major, as most episodes
+    /// are short: lengths 1-16, more than half of all episodes, lie together in 45 KB for the
+    /// paper's grid, few enough lines to stay in cache from one second to the next.
     closed_short: Vec<u8>,
     /// [config * pairs.len() + pair]: one past the longest length the cell's row of
     /// `closed_hist` holds (long episodes, or a full short bin's); 0 when the row is all 0.
@@ -389,7 +391,7 @@ impl RunAccumulator {
         let length = length as usize;
         let stride = self.duration + 1;
         if (1..=SHORT).contains(&length) {
-            let short = &mut self.closed_short[cell * SHORT + length - 1];
+            let short = &mut self.closed_short[(length - 1) * self.long_end.len() + cell];
             if *short == u8::MAX {
                 self.closed_hist[cell * stride + length] += u32::from(u8::MAX);
                 self.long_end[cell] = self.long_end[cell].max(length as u32 + 1);
@@ -487,12 +489,14 @@ impl RunAccumulator {
         let end = self.shape.duration_s + 1;
         let n_pairs = self.pairs.len();
         let stride = self.duration + 1;
-        for (cell, short) in self.closed_short.chunks_exact(SHORT).enumerate() {
+        let cells = self.long_end.len();
+        for cell in 0..cells {
             if self.long_end[cell] == 0 {
                 continue;
             }
             // No episode outlasts the run: bins past the duration are empty.
-            for (d, &count) in short.iter().enumerate().take(self.duration) {
+            let short = self.closed_short[cell..].iter().step_by(cells);
+            for (d, &count) in short.enumerate().take(self.duration) {
                 self.closed_hist[cell * stride + d + 1] += u32::from(count);
             }
             let end = SHORT.min(self.duration) as u32 + 1;
@@ -686,7 +690,8 @@ fn error_masks(pairs: &[ResiliencePair], pair_start: &[usize]) -> Vec<u64> {
 
 /// A run's finished episodes per (configuration, pair) cell and length: in `hist`'s row of
 /// the cell (`stride` = duration + 1 lengths) up to its `long_end`, the short ones added in,
-/// when that is not 0; else in `short` (lengths 1..=[`SHORT`]), the row all 0.
+/// when that is not 0; else in `short` (lengths 1..=[`SHORT`], length-major as
+/// [`RunAccumulator::closed_short`]), the row all 0.
 struct ClosedEpisodes<'a> {
     hist: &'a mut [u32],
     long_end: &'a [u32],
@@ -725,7 +730,11 @@ fn occupied_bins(
                 let last = touched.iter().fold(end - 1, |m, &d| m.max(d));
                 (&mut closed.hist[cell * stride..][..stride], last + 1)
             } else {
-                let short = &closed.short[cell * SHORT..][..short_lengths];
+                let cells = closed.long_end.len();
+                let short = closed.short[cell..]
+                    .iter()
+                    .step_by(cells)
+                    .take(short_lengths);
                 for (c, &s) in from_short[1..].iter_mut().zip(short) {
                     *c = u32::from(s);
                 }
