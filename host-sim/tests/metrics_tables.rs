@@ -426,6 +426,24 @@ fn weibull_is_fitted_from_100_episodes() {
 #[test]
 #[allow(clippy::needless_range_loop)] // the same indices address the inputs and the expected histograms
 fn episodes_match_a_direct_scan_of_random_inputs() {
+    // Inputs that change every 4 s or so (many short episodes), and every 60 s or so (episodes
+    // that outlast the accumulator's short bins, up to 128 s, closed and censored).
+    episodes_match_a_direct_scan(200, 4, 0);
+    let bins = episodes_match_a_direct_scan(1000, 60, 1);
+    for (range, what) in [(64..=128, "64-128 s"), (129..=1000, "over 128 s")] {
+        let of = bins.iter().filter(|b| range.contains(&b.length_s));
+        assert!(
+            of.map(|b| b.closed).sum::<u32>() > 10,
+            "too few closed episodes of {what}"
+        );
+    }
+    assert!(bins.iter().any(|b| b.censored > 0 && b.length_s > 128));
+}
+
+/// Random inputs, each (config, G, robot)'s changing with probability 1/`change_one_in` each
+/// second, for `nt` seconds: the run's episode bins against a direct scan of each pair's
+/// error states. Returns the run's episode bins.
+fn episodes_match_a_direct_scan(nt: usize, change_one_in: u64, seed: u64) -> Vec<EpisodeBin> {
     let shape = ScenarioShape {
         scenario: "rand".into(),
         n: 4,
@@ -440,9 +458,9 @@ fn episodes_match_a_direct_scan_of_random_inputs() {
         ],
         g_percents: vec![52, 56, 60, 96, 100],
         tau_percents: (50..=100).collect(),
-        duration_s: 200,
+        duration_s: nt as u32,
     };
-    let mut x: u64 = 0x1234_5678;
+    let mut x: u64 = 0x1234_5678 + seed;
     let mut next = move || {
         x ^= x << 13;
         x ^= x >> 7;
@@ -450,14 +468,14 @@ fn episodes_match_a_direct_scan_of_random_inputs() {
         x
     };
     // inputs[config][g][robot][t - 1] = (max_percent, ready), sticky so that episodes of many lengths occur.
-    let (nc, ng, nr, nt) = (2, 5, 4, 200);
+    let (nc, ng, nr) = (2, 5, 4);
     let mut inputs = vec![vec![vec![vec![(None, false); nt]; nr]; ng]; nc];
     for c in 0..nc {
         for g in 0..ng {
             for r in 0..nr {
                 let mut cur: (Option<u8>, bool) = (None, false);
                 for t in 0..nt {
-                    if next() % 4 == 0 {
+                    if next() % change_one_in == 0 {
                         let v = next();
                         let ready = v % 7 != 0;
                         let m = ready
@@ -546,6 +564,7 @@ fn episodes_match_a_direct_scan_of_random_inputs() {
         assert_eq!(row.episodes, sum(&closed) + sum(&censored), "row {i}");
         assert_eq!(row.censored, sum(&censored), "row {i}");
     }
+    run.episodes
 }
 
 #[test]
