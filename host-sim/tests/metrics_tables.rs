@@ -424,7 +424,6 @@ fn weibull_is_fitted_from_100_episodes() {
 
 /// The accumulator's episode histograms equal a direct per-(robot, G, tau) scan of the same random inputs.
 #[test]
-#[allow(clippy::needless_range_loop)] // the same indices address the inputs and the expected histograms
 fn episodes_match_a_direct_scan_of_random_inputs() {
     // Inputs that change every 4 s or so (many short episodes), and every 60 s or so (episodes
     // that outlast the accumulator's short bins, up to 128 s, closed and censored).
